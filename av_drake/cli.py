@@ -25,39 +25,41 @@ def _check_objects(args) -> int:
 
 
 def _train(args) -> int:
-    from av_drake.experiments.train_recognizer import run
+    from av_drake.recognition.training import run
 
     return run(args)
 
 
 def _recognize(args) -> int:
-    from av_drake.experiments.recognition import run_from_args
+    from av_drake.recognition.cli import run_from_args
 
     run_from_args(args)
     return 0
 
 
 def _protocol_recognition(args) -> int:
-    from av_drake.experiments.recognition import protocol_from_args
+    from av_drake.recognition.cli import protocol_from_args
 
     return protocol_from_args(args)
 
 
 def _grasp(args) -> int:
-    from av_drake.experiments.grasping import run_from_args
+    from av_drake.grasping.cli import run_from_args
 
     run_from_args(args)
     return 0
 
 
 def _protocol_grasping(args) -> int:
-    from av_drake.experiments.grasping import protocol_from_args
+    from av_drake.grasping.cli import protocol_from_args
 
     return protocol_from_args(args)
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    from av_drake.experiments import grasping, recognition, train_recognizer
+    from av_drake.grasping import cli as grasping
+    from av_drake.recognition import cli as recognition
+    from av_drake.recognition import training as train_recognizer
 
     parser = argparse.ArgumentParser(prog="av-drake", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -29,3 +29,8 @@ def package_xml() -> Path:
 def builtin_object_set() -> Path:
     """Return the YAML file of the built-in object set."""
     return models_dir() / "objects" / "objects.yaml"
+
+
+def default_grasp_object_set() -> Path:
+    """Return the YAML file of the household grasping set (``models/grasp_objects``)."""
+    return models_dir() / "grasp_objects" / "objects.yaml"

@@ -15,7 +15,7 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from av_drake.experiments.grasping import GraspingParams, default_grasp_object_set, run_grasping
+from av_drake.grasping import GraspingParams, default_grasp_object_set, run_grasping
 from av_drake.station import Scenario
 from av_drake.station.grasp_station import GraspStationParams, MakeGraspStation
 
@@ -23,7 +23,7 @@ from av_drake.station.grasp_station import GraspStationParams, MakeGraspStation
 def station_rtf(scenario, params, seconds):
     station = MakeGraspStation(scenario, params=params)
     context = station.CreateDefaultContext()
-    station.set_initial_state(context, station.home_q)
+    station.set_joint_positions(context, station.home_q)
     station.GetInputPort("ur5.velocity_command").FixValue(context, np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.1]))
     station.GetInputPort("gripper.width_command").FixValue(context, [0.02])
     simulator = Simulator(station, context)
@@ -46,7 +46,7 @@ def main():
                               args.seconds)
             print(f"  {approximation:7s} time step {step * 1e3:.0f} ms: {rtf:5.2f}x real time")
     print("whole runs (camera 320x240 and grasp scorer at 7 Hz, physics 1 ms lagged):")
-    for optimizer in ("none", "nn_esc"):
+    for optimizer in ("passive", "nn_esc"):
         s = run_grasping(scenario, GraspingParams(optimizer=optimizer))
         print(f"  {optimizer:6s}: {s['sim_time']:5.1f} s simulated in {s['wall_time']:5.1f} s "
               f"({s['real_time_factor']:.2f}x), grasped: {s['success']}")

@@ -33,7 +33,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from av_drake import paths
 from av_drake.motion.camera_diff_ik import CameraDiffIKParams, solve_camera_ik
 from av_drake.motion.viewsphere import viewsphere_step
-from av_drake.motion.wiring import add_viewsphere_motion
+from av_drake.motion.esc_search import add_esc_search
 from av_drake.spatial import viewsphere_coordinates, viewsphere_pose
 from av_drake.station import MakeStation, Scenario
 
@@ -100,9 +100,8 @@ def run(setup, sim_seconds, camera_hz, seed):
     )
     builder = DiagramBuilder()
     times, values = velocity_schedule(seed, sim_seconds, (az, el), radius)
-    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values)))
+    source = TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values))
     common = dict(
-        velocity_source=source.get_output_port(),
         center=center,
         radius=radius,
         initial_azimuth=az,
@@ -114,14 +113,15 @@ def run(setup, sim_seconds, camera_hz, seed):
     if setup == "motion only":
         plant, frame = arm_plant()
         joints = builder.AddSystem(Integrator(plant.num_positions()))
-        motion = add_viewsphere_motion(
-            builder, plant=plant, camera_frame=frame, robot_position=joints.get_output_port(),
+        motion = add_esc_search(
+            builder, source, plant=plant, camera_frame=frame, robot_position=joints.get_output_port(),
             joint_velocity_command=joints.get_input_port(), **common)
     else:
         builder.AddSystem(station)
-        motion = add_viewsphere_motion(
-            builder, plant=station.plant, camera_frame=station.camera_frame, station=station,
-            **common)
+        motion = add_esc_search(
+            builder, source, plant=station.control_plant, camera_frame=station.control_camera_frame,
+            robot_position=station.GetOutputPort("ur5.position"),
+            joint_velocity_command=station.GetInputPort("ur5.velocity_command"), **common)
         if camera_hz:
             camera = station.scenario.camera
             sampler = builder.AddSystem(_ImageSampler(camera.width, camera.height, 1.0 / camera_hz))

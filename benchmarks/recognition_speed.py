@@ -13,8 +13,9 @@ The wall time of a whole Table I batch is printed by
 import argparse
 import statistics
 
-from av_drake.experiments.recognition import (
-    BagOfFeatures, RecognitionParams, Scenario, ensure_recognizer, run_recognition)
+from av_drake.perception.bag_of_features import BagOfFeatures
+from av_drake.recognition import RecognitionParams, ensure_recognizer, run_recognition
+from av_drake.station import Scenario
 from av_drake.paths import builtin_object_set
 from av_drake.station import load_object_set
 from av_drake.station.scenario import CameraParams

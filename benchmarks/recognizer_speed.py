@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from av_drake.experiments.train_recognizer import ViewSampling, _sample_viewpoints, train_recognizer
+from av_drake.recognition.training import ViewSampling, _sample_viewpoints, train_recognizer
 from av_drake.paths import builtin_object_set
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams
 from av_drake.perception.recognizer import Recognizer

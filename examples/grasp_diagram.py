@@ -15,7 +15,7 @@ initial/final_silhouette.png and diagram.dot into --out.
 import argparse
 import sys
 
-from av_drake.experiments.grasping import add_run_arguments, run_from_args
+from av_drake.grasping.cli import add_run_arguments, run_from_args
 
 
 def main(argv=None) -> int:

@@ -12,7 +12,7 @@ summary.json, trajectory.csv, plots, first/last images and diagram.dot into --ou
 import argparse
 import sys
 
-from av_drake.experiments.recognition import add_run_arguments, run_from_args
+from av_drake.recognition.cli import add_run_arguments, run_from_args
 
 
 def main(argv=None) -> int:

@@ -73,7 +73,7 @@ def sleepy(params):
 
 def main(results_path, n, sleep):
     """Run a batch of ``sleepy`` jobs on 2 worker processes (for the SIGINT test)."""
-    from av_drake.experiments.runner import expand_grid, run_batch
+    from av_drake.batch.runner import expand_grid, run_batch
 
     jobs = expand_grid(x=list(range(n)), sleep=[sleep])
     run_batch(sleepy, jobs, results_path, workers=2, progress=False)

@@ -17,7 +17,7 @@ from pydrake.multibody.tree import (
     SpatialInertia,
 )
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     Integrator,
@@ -39,7 +39,7 @@ from av_drake.motion.camera_diff_ik import (
     solve_camera_ik,
 )
 from av_drake.motion.viewsphere import viewsphere_step
-from av_drake.motion.wiring import add_viewsphere_motion
+from av_drake.motion.esc_search import add_esc_search, rotation_2d
 from av_drake.spatial import viewsphere_coordinates, viewsphere_pose
 
 CENTER = np.array([0.5, 0.0, 0.1])
@@ -88,15 +88,13 @@ def run_loop(arm, q0, velocity_times, velocity_values, duration, *, center=CENTE
     plant, frame = arm
     builder = DiagramBuilder()
     if velocity_times is None:
-        source = builder.AddSystem(ConstantVectorSource(np.asarray(velocity_values, float)))
+        source = ConstantVectorSource(np.asarray(velocity_values, float))
     else:
-        source = builder.AddSystem(
-            TrajectorySource(PiecewisePolynomial.ZeroOrderHold(velocity_times, velocity_values))
-        )
+        source = TrajectorySource(PiecewisePolynomial.ZeroOrderHold(velocity_times, velocity_values))
     joints = builder.AddSystem(Integrator(plant.num_positions()))
-    motion = add_viewsphere_motion(
+    motion = add_esc_search(
         builder,
-        velocity_source=source.get_output_port(),
+        source,
         plant=plant,
         camera_frame=frame,
         center=center,
@@ -114,7 +112,7 @@ def run_loop(arm, q0, velocity_times, velocity_values, duration, *, center=CENTE
         "v": LogVectorOutput(motion.diff_ik.GetOutputPort("joint_velocities"), builder, LOG_PERIOD),
         "status": LogVectorOutput(motion.diff_ik.GetOutputPort("status"), builder, LOG_PERIOD),
         "coords": LogVectorOutput(
-            motion.integrator.GetOutputPort("viewsphere_coordinates"), builder, LOG_PERIOD
+            motion.viewsphere.GetOutputPort("viewsphere_coordinates"), builder, LOG_PERIOD
         ),
     }
     diagram = builder.Build()
@@ -472,26 +470,73 @@ def test_unreachable_region_stops_cleanly(arm, radius, velocity, elevation_limit
 # ---- wiring --------------------------------------------------------------------------------
 
 
-def test_wiring_checks_ports(arm):
+def test_esc_search_checks_ports(arm):
     plant, frame = arm
     builder = DiagramBuilder()
-    source = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
     joints = builder.AddSystem(Integrator(6))
-    common = dict(plant=plant, camera_frame=frame, center=CENTER, radius=RADIUS)
-    with pytest.raises(ValueError, match="velocity_source has size 3"):
-        add_viewsphere_motion(builder, velocity_source=source.get_output_port(),
-                              robot_position=joints.get_output_port(),
-                              joint_velocity_command=joints.get_input_port(), **common)
-    source2 = builder.AddSystem(ConstantVectorSource(np.zeros(2)))
-    with pytest.raises(ValueError, match="both required"):
-        add_viewsphere_motion(builder, velocity_source=source2.get_output_port(),
-                              robot_position=joints.get_output_port(), **common)
-    with pytest.raises(ValueError, match="no output port 'ur5.position'"):
-        add_viewsphere_motion(builder, velocity_source=source2.get_output_port(),
-                              station=joints, **common)
-    with pytest.raises(ValueError, match="not both"):
-        add_viewsphere_motion(builder, velocity_source=source2.get_output_port(), station=joints,
-                              robot_position=joints.get_output_port(), **common)
+    common = dict(plant=plant, camera_frame=frame, center=CENTER, radius=RADIUS,
+                  robot_position=joints.get_output_port(),
+                  joint_velocity_command=joints.get_input_port())
+    with pytest.raises(ValueError, match="optimizer velocity has size 3"):
+        add_esc_search(builder, ConstantVectorSource(np.zeros(3)), **common)
+    with pytest.raises(ValueError, match="robot_position has size 2"):
+        add_esc_search(builder, ConstantVectorSource(np.zeros(2)),
+                       **dict(common, robot_position=builder.AddSystem(
+                           ConstantVectorSource(np.zeros(2))).get_output_port()))
+    with pytest.raises(ValueError, match="needs azimuth_half_range"):
+        add_esc_search(builder, ConstantVectorSource(np.zeros(2)), make_objective=lambda i: None, **common)
+
+
+class _WorkspaceProbe(LeafSystem):
+    """Stands in for the objective: a ``workspace`` input (4,) and an ``objective`` output."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("workspace", 4)
+        self.DeclareVectorOutputPort("objective", 1, lambda c, o: o.SetAtIndex(0, 0.0))
+
+
+class _VelocityFromObjective(LeafSystem):
+    """An optimizer stand-in with NnEsc's two ports, moving at a constant velocity."""
+
+    def __init__(self, velocity):
+        super().__init__()
+        self.DeclareVectorInputPort("objective", 1)
+        self.DeclareVectorOutputPort("velocity", 2, lambda c, o: o.SetFromVector(velocity))
+
+
+def test_esc_search_workspace_values_follow_the_intervals(arm):
+    # The barrier's bounds come in interval order; the workspace values must match it.
+    plant, frame = arm
+    builder = DiagramBuilder()
+    joints = builder.AddSystem(Integrator(6))
+    seen = []
+
+    def make_objective(intervals):
+        seen.extend(intervals)
+        return _WorkspaceProbe()
+
+    el0, az_half = np.deg2rad(45.0), np.deg2rad(60.0)
+    search = add_esc_search(
+        builder, _VelocityFromObjective(np.array([0.05, -0.02])), plant=plant, camera_frame=frame,
+        robot_position=joints.get_output_port(), joint_velocity_command=joints.get_input_port(),
+        center=CENTER, radius=RADIUS, initial_azimuth=HOME_AZ, initial_elevation=el0,
+        elevation_limits=(np.deg2rad(30.0), np.deg2rad(75.0)), azimuth_half_range=az_half,
+        make_objective=make_objective, heading=0.3, q_guess=view_q(arm, HOME_AZ, el0))
+    assert [name for *_, name in seen] == ["elevation", "azimuth"]
+    assert seen[0][:2] == (np.deg2rad(30.0), np.deg2rad(75.0))
+    assert seen[1][:2] == pytest.approx((HOME_AZ - az_half, HOME_AZ + az_half))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    joints.set_integral_value(joints.GetMyContextFromRoot(context), search.q0)
+    Simulator(diagram, context).AdvanceTo(0.3)
+    az, el = search.viewsphere.GetOutputPort("viewsphere_coordinates").Eval(
+        search.viewsphere.GetMyContextFromRoot(context))
+    w = search.objective.get_input_port().Eval(search.objective.GetMyContextFromRoot(context))
+    np.testing.assert_allclose(w, [el, el, az, az])
+    assert az != pytest.approx(HOME_AZ)  # it moved, so the order is tested on moving values
+    v = search.velocity.Eval(search.velocity.get_system().GetMyContextFromRoot(context))
+    np.testing.assert_allclose(v, rotation_2d(0.3) @ [0.05, -0.02])
 
 
 def make_station_like():
@@ -511,13 +556,14 @@ def test_wiring_with_a_station_moves_the_arm(arm):
     builder = DiagramBuilder()
     station, joints = make_station_like()
     builder.AddSystem(station)
-    source = builder.AddSystem(ConstantVectorSource([0.05, 0.0]))
-    motion = add_viewsphere_motion(
-        builder, velocity_source=source.get_output_port(), station=station, plant=plant,
-        camera_frame=frame, center=CENTER, radius=RADIUS, initial_elevation=np.deg2rad(45.0),
+    motion = add_esc_search(
+        builder, ConstantVectorSource([0.05, 0.0]), plant=plant, camera_frame=frame,
+        robot_position=station.GetOutputPort("ur5.position"),
+        joint_velocity_command=station.GetInputPort("ur5.velocity_command"),
+        center=CENTER, radius=RADIUS, initial_elevation=np.deg2rad(45.0),
         diff_ik_params=CameraDiffIKParams(nominal_posture=tuple(q0)),
     )
-    assert motion.integrator.get_name() == "viewsphere_integrator"
+    assert motion.viewsphere.get_name() == "viewsphere"
     assert motion.diff_ik.get_name() == "camera_diff_ik"
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()

@@ -5,7 +5,7 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 
-from av_drake.experiments.grasping import default_grasp_object_set
+from av_drake.paths import default_grasp_object_set
 from av_drake.station import Scenario
 from av_drake.station.grasp_station import GRIPPER_MAX_WIDTH, GraspStationParams, MakeGraspStation
 
@@ -23,7 +23,7 @@ def rested():
     """The box station simulated 2 s with the arm commanded still and the gripper open."""
     station = MakeGraspStation(_scenario(object="box"))
     context = station.CreateDefaultContext()
-    station.set_initial_state(context, station.home_q)
+    station.set_joint_positions(context, station.home_q)
     station.GetInputPort("ur5.velocity_command").FixValue(context, np.zeros(6))
     station.GetInputPort("gripper.width_command").FixValue(context, [GRIPPER_MAX_WIDTH])
     X0 = RigidTransform(station.object_pose(context))
@@ -66,7 +66,7 @@ def test_arm_holds_position_and_camera_pose_matches(rested):
 def test_gripper_tracks_width_command():
     station = MakeGraspStation(_scenario(object="box"))
     context = station.CreateDefaultContext()
-    station.set_initial_state(context, station.home_q)
+    station.set_joint_positions(context, station.home_q)
     station.GetInputPort("ur5.velocity_command").FixValue(context, np.zeros(6))
     station.GetInputPort("gripper.width_command").FixValue(context, [0.05])
     simulator = Simulator(station, context)
@@ -84,7 +84,7 @@ def test_bad_station_input():
         GraspStationParams(contact_approximation="tamsi")
     with pytest.raises(ValueError, match="6 finite joint positions"):
         station = MakeGraspStation(_scenario(object="box"))
-        station.set_initial_state(station.CreateDefaultContext(), [0.0, 1.0])
+        station.set_joint_positions(station.CreateDefaultContext(), [0.0, 1.0])
 
 
 def test_sliced_collision_keeps_concavities(tmp_path, monkeypatch):

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
-from av_drake.experiments import grasping as gr
+from av_drake import grasping as gr
+from av_drake.grasping import cli as gr_cli
 from av_drake.station import Scenario
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "grasp_diagram.py"
@@ -172,7 +173,7 @@ def test_protocol_grid_and_table():
 
 def _run_args(**kw):
     parser = argparse.ArgumentParser()
-    gr.add_run_arguments(parser)
+    gr_cli.add_run_arguments(parser)
     args = parser.parse_args([])
     for k, v in kw.items():
         setattr(args, k, v)
@@ -189,7 +190,7 @@ def _run_args(**kw):
 ])
 def test_run_from_args_rejects_bad_input(change, match, tmp_path):
     with pytest.raises(ValueError, match=match):
-        gr.run_from_args(_run_args(out=tmp_path / "never", **change))
+        gr_cli.run_from_args(_run_args(out=tmp_path / "never", **change))
     assert not (tmp_path / "never").exists()
 
 
@@ -201,10 +202,10 @@ def test_run_from_args_rejects_bad_input(change, match, tmp_path):
 ])
 def test_protocol_from_args_rejects_bad_input(argv, match, tmp_path):
     parser = argparse.ArgumentParser()
-    gr.add_protocol_arguments(parser)
+    gr_cli.add_protocol_arguments(parser)
     args = parser.parse_args(["--out", str(tmp_path / "batch")] + argv)
     with pytest.raises(ValueError, match=match):
-        gr.protocol_from_args(args)
+        gr_cli.protocol_from_args(args)
     assert not (tmp_path / "batch" / "results.jsonl").exists()
 
 

@@ -12,7 +12,13 @@ ALLOWED = {
     "motion": {"spatial"},
     "perception": set(),
     "station": {"paths", "spatial"},
+    "batch": set(),
 }
+# One folder per method: a method imports the layers below and the shared helpers,
+# never another method.
+METHODS = ("recognition", "grasping", "object_learning")
+BELOW_METHODS = {"batch", "station", "control", "motion", "perception", "experiment_common", "diagram_io",
+                 "paths", "spatial"}
 
 
 def _imports(path):
@@ -23,12 +29,42 @@ def _imports(path):
             yield from (a.name for a in node.names if a.name.startswith("av_drake"))
 
 
+def _targets(path):
+    for module in _imports(path):
+        parts = module.split(".")
+        yield module, (parts[1] if len(parts) > 1 else "")
+
+
 @pytest.mark.parametrize("layer", sorted(ALLOWED))
 def test_layer_imports_only_downward(layer):
     files = sorted((PACKAGE / layer).glob("*.py"))
     assert files, f"no modules in {layer}"
     for path in files:
-        for module in _imports(path):
-            parts = module.split(".")
-            target = parts[1] if len(parts) > 1 else ""
+        for module, target in _targets(path):
             assert target == layer or target in ALLOWED[layer], f"{path.name} imports {module}"
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if (PACKAGE / m).is_dir()])
+def test_a_method_imports_no_other_method(method):
+    files = sorted((PACKAGE / method).glob("*.py"))
+    assert files, f"no modules in {method}"
+    for path in files:
+        for module, target in _targets(path):
+            assert target == method or target in BELOW_METHODS, f"{method}/{path.name} imports {module}"
+
+
+def test_shared_helpers_import_no_method():
+    for name in ("experiment_common.py", "diagram_io.py", "paths.py", "spatial.py"):
+        for module, target in _targets(PACKAGE / name):
+            assert target not in METHODS, f"{name} imports {module}"
+
+
+def test_every_package_folder_is_a_known_layer_or_method():
+    folders = {p.name for p in PACKAGE.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
+    assert folders <= set(ALLOWED) | set(METHODS), folders - set(ALLOWED) - set(METHODS)
+
+
+def test_no_module_above_about_500_lines():
+    long = {str(p.relative_to(PACKAGE)): n for p in PACKAGE.rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 520}
+    assert not long, long

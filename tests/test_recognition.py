@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from av_drake import cli
-from av_drake.experiments import recognition as rec
-from av_drake.experiments.runner import load_results, run_batch
+from av_drake import recognition as rec
+from av_drake.batch.runner import load_results, run_batch
 from av_drake.paths import builtin_object_set
 from av_drake.perception.bag_of_features import BagOfFeatures
 from av_drake.station import Scenario, load_object_set

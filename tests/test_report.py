@@ -1,8 +1,8 @@
-"""Tests of the summary-table helpers (av_drake.experiments.report)."""
+"""Tests of the summary-table helpers (av_drake.batch.report)."""
 
 import pytest
 
-from av_drake.experiments.report import (
+from av_drake.batch.report import (
     markdown_table,
     mean_ignoring_none,
     mean_of,

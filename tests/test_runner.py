@@ -1,4 +1,4 @@
-"""Tests of the resumable batch runner (av_drake.experiments.runner)."""
+"""Tests of the resumable batch runner (av_drake.batch.runner)."""
 
 import argparse
 import concurrent.futures as cf
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from av_drake.experiments.runner import (
+from av_drake.batch.runner import (
     add_batch_arguments,
     batch_options,
     expand_grid,
@@ -296,18 +296,28 @@ def test_process_pool_interrupt_leaves_valid_file(tmp_path):
     assert Counter(r["x"] for r in _lines(path)) == Counter(range(4))
 
 
-def test_dead_worker_fails_only_its_run(tmp_path):
+def test_dead_worker_fails_its_run_and_the_batch_goes_on(tmp_path):
+    # Two workers: the crash takes at most the one run beside it; the rest finish.
     path = tmp_path / "r.jsonl"
-    jobs = _grid(5, tmp_path, stop_at=1)
+    jobs = _grid(6, tmp_path, stop_at=1)
     results = run_batch(jobs_mod.crash_at, jobs, path, workers=2, progress=False)
-    assert results[1]["error"] == ("RuntimeError: the worker process died during this run "
-                                   "(a crash in native code?)")
-    assert [r["y"] for r in results if r["x"] != 1] == [0, 4, 9, 16]
-    assert all(r["error"] is None for r in results if r["x"] != 1)
-    assert Counter(r["x"] for r in _lines(path)) == Counter(range(5))
+    assert results[1]["error"].startswith("RuntimeError: the worker process died")
+    failed = [r["x"] for r in results if r["error"] is not None]
+    assert 1 in failed and len(failed) <= 2
+    assert all(r["y"] == r["x"] ** 2 for r in results if r["error"] is None)
+    assert Counter(r["x"] for r in _lines(path)) == Counter(range(6))
     results = run_batch(jobs_mod.square, jobs, path, progress=False)
-    assert [r["y"] for r in results] == [0, 1, 4, 9, 16]
-    assert Counter(r["x"] for r in _lines(path) if r["error"] is None) == Counter(range(5))
+    assert [r["y"] for r in results] == [0, 1, 4, 9, 16, 25]
+    assert Counter(r["x"] for r in _lines(path) if r["error"] is None) == Counter(range(6))
+
+
+def test_unreachable_dask_scheduler_is_named_quickly(tmp_path):
+    pytest.importorskip("distributed")
+    start = time.monotonic()
+    with pytest.raises(ValueError, match=r"--dask-scheduler tcp://127\.0\.0\.1:1: cannot reach"):
+        run_batch(jobs_mod.square, _grid(1, tmp_path), tmp_path / "r.jsonl",
+                  dask_scheduler="tcp://127.0.0.1:1", progress=False)
+    assert time.monotonic() - start < 20.0
 
 
 def test_given_executor_is_used_and_left_open(tmp_path):

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
-from av_drake.experiments.train_recognizer import (
+from av_drake.recognition.training import (
     PLOT_FILE,
     REPORT_FILE,
     ViewSampling,

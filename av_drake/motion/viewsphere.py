@@ -42,7 +42,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from av_drake.spatial import viewsphere_coordinates, viewsphere_direction, viewsphere_pose
+from av_drake.spatial import viewsphere_coordinates, viewsphere_pose
 
 #: Elevation limits must keep this far (rad) from the poles, where the azimuth is undefined.
 POLE_MARGIN = 1e-3
@@ -294,10 +294,6 @@ class ViewsphereIntegrator(LeafSystem):
                 f"elevation={elevation!r} is outside elevation_limits={(lo, hi)!r}"
             )
         context.SetDiscreteState(self._state_index, np.array([azimuth, elevation]))
-
-    def camera_position(self, azimuth: float, elevation: float) -> np.ndarray:
-        """Camera position (3,) on this sphere at (azimuth, elevation)."""
-        return self._center + self._params.radius * viewsphere_direction(azimuth, elevation)
 
     def _coordinates(self, context: Context) -> np.ndarray:
         return context.get_discrete_state(self._state_index).get_value()

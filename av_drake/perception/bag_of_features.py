@@ -23,7 +23,8 @@ Deviations from the paper
   decision value ``f_k(x)``, which is +-1 on the margin (support vectors) of every class's
   SVM.  This unit does not depend on the feature scale or the kernel width, so the
   optimizer's hysteresis widths (objective units) mean the same for any object set.  The
-  geometric distance ``f_k / ||w_k||`` is available as :meth:`BagOfFeatures.geometric_distances`.
+  model keeps ``w_norm`` (``||w_k||``), so the geometric distance ``f_k / ||w_k||`` can be
+  had from the decision values.
 * Combining one-vs-all sigmoids: each class's Platt sigmoid ``1 / (1 + exp(A_k s_k + B_k))``
   is kept, and its logit ``-(A_k s_k + B_k)`` is used as that class's multinomial logit, so
   ``p_k = softmax_k(-(A s + B))`` (the odds of the sigmoids, normalised).  Normalising the
@@ -387,10 +388,6 @@ class BagOfFeatures:
         d2 = np.maximum(h_sq + self._sv_sq[None, :] - 2.0 * (h2 @ self.support_vectors.T), 0.0)
         f = np.exp(-self.gamma * d2) @ self.dual_coef + self.intercept
         return f[0] if single else f
-
-    def geometric_distances(self, histograms: np.ndarray) -> np.ndarray:
-        """Distances ``f_k / ||w_k||`` in the kernel's feature space (N, K) or (K,)."""
-        return self.decision_function(histograms) / self.w_norm
 
     def decision(self, image) -> np.ndarray:
         """Signed hyperplane distances (K,) of an image."""

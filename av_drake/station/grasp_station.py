@@ -60,32 +60,27 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import (
-    CollisionFilterDeclaration,
-    GeometrySet,
-    MakeRenderEngineVtk,
-    RenderEngineVtkParams,
-    SceneGraph,
-)
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, PdControllerGains
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
-from pydrake.systems.sensors import RgbdSensor
 
 from av_drake.paths import models_dir
 from av_drake.station.objects import ObjectSpec, load_object_set, mesh_bounds, object_body_name, object_sdf
 from av_drake.station.scenario import Scenario, validate_scenario
 from av_drake.station.station import (
-    PLATFORM_XY,
     ROBOT_SPECS,
-    _parser,
+    add_arm_integrator,
+    add_eye_in_hand_camera,
+    add_platform,
+    add_table,
     export_camera_and_visualizer,
-    lighting_parameters,
-    make_render_camera,
-    model_render_labels,
-    JointVelocityIntegrator,
+    home_positions,
+    make_scene_graph,
+    model_parser,
+    object_label,
 )
 
 GRIPPER_SDF = "gripper/parallel_gripper.sdf"
@@ -317,25 +312,18 @@ class GraspStation(Diagram):
         self.scenario, self.params = scenario, params
         spec = ROBOT_SPECS["ur5"]
         builder = DiagramBuilder()
-        scene_graph = builder.AddSystem(SceneGraph())
-        scene_graph.set_name("scene_graph")
-        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(
-            RenderEngineVtkParams(lights=lighting_parameters(scenario.lighting))))
+        scene_graph = make_scene_graph(builder, scenario.lighting)
         plant = builder.AddSystem(MultibodyPlant(params.time_step))
         plant.set_name("plant")
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         plant.set_discrete_contact_approximation(_APPROXIMATION[params.contact_approximation])
         builder.Connect(plant.get_geometry_pose_output_port(), scene_graph.get_source_pose_port(plant.get_source_id()))
         builder.Connect(scene_graph.get_query_output_port(), plant.get_geometry_query_input_port())
-        parser = _parser(plant)
+        parser = model_parser(plant)
 
         ur5, gripper = _add_arm_and_gripper(plant, parser)
-        (table,) = parser.AddModels(str(models_dir() / "scene" / "table.sdf"))
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("__model__", table), RigidTransform())
-        (platform,) = parser.AddModels(str(models_dir() / "scene" / "platform.sdf"))
-        X_W_platform = RigidTransform([PLATFORM_XY[0], PLATFORM_XY[1], 0.0])
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("__model__", platform), X_W_platform)
-        X_W_top = X_W_platform @ plant.GetFrameByName("platform_top", platform).GetFixedPoseInBodyFrame()
+        add_table(plant, parser)
+        _, X_W_top = add_platform(plant, parser, platform_yaw_deg=0.0)
 
         obj = load_object_set(scenario.object_set_path())
         obj = obj.get(scenario.object) if scenario.object else obj.objects[0]
@@ -357,23 +345,12 @@ class GraspStation(Diagram):
             plant.get_joint_actuator(i).set_controller_gains(
                 PdControllerGains(p=params.finger_kp, d=params.finger_kd))
 
-        labels = model_render_labels(plant, scene_graph, obj_instance)
-        if len(labels) != 1:
-            raise RuntimeError(f"object {obj.name!r} has render labels {labels}, expected one")
-
-        home_q = np.asarray(scenario.initial_q if scenario.initial_q else spec.home_q, float)
-        if home_q.shape != (6,):
-            raise ValueError(f"scenario field initial_q must have 6 values, got {home_q.size}")
+        label = object_label(plant, scene_graph, obj_instance, obj.name)
+        home_q = home_positions(scenario, 6)
         # Arm-only kinematic plant for differential IK (its positions are the arm's joints).
         control_plant, control_camera_frame, control_grasp_frame = _arm_only_plant()
-
-        integrator = builder.AddSystem(JointVelocityIntegrator(
-            q0=home_q,
-            q_lower=control_plant.GetPositionLowerLimits(),
-            q_upper=control_plant.GetPositionUpperLimits(),
-            v_limit=control_plant.GetVelocityUpperLimits(),
-            period_sec=params.integrator_period))
-        integrator.set_name("ur5_integrator")
+        integrator = add_arm_integrator(builder, control_plant, home_q, period_sec=params.integrator_period,
+                                        name="ur5_integrator")
         builder.Connect(integrator.GetOutputPort("state"), plant.get_desired_state_input_port(ur5))
 
         # Gripper command: opening (m) -> desired finger state [w/2, w/2, 0, 0].
@@ -390,13 +367,8 @@ class GraspStation(Diagram):
         obj_pose.set_name("object_pose")
         builder.Connect(plant.get_body_poses_output_port(), obj_pose.get_input_port())
 
-        color_cam, depth_cam = make_render_camera(scenario.camera)
         camera_frame = plant.GetFrameByName(spec.camera_frame, ur5)
-        sensor = builder.AddSystem(RgbdSensor(
-            parent_id=plant.GetBodyFrameIdOrThrow(camera_frame.body().index()),
-            X_PB=camera_frame.GetFixedPoseInBodyFrame(), color_camera=color_cam, depth_camera=depth_cam))
-        sensor.set_name("camera")
-        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        sensor, camera_info = add_eye_in_hand_camera(builder, scene_graph, plant, scenario.camera, camera_frame)
 
         builder.ExportInput(integrator.get_input_port(0), "ur5.velocity_command")
         builder.ExportInput(width_to_state.get_input_port(), "gripper.width_command")
@@ -418,9 +390,9 @@ class GraspStation(Diagram):
         self.ur5_instance, self.gripper_instance = ur5, gripper
         self.object_instance, self.object_body = obj_instance, obj_body
         self.camera_frame = camera_frame
-        self.camera_info = color_cam.core().intrinsics()
+        self.camera_info = camera_info
         self.object_spec = obj
-        self.object_label = labels[0]
+        self.object_label = label
         self.object_size = np.asarray(hi - lo)
         self.object_center = np.asarray(X_W_obj @ (0.5 * (lo + hi)))
         self.X_W_platform_top = X_W_top
@@ -438,7 +410,9 @@ class GraspStation(Diagram):
         scene_graph.collision_filter_manager().Apply(
             CollisionFilterDeclaration().ExcludeWithin(geometries))
 
-    def set_initial_state(self, root_context, q, width=GRIPPER_MAX_WIDTH):
+    robot = "ur5"
+
+    def set_joint_positions(self, root_context, q, width=GRIPPER_MAX_WIDTH):
         """Put the arm at ``q`` (commanded and measured) and the fingers at opening ``width``."""
         q = np.asarray(q, float)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
@@ -448,6 +422,8 @@ class GraspStation(Diagram):
         self.plant.SetPositions(plant_ctx, self.ur5_instance, q)
         self.plant.SetVelocities(plant_ctx, self.ur5_instance, np.zeros(6))
         self.plant.SetPositions(plant_ctx, self.gripper_instance, [0.5 * width, 0.5 * width])
+
+    set_initial_state = set_joint_positions  # the name before the station interface was shared
 
     def camera_pose(self, q) -> RigidTransform:
         """World pose of the webcam frame at arm joint positions ``q``."""
@@ -473,11 +449,11 @@ def _arm_only_plant():
     the gripper model) instead of the gripper model.
     """
     probe = MultibodyPlant(0.0)
-    (g,) = _parser(probe).AddModels(str(models_dir() / GRIPPER_SDF))
+    (g,) = model_parser(probe).AddModels(str(models_dir() / GRIPPER_SDF))
     X_palm_G = probe.GetFrameByName("grasp_center", g).GetFixedPoseInBodyFrame()
     plant = MultibodyPlant(0.0)
     spec = ROBOT_SPECS["ur5"]
-    (ur5,) = _parser(plant).AddModels(str(models_dir() / spec.urdf))
+    (ur5,) = model_parser(plant).AddModels(str(models_dir() / spec.urdf))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), RigidTransform())
     grasp_frame = plant.AddFrame(FixedOffsetFrame("grasp_center", plant.GetFrameByName("tool0", ur5), X_palm_G, ur5))
     plant.Finalize()
@@ -485,5 +461,8 @@ def _arm_only_plant():
 
 
 def MakeGraspStation(scenario: Scenario, meshcat=None, params: GraspStationParams | None = None) -> GraspStation:
-    """Build the grasp station Diagram for ``scenario`` (see the module docstring for ports)."""
+    """Build the grasp station Diagram for ``scenario`` (see the module docstring for ports).
+
+    The same as ``MakeStation(scenario, meshcat, physics=params or GraspStationParams())``.
+    """
     return GraspStation(scenario, meshcat=meshcat, params=params)

@@ -192,10 +192,71 @@ class SceneInfo:
     object_size: np.ndarray  # extent of its bounding box (3,)
 
 
-def _parser(plant):
+def model_parser(plant):
+    """A Parser for ``plant`` that knows our models' package (``package://av_models/``)."""
     parser = Parser(plant)
     parser.package_map().AddPackageXml(str(package_xml()))
     return parser
+
+
+def make_scene_graph(builder, lighting: str) -> SceneGraph:
+    """Add a SceneGraph with the headless VTK renderer lit by the ``lighting`` preset."""
+    scene_graph = builder.AddSystem(SceneGraph())
+    scene_graph.set_name("scene_graph")
+    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(
+        RenderEngineVtkParams(lights=lighting_parameters(lighting))))
+    return scene_graph
+
+
+def add_table(plant, parser) -> None:
+    """Weld the table at the world origin."""
+    (table,) = parser.AddModels(str(models_dir() / "scene" / "table.sdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("__model__", table), RigidTransform())
+
+
+def add_platform(plant, parser, *, platform_yaw_deg: float):
+    """Weld the turntable, turned by ``platform_yaw_deg``; returns (its instance, X_W_top)."""
+    world = plant.world_frame()
+    (platform,) = parser.AddModels(str(models_dir() / "scene" / "platform.sdf"))
+    X_W_platform = RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(platform_yaw_deg)),
+                                  [PLATFORM_XY[0], PLATFORM_XY[1], 0.0])
+    plant.WeldFrames(world, plant.GetFrameByName("__model__", platform), X_W_platform)
+    return platform, X_W_platform @ plant.GetFrameByName("platform_top", platform).GetFixedPoseInBodyFrame()
+
+
+def home_positions(scenario: Scenario, nq: int) -> np.ndarray:
+    """The arm's initial joint positions: ``scenario.initial_q`` or the robot's home posture."""
+    home_q = np.asarray(scenario.initial_q if scenario.initial_q else ROBOT_SPECS[scenario.robot].home_q, float)
+    if home_q.shape != (nq,):
+        raise ValueError(f"scenario field initial_q must have {nq} values for robot "
+                         f"{scenario.robot!r}, got {home_q.size}")
+    return home_q
+
+
+def add_arm_integrator(builder, plant, home_q, *, period_sec, name) -> "JointVelocityIntegrator":
+    """A JointVelocityIntegrator within the limits of the arm-only ``plant``, named ``name``."""
+    integrator = builder.AddSystem(JointVelocityIntegrator(
+        q0=home_q, q_lower=plant.GetPositionLowerLimits(), q_upper=plant.GetPositionUpperLimits(),
+        v_limit=plant.GetVelocityUpperLimits(), period_sec=period_sec))
+    integrator.set_name(name)
+    return integrator
+
+
+def add_camera(builder, scene_graph, camera, *, parent_id, X_PB):
+    """An RgbdSensor named ``camera`` at ``X_PB`` on frame ``parent_id``; returns (sensor, CameraInfo)."""
+    color_cam, depth_cam = make_render_camera(camera)
+    sensor = builder.AddSystem(RgbdSensor(parent_id=parent_id, X_PB=X_PB,
+                                          color_camera=color_cam, depth_camera=depth_cam))
+    sensor.set_name("camera")
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    return sensor, color_cam.core().intrinsics()
+
+
+def add_eye_in_hand_camera(builder, scene_graph, plant, camera, camera_frame):
+    """:func:`add_camera` on a plant frame (the wrist webcam)."""
+    return add_camera(builder, scene_graph, camera,
+                      parent_id=plant.GetBodyFrameIdOrThrow(camera_frame.body().index()),
+                      X_PB=camera_frame.GetFixedPoseInBodyFrame())
 
 
 def model_render_labels(plant, scene_graph, instance) -> tuple:
@@ -216,15 +277,14 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
 
     The plant must already be registered with ``scene_graph``; it is not finalized.
     """
-    parser = _parser(plant)
+    parser = model_parser(plant)
     world = plant.world_frame()
     spec = ROBOT_SPECS[scenario.robot]
     robot = None
     if with_robot:
         (robot,) = parser.AddModels(str(models_dir() / spec.urdf))
         plant.WeldFrames(world, plant.GetFrameByName(spec.base_link, robot), RigidTransform())
-    (table,) = parser.AddModels(str(models_dir() / "scene" / "table.sdf"))
-    plant.WeldFrames(world, plant.GetFrameByName("__model__", table), RigidTransform())
+    add_table(plant, parser)
 
     object_set = load_object_set(scenario.object_set_path())
     obj = object_set.get(scenario.object) if scenario.object else object_set.objects[0]
@@ -238,11 +298,7 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
                          RigidTransform(-center_O))
         X_W_top = RigidTransform()
     else:
-        (platform,) = parser.AddModels(str(models_dir() / "scene" / "platform.sdf"))
-        X_W_platform = RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(scenario.platform_angle_deg)),
-                                      [PLATFORM_XY[0], PLATFORM_XY[1], 0.0])
-        plant.WeldFrames(world, plant.GetFrameByName("__model__", platform), X_W_platform)
-        X_W_top = X_W_platform @ plant.GetFrameByName("platform_top", platform).GetFixedPoseInBodyFrame()
+        platform, X_W_top = add_platform(plant, parser, platform_yaw_deg=scenario.platform_angle_deg)
         plant.WeldFrames(plant.GetFrameByName("platform_top", platform), obj_frame, RigidTransform())
     if scenario.occluder.enabled:
         occ = scenario.occluder
@@ -254,10 +310,11 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
                      object_center_W=center, object_size=np.asarray(hi - lo))
 
 
-def _object_label(plant, scene_graph, info: SceneInfo) -> int:
-    labels = model_render_labels(plant, scene_graph, plant.GetModelInstanceByName(info.object_spec.name))
+def object_label(plant, scene_graph, instance, name) -> int:
+    """The one render label of the object's model instance (RuntimeError if not exactly one)."""
+    labels = model_render_labels(plant, scene_graph, instance)
     if len(labels) != 1:
-        raise RuntimeError(f"object {info.object_spec.name!r} has render labels {labels}, expected one")
+        raise RuntimeError(f"object {name!r} has render labels {labels}, expected one")
     return labels[0]
 
 
@@ -304,30 +361,19 @@ class Station(Diagram):
         self.scenario = scenario
         spec = ROBOT_SPECS[scenario.robot]
         builder = DiagramBuilder()
-        scene_graph = builder.AddSystem(SceneGraph())
-        scene_graph.set_name("scene_graph")
-        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(
-            RenderEngineVtkParams(lights=lighting_parameters(scenario.lighting))))
+        scene_graph = make_scene_graph(builder, scenario.lighting)
         plant = MultibodyPlant(0.0)
         plant.set_name("plant")
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         info = add_scene(plant, scene_graph, scenario)
         plant.Finalize()
-        object_label = _object_label(plant, scene_graph, info)
+        label = object_label(plant, scene_graph, plant.GetModelInstanceByName(info.object_spec.name),
+                             info.object_spec.name)
 
         robot = scenario.robot
-        nq = plant.num_positions()
-        home_q = np.asarray(scenario.initial_q if scenario.initial_q else spec.home_q, float)
-        if home_q.shape != (nq,):
-            raise ValueError(f"scenario field initial_q must have {nq} values for robot "
-                             f"{robot!r}, got {home_q.size}")
-        integrator = builder.AddSystem(JointVelocityIntegrator(
-            q0=home_q,
-            q_lower=plant.GetPositionLowerLimits(),
-            q_upper=plant.GetPositionUpperLimits(),
-            v_limit=plant.GetVelocityUpperLimits(),
-            period_sec=scenario.time_step))
-        integrator.set_name(f"{robot}_integrator")
+        home_q = home_positions(scenario, plant.num_positions())
+        integrator = add_arm_integrator(builder, plant, home_q, period_sec=scenario.time_step,
+                                        name=f"{robot}_integrator")
         to_pose = builder.AddSystem(MultibodyPositionToGeometryPose(plant))
         to_pose.set_name("position_to_geometry_pose")
         builder.Connect(integrator.get_output_port(0), to_pose.get_input_port())
@@ -339,20 +385,17 @@ class Station(Diagram):
             plant.SetPositions(ctx, home_q)
             mount = plant.GetFrameByName(spec.object_mount, info.robot_instance)
             info.object_center_W = mount.CalcPoseInWorld(ctx).translation()
-        color_cam, depth_cam = make_render_camera(scenario.camera)
         if spec.camera_frame:
             camera_frame = plant.GetFrameByName(spec.camera_frame, info.robot_instance)
-            X_PB = camera_frame.GetFixedPoseInBodyFrame()
-            parent_id = plant.GetBodyFrameIdOrThrow(camera_frame.body().index())
+            sensor, camera_info = add_eye_in_hand_camera(builder, scene_graph, plant, scenario.camera,
+                                                         camera_frame)
+            X_PB = None
         else:
             camera_frame = plant.world_frame()
             target = info.object_center_W
             X_PB = look_at(target + _EXTERNAL_CAMERA_OFFSET, target)
-            parent_id = scene_graph.world_frame_id()
-        sensor = builder.AddSystem(RgbdSensor(parent_id=parent_id, X_PB=X_PB,
-                                              color_camera=color_cam, depth_camera=depth_cam))
-        sensor.set_name("camera")
-        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+            sensor, camera_info = add_camera(builder, scene_graph, scenario.camera,
+                                             parent_id=scene_graph.world_frame_id(), X_PB=X_PB)
 
         builder.ExportInput(integrator.get_input_port(0), f"{robot}.velocity_command")
         builder.ExportOutput(integrator.GetOutputPort("position"), f"{robot}.position")
@@ -367,16 +410,31 @@ class Station(Diagram):
         self.sensor = sensor
         self.robot_instance = info.robot_instance
         self.camera_frame = camera_frame
-        self._X_W_fixed_camera = None if spec.camera_frame else X_PB
-        self.camera_info = color_cam.core().intrinsics()
+        self._X_W_fixed_camera = X_PB
+        self.camera_info = camera_info
         self.object_spec = info.object_spec
-        self.object_label = object_label
+        self.object_label = label
         self.object_center = info.object_center_W
         self.object_size = info.object_size
         self.X_W_platform_top = info.X_W_platform_top
         self.home_q = home_q
         self.meshcat = meshcat
         self.visualizer = visualizer
+
+    @property
+    def robot(self) -> str:
+        """The arm's name, the prefix of its ports (``<robot>.position``, ...)."""
+        return self.scenario.robot
+
+    @property
+    def control_plant(self):
+        """The arm-only kinematic plant for CameraDiffIK (here the station's own plant)."""
+        return self.plant
+
+    @property
+    def control_camera_frame(self):
+        """The camera frame in ``control_plant``."""
+        return self.camera_frame
 
     def set_joint_positions(self, root_context, q):
         """Set the arm's joint positions in a context of this diagram."""
@@ -391,6 +449,18 @@ class Station(Diagram):
         return self.camera_frame.CalcPoseInWorld(ctx)
 
 
-def MakeStation(scenario: Scenario, meshcat=None) -> Station:
-    """Build the station Diagram for ``scenario`` (see the module docstring for ports)."""
+def MakeStation(scenario: Scenario, meshcat=None, *, physics=None):
+    """Build the station Diagram for ``scenario`` (see the module docstring for ports).
+
+    ``physics=None``: the kinematic :class:`Station` (UR5 viewsphere or iiwa, by
+    ``scenario.robot``). ``physics=GraspStationParams(...)``: the
+    :class:`~av_drake.station.grasp_station.GraspStation` (UR5, gripper, free object). Both
+    share the interface a loop needs: ``robot``, ``control_plant``, ``control_camera_frame``,
+    ``camera_info``, ``object_center``, ``home_q``, ``set_joint_positions(context, q)``,
+    ``camera_pose(q)``, ``visualizer``.
+    """
+    if physics is not None:
+        from av_drake.station.grasp_station import GraspStation
+
+        return GraspStation(scenario, meshcat=meshcat, params=physics)
     return Station(scenario, meshcat=meshcat)

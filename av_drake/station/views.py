@@ -9,17 +9,16 @@ the same RenderEngineVtk camera from a free pose.
 import dataclasses as dc
 
 import numpy as np
-from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams, SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
 from av_drake.spatial import viewsphere_pose
 from av_drake.station.scenario import CameraParams, OccluderParams, Scenario, validate_scenario
-from av_drake.station.station import _object_label, add_scene, lighting_parameters, make_render_camera
+from av_drake.station.station import add_scene, make_render_camera, make_scene_graph, object_label
 
 
 class ViewRenderer:
-    """Renders colour (and label) images of one object of an object set.
+    """Renders colour images of one object of an object set.
 
     Parameters
     ----------
@@ -48,14 +47,13 @@ class ViewRenderer:
         validate_scenario(scenario)
         self.scenario = scenario
         builder = DiagramBuilder()
-        scene_graph = builder.AddSystem(SceneGraph())
-        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(
-            RenderEngineVtkParams(lights=lighting_parameters(lighting))))
+        scene_graph = make_scene_graph(builder, lighting)
         plant = builder.AddSystem(MultibodyPlant(0.0))
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         info = add_scene(plant, scene_graph, scenario, with_robot=False)
         plant.Finalize()
-        self.object_label = _object_label(plant, scene_graph, info)
+        self.object_label = object_label(plant, scene_graph, plant.GetModelInstanceByName(info.object_spec.name),
+                                         info.object_spec.name)
         builder.Connect(plant.get_geometry_pose_output_port(),
                         scene_graph.get_source_pose_port(plant.get_source_id()))
         self._diagram = builder.Build()
@@ -63,7 +61,7 @@ class ViewRenderer:
         self._sg_context = scene_graph.GetMyContextFromRoot(self._context)
         self._scene_graph = scene_graph
         self._world_id = scene_graph.world_frame_id()
-        self._color_camera, self._depth_camera = make_render_camera(scenario.camera)
+        self._color_camera, _ = make_render_camera(scenario.camera)
         self.object_center = info.object_center_W
         self.object_size = info.object_size
         self.object_spec = info.object_spec
@@ -75,16 +73,6 @@ class ViewRenderer:
         """RGBA image (H, W, 4) uint8 seen by a camera at pose ``X_WC``."""
         image = self._query().RenderColorImage(self._color_camera, self._world_id, X_WC)
         return np.array(image.data, copy=True)
-
-    def render_label(self, X_WC) -> np.ndarray:
-        """Label image (H, W) int; the object's pixels equal ``self.object_label``."""
-        image = self._query().RenderLabelImage(self._color_camera, self._world_id, X_WC)
-        return np.array(image.data[:, :, 0], copy=True)
-
-    def render_depth(self, X_WC) -> np.ndarray:
-        """Depth image (H, W) float32 metres (inf where nothing is in range)."""
-        image = self._query().RenderDepthImage(self._depth_camera, self._world_id, X_WC)
-        return np.array(image.data[:, :, 0], copy=True)
 
     def view_pose(self, azimuth, elevation, radius):
         """Pose of the upright camera on the viewsphere around the object centre."""

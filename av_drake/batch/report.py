@@ -1,6 +1,6 @@
 """Summary tables of batch results: group, aggregate, format as Markdown.
 
-Generic over any list of result dicts (such as :func:`av_drake.experiments.runner.run_batch`
+Generic over any list of result dicts (such as :func:`av_drake.batch.runner.run_batch`
 returns): nothing here knows a particular experiment. Typical use::
 
     ok = [r for r in results if r["error"] is None]

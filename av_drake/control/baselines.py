@@ -1,29 +1,40 @@
 """Baseline camera-motion strategies with the optimizer's port interface.
 
-Each produces a 2-D tangential ``velocity`` (m/s at the viewsphere) like ``NnEsc``,
-so an experiment swaps them in by name:
+Each produces a 2-D tangential ``velocity`` (m/s at the viewsphere) and a ``cycles``
+count like ``NnEsc``, so an experiment swaps them in by name:
 
+* ``Passive``: never moves (the initial view only).
 * ``RandomWalk``: constant speed, heading re-drawn at random every ``hold_sec``
   (a correlated random walk on the viewsphere), seeded; ignores the objective.
 * ``ViewpointSweep``: a discrete next-best-view sweep: visits a fixed list of
   viewsphere viewpoints in order at constant speed (the supervisor stops the run at
   95%, as for every strategy).
-* passive (no motion) needs no system: the experiment runs the initial view only.
 """
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 
-def initial_heading(seed: int) -> float:
-    """The seeded random direction (rad) of a run's initial velocity."""
-    return float(np.random.default_rng([seed, 7]).uniform(0.0, 2.0 * np.pi))
+class Passive(LeafSystem):
+    """The camera stays where it is: zero velocity, whatever the objective.
 
+    .. pydrake_system::
 
-def rotation_2d(theta: float) -> np.ndarray:
-    """(2, 2) rotation by ``theta``: turns an optimizer's fixed first direction (-U, 0)."""
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s], [s, c]])
+        name: Passive
+        input_ports:
+        - objective (unused)
+        - restart (unused)
+        output_ports:
+        - velocity
+        - cycles
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("objective", 1)
+        self.DeclareVectorInputPort("restart", 1)
+        self.DeclareVectorOutputPort("velocity", 2, lambda c, o: o.SetFromVector(np.zeros(2)))
+        self.DeclareVectorOutputPort("cycles", 1, lambda c, o: o.SetAtIndex(0, 0.0))
 
 
 class RandomWalk(LeafSystem):

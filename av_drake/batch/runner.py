@@ -18,9 +18,12 @@ line of a run is the one that counts. A crash can leave a truncated last line; i
 held a finished run, so it is reported with a warning and cut off before appending.
 
 Runs go through any :class:`concurrent.futures.Executor`: in-process for ``workers=1``,
-a spawn-context :class:`~concurrent.futures.ProcessPoolExecutor` for ``workers > 1``
-(pydrake is not fork-safe once its threads exist), a Dask cluster with
+loky's reusable process executor for ``workers > 1`` (fresh interpreters, as pydrake is
+not fork-safe once its threads exist; it restarts workers that die), a Dask cluster with
 ``dask_scheduler=ADDRESS``, or an executor the caller passes in.
+
+A run's result may repeat its job's parameters (a run's summary names its object, ...);
+equal values are dropped from the result, so each line holds a parameter once.
 """
 
 from __future__ import annotations
@@ -29,200 +32,28 @@ import argparse
 import collections
 import contextlib
 import concurrent.futures as cf
-import hashlib
-import itertools
 import json
-import multiprocessing
 import os
 import pickle
-import re
 import signal
 import threading
 import time
 import traceback
-import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures.process import BrokenProcessPool
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
+
+from av_drake.batch.results_log import (
+    RESERVED_KEYS, _dumps, _finished_records, _read_results, _repair_tail, _write_line, expand_grid,
+    load_results, make_run_id)
+
+__all__ = ["RESERVED_KEYS", "add_batch_arguments", "batch_options", "expand_grid", "load_results",
+           "make_run_id", "run_batch"]
 
 try:
     import fcntl
 except ImportError:  # Windows: no advisory locks, concurrent batches are unguarded.
     fcntl = None
-
-#: Keys the runner writes itself; neither job parameters nor run results may use them.
-RESERVED_KEYS = frozenset({"run_id", "wall_time_s", "error", "traceback"})
-
-_ID_SAFE = re.compile(r"[^A-Za-z0-9.]+")
-_READABLE_VALUE_CHARS = 12
-_READABLE_CHARS = 48
-_HASH_CHARS = 10
-
-
-def _json_default(obj: Any) -> Any:
-    """Convert numpy arrays and scalars (anything with ``tolist``) for ``json.dumps``."""
-    if hasattr(obj, "tolist"):
-        return obj.tolist()
-    raise TypeError(f"Object of type {type(obj).__name__} is not JSON serializable")
-
-
-def _dumps(obj: Any, *, sort_keys: bool = False) -> str:
-    """Strict one-line JSON: NaN and infinity are refused, never written."""
-    return json.dumps(
-        obj, default=_json_default, allow_nan=False, sort_keys=sort_keys, separators=(",", ":")
-    )
-
-
-def make_run_id(params: Mapping[str, Any]) -> str:
-    """Stable, readable id of a job from its parameters' content.
-
-    Parameters
-    ----------
-    params : mapping str -> JSON-serialisable value
-        The job's parameters (without ``run_id``).
-
-    Returns
-    -------
-    str
-        ``"<readable>-<sha1 prefix>"``: the readable part joins the short scalar values in
-        sorted-key order (characters other than letters, digits and ``.`` become ``_``);
-        the hash is over the sorted-keys JSON of ``params``, so key order does not matter
-        but ``60`` and ``60.0`` are different values.
-
-    Raises
-    ------
-    ValueError
-        If ``params`` is not JSON-serialisable (NaN and infinity included).
-    """
-    try:
-        canonical = _dumps(dict(params), sort_keys=True)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"job parameters {params!r} are not JSON-serialisable: {exc}") from exc
-    digest = hashlib.sha1(canonical.encode("utf-8")).hexdigest()[:_HASH_CHARS]
-    parts = []
-    for key in sorted(params):
-        value = params[key]
-        if isinstance(value, (str, int, float, bool)):
-            part = _ID_SAFE.sub("_", str(value)).strip("_")[:_READABLE_VALUE_CHARS]
-            if part:
-                parts.append(part)
-    readable = "_".join(parts)[:_READABLE_CHARS].strip("_")
-    return f"{readable}-{digest}" if readable else digest
-
-
-def expand_grid(**axes: Sequence[Any]) -> list[dict[str, Any]]:
-    """Cartesian product of parameter axes, as a list of job dicts.
-
-    The first axis varies slowest and the last fastest (``itertools.product`` order), and
-    each job's keys follow the axes' order.
-
-    Parameters
-    ----------
-    **axes : sequence
-        ``name=[values...]``; a constant is a one-element list.
-
-    Returns
-    -------
-    list of dict
-        ``prod(len(axis))`` jobs.
-
-    Raises
-    ------
-    ValueError
-        If no axis is given, or an axis is a string, not a sequence, or empty.
-
-    Examples
-    --------
-    >>> expand_grid(object=["box", "mug"], occlusion=[False, True])[1]
-    {'object': 'box', 'occlusion': True}
-    """
-    if not axes:
-        raise ValueError("expand_grid needs at least one axis")
-    values = []
-    for name, axis in axes.items():
-        if isinstance(axis, (str, bytes, Mapping)) or not isinstance(axis, Iterable):
-            raise ValueError(f"axis {name!r} must be a list of values, got {axis!r}")
-        axis = list(axis)
-        if not axis:
-            raise ValueError(f"axis {name!r} is empty")
-        values.append(axis)
-    names = list(axes)
-    return [dict(zip(names, combo)) for combo in itertools.product(*values)]
-
-
-def load_results(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """Read a results file written by :func:`run_batch`.
-
-    Parameters
-    ----------
-    path : path-like
-        JSONL file; a missing file reads as no results.
-
-    Returns
-    -------
-    list of dict
-        Every complete line, in file order (a retried run appears once per attempt).
-
-    Raises
-    ------
-    ValueError
-        If a line other than the last is not a JSON object (the file was edited or two
-        writers interleaved: refusing is safer than silently dropping finished runs).
-
-    Warns
-    -----
-    UserWarning
-        If the last line is truncated (a crash mid-write); it is ignored.
-    """
-    records, _ = _read_results(Path(path))
-    return records
-
-
-def _read_results(path: Path) -> tuple[list[dict[str, Any]], int | None]:
-    """Parse ``path``; return the records and the byte offset of a truncated tail, if any."""
-    if not path.exists():
-        return [], None
-    data = path.read_bytes()
-    records = []
-    offset = 0
-    lines = data.split(b"\n")
-    for number, raw in enumerate(lines, start=1):
-        is_tail = number == len(lines)
-        if raw.strip():
-            try:
-                record = json.loads(raw.decode("utf-8"))
-                if not isinstance(record, dict):
-                    raise ValueError("not a JSON object")
-            except ValueError as exc:  # json.JSONDecodeError and UnicodeDecodeError included
-                if is_tail:
-                    warnings.warn(
-                        f"{path}:{number}: ignoring a truncated last line ({len(raw)} bytes) "
-                        "left by an interrupted write",
-                        stacklevel=3,
-                    )
-                    return records, offset
-                raise ValueError(f"{path}:{number}: invalid results line: {exc}") from exc
-            records.append(record)
-        offset += len(raw) + 1
-    return records, None
-
-
-def _repair_tail(path: Path, truncated_at: int | None) -> None:
-    """Make ``path`` end with a newline so the next append starts a fresh line."""
-    if not path.exists():
-        return
-    with open(path, "rb+") as f:
-        if truncated_at is not None:
-            f.truncate(truncated_at)
-        size = f.seek(0, os.SEEK_END)
-        if size:
-            f.seek(size - 1)
-            if f.read(1) != b"\n":
-                # A complete JSON line whose newline was lost: keep it, end it.
-                f.write(b"\n")
-        f.flush()
-        os.fsync(f.fileno())
 
 
 def _normalise_jobs(jobs: Iterable[Mapping[str, Any]]) -> list[tuple[str, dict[str, Any]]]:
@@ -275,6 +106,7 @@ def _execute(run_fn: Callable, run_id: str, params: dict[str, Any]) -> dict[str,
         clashes = sorted(k for k in result if k in params and result[k] != params[k])
         if clashes:
             raise ValueError(f"run result keys {clashes!r} contradict the job parameters")
+        result = {k: v for k, v in result.items() if k not in params}
     except Exception as exc:
         return _error_record(
             run_id, params, exc, wall_time_s=time.perf_counter() - start,
@@ -294,24 +126,6 @@ def _error_record(run_id: str, params: dict[str, Any], exc: BaseException, *,
 def _ignore_sigint() -> None:
     """Worker initializer: only the parent handles Ctrl-C, then stops the workers."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
-def _terminate_pool(pool: cf.ProcessPoolExecutor) -> None:
-    """Stop a process pool's workers now, abandoning their running jobs."""
-    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
-    if terminate is not None:
-        terminate()
-        return
-    # Older Pythons have no public way to stop running workers; a run can take minutes,
-    # so waiting for it would make Ctrl-C useless. The handles go with shutdown().
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    for process in processes:
-        process.join()
-    pool.shutdown(wait=True)
 
 
 def add_batch_arguments(parser: argparse.ArgumentParser) -> None:
@@ -384,17 +198,16 @@ def run_batch(
         or Dask it must be picklable, i.e. defined at the top level of an importable
         module. A run that raises is recorded with its ``error`` and the batch goes on.
         With ``workers > 1`` a run that kills its worker process (a crash in native
-        code) is found by rerunning the runs that were in flight one at a time; it is
-        recorded as failed and the others finish normally.
+        code) is recorded as failed together with the runs in flight beside it (at most
+        ``workers - 1``); the batch goes on with fresh workers and a rerun retries them.
     jobs : iterable of dict
         JSON-serialisable parameters; an optional ``"run_id"`` key overrides
         :func:`make_run_id`. Ids must be unique.
     results_path : path-like
         JSONL results file, created with its parent folder if missing.
     workers : int, default 1
-        Local worker processes (spawn context); ``1`` runs in this process. Spawned
-        workers re-import the calling script, which therefore needs the
-        ``if __name__ == "__main__":`` guard.
+        Local worker processes (loky, fresh interpreters); ``1`` runs in this process.
+        ``run_fn`` must be importable from a module for them.
     executor : concurrent.futures.Executor, optional
         Use this executor instead (not shut down here).
     dask_scheduler : str, optional
@@ -462,55 +275,20 @@ def run_batch(
     return [new[run_id] if run_id in new else finished[run_id] for run_id, _ in normalised]
 
 
-def _finished_records(records: list[dict[str, Any]],
-                      normalised: list[tuple[str, dict[str, Any]]],
-                      path: Path) -> dict[str, dict[str, Any]]:
-    """Newest successful line of each job, checked against the job's parameters."""
-    wanted = dict(normalised)
-    finished = {}
-    for number, record in enumerate(records, start=1):
-        run_id = record.get("run_id")
-        if not isinstance(run_id, str):
-            raise ValueError(f"{path}: record {number} has no string run_id: {record!r}")
-        if run_id in wanted and record.get("error") is None:
-            params = wanted[run_id]
-            differing = sorted(k for k in params if record.get(k, object()) != params[k])
-            if differing:
-                raise ValueError(
-                    f"{path}: run_id={run_id!r} was finished with other values of "
-                    f"{differing!r}; remove those lines or use another results file"
-                )
-            finished[run_id] = record
-    return finished
-
-
-def _write_line(out, record: dict[str, Any]) -> None:
-    """Append one complete line and force it to disk before reporting progress."""
-    out.write(_dumps(record) + "\n")
-    out.flush()
-    os.fsync(out.fileno())
-
-
 def _run_pending(run_fn, todo, out, new, *, n_total, n_done, workers, executor,
                  dask_scheduler, use_pool, progress) -> None:
     """Run ``todo``, write each line as its run finishes, fill ``new`` by run_id."""
     from tqdm.auto import tqdm
 
     client = None
-    local_pool = None
+    pool = None
     futures: dict[cf.Future, tuple[str, dict[str, Any]]] = {}
     failed = 0
     bar = tqdm(total=n_total, initial=n_done, desc="runs", unit="run",
                disable=not progress, dynamic_ncols=True)
     try:
         if executor is None and dask_scheduler is not None:
-            try:
-                from distributed import Client
-            except ImportError as exc:
-                raise ImportError(
-                    "dask_scheduler needs Dask distributed: pip install 'av_drake[dask]'"
-                ) from exc
-            client = Client(dask_scheduler)
+            client = _dask_client(dask_scheduler)
             # Runs write files and draw seeds: never let Dask dedupe or cache them.
             executor = client.get_executor(pure=False)
         if executor is not None:
@@ -519,8 +297,8 @@ def _run_pending(run_fn, todo, out, new, *, n_total, n_done, workers, executor,
             completed = ((futures[f][0], _future_record(f, *futures[f]))
                          for f in cf.as_completed(futures))
         elif use_pool:
-            local_pool = _LocalPool(workers)
-            completed = local_pool.records(run_fn, todo)
+            pool = _LokyPool(workers)
+            completed = pool.records(run_fn, todo, futures)
         else:
             # workers=1: in this process, no pickling, an interrupt inside a run
             # reaches this loop directly.
@@ -535,102 +313,83 @@ def _run_pending(run_fn, todo, out, new, *, n_total, n_done, workers, executor,
     except BaseException:
         for future in futures:
             future.cancel()
-        if local_pool is not None:
-            local_pool.terminate()
+        if pool is not None:
+            pool.kill()
         raise
     finally:
         bar.close()
-        if local_pool is not None:
-            local_pool.close()
+        if pool is not None:
+            pool.close()
         if client is not None:
             # Also cancels what is still queued on the cluster after an interrupt.
             client.close()
 
 
-class _LocalPool:
-    """Spawn-context process pool that survives worker deaths and names the culprit.
+#: How long to wait for a Dask scheduler before naming it as unreachable (s).
+DASK_CONNECT_TIMEOUT_S = 5
 
-    At most ``workers`` runs are in flight, so when a worker dies (a crash in native
-    code, which breaks a ``ProcessPoolExecutor``) the runs that may have caused it are
-    exactly the in-flight ones. They are rerun one at a time in a fresh pool: the one
-    that breaks a pool alone is recorded as failed, the others simply finish, and the
-    batch then goes on in parallel.
+
+def _dask_client(address: str):
+    """A ``distributed.Client`` on ``address``; a clear ValueError if it cannot be reached."""
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise ImportError(
+            "dask_scheduler needs Dask distributed: pip install 'av_drake[dask]'"
+        ) from exc
+    try:
+        return Client(address, timeout=DASK_CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise ValueError(
+            f"--dask-scheduler {address}: cannot reach a Dask scheduler there within "
+            f"{DASK_CONNECT_TIMEOUT_S} s ({type(exc).__name__}: {exc})"
+        ) from None
+
+
+class _LokyPool:
+    """Local worker processes from loky, at most ``workers`` runs in flight.
+
+    loky restarts its workers after one dies (a crash in native code); the runs in
+    flight at that moment are recorded as failed (the next rerun retries them) and the
+    batch goes on. Keeping at most ``workers`` runs submitted bounds what a crash can take
+    with it, and ``kill()`` stops running workers at once (an interrupt).
     """
 
     def __init__(self, workers: int):
+        from loky import get_reusable_executor
+
         self._workers = workers
-        self._pool: cf.ProcessPoolExecutor | None = None
+        self._get = get_reusable_executor
+        self._executor = None
 
-    def _fresh_pool(self) -> cf.ProcessPoolExecutor:
-        """The live pool, started on first use or after a break."""
-        if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(
-                max_workers=self._workers, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_ignore_sigint,
-            )
-        return self._pool
+    def _live(self):
+        """The executor, (re)started on first use or after a worker died."""
+        self._executor = self._get(max_workers=self._workers, context="loky",
+                                   initializer=_ignore_sigint, timeout=None)
+        return self._executor
 
-    def records(self, run_fn, todo):
-        """Yield ``(run_id, record)`` as runs finish."""
+    def records(self, run_fn, todo, inflight):
+        """Yield ``(run_id, record)`` as runs finish; ``inflight`` is filled for cancelling."""
         queue = collections.deque(todo)
-        suspects: collections.deque = collections.deque()
-        inflight: dict[cf.Future, tuple[str, dict[str, Any]]] = {}
-        isolated = False
-        while queue or suspects or inflight:
-            if not inflight:
-                isolated = bool(suspects)
-            if isolated and not inflight:
-                run_id, params = job = suspects.popleft()
-                inflight[self._fresh_pool().submit(_execute, run_fn, run_id, params)] = job
-            elif not isolated:
-                while queue and len(inflight) < self._workers:
-                    run_id, params = job = queue.popleft()
-                    try:
-                        future = self._fresh_pool().submit(_execute, run_fn, run_id, params)
-                    except BrokenProcessPool:
-                        # A worker died since the last wait: this job never started,
-                        # and the in-flight futures are about to report the break.
-                        queue.appendleft(job)
-                        if inflight:
-                            break
-                        self.close()  # it broke with nothing in flight: start afresh
-                        continue
-                    inflight[future] = job
+        while queue or inflight:
+            while queue and len(inflight) < self._workers:
+                run_id, params = job = queue.popleft()
+                inflight[self._live().submit(_execute, run_fn, run_id, params)] = job
             done, _ = cf.wait(inflight, return_when=cf.FIRST_COMPLETED)
-            if any(isinstance(f.exception(), BrokenProcessPool) for f in done):
-                # Every in-flight future fails with the pool; collect them all.
-                done, _ = cf.wait(inflight)
-            broken = []
             for future in done:
-                job = inflight.pop(future)
-                if isinstance(future.exception(), BrokenProcessPool):
-                    broken.append(job)
-                else:
-                    yield job[0], _future_record(future, *job)
-            if broken:
-                self.close()
-                if isolated:
-                    yield broken[0][0], _record_worker_died(*broken[0])
-                else:
-                    suspects.extend(broken)
+                yield inflight[future][0], _future_record(future, *inflight.pop(future))
 
-    def terminate(self) -> None:
+    def kill(self) -> None:
         """Stop the workers now, abandoning their runs (after an interrupt)."""
-        if self._pool is not None:
-            _terminate_pool(self._pool)
-            self._pool = None
+        if self._executor is not None:
+            self._executor.shutdown(wait=False, kill_workers=True)
+            self._executor = None
 
     def close(self) -> None:
         """Shut the pool down, waiting for its workers to exit."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
-
-
-def _record_worker_died(run_id: str, params: dict[str, Any]) -> dict[str, Any]:
-    """Results line of a run whose worker process died while running it alone."""
-    exc = RuntimeError("the worker process died during this run (a crash in native code?)")
-    return _error_record(run_id, params, exc, wall_time_s=None, tb="")
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)
+            self._executor = None
 
 
 def _future_record(future: cf.Future, run_id: str, params: dict[str, Any]) -> dict[str, Any]:
@@ -638,6 +397,9 @@ def _future_record(future: cf.Future, run_id: str, params: dict[str, Any]) -> di
     try:
         return future.result()
     except Exception as exc:
-        # The run never reported back (worker died, pickling failed, ...).
+        # The run never reported back (its worker died, pickling failed, ...).
+        if type(exc).__name__ == "TerminatedWorkerError":
+            exc = RuntimeError("the worker process died during this run or one running "
+                               "beside it (a crash in native code?)")
         return _error_record(run_id, params, exc, wall_time_s=None,
                              tb="".join(traceback.format_exception(exc)))

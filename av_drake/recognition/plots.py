@@ -1,25 +1,16 @@
-"""Plots of one run, like the paper's figures (matplotlib, Agg backend, PNG files)."""
+"""Plots of one recognition run, like the paper's figures (matplotlib, Agg backend, PNG files)."""
 
 from pathlib import Path
 
-import numpy as np
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from av_drake.experiment_common import pyplot
 
 
 def plot_recognition_run(out_dir, trajectory, summary, class_names) -> list:
     """Write ``probability.png`` (Fig. 7b) and ``objective_velocity.png`` (Fig. 15).
 
-    ``trajectory`` : (N, 15) array with the columns of ``recognition.TRAJECTORY_COLUMNS``.
+    ``trajectory`` : (N, 15) array with the columns of ``av_drake.recognition.loop.TRAJECTORY_COLUMNS``.
     """
-    plt = _pyplot()
+    plt = pyplot()
     out = Path(out_dir)
     t = trajectory[:, 0]
     paths = []

@@ -1,0 +1,134 @@
+"""What every method's run and command line share; not a method itself.
+
+Option checks that name the bad value, the object-set option, run folders (created with a
+clear error, ``summary.json``, ``trajectory.csv``, the logged trajectory), the objective
+factory for :func:`av_drake.motion.esc_search.add_esc_search`, matplotlib's headless
+backend, and the end of a protocol batch.
+"""
+
+import csv
+import dataclasses as dc
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from av_drake.control.objective import ObjectiveValue, interval_bounds
+
+
+def cache_dir() -> Path:
+    """Where trained models are cached (``AV_DRAKE_CACHE`` or ~/.cache/av_drake)."""
+    root = os.environ.get("AV_DRAKE_CACHE")
+    return Path(root) if root else Path.home() / ".cache" / "av_drake"
+
+
+def add_objects_argument(parser, default_help: str) -> None:
+    """The ``--objects FILE`` option (an object-set YAML; the default is the method's set)."""
+    parser.add_argument("--objects", type=Path, default=None, help=f"object-set YAML (default: {default_help})")
+
+
+def resolve_object_set(path, default) -> Path:
+    """The object-set file a command uses (``path``, else ``default``), checked and absolute.
+
+    Raises ValueError naming the file when it does not exist.
+    """
+    object_set = Path(path) if path is not None else Path(default)
+    if not object_set.is_file():
+        raise ValueError(f"--objects {object_set}: no such object-set file")
+    return object_set.resolve()
+
+
+def check_object_names(object_set, names) -> None:
+    """Raise ValueError naming the first of ``names`` that is not in the object set."""
+    if names:
+        from av_drake.station import load_object_set
+
+        known = load_object_set(object_set)
+        for name in names:
+            known.get(name)
+
+
+def check_methods(methods, known, *, aliases=None) -> list:
+    """``methods`` with aliases replaced; ValueError naming the unknown ones."""
+    aliases = aliases or {}
+    methods = [aliases.get(m, m) for m in methods]
+    bad = [m for m in methods if m not in known]
+    if bad:
+        raise ValueError(f"unknown method(s) {bad}; use {list(known)}")
+    return methods
+
+
+def check_positive_seconds(flag: str, value) -> float:
+    """``value`` if it is a finite number > 0, else a ValueError naming ``flag``."""
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{flag} must be a positive number of seconds, got {value!r}")
+    return float(value)
+
+
+def make_out_dir(path, flag: str = "--out") -> Path:
+    """Create the folder ``path`` (and its parents); a ValueError naming it if that fails."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"{flag} {out}: cannot create the folder ({e.strerror or e})") from None
+    return out
+
+
+def objective_factory(objective_params, period_sec):
+    """``make_objective`` for ``add_esc_search``: an ObjectiveValue on the search's intervals."""
+
+    def make(intervals):
+        bounds = [b for lo, hi, name in intervals for b in interval_bounds(lo, hi, name)]
+        return ObjectiveValue(dc.replace(objective_params, bounds=bounds), period_sec=period_sec)
+
+    return make
+
+
+def logged_trajectory(log_sink, root_context, n_columns: int) -> np.ndarray:
+    """(N, n_columns) array: sample times, then the logged vector (empty if nothing logged)."""
+    log = log_sink.FindLog(root_context)
+    if not log.num_samples():
+        return np.zeros((0, n_columns))
+    return np.column_stack([log.sample_times(), log.data().T])
+
+
+def write_summary(out: Path, summary: dict) -> None:
+    """``summary.json``, indented."""
+    (Path(out) / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def write_trajectory_csv(out: Path, columns, trajectory, *, labels=None) -> None:
+    """``trajectory.csv``: a header of ``columns``, one row per sample (6 significant digits).
+
+    ``labels`` maps a column name to a sequence of names: that column's integer values are
+    written as those names (a class, a phase).
+    """
+    labels = labels or {}
+    index = {columns.index(name): names for name, names in labels.items()}
+    with open(Path(out) / "trajectory.csv", "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        for row in trajectory:
+            writer.writerow([index[i][int(v)] if i in index else f"{v:.6g}" for i, v in enumerate(row)])
+
+
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def finish_batch(out_dir, results) -> int:
+    """Print the batch's table.md and its failures; the exit code (1 if any run failed)."""
+    failed = [r for r in results if r.get("error")]
+    print((Path(out_dir) / "table.md").read_text())
+    if failed:
+        print(f"{len(failed)} runs failed; rerun the command to retry them")
+    return 0 if not failed else 1

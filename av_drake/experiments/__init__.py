@@ -1,1 +1,0 @@
-"""av_drake.experiments"""

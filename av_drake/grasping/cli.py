@@ -1,0 +1,110 @@
+"""Command lines of active grasping: one run (``av-drake grasp``, ``examples/grasp_diagram.py``)
+and the protocol (``av-drake experiments grasping``).
+
+Options are checked before anything is simulated, each error naming the bad option.
+"""
+
+import math
+from pathlib import Path
+
+from av_drake.batch.runner import add_batch_arguments, batch_options
+from av_drake.experiment_common import (
+    add_objects_argument, check_methods, check_object_names, finish_batch, make_out_dir, resolve_object_set)
+from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
+from av_drake.grasping.protocol import METHODS, ORIENTATIONS_DEG, run_grasp_protocol
+from av_drake.grasping.run import run_grasping
+from av_drake.paths import default_grasp_object_set
+from av_drake.station import Scenario, validate_scenario
+
+
+def add_run_arguments(parser) -> None:
+    """Options of one active-grasping run."""
+    parser.add_argument("--out", type=Path, default=Path("runs/grasping"), help="run folder")
+    parser.add_argument("--object", default="", help="object name in the set (default: its first)")
+    add_objects_argument(parser, "the household grasping set")
+    parser.add_argument("--orientation", type=float, default=0.0, help="object yaw on the turntable (deg)")
+    parser.add_argument("--initial-pose", type=int, default=0,
+                        help=f"initial camera pose index, one of {list(range(len(INITIAL_POSES_DEG)))}")
+    parser.add_argument("--optimizer", default="nn_esc",
+                        help=f"one of {', '.join(OPTIMIZERS)} ('none' is an old name of 'passive')")
+    parser.add_argument("--budget", type=float, default=40.0, help="viewpoint-search time budget (simulated s)")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the initial velocity direction")
+    parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
+    parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
+
+
+def _scenario_from_args(args) -> Scenario:
+    object_set = resolve_object_set(args.objects, default_grasp_object_set())
+    if not math.isfinite(args.orientation):
+        raise ValueError(f"--orientation must be finite, got {args.orientation!r}")
+    scenario = Scenario(object_set=str(object_set), object=args.object,
+                        platform_angle_deg=float(args.orientation), seed=int(args.seed))
+    validate_scenario(scenario)
+    return scenario
+
+
+def run_from_args(args) -> dict:
+    """Validate the options (clear errors, before any simulation), then run once."""
+    from av_drake.diagram_io import start_meshcat
+
+    scenario = _scenario_from_args(args)
+    params = _params_from_args(args.optimizer, args.initial_pose, args.budget)
+    make_out_dir(args.out)
+    meshcat = start_meshcat() if (args.meshcat or args.html) else None
+    summary = run_grasping(scenario, params, out_dir=args.out, meshcat=meshcat, html=args.html)
+    print(f"{summary['object']}: {'grasped' if summary['success'] else 'not grasped'} "
+          f"(lift {summary['object_lift']:.3f} m, final phase {summary['final_phase']}); "
+          f"grasp quality {summary['initial_quality']:.3f} -> {summary['final_quality']:.3f} after "
+          f"{summary['cycles']} NN-ESC cycle(s) at t = {summary['decision_time']:.1f} s; "
+          f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s")
+    print(f"results in {args.out}/")
+    return summary
+
+
+def _params_from_args(optimizer, initial_pose, budget) -> GraspingParams:
+    """GraspingParams from the options; its own checks, worded with the options' names."""
+    if not isinstance(budget, (int, float)) or not budget > 0:
+        # optimize_budget_sec may be 0 inside (the passive baseline); the option may not.
+        raise ValueError(f"--budget must be a positive number of seconds, got {budget!r}")
+    try:
+        return GraspingParams(optimizer=optimizer, initial_pose=initial_pose, optimize_budget_sec=float(budget))
+    except ValueError as e:
+        message = str(e).replace("GraspingParams.initial_pose", "--initial-pose").replace(
+            "GraspingParams.optimize_budget_sec", "--budget")
+        raise ValueError(message) from None
+
+
+def add_protocol_arguments(parser) -> None:
+    """Options of ``av-drake experiments grasping``."""
+    parser.add_argument("--out", type=Path, required=True, help="batch folder (results.jsonl, table.md)")
+    add_objects_argument(parser, "the household grasping set")
+    parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
+    parser.add_argument("--methods", nargs="+", default=list(METHODS),
+                        help=f"subset of {' '.join(METHODS)} ('none' is an old name of 'passive')")
+    parser.add_argument("--orientations", nargs="+", type=float, default=list(ORIENTATIONS_DEG),
+                        help="object orientations on the turntable (deg)")
+    parser.add_argument("--initial-poses", nargs="+", type=int, default=[0, 1],
+                        help=f"initial camera pose indices (of {list(range(len(INITIAL_POSES_DEG)))})")
+    parser.add_argument("--budget", type=float, default=40.0, help="viewpoint-search budget per run (simulated s)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
+    add_batch_arguments(parser)
+
+
+def protocol_from_args(args) -> int:
+    """Validate the protocol options, run (or resume) the batch, print the table."""
+    methods = check_methods(args.methods, METHODS, aliases=OPTIMIZER_ALIASES)
+    bad = [p for p in args.initial_poses if p not in range(len(INITIAL_POSES_DEG))]
+    if bad:
+        raise ValueError(f"unknown initial pose(s) {bad}; use {list(range(len(INITIAL_POSES_DEG)))}")
+    if not all(math.isfinite(a) for a in args.orientations):
+        raise ValueError(f"--orientations must be finite, got {args.orientations!r}")
+    for pose in args.initial_poses:
+        _params_from_args("nn_esc", pose, args.budget)
+    object_set = resolve_object_set(args.objects, default_grasp_object_set())
+    check_object_names(object_set, args.only)
+    options = batch_options(args)
+    make_out_dir(args.out)
+    results = run_grasp_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
+                                 orientations=args.orientations, initial_poses=args.initial_poses,
+                                 optimize_budget_sec=args.budget, base_seed=args.seed, **options)
+    return finish_batch(args.out, results)

@@ -1,0 +1,104 @@
+"""Parameters of one active-grasping run (:class:`GraspingParams`) and the protocol's poses."""
+
+import dataclasses as dc
+import math
+
+from av_drake.control.nn_esc import NnEscParams
+from av_drake.control.objective import ObjectiveParams
+from av_drake.perception.efd_grasp import EfdGraspParams
+from av_drake.station.grasp_station import GRIPPER_MAX_WIDTH, GraspStationParams
+
+#: The optimizers of a grasping run: NN-ESC, or the passive baseline (the initial view).
+OPTIMIZERS = ("nn_esc", "passive")
+#: Older names still accepted (the passive baseline was called "none").
+OPTIMIZER_ALIASES = {"none": "passive"}
+GRASP_VIEWS = ("best", "final")
+
+# Initial robot poses of the protocol: viewsphere (azimuth offset, elevation) in degrees.
+# Pose 1 is pose 0 turned by 60 deg about the vertical axis through the object (the arm
+# reaches elevations 30 ... 75 deg only, too narrow for two views 60 deg apart in elevation).
+INITIAL_POSES_DEG = ((0.0, 45.0), (-60.0, 45.0))
+
+
+@dc.dataclass
+class GraspingParams:
+    """Parameters of one active-grasping run (the scenario says which world).
+
+    Angles in degrees, lengths in m, times in s.  ``initial_pose`` selects the camera's start
+    on the viewsphere from ``INITIAL_POSES_DEG`` (azimuth offset from ``initial_azimuth_deg``,
+    elevation).  ``optimize_budget_sec`` ends the search if no NN-ESC cycle has completed
+    by then; ``min_cycles`` is the number of cycles that ends it (the paper: one).
+    ``grasp_view``: "final" grasps from the view where the search stopped; "best" (default)
+    first returns to the view of the highest filtered quality seen during the search (a
+    cycle only ends once the objective has dropped by Delta below its peak, so the final
+    view is by construction worse than the best one).
+    """
+
+    optimizer: str = "nn_esc"  # or "passive" (alias "none"): grasp from the initial view
+    optimize_budget_sec: float = 40.0
+    min_cycles: int = 1
+    grasp_view: str = "best"
+    loop_hz: float = 7.0
+    motion_hz: float = 50.0
+    radius: float = 0.35
+    initial_azimuth_deg: float = 180.0
+    initial_pose: int = 0
+    elevation_limits_deg: tuple = (30.0, 75.0)
+    azimuth_half_range_deg: float = 60.0
+    nn_esc: NnEscParams = dc.field(default_factory=NnEscParams.grasping)
+    objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
+    grasp: EfdGraspParams = dc.field(default_factory=lambda: EfdGraspParams(normalize_curvature=True))
+    quality_time_constant: float = 1.0  # low-pass filter of the compressed f_g (s)
+    max_opening: float = 0.10  # the widest grasp accepted (m), below the gripper's full opening
+    standoff: float = 0.10
+    approach_speed: float = 0.05
+    move_speed: float = 0.10
+    turn_speed: float = 1.0  # rad/s
+    lift_height: float = 0.10
+    lift_speed: float = 0.05
+    close_sec: float = 1.0
+    hold_sec: float = 2.0
+    settle_sec: float = 0.3
+    tip_clearance: float = 0.008  # finger tips stay this far above the support plane
+    success_height: float = 0.05
+    success_slip: float = 0.02
+    station: GraspStationParams = dc.field(default_factory=GraspStationParams)
+
+    def __post_init__(self):
+        self.optimizer = OPTIMIZER_ALIASES.get(self.optimizer, self.optimizer)
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
+        if self.grasp_view not in GRASP_VIEWS:
+            raise ValueError(f"unknown grasp_view {self.grasp_view!r}; use one of {GRASP_VIEWS}")
+        for name in ("loop_hz", "motion_hz", "radius", "max_opening", "standoff", "approach_speed",
+                     "move_speed", "turn_speed", "lift_height", "lift_speed", "close_sec", "hold_sec",
+                     "success_height", "success_slip"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"GraspingParams.{name} must be finite and > 0, got {v!r}")
+        for name in ("optimize_budget_sec", "settle_sec", "tip_clearance", "quality_time_constant"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"GraspingParams.{name} must be finite and >= 0, got {v!r}")
+        if isinstance(self.min_cycles, bool) or not isinstance(self.min_cycles, int) or self.min_cycles < 1:
+            raise ValueError(f"GraspingParams.min_cycles must be an integer >= 1, got {self.min_cycles!r}")
+        if self.initial_pose not in range(len(INITIAL_POSES_DEG)):
+            raise ValueError(f"GraspingParams.initial_pose must be one of "
+                             f"{list(range(len(INITIAL_POSES_DEG)))}, got {self.initial_pose!r}")
+        if not self.max_opening < GRIPPER_MAX_WIDTH:
+            raise ValueError(f"GraspingParams.max_opening must be below the gripper's opening "
+                             f"{GRIPPER_MAX_WIDTH}, got {self.max_opening!r}")
+        lo, hi = self.elevation_limits_deg
+        el0 = self.initial_view_deg()[1]
+        if not -89 < lo < el0 < hi < 89:
+            raise ValueError("need -89 < elevation_limits_deg[0] < initial elevation < elevation_limits_deg[1] "
+                             f"< 89, got {self.elevation_limits_deg!r} and {el0!r}")
+
+    def search_budget_sec(self) -> float:
+        """How long the viewpoint search may run: 0 for the passive baseline."""
+        return 0.0 if self.optimizer == "passive" else self.optimize_budget_sec
+
+    def initial_view_deg(self) -> tuple:
+        """(azimuth, elevation) of the initial camera view, degrees."""
+        d_az, el = INITIAL_POSES_DEG[self.initial_pose]
+        return self.initial_azimuth_deg + d_az, el

@@ -1,0 +1,107 @@
+"""The Table II protocol of active grasping, through the resumable batch runner.
+
+The grid: object x 3 orientations 120 deg apart x 2 initial poses, NN-ESC stopped after one
+cycle against grasping from the initial view. ``run_grasp_protocol`` writes
+``results.jsonl`` (one line per run) and ``table.md``.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from av_drake.batch.report import markdown_table
+from av_drake.batch.runner import run_batch
+from av_drake.experiment_common import make_out_dir
+from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
+from av_drake.grasping.run import run_grasping
+from av_drake.paths import default_grasp_object_set
+from av_drake.station import Scenario, load_object_set
+
+ORIENTATIONS_DEG = (0.0, 120.0, 240.0)
+METHODS = OPTIMIZERS
+METHOD_LABELS = {"nn_esc": "NN-ESC (active)", "passive": "initial view (baseline)"}
+TABLE_TITLE = "# Active grasping protocol (Table II)\n\n"
+
+
+def grasping_job(params: dict) -> dict:
+    """One protocol run from its job dict (top-level, so worker processes import it).
+
+    Keys: ``object_set, object, orientation_deg, initial_pose, optimizer, seed`` and
+    optionally ``optimize_budget_sec``. Returns the run's summary.
+    """
+    scenario = Scenario(object_set=params["object_set"], object=params["object"],
+                        platform_angle_deg=float(params["orientation_deg"]), seed=int(params["seed"]))
+    run_params = GraspingParams(optimizer=params["optimizer"], initial_pose=int(params["initial_pose"]),
+                                optimize_budget_sec=float(params.get("optimize_budget_sec", 40.0)))
+    return run_grasping(scenario, run_params)
+
+
+#: The name the batch runner called before the job took its dict directly.
+grasping_job_from_dict = grasping_job
+
+
+def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
+                        initial_poses=(0, 1), base_seed=0, optimize_budget_sec=40.0) -> list:
+    """The run grid of Table II: object x orientation x initial pose, for each method.
+
+    A condition gets the same seed for every method (the baseline does not use it).
+    """
+    methods = [OPTIMIZER_ALIASES.get(m, m) for m in methods]
+    names = list(objects) if objects else list(load_object_set(object_set).names)
+    conditions = [(o, a, p) for o in names for a in orientations for p in initial_poses]
+    jobs = []
+    for i, (obj, angle, pose) in enumerate(conditions):
+        for method in methods:
+            jobs.append(dict(object_set=str(object_set), object=obj, orientation_deg=float(angle),
+                             initial_pose=int(pose), optimizer=method, seed=base_seed * 100000 + i,
+                             optimize_budget_sec=float(optimize_budget_sec)))
+    return jobs
+
+
+def grasp_protocol_table(results) -> str:
+    """Markdown table: successes per object, active and baseline side by side, and overall."""
+    # Runs made before the passive baseline had its name say "none".
+    ok = [dict(r, optimizer=OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]))
+          for r in results if r.get("error") is None]
+    objects = list(dict.fromkeys(r["object"] for r in ok))
+    methods = [m for m in METHODS if any(r["optimizer"] == m for r in ok)]
+    rows = []
+    for name in objects + ["overall"]:
+        row = {"object": name}
+        for m in methods:
+            runs = [r for r in ok if r["optimizer"] == m and (name == "overall" or r["object"] == name)]
+            wins = sum(bool(r["success"]) for r in runs)
+            row[m] = f"{wins}/{len(runs)}" if runs else "-"
+            q = [r["final_quality"] for r in runs if r.get("final_valid")]
+            row[f"{m}_q"] = float(np.mean(q)) if q else None
+        rows.append(row)
+    columns = ["object"] + [c for m in methods for c in (m, f"{m}_q")]
+    headers = ["object"] + [h for m in methods for h in (f"{METHOD_LABELS[m]}: grasped",
+                                                          f"{METHOD_LABELS[m]}: mean grasp quality")]
+    return markdown_table(rows, columns, headers=headers)
+
+
+def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
+                       initial_poses=(0, 1), optimize_budget_sec=40.0, base_seed=0, progress=True, **batch) -> list:
+    """Run (or resume) the grasping protocol into ``out_dir``; write results.jsonl and table.md.
+
+    Returns the results lines of every job (see :func:`av_drake.batch.runner.run_batch`).
+    """
+    object_set = Path(object_set) if object_set else default_grasp_object_set()
+    out = make_out_dir(out_dir)
+    jobs = grasp_protocol_jobs(object_set, objects=objects, methods=methods, orientations=orientations,
+                               initial_poses=initial_poses, base_seed=base_seed,
+                               optimize_budget_sec=optimize_budget_sec)
+    results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, **batch)
+    table = grasp_protocol_table([dict(r) for r in results])
+    diverged = {m: sum(1 for r in results if r.get("optimizer") == m and r.get("physics_error")) for m in methods}
+    notes = "".join(f"\n{METHOD_LABELS[m]}: {n} run(s) ended by a diverged contact solve (counted as failures)."
+                    for m, n in diverged.items() if n)
+    poses = ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg" for i, (a, e) in enumerate(INITIAL_POSES_DEG))
+    (out / "table.md").write_text(
+        TABLE_TITLE
+        + f"Object set: `{object_set}`; {len(jobs)} runs; orientations {list(orientations)} deg; "
+        f"initial poses ({poses}); NN-ESC stopped after one cycle or {optimize_budget_sec:g} s.\n"
+        "Success: the object is held more than 5 cm above the turntable 2 s after a 10 cm lift.\n\n"
+        + table + "\n" + notes + ("\n" if notes else ""))
+    return results

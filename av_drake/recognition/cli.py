@@ -1,0 +1,97 @@
+"""Command lines of active recognition: one run (``av-drake recognize``,
+``examples/recognition_diagram.py``) and the protocol (``av-drake experiments recognition``).
+
+Options are checked before anything is trained or simulated, each error naming the bad
+option; the numeric checks are the parameters' own (``RecognitionParams``).
+"""
+
+from pathlib import Path
+
+from av_drake.batch.runner import add_batch_arguments, batch_options
+from av_drake.experiment_common import (
+    add_objects_argument, check_methods, check_object_names, finish_batch,
+    make_out_dir, resolve_object_set)
+from av_drake.paths import builtin_object_set
+from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
+from av_drake.recognition.model_cache import ensure_recognizer, load_model
+from av_drake.recognition.protocol import METHODS, PLATFORM_ANGLES, run_protocol, write_report
+from av_drake.recognition.run import run_recognition
+from av_drake.station import OccluderParams, Scenario, validate_scenario
+
+
+def add_run_arguments(parser) -> None:
+    """Options of one active-recognition run."""
+    parser.add_argument("--object", default="", help="object name in the set (default: its first)")
+    add_objects_argument(parser, "built-in set")
+    parser.add_argument("--platform-angle", type=float, default=0.0, help="platform rotation (deg)")
+    parser.add_argument("--occlusion", action="store_true", help="put the occluder in front of the object")
+    parser.add_argument("--lighting", default="nominal", help="nominal, dim or side")
+    parser.add_argument("--optimizer", default="nn_esc", help=f"one of {', '.join(OPTIMIZERS)}")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the initial velocity direction")
+    parser.add_argument("--duration", type=float, default=30.0, help="time budget (simulated s)")
+    parser.add_argument("--out", type=Path, default=Path("runs/recognition"), help="run folder")
+    parser.add_argument("--model", type=Path, default=None,
+                        help="trained recognizer folder (default: cached one for the set, trained if missing)")
+    parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
+    parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run_from_args(args) -> dict:
+    """Validate the options (clear errors, before any simulation), then run once."""
+    from av_drake.diagram_io import start_meshcat
+
+    object_set = resolve_object_set(args.objects, builtin_object_set())
+    scenario = Scenario(object_set=str(object_set), object=args.object,
+                        platform_angle_deg=args.platform_angle, occluder=OccluderParams(enabled=args.occlusion),
+                        lighting=args.lighting, seed=args.seed)
+    validate_scenario(scenario)
+    params = RecognitionParams(optimizer=args.optimizer, duration_sec=args.duration)
+    make_out_dir(args.out)
+    if args.model is not None:
+        model_dir = args.model
+    else:
+        model_dir = ensure_recognizer(scenario.object_set_path(), scenario.camera, params.radius,
+                                      progress=not args.no_progress)
+    model = load_model(model_dir)
+    meshcat = start_meshcat() if (args.meshcat or args.html) else None
+    summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html)
+    print(f"{summary['object']}: initial guess {summary['initial_guess']} (p_true {summary['initial_p_true']:.2f}), "
+          f"final guess {summary['final_guess']} ({'correct' if summary['correct_final'] else 'wrong'}), "
+          f"95% reached: {summary['stopped_at_95']} at t = {summary['time_to_95']}, "
+          f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s")
+    print(f"results in {args.out}/")
+    return summary
+
+
+def add_protocol_arguments(parser) -> None:
+    """Options of ``av-drake experiments recognition``."""
+    parser.add_argument("--out", type=Path, required=True, help="batch folder (results.jsonl, table.md)")
+    add_objects_argument(parser, "built-in set")
+    parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), help=f"subset of {' '.join(METHODS)}")
+    parser.add_argument("--angles", nargs="+", type=float, default=list(PLATFORM_ANGLES),
+                        help="platform angles (deg)")
+    parser.add_argument("--duration", type=float, default=30.0, help="time budget per run (simulated s)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
+    parser.add_argument("--report-only", action="store_true",
+                        help="only rewrite table.md from the runs already in results.jsonl")
+    add_batch_arguments(parser)
+
+
+def protocol_from_args(args) -> int:
+    """Validate the protocol options, run (or resume) the batch, print the table."""
+    methods = check_methods(args.methods, METHODS)
+    object_set = resolve_object_set(args.objects, builtin_object_set())
+    check_object_names(object_set, args.only)
+    if args.report_only:
+        print(write_report(args.out))
+        return 0
+    RecognitionParams(duration_sec=args.duration)  # its checks name a bad budget
+    for angle in args.angles:
+        validate_scenario(Scenario(object_set=str(object_set), platform_angle_deg=angle))
+    options = batch_options(args)
+    make_out_dir(args.out)
+    results = run_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
+                           angles=args.angles, duration_sec=args.duration, base_seed=args.seed, **options)
+    return finish_batch(args.out, results)

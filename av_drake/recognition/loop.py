@@ -1,0 +1,306 @@
+"""Active object recognition: the closed loop (Table I of Calli et al. 2018).
+
+All Drake systems, wired in one DiagramBuilder::
+
+    station.camera.color_image -> Recognizer -> f_g, probabilities, best_class
+    ObjectiveValue(f_g, workspace = viewsphere coordinates) -> objective      (eqs. 14-16)
+    optimizer(objective, restart) -> velocity         (NN-ESC, eqs. 1-13, or a baseline)
+    MatrixGain R(theta) (seeded random initial direction) -> ViewsphereIntegrator
+    -> X_WC_desired -> CameraDiffIK(<robot>.position) -> <robot>.velocity_command
+
+The search chain (objective to diff IK) is :func:`av_drake.motion.esc_search.add_esc_search`.
+A ``RecognitionSupervisor`` (experiment logic, not part of the optimizer) restarts the
+optimizer and the time barrier when the most probable class changes, keeps the highest
+probability seen per class (the final guess), and flags the stop when the most probable
+class reaches ``stop_probability`` (95%); the run ends there or after ``duration_sec`` (30 s).
+"""
+
+import dataclasses as dc
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import VectorLogSink
+
+from av_drake.control.baselines import Passive, RandomWalk, ViewpointSweep, sweep_viewpoints
+from av_drake.control.nn_esc import NnEsc, NnEscParams
+from av_drake.control.objective import ObjectiveParams
+from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
+from av_drake.experiment_common import objective_factory
+from av_drake.motion.esc_search import add_esc_search, initial_heading
+from av_drake.perception.bag_of_features import BagOfFeatures
+from av_drake.perception.recognizer import Recognizer
+from av_drake.station import MakeStation, Scenario
+
+#: The optimizers of a run, the main method first; ``passive`` is the initial view only.
+OPTIMIZERS = ("nn_esc", "passive", "random_walk", "viewpoint_sweep", "perturbation_esc")
+
+
+@dc.dataclass
+class RecognitionParams:
+    """Parameters of one active-recognition run (the scenario says which world).
+
+    Angles in degrees.  ``radius`` is the viewsphere radius (m) around the object
+    centre; the camera starts at (``initial_azimuth_deg``, ``initial_elevation_deg``).
+    The workspace barrier keeps the elevation inside ``elevation_limits_deg`` and the
+    azimuth within ``azimuth_half_range_deg`` of the start: the patch of the viewsphere
+    the UR5 reaches from its home branch without folding into the table.
+    """
+
+    optimizer: str = "nn_esc"
+    duration_sec: float = 30.0
+    stop_probability: float = 0.95
+    loop_hz: float = 7.0
+    motion_hz: float = 20.0
+    radius: float = 0.35
+    initial_azimuth_deg: float = 180.0
+    initial_elevation_deg: float = 45.0
+    elevation_limits_deg: tuple = (30.0, 75.0)
+    azimuth_half_range_deg: float = 85.0
+    speed: float = 0.02  # the NN-ESC's U; baselines move at the same speed
+    filter_time_constant: float = 0.5
+    nn_esc: NnEscParams = dc.field(default_factory=NnEscParams)
+    objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
+
+    def __post_init__(self):
+        if self.optimizer not in OPTIMIZERS:
+            raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
+        for name in ("duration_sec", "loop_hz", "motion_hz", "radius", "speed"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"RecognitionParams.{name} must be positive, got {v!r}")
+        if not 0 < self.stop_probability <= 1:
+            raise ValueError(f"stop_probability must be in (0, 1], got {self.stop_probability!r}")
+        lo, hi = self.elevation_limits_deg
+        if not -89 < lo < self.initial_elevation_deg < hi < 89:
+            raise ValueError(
+                "need -89 < elevation_limits_deg[0] < initial_elevation_deg < elevation_limits_deg[1] < 89, "
+                f"got {self.elevation_limits_deg!r} and {self.initial_elevation_deg!r}")
+        if self.nn_esc.U != self.speed:
+            self.nn_esc = dc.replace(self.nn_esc, U=self.speed)
+
+
+# State of the supervisor: [previous best class, stop flag, stop time, K max probabilities].
+_PREVIOUS, _STOPPED, _T_STOP = 0, 1, 2
+
+
+def supervisor_initial_state(num_classes: int) -> np.ndarray:
+    """(3 + K,) state before the first update: no class seen, not stopped."""
+    return np.concatenate([[-1.0, 0.0, np.nan], np.zeros(int(num_classes))])
+
+
+def supervisor_update(state, probabilities, best_class: int, t: float, stop_probability: float) -> np.ndarray:
+    """One supervisor update (pure): the next (3 + K,) state.
+
+    Remembers ``best_class``, raises each class's maximum probability, and sets the stop
+    flag and time the first time the best class's probability reaches ``stop_probability``.
+
+    Parameters
+    ----------
+    state : (3 + K,) see :func:`supervisor_initial_state`.
+    probabilities : (K,) the recognizer's class probabilities.
+    best_class : index of the most probable class.
+    t : time of the update (s).
+    """
+    x = np.array(state, float, copy=True)
+    p = np.asarray(probabilities, float)
+    x[_PREVIOUS] = float(best_class)
+    x[3:] = np.maximum(x[3:], p)
+    if x[_STOPPED] == 0.0 and p[int(best_class)] >= stop_probability:
+        x[_STOPPED], x[_T_STOP] = 1.0, t
+    return x
+
+
+def restart_signal(previous_class: float, best_class: float) -> float:
+    """1 when the best class differs from the one of the previous update (none yet: 0)."""
+    return 1.0 if (previous_class >= 0 and best_class != previous_class) else 0.0
+
+
+class RecognitionSupervisor(LeafSystem):
+    """Restart on class change, track the best probability per class, flag the stop.
+
+    .. pydrake_system::
+
+        name: RecognitionSupervisor
+        input_ports:
+        - probabilities
+        - best_class
+        output_ports:
+        - restart
+        - max_probabilities
+
+    State (discrete, :func:`supervisor_initial_state`): [previous best class, stop flag,
+    stop time, K max probabilities], advanced by :func:`supervisor_update`. ``restart``
+    (:func:`restart_signal`) is 1 while the recognizer's best class differs from the one
+    seen at the previous update (so the optimizer's update at the same instant restarts).
+    """
+
+    def __init__(self, *, num_classes, period_sec, stop_probability):
+        super().__init__()
+        self._k = int(num_classes)
+        self._p_stop = float(stop_probability)
+        self._probabilities = self.DeclareVectorInputPort("probabilities", self._k)
+        self._best = self.DeclareVectorInputPort("best_class", 1)
+        self._state = self.DeclareDiscreteState(supervisor_initial_state(self._k))
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec, 0.0, self._update)
+        self.DeclareVectorOutputPort("restart", 1, self._calc_restart)
+        self.DeclareVectorOutputPort("max_probabilities", self._k, self._calc_max,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def _update(self, context, discrete_state):
+        x = supervisor_update(context.get_discrete_state(self._state).get_value(),
+                              self._probabilities.Eval(context), int(self._best.Eval(context)[0]),
+                              context.get_time(), self._p_stop)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _calc_restart(self, context, output):
+        previous = context.get_discrete_state(self._state).get_value()[_PREVIOUS]
+        output.SetAtIndex(0, restart_signal(previous, self._best.Eval(context)[0]))
+
+    def _calc_max(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[3:])
+
+    def stopped(self, context):
+        """(stopped?, stop time or None)."""
+        x = context.get_discrete_state(self._state).get_value()
+        return bool(x[_STOPPED]), (float(x[_T_STOP]) if x[_STOPPED] else None)
+
+
+class RunSignals(LeafSystem):
+    """Concatenates what a run logs into one vector (see ``TRAJECTORY_COLUMNS``).
+
+    .. pydrake_system::
+
+        name: RunSignals
+        input_ports:
+        - X_WC
+        - objective
+        - f_g
+        - velocity
+        - probabilities
+        - best_class
+        output_ports:
+        - signals
+    """
+
+    def __init__(self, *, num_classes, true_class):
+        super().__init__()
+        self._k = int(num_classes)
+        self._true = int(true_class)
+        self._X = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self._f = self.DeclareVectorInputPort("objective", 1)
+        self._fg = self.DeclareVectorInputPort("f_g", 1)
+        self._u = self.DeclareVectorInputPort("velocity", 2)
+        self._p = self.DeclareVectorInputPort("probabilities", self._k)
+        self._best = self.DeclareVectorInputPort("best_class", 1)
+        self.DeclareVectorOutputPort("signals", len(TRAJECTORY_COLUMNS) - 1, self._calc)
+
+    def _calc(self, context, output):
+        X = self._X.Eval(context)
+        q = X.rotation().ToQuaternion()
+        p = self._p.Eval(context)
+        best = int(self._best.Eval(context)[0])
+        output.SetFromVector(np.concatenate([
+            X.translation(), [q.w(), q.x(), q.y(), q.z()],
+            self._f.Eval(context), self._fg.Eval(context), self._u.Eval(context),
+            [best, p[best], p[self._true] if self._true >= 0 else np.nan]]))
+
+
+TRAJECTORY_COLUMNS = ("t", "x", "y", "z", "qw", "qx", "qy", "qz", "f", "f_g", "u_x", "u_y",
+                      "best_class", "p_best", "p_true")
+
+
+@dc.dataclass
+class RecognitionLoop:
+    """A built recognition diagram and the handles a run needs."""
+
+    diagram: object
+    station: object
+    recognizer: object
+    supervisor: object
+    viewsphere: object
+    log: object
+    q0: np.ndarray
+    true_class: int
+    class_names: list
+    center: np.ndarray
+
+
+def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model: BagOfFeatures,
+                           *, meshcat=None) -> RecognitionLoop:
+    """Wire station, recognizer, supervisor and the ESC search (objective to diff IK)."""
+    names = list(model.class_names)
+    builder = DiagramBuilder()
+    station = builder.AddSystem(MakeStation(scenario, meshcat=meshcat))
+    robot = station.robot
+    true_class = names.index(station.object_spec.name) if station.object_spec.name in names else -1
+    period = 1.0 / params.loop_hz
+    cam = scenario.camera
+
+    recognizer = builder.AddSystem(Recognizer(model, period_sec=period, time_constant=params.filter_time_constant,
+                                              width=cam.width, height=cam.height))
+    recognizer.set_name("recognizer")
+    builder.Connect(station.GetOutputPort("camera.color_image"), recognizer.GetInputPort("color_image"))
+
+    supervisor = builder.AddSystem(RecognitionSupervisor(num_classes=len(names), period_sec=period,
+                                                         stop_probability=params.stop_probability))
+    supervisor.set_name("supervisor")
+    builder.Connect(recognizer.GetOutputPort("probabilities"), supervisor.GetInputPort("probabilities"))
+    builder.Connect(recognizer.GetOutputPort("best_class"), supervisor.GetInputPort("best_class"))
+
+    az0 = np.deg2rad(params.initial_azimuth_deg)
+    el0 = np.deg2rad(params.initial_elevation_deg)
+    el_limits = tuple(np.deg2rad(params.elevation_limits_deg))
+    az_half = np.deg2rad(params.azimuth_half_range_deg)
+    optimizer = make_optimizer(params, period, scenario.seed, az0, el0, el_limits, az_half)
+    search = add_esc_search(
+        builder, optimizer, plant=station.control_plant, camera_frame=station.control_camera_frame,
+        robot_position=station.GetOutputPort(f"{robot}.position"),
+        joint_velocity_command=station.GetInputPort(f"{robot}.velocity_command"),
+        center=station.object_center, radius=params.radius, initial_azimuth=az0, initial_elevation=el0,
+        elevation_limits=el_limits, azimuth_half_range=az_half,
+        make_objective=objective_factory(params.objective, period),
+        # The optimizers' first direction is fixed (-U, 0): rotate it by a seeded angle.
+        # The sweep heads for its viewpoints itself.
+        heading=None if params.optimizer == "viewpoint_sweep" else initial_heading(scenario.seed),
+        period_sec=1.0 / params.motion_hz, q_guess=station.home_q)
+    objective = search.objective
+    builder.Connect(recognizer.GetOutputPort("f_g"), objective.GetInputPort("f_g"))
+    builder.Connect(supervisor.GetOutputPort("restart"), objective.GetInputPort("restart"))
+    builder.Connect(supervisor.GetOutputPort("restart"), optimizer.GetInputPort("restart"))
+
+    signals = builder.AddSystem(RunSignals(num_classes=len(names), true_class=true_class))
+    builder.Connect(station.GetOutputPort("camera.body_pose_in_world"), signals.GetInputPort("X_WC"))
+    builder.Connect(objective.GetOutputPort("objective"), signals.GetInputPort("objective"))
+    builder.Connect(recognizer.GetOutputPort("f_g"), signals.GetInputPort("f_g"))
+    builder.Connect(search.velocity, signals.GetInputPort("velocity"))
+    builder.Connect(recognizer.GetOutputPort("probabilities"), signals.GetInputPort("probabilities"))
+    builder.Connect(recognizer.GetOutputPort("best_class"), signals.GetInputPort("best_class"))
+    log = builder.AddSystem(VectorLogSink(len(TRAJECTORY_COLUMNS) - 1, publish_period=period))
+    log.set_name("trajectory_log")
+    builder.Connect(signals.get_output_port(), log.get_input_port())
+
+    diagram = builder.Build()
+    diagram.set_name("active_recognition")
+    return RecognitionLoop(diagram=diagram, station=station, recognizer=recognizer, supervisor=supervisor,
+                           viewsphere=search.viewsphere, log=log, q0=search.q0, true_class=true_class,
+                           class_names=names, center=np.asarray(station.object_center))
+
+
+def make_optimizer(params: RecognitionParams, period, seed, az0, el0, el_limits, az_half):
+    """The optimizer system ``params.optimizer`` names, named after it (angles in rad)."""
+    if params.optimizer == "nn_esc":
+        optimizer = NnEsc(params.nn_esc, period_sec=period)
+    elif params.optimizer == "perturbation_esc":
+        optimizer = PerturbationEsc(PerturbationEscParams(max_speed=params.speed), period_sec=period)
+    elif params.optimizer == "random_walk":
+        optimizer = RandomWalk(speed=params.speed, period_sec=period, seed=seed, initial_heading=np.pi)
+    elif params.optimizer == "viewpoint_sweep":
+        points = sweep_viewpoints(az0, el0, azimuth_span=0.8 * az_half, elevation_limits=el_limits)
+        optimizer = ViewpointSweep(viewpoints=points, radius=params.radius, speed=params.speed, period_sec=period)
+    else:
+        optimizer = Passive()
+    optimizer.set_name(params.optimizer)
+    return optimizer

@@ -1,0 +1,131 @@
+"""The Table I protocol of active recognition, through the resumable batch runner.
+
+The grid: every object x 6 platform angles x {no occlusion, occlusion} for NN-ESC and the
+baselines, plus the same grid without occlusion under dim and side light for NN-ESC and
+the passive baseline. ``run_protocol`` writes ``results.jsonl`` (one line per run) and
+``table.md``.
+"""
+
+import time
+from pathlib import Path
+
+from av_drake.batch.report import markdown_table, mean_of, percent_of, summarize
+from av_drake.batch.runner import load_results, run_batch
+from av_drake.experiment_common import make_out_dir
+from av_drake.paths import builtin_object_set
+from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
+from av_drake.recognition.model_cache import TrainingSize, ensure_recognizer, load_model
+from av_drake.recognition.run import run_recognition
+from av_drake.station import OccluderParams, Scenario, load_object_set
+from av_drake.station.scenario import CameraParams
+
+PLATFORM_ANGLES = tuple(range(0, 360, 60))
+METHODS = OPTIMIZERS
+TABLE_TITLE = "# Active recognition protocol\n\n"
+
+
+def recognition_job(params: dict) -> dict:
+    """One protocol run from its job dict (top-level, so worker processes import it).
+
+    Keys: ``object_set, object, platform_angle_deg, occlusion, lighting, optimizer, seed,
+    model_dir`` and optionally ``duration_sec``. Returns the run's summary.
+    """
+    scenario = Scenario(object_set=params["object_set"], object=params["object"],
+                        platform_angle_deg=float(params["platform_angle_deg"]),
+                        occluder=OccluderParams(enabled=bool(params["occlusion"])),
+                        lighting=params["lighting"], seed=int(params["seed"]))
+    run_params = RecognitionParams(optimizer=params["optimizer"],
+                                   duration_sec=float(params.get("duration_sec", 30.0)))
+    return run_recognition(scenario, run_params, load_model(params["model_dir"]))
+
+
+#: The name the batch runner called before the job took its dict directly.
+recognition_job_from_dict = recognition_job
+
+
+def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
+                  lighting_methods=("nn_esc", "passive"), base_seed=0, duration_sec=30.0) -> list:
+    """The run grid: Table I (occlusion x angle x object) per method, plus a lighting table.
+
+    A condition (object, angle, occlusion, lighting) gets the same seed for every method,
+    so the methods are compared on the same initial directions.
+    """
+    names = list(objects) if objects else list(load_object_set(object_set).names)
+    conditions = [(o, a, occ, "nominal") for occ in (False, True) for a in angles for o in names]
+    conditions += [(o, a, False, light) for light in ("dim", "side") for a in angles for o in names]
+    jobs = []
+    for i, (obj, angle, occ, light) in enumerate(conditions):
+        for method in (methods if light == "nominal" else [m for m in methods if m in lighting_methods]):
+            jobs.append(dict(object_set=str(object_set), object=obj, platform_angle_deg=angle, occlusion=occ,
+                             lighting=light, optimizer=method, seed=base_seed * 100000 + i,
+                             model_dir=str(model_dir), duration_sec=duration_sec))
+    # Run the main comparison first (NN-ESC and passive, then the lighting table, then the
+    # other baselines), so a batch stopped early has the most important rows complete.
+    first = {"nn_esc": 0, "passive": 0}
+    jobs.sort(key=lambda j: (first.get(j["optimizer"], 2) if j["lighting"] == "nominal" else 1))
+    return jobs
+
+
+def protocol_table(results) -> str:
+    """Markdown table of the protocol results (one row per condition and method)."""
+    ok = [r for r in results if r.get("error") is None]
+    for r in ok:
+        r["condition"] = ("occlusion" if r["occlusion"] else "no occlusion") if r["lighting"] == "nominal" \
+            else f"{r['lighting']} light"
+        r["time_to_95_if_success"] = r["time_to_95"] if r["success"] else None
+        r["time_to_95_if_moved"] = r["time_to_95"] if (r["success"] and not r["initial_success"]) else None
+    rows = summarize(ok, group_by=["condition", "optimizer"], metrics={
+        "initial": percent_of("initial_success"),
+        "reached_95": percent_of("success"),
+        "correct_final": percent_of("correct_final"),
+        "mean_time": mean_of("time_to_95_if_success"),
+        "mean_time_moved": mean_of("time_to_95_if_moved"),
+    })
+    order = {m: i for i, m in enumerate(OPTIMIZERS)}
+    cond_order = {"no occlusion": 0, "occlusion": 1, "dim light": 2, "side light": 3}
+    rows.sort(key=lambda r: (cond_order.get(r["condition"], 9), order.get(r["optimizer"], 9)))
+    return markdown_table(
+        rows, ["condition", "optimizer", "n", "initial", "reached_95", "correct_final", "mean_time",
+               "mean_time_moved"],
+        headers=["condition", "method", "runs", "initial view 95% & correct (%)",
+                 "reached 95% & correct (%)", "correct final guess (%)", "mean time to 95% (s)",
+                 "mean time, initial view not enough (s)"])
+
+
+def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
+                 duration_sec=30.0, base_seed=0, size: TrainingSize = TrainingSize(), progress=True,
+                 **batch) -> list:
+    """Run (or resume) the whole protocol into ``out_dir``; write results.jsonl and table.md.
+
+    Returns the results lines of every job (see :func:`av_drake.batch.runner.run_batch`).
+    """
+    object_set = Path(object_set) if object_set else builtin_object_set()
+    model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
+                                  progress=progress)
+    out = make_out_dir(out_dir)
+    jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
+                         base_seed=base_seed, duration_sec=duration_sec)
+    path = out / "results.jsonl"
+    done_before = len({r["run_id"] for r in load_results(path) if r.get("error") is None})
+    start = time.perf_counter()
+    results = run_batch(recognition_job, jobs, path, progress=progress, **batch)
+    wall = time.perf_counter() - start
+    table = protocol_table([dict(r) for r in results])
+    workers = batch.get("workers", 1) if not batch.get("dask_scheduler") else "dask"
+    (out / "table.md").write_text(
+        TABLE_TITLE
+        + f"Object set: `{object_set}`; {len(jobs)} runs; time budget {duration_sec:g} s per run.\n\n"
+        + table + "\n\n"
+        f"Last invocation: {len(jobs) - min(done_before, len(jobs))} runs in {wall:.0f} s wall "
+        f"with workers={workers} ({done_before} already finished before it).\n")
+    return results
+
+
+def write_report(out_dir) -> str:
+    """Rewrite ``table.md`` from the runs already in ``results.jsonl``; return the table."""
+    path = Path(out_dir) / "results.jsonl"
+    if not path.is_file():
+        raise ValueError(f"--report-only: {path} does not exist")
+    table = protocol_table(load_results(path))
+    (Path(out_dir) / "table.md").write_text(TABLE_TITLE + "(report of the runs finished so far)\n\n" + table + "\n")
+    return table

@@ -1,0 +1,134 @@
+"""One active-recognition run: simulate the loop, summarise it, write its run folder."""
+
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+
+from av_drake.diagram_io import MeshcatRecording, write_graphviz
+from av_drake.experiment_common import logged_trajectory, make_out_dir, write_summary, write_trajectory_csv
+from av_drake.motion.esc_search import initial_heading
+from av_drake.perception.bag_of_features import BagOfFeatures
+from av_drake.recognition.loop import (
+    TRAJECTORY_COLUMNS, RecognitionLoop, RecognitionParams, build_recognition_loop)
+from av_drake.station import Scenario
+
+
+def _prime_recognizer(loop: RecognitionLoop, context):
+    """Run the recognizer once on the initial image so t = 0 already has a measurement."""
+    rec_ctx = loop.recognizer.GetMyMutableContextFromRoot(context)
+    update = loop.recognizer.EvalUniquePeriodicDiscreteUpdate(rec_ctx)
+    rec_ctx.SetDiscreteState(update)
+
+
+def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams):
+    """Simulate a built loop to the stop (95%) or the time budget.
+
+    ``passive`` is the initial view only: nothing is simulated past t = 0.
+
+    Returns
+    -------
+    summary : dict
+        The run's outcome (``initial_success``, ``success``, ``time_to_95``, ``final_guess``,
+        ...), without the scenario's keys (see :func:`run_recognition`).
+    trajectory : (N, len(TRAJECTORY_COLUMNS)) array, one row per loop period.
+    simulator : the Simulator, at the end of the run (its context holds the final state).
+    """
+    simulator = Simulator(loop.diagram)
+    context = simulator.get_mutable_context()
+    loop.station.set_joint_positions(loop.station.GetMyMutableContextFromRoot(context), loop.q0)
+    _prime_recognizer(loop, context)
+    rec_ctx = loop.recognizer.GetMyContextFromRoot(context)
+    p0 = np.array(loop.recognizer.GetOutputPort("probabilities").Eval(rec_ctx))
+    best0 = int(np.argmax(p0))
+    sup_ctx = loop.supervisor.GetMyContextFromRoot(context)
+
+    def monitor(root_context):
+        stopped, _ = loop.supervisor.stopped(loop.supervisor.GetMyContextFromRoot(root_context))
+        return EventStatus.ReachedTermination(loop.supervisor, "stop probability reached") if stopped \
+            else EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    duration = 0.0 if params.optimizer == "passive" else params.duration_sec
+    wall = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - wall
+    stopped, t_stop = loop.supervisor.stopped(sup_ctx)
+    p_end = np.array(loop.recognizer.GetOutputPort("probabilities").Eval(rec_ctx))
+    best_end = int(np.argmax(p_end))
+    max_p = np.maximum(np.array(loop.supervisor.GetOutputPort("max_probabilities").Eval(sup_ctx)), p0)
+    final_guess = int(np.argmax(max_p))
+    if params.optimizer == "passive":
+        final_guess = best0
+        stopped, t_stop = (p0[best0] >= params.stop_probability), (0.0 if p0[best0] >= params.stop_probability else None)
+    trajectory = logged_trajectory(loop.log, context, len(TRAJECTORY_COLUMNS))
+    names = loop.class_names
+    t_final = context.get_time()
+    summary = dict(
+        true_class=names[loop.true_class] if loop.true_class >= 0 else None,
+        initial_p_true=float(p0[loop.true_class]) if loop.true_class >= 0 else None,
+        initial_guess=names[best0],
+        initial_success=bool(p0[best0] >= params.stop_probability and best0 == loop.true_class),
+        success=bool(stopped and best_end == loop.true_class),
+        stopped_at_95=bool(stopped),
+        time_to_95=t_stop,
+        final_guess=names[final_guess],
+        correct_final=bool(final_guess == loop.true_class),
+        final_best_class=names[best_end],
+        final_p_best=float(p_end[best_end]),
+        sim_time=float(t_final),
+        wall_time=float(wall),
+        real_time_factor=float(t_final / wall) if wall > 0 and t_final > 0 else None,
+        viewsphere_center=[float(v) for v in loop.center],
+        viewsphere_radius=float(params.radius),
+        initial_heading=initial_heading(loop.station.scenario.seed),
+    )
+    return summary, trajectory, simulator
+
+
+def run_recognition(scenario: Scenario, params: RecognitionParams, model: BagOfFeatures, *,
+                    out_dir=None, meshcat=None, html=None) -> dict:
+    """One active-recognition run; with ``out_dir``, write the run folder. Returns the summary."""
+    loop = build_recognition_loop(scenario, params, model, meshcat=meshcat)
+    out = make_out_dir(out_dir) if out_dir is not None else None
+    if out is not None:
+        write_graphviz(loop.diagram, out)
+    recording = MeshcatRecording(meshcat, loop.station.visualizer) if (html and meshcat is not None) else None
+    summary, trajectory, simulator = simulate_recognition(loop, params)
+    summary = dict(
+        object=scenario.object or loop.station.object_spec.name,
+        object_set=str(scenario.object_set_path()),
+        platform_angle_deg=scenario.platform_angle_deg,
+        occlusion=bool(scenario.occluder.enabled),
+        lighting=scenario.lighting,
+        optimizer=params.optimizer,
+        seed=scenario.seed,
+        **summary,
+    )
+    if out is not None:
+        _write_run_folder(out, loop, simulator, summary, trajectory)
+        if recording is not None:
+            recording.save(html)
+    return summary
+
+
+def _write_run_folder(out, loop, simulator, summary, trajectory):
+    import cv2
+
+    from av_drake.recognition.plots import plot_recognition_run
+
+    write_summary(out, summary)
+    write_trajectory_csv(out, TRAJECTORY_COLUMNS, trajectory, labels={"best_class": loop.class_names})
+    context = simulator.get_context()
+    station_ctx = loop.station.GetMyContextFromRoot(context)
+    last = np.asarray(loop.station.GetOutputPort("camera.color_image").Eval(station_ctx).data)
+    cv2.imwrite(str(out / "last_image.png"), cv2.cvtColor(last, cv2.COLOR_RGBA2BGR))
+    # The first image: re-render the initial configuration.
+    first_ctx = loop.station.CreateDefaultContext()
+    loop.station.set_joint_positions(first_ctx, loop.q0)
+    first = np.asarray(loop.station.GetOutputPort("camera.color_image").Eval(first_ctx).data)
+    cv2.imwrite(str(out / "first_image.png"), cv2.cvtColor(first, cv2.COLOR_RGBA2BGR))
+    plot_recognition_run(out, trajectory, summary, loop.class_names)
+
+
