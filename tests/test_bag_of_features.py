@@ -17,8 +17,8 @@ from av_drake.perception.bag_of_features import (
     BagOfFeaturesParams,
     ModelFormatError,
     SiftDescriber,
-    fit_platt,
 )
+from av_drake.perception.bof_training import fit_platt
 
 CLASS_NAMES = ["alpha", "beta", "gamma"]
 # Faces seen for each class; "shared" belongs to two classes.

@@ -5,34 +5,56 @@ The optimizer of Teixeira & Zak ("Analog neural nonderivative optimizers", IEEE 
 extremum seeking for robots in unstructured environments", IEEE T-ASE 15(4), 2018, eqs. 1-13).
 It turns one measured number f (to be *maximised*) into a 2-D velocity reference u.
 
-Structure (continuous-time block diagram of the paper, discretised here at ``period_sec``):
+The paper's equations (Calli et al. 2018, section II-A; text in ``shared/papers/``):
 
-* error (eq. 2)            e = f_p - f      (how far the measurement lies below the peak)
-* peak detector (eq. 3)    f_p follows f upwards at slope at most M, holds when f falls,
-                           and is pulled down at slope W while the W switch is on;
-* hysteresis switches      h_1 in {-U, +U}: +U once e >= delta_1, -U once e <= -delta_1,
-  (eqs. 5-7)               h_2 in {0, U}:   U once e >= delta_2,  0 once e <= -delta_2,
-                           h_3 in {0, U}:   U once e >= delta_3,  0 once e <= -delta_3,
-                           otherwise each keeps its previous state (the hysteresis memory);
-* output (eq. 8)           u = (h_1, 0) if h_2 = 0; (0, -U) if h_2 = U, h_3 = 0;
-                           (0, +U) if h_2 = h_3 = U  (the switches are nested: h_3 only acts
-                           while h_2 is on);
-* W switch (eq. 12)        f_w in {0, W}: W once e >= Delta (start of a reset), 0 once
-                           e <= -Delta (end of the reset, by then every switch is back in
-                           its first state because -Delta < -delta_3 < -delta_2 < -delta_1).
+* eq. 1   f_r = f_p + f_w          reference: peak detector plus W-switch output;
+* eq. 2   e = f_r - f              error;
+* eq. 3   df_p/dt = M if e < 0, else 0        (the peak detector only rises);
+* eq. 4   |df/dt| < M              (the peak detector can follow the objective);
+* eqs. 5-7 hysteresis switches with memory ("previous state" inside +-delta_i):
+          u_1 = -U if e < -delta_1, U if e > delta_1;
+          u_2 = 0 if e < -delta_2, -U if e > delta_2;
+          u_3 = 0 if e < -delta_3, 2U if e > delta_3;
+* eq. 8   u = (u_1 + u_2, u_2 + u_3);
+* eq. 9   initial state (u_1, u_2, u_3) = (-U, 0, 0);
+* eqs. 10-11  delta_1 < delta_2 < delta_3 < Delta;
+* eq. 12  df_w/dt = -W if e > Delta, 0 if e < -Delta, previous otherwise (the W switch);
+* eq. 13  dx_r/dt = u              (the velocity reference; here the viewsphere integrator).
+
+How this module implements them (discretised at ``period_sec``):
+
+* ``f_p`` in the state is the paper's reference f_r (eq. 1): the paper's f_w only ever ramps
+  f_r down (eq. 12, at slope W while the W switch is on) and its f_p only ramps f_r up (eq. 3,
+  at slope M while e < 0), so one variable carries both: during a reset it falls by W h per
+  sample; otherwise it rises towards f by at most M h and *never past f* (the discrete form of
+  eq. 3, which in continuous time stops rising when e reaches 0) and holds while f is below.
+  ``f_w`` in the state is the W switch's slope state (0 or W), i.e. -df_w/dt of eq. 12.
+* e = f_p - f (eq. 2), the drop of the measurement below the reference.
+* switches h_1 in {-U, U}, h_2 in {0, U}, h_3 in {0, U} (eqs. 5-7), each switching at
+  e >= delta_i / e <= -delta_i (the paper's strict inequalities; the same except on the
+  boundary);
+* output (eq. 8, see *Deviation* below): u = (h_1, 0) if h_2 = 0; (0, -U) if h_2 = U and
+  h_3 = 0; (0, U) if h_2 = h_3 = U;
+* W switch (eq. 12): on once e >= Delta (a reset starts: one full NN-ESC cycle, counted in
+  ``cycles``), off once e <= -Delta (by then every switch is back in its first state,
+  because -Delta < -delta_3 < -delta_2 < -delta_1).
 
 So with a steadily falling objective the output walks through the four search directions
 (-U,0) -> (U,0) -> (0,-U) -> (0,U) as e passes delta_1, delta_2, delta_3 (a coordinate search
-that keeps a direction as long as f does not drop by more than the hysteresis width); past
-Delta every direction has failed and the W switch resets the peak detector, which starts a new
-cycle from the current point. A rise of f faster than M makes e negative and returns the
-switches to their first state.
+that keeps a direction as long as f does not drop by more than the hysteresis width), exactly
+as eq. 8 gives while e rises; past Delta every direction has failed and the W switch resets
+the reference, which starts a new cycle from the current point. A rise of f faster than M
+makes e negative and returns the switches to their first state.
 
-The paper's figures give the equations as block diagrams of analog "neurons"; the published
-text was not available while writing this module, so the discrete equations above are a
-reconstruction from the behaviour the paper describes and from the parameter set of the
-authors' own ROS package ``esc_nn`` (A = U, M, B = W, ddelta_1..3, delta = Delta). The
-equation numbers in comments refer to the roles above.
+Deviation from eq. 8 (documented, not changed): the paper sums the switch outputs,
+u = (u_1 + u_2, u_2 + u_3). While e rises the switches flip in the nested order and both
+forms give the same four directions. While e *falls* (a reset, or f rising again) the paper's
+u_1 flips back first, so its sum passes through (-2U, -U), (-2U, U) and (-U, 2U) (speeds up to
+sqrt(5) U) before reaching (-U, 0); this module keeps the second-axis direction (0, -+U) until
+h_2 flips back and then returns (h_1, 0) = (-U, 0), so its speed is always U. This
+reconstruction was written before the paper's text was available, from the behaviour the
+paper describes and the parameter set of the authors' ROS package ``esc_nn`` (A = U, M,
+B = W, ddelta_1..3, delta = Delta); the equation numbers in the code refer to the list above.
 
 Discretisation and timing
 -------------------------
@@ -201,8 +223,8 @@ def step_state(params: NnEscParams, period_sec: float, x: np.ndarray, f: float) 
         x_next[_CYCLES] = 0.0
         return x_next
 
-    f_p = x[_FP]
-    e = f_p - f  # eq. 2: drop of the measurement below the detected peak
+    f_p = x[_FP]  # the paper's reference f_r = f_p + f_w (eq. 1)
+    e = f_p - f  # eq. 2: drop of the measurement below the reference
     # Eqs. 5-7: nested hysteresis switches with "previous state" memory.
     h1 = _hysteresis(e, p.delta1, x[_H1], -p.U, p.U)
     h2 = _hysteresis(e, p.delta2, x[_H2], 0.0, p.U)
@@ -211,16 +233,17 @@ def step_state(params: NnEscParams, period_sec: float, x: np.ndarray, f: float) 
     f_w = _hysteresis(e, p.Delta, x[_FW], 0.0, p.W)
     if f_w > 0.0 and x[_FW] == 0.0:
         x_next[_CYCLES] += 1.0
-    # Eq. 8: switch 3 only acts while switch 2 has moved the search to the second axis.
+    # Eq. 8, nested form (see the module docstring): switch 3 only acts while switch 2 has
+    # moved the search to the second axis; equal to the paper's sum while e rises.
     if h2 == 0.0:
         u = (h1, 0.0)
     elif h3 == 0.0:
         u = (0.0, -p.U)
     else:
         u = (0.0, p.U)
-    # Eq. 3: peak detector. During a reset the W switch drives it down (so e falls to
-    # -Delta and every switch returns to its first state); otherwise it rises towards f at
-    # slope at most M, never past f, and holds while f is below it.
+    # Eqs. 3 and 12 on the reference: during a reset the W switch drives it down at W (so e
+    # falls to -Delta and every switch returns to its first state); otherwise it rises
+    # towards f at slope at most M (eq. 3, e < 0), never past f, and holds while f is below.
     h = period_sec
     if f_w > 0.0:
         f_p_next = f_p - f_w * h

@@ -9,6 +9,19 @@ of the best class) plus two logarithmic barriers:
   optimizer restarts). It makes a stale region look worse and worse so the NN-ESC's W switch
   fires and the search moves on.
 
+Against the paper (Calli et al. 2018, eqs. 14-16, text in ``shared/papers/``)
+---------------------------------------------------------------------------
+* Eq. 14 is implemented as written: f = f_g + f_s + f_o.
+* Eq. 15 sums mu_w ln(r_sn - w_sn) over the k degrees of freedom of the robot's state. Here
+  the barrier is over any list of one-sided bounds on measured values; the loops bound the
+  viewsphere elevation and azimuth from both sides (four terms), and every term is floored
+  (see *Floors*), which the paper does not specify.
+* Eq. 16: the paper's tau_p is "the elapsed time since the maximum value of f_g is measured
+  in the current state of the optimizer". Here "the current state" is read as "since the
+  optimizer last (re)started" (the ``restart`` input, driven by the recognition supervisor
+  when the best class changes); tau_p is not reset when the NN-ESC changes direction or
+  starts a W-switch cycle. Past tau_o the term is floored, as in eq. 15.
+
 Sign convention of the workspace bounds
 ---------------------------------------
 Each bound is ``WorkspaceBound(limit, side)`` applied to one measured value w_n (e.g. the

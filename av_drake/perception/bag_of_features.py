@@ -50,22 +50,16 @@ flat, distribution.  ``num_features`` is 0 so a caller can tell.
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-import cv2
 import numpy as np
-from scipy.optimize import minimize
+
+from av_drake.perception.sift import DESCRIPTOR_SIZE, SiftDescriber
 
 FORMAT_NAME = "av_drake.bag_of_features"
 FORMAT_VERSION = 2  # 2: scores in margin units, softmax of Platt logits
-DESCRIPTOR_SIZE = 128  # SIFT descriptor length
-_JSON_FILE = "model.json"
-_ARRAYS_FILE = "arrays.npz"
 _ARRAY_NAMES = (
     "vocabulary",
     "support_vectors",
@@ -176,19 +170,6 @@ class RecognitionResult:
     num_features: int
 
 
-def _check_image(image) -> np.ndarray:
-    """Return ``image`` as an (H, W, 3|4) uint8 array or raise ValueError."""
-    a = np.asarray(image)
-    if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] not in (3, 4):
-        raise ValueError(
-            "image must be an (H, W, 3) or (H, W, 4) uint8 RGB(A) array, got "
-            f"shape={a.shape} dtype={a.dtype}"
-        )
-    if a.shape[0] < 1 or a.shape[1] < 1:
-        raise ValueError(f"image must not be empty, got shape={a.shape}")
-    return a
-
-
 def _squared_distances(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """(N, M) squared Euclidean distances between rows of x (N, D) and y (M, D), clipped >= 0."""
     d2 = (
@@ -197,61 +178,6 @@ def _squared_distances(x: np.ndarray, y: np.ndarray) -> np.ndarray:
         - 2.0 * (x @ y.T)
     )
     return np.maximum(d2, 0.0)
-
-
-def _sigmoid_neg(z: np.ndarray) -> np.ndarray:
-    """Numerically stable ``1 / (1 + exp(z))``."""
-    z = np.asarray(z, float)
-    out = np.empty_like(z)
-    pos = z >= 0
-    ez = np.exp(-z[pos])
-    out[pos] = ez / (1.0 + ez)
-    out[~pos] = 1.0 / (1.0 + np.exp(z[~pos]))
-    return out
-
-
-def fit_platt(scores: np.ndarray, positive: np.ndarray) -> tuple[float, float]:
-    """Fit Platt's sigmoid ``P(y=1 | s) = 1 / (1 + exp(A s + B))`` by maximum likelihood.
-
-    Uses Platt's regularised targets ``t+ = (N+ + 1)/(N+ + 2)``, ``t- = 1/(N- + 2)``
-    (Platt 1999, eq. 4; Lin, Lin & Weng 2007), which keep ``A`` finite on separable data.
-
-    Parameters
-    ----------
-    scores : (N,) float
-        Raw SVM scores of the calibration samples.
-    positive : (N,) bool
-        Whether each sample belongs to the class.
-
-    Returns
-    -------
-    (A, B) : floats, ``A < 0`` when higher scores mean the class.
-    """
-    s = np.asarray(scores, float)
-    y = np.asarray(positive, bool)
-    if s.ndim != 1 or s.shape != y.shape:
-        raise ValueError(f"scores and positive must be (N,) arrays, got {s.shape} and {y.shape}")
-    n_pos, n_neg = int(y.sum()), int((~y).sum())
-    if n_pos == 0 or n_neg == 0:
-        raise ValueError(
-            f"Platt scaling needs positive and negative samples, got {n_pos} and {n_neg}"
-        )
-    t = np.where(y, (n_pos + 1.0) / (n_pos + 2.0), 1.0 / (n_neg + 2.0))
-
-    def nll(ab):
-        z = ab[0] * s + ab[1]
-        # -log p = log(1 + exp(z)), -log(1 - p) = log(1 + exp(-z)), p = 1 / (1 + exp(z))
-        loss = t * np.logaddexp(0.0, z) + (1.0 - t) * np.logaddexp(0.0, -z)
-        p = _sigmoid_neg(z)
-        dz = t * (1.0 - p) - (1.0 - t) * p
-        return float(loss.sum()), np.array([np.dot(dz, s), dz.sum()])
-
-    b0 = np.log((n_neg + 1.0) / (n_pos + 1.0))
-    res = minimize(nll, np.array([0.0, b0]), jac=True, method="BFGS")
-    a, b = (float(v) for v in res.x)
-    if not (np.isfinite(a) and np.isfinite(b)):
-        raise ValueError(f"Platt fit diverged: A={a!r}, B={b!r}")
-    return a, b
 
 
 class BagOfFeatures:
@@ -457,6 +383,8 @@ class BagOfFeatures:
             or too few descriptors for the vocabulary.
         """
         params = params or BagOfFeaturesParams()
+        from av_drake.perception.bof_training import _check_labels
+
         _check_labels("train", train_images, train_labels, len(class_names))
         _check_labels("calib", calib_images, calib_labels, len(class_names))
         describe = SiftDescriber(params)
@@ -485,88 +413,10 @@ class BagOfFeatures:
         """As :meth:`fit`, from per-image descriptors (N_i, 128) made by :class:`SiftDescriber`
         with the same ``params`` (lets a caller describe views as it renders them instead of
         keeping every image in memory; uint8 descriptors are fine, SIFT's are integers)."""
-        from sklearn.cluster import MiniBatchKMeans
-        from sklearn.svm import SVC
-        from threadpoolctl import threadpool_limits
+        from av_drake.perception.bof_training import fit_descriptors
 
-        params = params or BagOfFeaturesParams()
-        names = [str(n) for n in class_names]
-        k = len(names)
-        if k < 2 or len(set(names)) != k:
-            raise ValueError(f"class_names must be >= 2 distinct names, got {names!r}")
-        y_train = _check_labels("train", train_descriptors, train_labels, k)
-        y_calib = _check_labels("calib", calib_descriptors, calib_labels, k)
-        json.dumps(metadata or {})  # fail now, not at save time, on unserialisable metadata
-        train_desc = [_check_descriptors(d) for d in train_descriptors]
-        calib_desc = [_check_descriptors(d) for d in calib_descriptors]
-        all_desc = np.concatenate(train_desc, axis=0)
-        v = params.vocabulary_size
-        if all_desc.shape[0] < v:
-            raise ValueError(
-                f"training images give {all_desc.shape[0]} descriptors, fewer than "
-                f"vocabulary_size={v}"
-            )
-        rng = np.random.default_rng(params.seed)
-        if all_desc.shape[0] > params.max_kmeans_descriptors:
-            pick = rng.choice(all_desc.shape[0], params.max_kmeans_descriptors, replace=False)
-            all_desc = all_desc[np.sort(pick)]
-        # One thread: the result then cannot depend on the machine's core count, and
-        # oversubscribed OpenMP threads on a busy machine are many times slower.
-        with threadpool_limits(limits=1):
-            kmeans = MiniBatchKMeans(
-                n_clusters=v, random_state=params.seed, n_init=1, batch_size=4096
-            ).fit(all_desc)
-        vocabulary = kmeans.cluster_centers_.astype(np.float32)
-
-        # A provisional model with the vocabulary only, to reuse histogram().
-        helper = cls._vocabulary_only(params, names, vocabulary)
-        x_train = np.stack([helper.histogram(d) for d in train_desc])
-        gamma = (
-            float(params.svm_gamma)
-            if params.svm_gamma is not None
-            else 1.0 / (v * max(float(x_train.var()), 1e-12))
-        )
-
-        n = x_train.shape[0]
-        dual_full = np.zeros((n, k))
-        intercept = np.zeros(k)
-        for c in range(k):
-            svc = SVC(
-                C=params.svm_c,
-                kernel="rbf",
-                gamma=gamma,
-                class_weight="balanced" if params.balanced else None,
-            ).fit(x_train, (y_train == c).astype(int))
-            # For a binary SVC, dual_coef_ and intercept_ are signed so that a positive
-            # decision means classes_[1], which is label 1 (class c).
-            dual_full[svc.support_, c] = svc.dual_coef_[0]
-            intercept[c] = svc.intercept_[0]
-        used = np.flatnonzero(np.any(dual_full != 0.0, axis=1))
-        sv = x_train[used]
-        dual = dual_full[used]
-        gram = np.exp(-gamma * _squared_distances(sv, sv))
-        # ||w_k||^2 = a_k^T K a_k in the RBF feature space.
-        w_norm = np.sqrt(np.maximum(np.einsum("ik,ij,jk->k", dual, gram, dual), 1e-24))
-
-        unit = np.ones(k)
-        model = cls(
-            params=params,
-            class_names=names,
-            vocabulary=vocabulary,
-            support_vectors=sv,
-            dual_coef=dual,
-            intercept=intercept,
-            gamma=gamma,
-            w_norm=w_norm,
-            platt_a=-unit,
-            platt_b=0.0 * unit,
-            metadata=metadata,
-        )
-        calib_scores = model.decision_function(np.stack([model.histogram(d) for d in calib_desc]))
-        ab = [fit_platt(calib_scores[:, c], y_calib == c) for c in range(k)]
-        model.platt_a = np.array([a for a, _ in ab])
-        model.platt_b = np.array([b for _, b in ab])
-        return model
+        return fit_descriptors(cls, train_descriptors, train_labels, calib_descriptors, calib_labels,
+                               class_names, params, metadata=metadata)
 
     @classmethod
     def _vocabulary_only(cls, params, names, vocabulary) -> "BagOfFeatures":
@@ -587,25 +437,13 @@ class BagOfFeatures:
 
     # ------------------------------------------------------------------ persistence
     def save(self, directory) -> Path:
-        """Write the model into ``directory`` (created if needed); return its path."""
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        arrays_path = out / _ARRAYS_FILE
-        np.savez(arrays_path, **{name: getattr(self, name) for name in _ARRAY_NAMES})
-        doc = {
-            "format": FORMAT_NAME,
-            "format_version": FORMAT_VERSION,
-            "params": dataclasses.asdict(self.params),
-            "class_names": self.class_names,
-            "vocabulary_size": self.params.vocabulary_size,
-            "num_classes": self.num_classes,
-            "num_support_vectors": int(self.support_vectors.shape[0]),
-            "gamma": self.gamma,
-            "arrays_sha256": _sha256(arrays_path),
-            "metadata": self.metadata,
-        }
-        (out / _JSON_FILE).write_text(json.dumps(doc, indent=2, sort_keys=True))
-        return out
+        """Write the model into ``directory`` (created if needed); return its path.
+
+        See :func:`av_drake.perception.bof_files.save_model` (``model.json`` + ``arrays.npz``).
+        """
+        from av_drake.perception.bof_files import save_model
+
+        return save_model(self, directory)
 
     @classmethod
     def load(cls, directory) -> "BagOfFeatures":
@@ -616,84 +454,12 @@ class BagOfFeatures:
         ModelFormatError
             If the folder has no model, the files are corrupt (bad JSON, checksum
             mismatch, unreadable arrays), the format is not ours, the version differs,
-            or the arrays do not match the declared vocabulary size and classes.
+            or the arrays do not match the declared vocabulary size and classes
+            (see :func:`av_drake.perception.bof_files.load_model`).
         """
-        folder = Path(directory)
-        json_path, arrays_path = folder / _JSON_FILE, folder / _ARRAYS_FILE
-        if not json_path.is_file():
-            raise ModelFormatError(f"{folder} is not a bag-of-features model: no {_JSON_FILE}")
-        try:
-            doc = json.loads(json_path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise ModelFormatError(f"{json_path} is corrupt: {err}") from err
-        if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
-            found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-            raise ModelFormatError(
-                f"{json_path} is not a {FORMAT_NAME} model (format={found!r})"
-            )
-        if doc.get("format_version") != FORMAT_VERSION:
-            raise ModelFormatError(
-                f"{json_path} has format_version={doc.get('format_version')!r}; this "
-                f"av_drake reads version {FORMAT_VERSION}: retrain the model"
-            )
-        if not arrays_path.is_file():
-            raise ModelFormatError(f"{folder} has no {_ARRAYS_FILE}")
-        if _sha256(arrays_path) != doc.get("arrays_sha256"):
-            raise ModelFormatError(f"{arrays_path} is corrupt: its SHA-256 does not match {_JSON_FILE}")
-        try:
-            with np.load(arrays_path, allow_pickle=False) as z:
-                arrays = {name: np.array(z[name]) for name in _ARRAY_NAMES}
-            params = BagOfFeaturesParams(**doc["params"])
-            names = doc["class_names"]
-            gamma = doc["gamma"]
-            metadata = doc.get("metadata", {})
-        except (KeyError, TypeError, ValueError, OSError) as err:
-            raise ModelFormatError(f"{folder} is corrupt or incompatible: {err}") from err
-        declared_v = doc.get("vocabulary_size")
-        if declared_v != params.vocabulary_size or arrays["vocabulary"].shape[:1] != (declared_v,):
-            raise ModelFormatError(
-                f"{folder}: vocabulary size mismatch (declared {declared_v!r}, params "
-                f"{params.vocabulary_size!r}, vocabulary array {arrays['vocabulary'].shape})"
-            )
-        if doc.get("num_classes") != len(names):
-            raise ModelFormatError(
-                f"{folder}: num_classes={doc.get('num_classes')!r} but {len(names)} class names"
-            )
-        try:
-            return cls(params=params, class_names=names, gamma=gamma, metadata=metadata, **arrays)
-        except ValueError as err:
-            raise ModelFormatError(f"{folder} is incompatible: {err}") from err
+        from av_drake.perception.bof_files import load_model
 
-
-class SiftDescriber:
-    """Callable turning an (H, W, 3|4) uint8 RGB(A) image into SIFT descriptors (N, 128) float32.
-
-    Grey conversion, resizing to ``params.working_width`` (if set) times
-    ``params.image_scale``, then OpenCV SIFT keeping the ``params.max_features`` strongest
-    keypoints.
-    """
-
-    def __init__(self, params: BagOfFeaturesParams):
-        self.image_scale = float(params.image_scale)
-        self.working_width = params.working_width
-        self._sift = cv2.SIFT_create(nfeatures=int(params.max_features))
-
-    def __call__(self, image) -> np.ndarray:
-        image = _check_image(image)
-        code = cv2.COLOR_RGBA2GRAY if image.shape[2] == 4 else cv2.COLOR_RGB2GRAY
-        gray = cv2.cvtColor(image, code)
-        scale = self.image_scale
-        if self.working_width is not None:
-            scale *= self.working_width / gray.shape[1]
-        if scale != 1.0:
-            w = max(1, int(round(gray.shape[1] * scale)))
-            h = max(1, int(round(gray.shape[0] * scale)))
-            interpolation = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
-            gray = cv2.resize(gray, (w, h), interpolation=interpolation)
-        _, desc = self._sift.detectAndCompute(gray, None)
-        if desc is None:
-            return np.zeros((0, DESCRIPTOR_SIZE), np.float32)
-        return desc.astype(np.float32, copy=False)
+        return load_model(directory, cls=cls)
 
 
 def _check_descriptors(descriptors) -> np.ndarray:
@@ -702,23 +468,3 @@ def _check_descriptors(descriptors) -> np.ndarray:
     if d.ndim != 2 or d.shape[1] != DESCRIPTOR_SIZE:
         raise ValueError(f"descriptors must be (N, {DESCRIPTOR_SIZE}), got shape={d.shape}")
     return d.astype(np.float32, copy=False)
-
-
-def _check_labels(which: str, images, labels, k: int) -> np.ndarray:
-    """Labels (N,) int checked against the images (or descriptor sets) and the K classes."""
-    y = np.asarray(labels)
-    if y.ndim != 1 or len(images) != y.shape[0]:
-        raise ValueError(f"{which}: {len(images)} images but labels of shape {y.shape}")
-    if y.size == 0 or not np.issubdtype(y.dtype, np.integer):
-        raise ValueError(f"{which}_labels must be a non-empty int sequence, got dtype={y.dtype}")
-    if y.min() < 0 or y.max() >= k:
-        raise ValueError(f"{which}_labels must be in [0, {k}), got range [{y.min()}, {y.max()}]")
-    missing = sorted(set(range(k)) - set(y.tolist()))
-    if missing:
-        raise ValueError(f"{which} set has no images of classes {missing}")
-    return y.astype(int)
-
-
-def _sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()

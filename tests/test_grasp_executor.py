@@ -1,0 +1,124 @@
+"""The grasp executor's decisions as pure functions (no Context, no simulation)."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from av_drake.grasping.executor import (
+    ALIGN, APPROACH, CLOSE, DONE, FAILED, HOLD, LIFT, OPTIMIZE, RETURN, ExecutorState, executor_step,
+    plan_grasp)
+from av_drake.grasping.params import GraspingParams
+from av_drake.perception.efd_grasp import Grasp
+from av_drake.station.grasp_station import GRIPPER_MAX_WIDTH, GRIPPER_MIN_WIDTH
+
+X_CG = RigidTransform([0.0, 0.0, 0.1])  # grasp centre 10 cm ahead of the camera
+LOOKING_DOWN = RotationMatrix.MakeXRotation(np.pi)
+
+
+def _step(x, t, *, quality=0.0, cycles=0.0, X_WC=RigidTransform(), params=None, decided=None):
+    calls = []
+
+    def decide(x, t):
+        calls.append(t)
+        return decided if decided is not None else ExecutorState(phase=FAILED, t0=t)
+
+    new = executor_step(x, t, quality=quality, cycles=cycles, X_WC=X_WC,
+                        params=params or GraspingParams(), X_CG=X_CG, decide=decide)
+    return new, calls
+
+
+def test_search_keeps_the_best_view_until_a_cycle_completes():
+    x0 = ExecutorState()
+    here = RigidTransform([0.1, 0.2, 0.3])
+    x1, calls = _step(x0, 0.5, quality=2.0, X_WC=here)
+    assert x1.phase == OPTIMIZE and x1.best_quality == 2.0 and not calls
+    np.testing.assert_allclose(x1.X_best, here.GetAsMatrix4())
+    x2, _ = _step(x1, 0.6, quality=1.0, X_WC=RigidTransform([0.5, 0.0, 0.3]))
+    np.testing.assert_allclose(x2.X_best, here.GetAsMatrix4())  # a worse view is not kept
+    # One NN-ESC cycle: return to the best view (grasp_view="best").
+    elsewhere = RigidTransform([0.4, 0.2, 0.3])
+    x3, calls = _step(x2, 5.0, quality=1.0, cycles=1.0, X_WC=elsewhere)
+    assert x3.phase == RETURN and x3.decision_cycles == 1.0 and not calls
+    np.testing.assert_allclose(x3.X_start, elsewhere.GetAsMatrix4())
+    np.testing.assert_allclose(x3.X_goal, here.GetAsMatrix4())
+    # The decision waits for the segment and the settle time, then grasps from there.
+    p = GraspingParams()
+    _, calls = _step(x3, 5.0 + x3.duration + p.settle_sec - 0.01)
+    assert not calls
+    _, calls = _step(x3, 5.0 + x3.duration + p.settle_sec + 0.01)
+    assert len(calls) == 1
+
+
+@pytest.mark.parametrize("params", [GraspingParams(optimizer="passive"), GraspingParams(grasp_view="final")])
+def test_passive_and_final_view_decide_at_once(params):
+    # The passive baseline has no search budget; "final" grasps where the search stopped.
+    cycles = 0.0 if params.optimizer == "passive" else 1.0
+    _, calls = _step(ExecutorState(), 0.0, cycles=cycles, params=params)
+    assert calls == [0.0]
+
+
+def test_budget_ends_the_search_without_a_cycle():
+    p = GraspingParams(optimize_budget_sec=3.0)
+    x, _ = _step(ExecutorState(), 2.9, params=p)
+    assert x.phase == OPTIMIZE
+    x, _ = _step(x, 3.0, params=p)
+    assert x.phase == RETURN
+
+
+def test_execution_phases_follow_each_other():
+    p = GraspingParams()
+    X_goal = RigidTransform(LOOKING_DOWN, [0.6, 0.0, 0.3])
+    x = ExecutorState(phase=ALIGN, t0=0.0, duration=1.0, X_start=X_goal.GetAsMatrix4(),
+                      X_goal=X_goal.GetAsMatrix4(), X_WG_grasp=RigidTransform(LOOKING_DOWN, [0.6, 0.0, 0.1]).GetAsMatrix4())
+    t = 1.0 + p.settle_sec + 0.01
+    x, _ = _step(x, t)
+    assert x.phase == APPROACH
+    # The approach ends with the grasp centre at the grasp point.
+    X_end = RigidTransform(x.X_goal) @ X_CG
+    np.testing.assert_allclose(X_end.translation(), [0.6, 0.0, 0.1], atol=1e-12)
+    x, _ = _step(x, t + x.duration + p.settle_sec + 0.01)
+    assert x.phase == CLOSE and x.width == GRIPPER_MIN_WIDTH
+    t = x.t0 + p.close_sec + 0.01
+    x, _ = _step(x, t)
+    assert x.phase == LIFT
+    assert RigidTransform(x.X_goal).translation()[2] - RigidTransform(x.X_start).translation()[2] == \
+        pytest.approx(p.lift_height)
+    x, _ = _step(x, x.t0 + x.duration + 0.01)
+    assert x.phase == HOLD
+    x, _ = _step(x, x.t0 + p.hold_sec + 0.01)
+    assert x.phase == DONE
+    same, _ = _step(x, x.t0 + 100.0)
+    assert same is x
+
+
+def _grasp(valid=True):
+    return Grasp(points=[[100.0, 120.0], [140.0, 120.0]], direction=[1.0, 0.0], quality=3.0, valid=valid,
+                 status="ok" if valid else "no_force_closure")
+
+
+def _plan(grasp, contacts, x=ExecutorState()):
+    X_WC = RigidTransform(LOOKING_DOWN, [0.6, 0.0, 0.4])
+    return plan_grasp(x, 2.0, grasp=grasp, contacts=contacts, X_WC=X_WC, q=np.zeros(6), cycles=1.0,
+                      params=GraspingParams(), X_CG=X_CG, support_z=0.03, tip_offset=0.02)
+
+
+def test_plan_grasp_goes_to_a_pregrasp_behind_the_grasp_point():
+    p_W = np.array([[0.58, 0.0, 0.15], [0.62, 0.0, 0.15]])
+    x = _plan(_grasp(), (p_W, np.array([1.0, 0.0, 0.0])))
+    assert x.phase == ALIGN and x.decision_time == 2.0 and x.decision_cycles == 1.0
+    assert x.grasp["width_m"] == pytest.approx(0.04)
+    X_WG = RigidTransform(x.X_WG_grasp)
+    np.testing.assert_allclose(X_WG.translation(), [0.6, 0.0, 0.15], atol=1e-12)
+    # Pre-grasp: the grasp centre `standoff` back along the approach axis (up, camera looks down).
+    X_pre_G = RigidTransform(x.X_goal) @ X_CG
+    np.testing.assert_allclose(X_pre_G.translation(), [0.6, 0.0, 0.15 + GraspingParams().standoff], atol=1e-12)
+    assert x.width == GRIPPER_MAX_WIDTH
+
+
+@pytest.mark.parametrize("grasp, contacts", [
+    (_grasp(valid=False), None),  # no force-closure grasp on this view
+    (_grasp(), None),  # the contacts could not be back-projected
+])
+def test_plan_grasp_fails_without_a_usable_grasp(grasp, contacts):
+    x = _plan(grasp, contacts, x=ExecutorState(phase=RETURN, decision_cycles=2.0))
+    assert x.phase == FAILED and x.decision_cycles == 2.0 and x.grasp["valid"] == grasp.valid
