@@ -87,6 +87,49 @@ def objective_factory(objective_params, period_sec):
     return make
 
 
+def add_trajectory_log(builder, signals, period_sec):
+    """A VectorLogSink named ``trajectory_log`` on the ``signals`` system's output, every period."""
+    from pydrake.systems.primitives import VectorLogSink
+
+    log = builder.AddSystem(VectorLogSink(signals.get_output_port().size(), publish_period=period_sec))
+    log.set_name("trajectory_log")
+    builder.Connect(signals.get_output_port(), log.get_input_port())
+    return log
+
+
+def start_run_folder(out_dir, diagram, *, meshcat=None, visualizer=None, html=None):
+    """Before a run: (the created folder with ``diagram.dot`` or None, a Meshcat recording or None)."""
+    from av_drake.diagram_io import MeshcatRecording, write_graphviz
+
+    out = make_out_dir(out_dir) if out_dir is not None else None
+    if out is not None:
+        write_graphviz(diagram, out)
+    recording = MeshcatRecording(meshcat, visualizer) if (html and meshcat is not None) else None
+    return out, recording
+
+
+def finish_run_folder(out, write_folder, recording=None, html=None) -> None:
+    """After a run: ``write_folder(out)`` and save the recording, if there is a folder."""
+    if out is not None:
+        write_folder(out)
+        if recording is not None:
+            recording.save(html)
+
+
+def timing_and_search_summary(*, sim_time, wall_time, center, radius, seed) -> dict:
+    """The summary keys every ESC-search run shares: times, viewsphere, initial heading."""
+    from av_drake.motion.esc_search import initial_heading
+
+    return dict(
+        sim_time=float(sim_time),
+        wall_time=float(wall_time),
+        real_time_factor=float(sim_time / wall_time) if wall_time > 0 and sim_time > 0 else None,
+        viewsphere_center=[float(v) for v in center],
+        viewsphere_radius=float(radius),
+        initial_heading=initial_heading(seed),
+    )
+
+
 def logged_trajectory(log_sink, root_context, n_columns: int) -> np.ndarray:
     """(N, n_columns) array: sample times, then the logged vector (empty if nothing logged)."""
     log = log_sink.FindLog(root_context)

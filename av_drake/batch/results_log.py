@@ -218,3 +218,31 @@ def _write_line(out, record: dict[str, Any]) -> None:
     out.write(_dumps(record) + "\n")
     out.flush()
     os.fsync(out.fileno())
+
+
+def run_seed(base_seed: int, condition: Mapping[str, Any]) -> int:
+    """A run's seed from its own parameters: stable across subsets, job order and workers.
+
+    Parameters
+    ----------
+    base_seed : int
+        The batch's ``--seed``.
+    condition : mapping str -> JSON value
+        The parameters that make the run (object, angle, ...); key order does not matter,
+        but ``60`` and ``60.0`` are different values, as in :func:`make_run_id`.
+
+    Returns
+    -------
+    int in [0, 2**31): the first 31 bits of the SHA-256 of the sorted-keys JSON of
+    ``{"base_seed": base_seed, **condition}`` (not Python's ``hash()``, which changes
+    between interpreter runs).
+    """
+    if isinstance(base_seed, bool) or not isinstance(base_seed, int):
+        raise ValueError(f"base_seed must be an int, got {base_seed!r}")
+    if "base_seed" in condition:
+        raise ValueError("the condition may not have a key named 'base_seed'")
+    try:
+        canonical = _dumps({"base_seed": base_seed, **condition}, sort_keys=True)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"condition {condition!r} is not JSON-serialisable: {exc}") from exc
+    return int.from_bytes(hashlib.sha256(canonical.encode("utf-8")).digest()[:4], "big") >> 1

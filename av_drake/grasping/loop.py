@@ -26,11 +26,11 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import LinearSystem, VectorLogSink
+from pydrake.systems.primitives import LinearSystem
 
 from av_drake.control.baselines import Passive
 from av_drake.control.nn_esc import NnEsc
-from av_drake.experiment_common import objective_factory
+from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.grasping.executor import GraspExecutor
 from av_drake.grasping.params import GraspingParams
 from av_drake.motion.esc_search import add_esc_search, initial_heading
@@ -219,9 +219,7 @@ def build_grasping_loop(scenario: Scenario, params: GraspingParams, *, meshcat=N
     builder.Connect(executor.GetOutputPort("phase"), signals.GetInputPort("phase"))
     builder.Connect(station.GetOutputPort("gripper.width"), signals.GetInputPort("gripper_width"))
     builder.Connect(station.GetOutputPort("object.pose"), signals.GetInputPort("object_pose"))
-    log = builder.AddSystem(VectorLogSink(len(TRAJECTORY_COLUMNS) - 1, publish_period=period))
-    log.set_name("trajectory_log")
-    builder.Connect(signals.get_output_port(), log.get_input_port())
+    log = add_trajectory_log(builder, signals, period)
 
     diagram = builder.Build()
     diagram.set_name("active_grasping")

@@ -8,14 +8,13 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
-from av_drake.diagram_io import MeshcatRecording, write_graphviz
 from av_drake.experiment_common import (
-    logged_trajectory, make_out_dir, pyplot, write_summary, write_trajectory_csv)
+    finish_run_folder, logged_trajectory, pyplot, start_run_folder, timing_and_search_summary, write_summary,
+    write_trajectory_csv)
 from av_drake.grasping.executor import DONE, FAILED, HOLD, PHASE_NAMES, ExecutorState
 from av_drake.grasping.loop import (
     TRAJECTORY_COLUMNS, GraspingLoop, build_grasping_loop, compress_quality, grasp_success)
 from av_drake.grasping.params import GraspingParams
-from av_drake.motion.esc_search import initial_heading
 from av_drake.perception.efd_grasp import Grasp
 from av_drake.perception.efd_grasp_system import EfdGraspScorerParams, score_depth_image
 from av_drake.station import Scenario
@@ -100,12 +99,8 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
         alignment_angle=decision.get("alignment_angle"),
         decision_time=float(x.decision_time),
         cycles=int(cycles if x.decision_time < 0 else x.decision_cycles),
-        sim_time=float(t_final),
-        wall_time=float(wall),
-        real_time_factor=float(t_final / wall) if wall > 0 and t_final > 0 else None,
-        viewsphere_center=[float(v) for v in loop.center],
-        viewsphere_radius=float(params.radius),
-        initial_heading=initial_heading(loop.station.scenario.seed),
+        **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
+                                    seed=loop.station.scenario.seed),
     )
     return summary, trajectory, simulator, x
 
@@ -113,10 +108,8 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
 def run_grasping(scenario: Scenario, params: GraspingParams, *, out_dir=None, meshcat=None, html=None) -> dict:
     """One active-grasping run; with ``out_dir``, write the run folder. Returns the summary."""
     loop = build_grasping_loop(scenario, params, meshcat=meshcat)
-    out = make_out_dir(out_dir) if out_dir is not None else None
-    if out is not None:
-        write_graphviz(loop.diagram, out)
-    recording = MeshcatRecording(meshcat, loop.station.visualizer) if (html and meshcat is not None) else None
+    out, recording = start_run_folder(out_dir, loop.diagram, meshcat=meshcat, visualizer=loop.station.visualizer,
+                                      html=html)
     summary, trajectory, simulator, x = simulate_grasping(loop, params)
     az, el = params.initial_view_deg()
     summary = dict(
@@ -130,10 +123,7 @@ def run_grasping(scenario: Scenario, params: GraspingParams, *, out_dir=None, me
         seed=scenario.seed,
         **summary,
     )
-    if out is not None:
-        _write_run_folder(out, loop, summary, trajectory, x)
-        if recording is not None:
-            recording.save(html)
+    finish_run_folder(out, lambda out: _write_run_folder(out, loop, summary, trajectory, x), recording, html)
     return summary
 
 

@@ -22,13 +22,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import VectorLogSink
 
 from av_drake.control.baselines import Passive, RandomWalk, ViewpointSweep, sweep_viewpoints
 from av_drake.control.nn_esc import NnEsc, NnEscParams
 from av_drake.control.objective import ObjectiveParams
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
-from av_drake.experiment_common import objective_factory
+from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
 from av_drake.perception.bag_of_features import BagOfFeatures
 from av_drake.perception.recognizer import Recognizer
@@ -278,9 +277,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model:
     builder.Connect(search.velocity, signals.GetInputPort("velocity"))
     builder.Connect(recognizer.GetOutputPort("probabilities"), signals.GetInputPort("probabilities"))
     builder.Connect(recognizer.GetOutputPort("best_class"), signals.GetInputPort("best_class"))
-    log = builder.AddSystem(VectorLogSink(len(TRAJECTORY_COLUMNS) - 1, publish_period=period))
-    log.set_name("trajectory_log")
-    builder.Connect(signals.get_output_port(), log.get_input_port())
+    log = add_trajectory_log(builder, signals, period)
 
     diagram = builder.Build()
     diagram.set_name("active_recognition")

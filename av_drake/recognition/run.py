@@ -6,9 +6,9 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
-from av_drake.diagram_io import MeshcatRecording, write_graphviz
-from av_drake.experiment_common import logged_trajectory, make_out_dir, write_summary, write_trajectory_csv
-from av_drake.motion.esc_search import initial_heading
+from av_drake.experiment_common import (
+    finish_run_folder, logged_trajectory, start_run_folder, timing_and_search_summary, write_summary,
+    write_trajectory_csv)
 from av_drake.perception.bag_of_features import BagOfFeatures
 from av_drake.recognition.loop import (
     TRAJECTORY_COLUMNS, RecognitionLoop, RecognitionParams, build_recognition_loop)
@@ -77,12 +77,8 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams):
         correct_final=bool(final_guess == loop.true_class),
         final_best_class=names[best_end],
         final_p_best=float(p_end[best_end]),
-        sim_time=float(t_final),
-        wall_time=float(wall),
-        real_time_factor=float(t_final / wall) if wall > 0 and t_final > 0 else None,
-        viewsphere_center=[float(v) for v in loop.center],
-        viewsphere_radius=float(params.radius),
-        initial_heading=initial_heading(loop.station.scenario.seed),
+        **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
+                                    seed=loop.station.scenario.seed),
     )
     return summary, trajectory, simulator
 
@@ -91,10 +87,8 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model: BagOfF
                     out_dir=None, meshcat=None, html=None) -> dict:
     """One active-recognition run; with ``out_dir``, write the run folder. Returns the summary."""
     loop = build_recognition_loop(scenario, params, model, meshcat=meshcat)
-    out = make_out_dir(out_dir) if out_dir is not None else None
-    if out is not None:
-        write_graphviz(loop.diagram, out)
-    recording = MeshcatRecording(meshcat, loop.station.visualizer) if (html and meshcat is not None) else None
+    out, recording = start_run_folder(out_dir, loop.diagram, meshcat=meshcat, visualizer=loop.station.visualizer,
+                                      html=html)
     summary, trajectory, simulator = simulate_recognition(loop, params)
     summary = dict(
         object=scenario.object or loop.station.object_spec.name,
@@ -106,10 +100,7 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model: BagOfF
         seed=scenario.seed,
         **summary,
     )
-    if out is not None:
-        _write_run_folder(out, loop, simulator, summary, trajectory)
-        if recording is not None:
-            recording.save(html)
+    finish_run_folder(out, lambda out: _write_run_folder(out, loop, simulator, summary, trajectory), recording, html)
     return summary
 
 

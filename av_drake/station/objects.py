@@ -166,8 +166,15 @@ def _parse_entry(entry, index: int, base: Path, path: Path) -> ObjectSpec:
     return ObjectSpec(name=name, mesh=mesh_path, **kwargs)
 
 
+_LOADED: dict = {}
+
+
 def load_object_set(path) -> ObjectSet:
-    """Read and validate an object-set YAML file.
+    """Read and validate an object-set YAML file (parsed once per process and file version).
+
+    The result is kept, keyed by the file's resolved path, modification time and size, so
+    validating a scenario, building its station and naming its objects read the YAML once;
+    an edited file is read again.
 
     Parameters
     ----------
@@ -188,6 +195,10 @@ def load_object_set(path) -> ObjectSet:
     """
     path = Path(path).resolve()
     try:
+        stat = path.stat()
+        key = (path, stat.st_mtime_ns, stat.st_size)
+        if key in _LOADED:
+            return _LOADED[key]
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as e:
         raise ValueError(f"object set {path}: cannot read file ({e})") from e
@@ -216,7 +227,8 @@ def load_object_set(path) -> ObjectSet:
             raise ValueError(f"object set {path}: duplicate object name {spec.name!r}")
         seen.add(spec.name)
         specs.append(spec)
-    return ObjectSet(path=path, objects=tuple(specs))
+    _LOADED[key] = ObjectSet(path=path, objects=tuple(specs))
+    return _LOADED[key]
 
 
 def _obj_vertices(mesh: Path) -> np.ndarray:
