@@ -93,12 +93,22 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    import shlex
+
+    from av_drake.batch.runner import BatchInterrupted, interrupted_message
+
+    argv = sys.argv[1:] if argv is None else list(argv)
     parser = _build_parser()
     args = parser.parse_args(argv)
     try:
         return args.func(args)
     except ValueError as e:
         parser.exit(2, f"av-drake: error: {e}\n")
+    except BatchInterrupted as e:
+        # Every finished run is in the results file: say so and how to go on, no traceback.
+        parser.exit(e.exit_code, interrupted_message(e, shlex.join(["av-drake", *argv])) + "\n")
+    except KeyboardInterrupt:
+        parser.exit(130, "av-drake: interrupted\n")
 
 
 if __name__ == "__main__":

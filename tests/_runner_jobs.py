@@ -36,6 +36,11 @@ def fail_while_marker(params):
     return square(params)
 
 
+def seeded_draw(params):
+    """A random number drawn from the job's seed (the draw a run's initial direction is)."""
+    return {"draw": float(np.random.default_rng(params["seed"]).uniform())}
+
+
 def returns_nan(params):
     """A run whose result cannot be written as strict JSON."""
     return {"y": float("nan")}
@@ -72,11 +77,31 @@ def sleepy(params):
 
 
 def main(results_path, n, sleep):
-    """Run a batch of ``sleepy`` jobs on 2 worker processes (for the SIGINT test)."""
-    from av_drake.batch.runner import expand_grid, run_batch
+    """Run a batch of ``sleepy`` jobs on 2 worker processes (for the SIGINT test).
+
+    Ends as ``av-drake`` does on an interrupt: the message on stderr and status 128 + signal.
+    """
+    import sys
+
+    from av_drake.batch.runner import BatchInterrupted, expand_grid, interrupted_message, run_batch
 
     jobs = expand_grid(x=list(range(n)), sleep=[sleep])
-    run_batch(sleepy, jobs, results_path, workers=2, progress=False)
+    try:
+        run_batch(sleepy, jobs, results_path, workers=2, progress=False)
+    except BatchInterrupted as e:
+        print(interrupted_message(e, "python -m tests._runner_jobs ..."), file=sys.stderr)
+        sys.exit(e.exit_code)
+
+
+def signal_self_at(params):
+    """Like square, but sends this process params["signal"] during the run x == stop_at."""
+    import signal
+    import time
+
+    if params["x"] == params["stop_at"]:
+        os.kill(os.getpid(), params["signal"])
+        time.sleep(5.0)  # the signal interrupts this
+    return square(params)
 
 
 if __name__ == "__main__":

@@ -42,3 +42,24 @@ def test_bad_options_are_named_before_anything_runs(argv, match, tmp_path, capsy
         main(argv)
     assert match in capsys.readouterr().err
     assert not (tmp_path / "x").exists() and not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("signum", [2, 15])  # SIGINT, SIGTERM
+def test_interrupted_protocol_exits_with_the_signal_status_and_the_resume_command(tmp_path, capsys,
+                                                                                  monkeypatch, signum):
+    from av_drake.batch.runner import run_batch
+    from av_drake.grasping import cli as grasping_cli
+    from tests import _runner_jobs as jobs_mod
+
+    def fake_protocol(out_dir, **kw):
+        jobs = [{"x": x, "stop_at": 1, "signal": signum} for x in range(3)]
+        return run_batch(jobs_mod.signal_self_at, jobs, out_dir / "results.jsonl", progress=False)
+
+    monkeypatch.setattr(grasping_cli, "run_grasp_protocol", fake_protocol)
+    argv = ["experiments", "grasping", "--out", str(tmp_path), "--only", "box", "--no-progress"]
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 128 + signum
+    err = capsys.readouterr().err
+    assert "1 of 3 runs done" in err and "Traceback" not in err
+    assert f"resume with: av-drake experiments grasping --out {tmp_path} --only box --no-progress" in err

@@ -229,3 +229,18 @@ def test_protocol_runs_and_resumes(tmp_path):
     again = gr.run_grasp_protocol(tmp_path, **kw)
     assert (tmp_path / "results.jsonl").read_text().splitlines() == lines
     assert again[0]["run_id"] == first[0]["run_id"]
+
+
+def test_a_runs_seed_does_not_depend_on_the_subset_or_the_order():
+    # The same run (object, orientation, pose) gets the same seed in the full grid and in an
+    # --only subset listed in another order; both methods of a condition share it.
+    full = gr.grasp_protocol_jobs(gr.default_grasp_object_set())
+    subset = gr.grasp_protocol_jobs(gr.default_grasp_object_set(), objects=["wine_glass", "beer_bottle"],
+                                    orientations=[240.0, 0.0, 120.0])
+    seed = {(j["object"], j["orientation_deg"], j["initial_pose"], j["optimizer"]): j["seed"] for j in full}
+    assert len(subset) == 24
+    for j in subset:
+        assert j["seed"] == seed[(j["object"], j["orientation_deg"], j["initial_pose"], j["optimizer"])]
+    assert len({j["seed"] for j in full}) == 36  # one per condition
+    other = gr.grasp_protocol_jobs(gr.default_grasp_object_set(), objects=["box"], base_seed=1)
+    assert {j["seed"] for j in other}.isdisjoint({j["seed"] for j in full})

@@ -193,3 +193,18 @@ def test_unreadable_object_set(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.main(["recognize", "--objects", str(bad)])
     assert "bad.yaml" in capsys.readouterr().err
+
+
+def test_a_runs_seed_does_not_depend_on_the_subset_or_the_order(tmp_path):
+    names = ["a", "b", "c"]
+    full = rec.protocol_jobs("set.yaml", "model", objects=names)
+    subset = rec.protocol_jobs("set.yaml", "model", objects=["c", "a"], angles=(300, 60), methods=("passive", "nn_esc"))
+    key = ("object", "platform_angle_deg", "occlusion", "lighting", "optimizer")
+    seed = {tuple(j[k] for k in key): j["seed"] for j in full}
+    assert subset and all(j["seed"] == seed[tuple(j[k] for k in key)] for j in subset)
+    # Every method of a condition shares its seed (the same initial direction).
+    by_condition = {}
+    for j in full:
+        by_condition.setdefault(tuple(j[k] for k in key[:4]), set()).add(j["seed"])
+    assert all(len(s) == 1 for s in by_condition.values())
+    assert len({next(iter(s)) for s in by_condition.values()}) == len(by_condition)

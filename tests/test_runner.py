@@ -1,6 +1,7 @@
 """Tests of the resumable batch runner (av_drake.batch.runner)."""
 
 import argparse
+import hashlib
 import concurrent.futures as cf
 import fcntl
 import json
@@ -16,12 +17,15 @@ from pathlib import Path
 import pytest
 
 from av_drake.batch.runner import (
+    BatchInterrupted,
     add_batch_arguments,
+    interrupted_message,
     batch_options,
     expand_grid,
     load_results,
     make_run_id,
     run_batch,
+    run_seed,
 )
 from tests import _runner_jobs as jobs_mod
 
@@ -370,9 +374,25 @@ def test_ctrl_c_stops_process_pool_promptly(tmp_path, signum):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert returncode != 0
-    assert "KeyboardInterrupt" in proc.stderr.read()
+    assert returncode == 128 + signum  # 130 for SIGINT, 143 for SIGTERM
+    err = proc.stderr.read()
+    assert "1 of 3 runs done" in err and "resume with:" in err
+    assert "Traceback" not in err
     assert [r["x"] for r in _lines(path)] == [0]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_in_process_says_how_far_it_got(tmp_path, signum):
+    path = tmp_path / "r.jsonl"
+    jobs = [dict(job, signal=int(signum)) for job in _grid(4, tmp_path, stop_at=2)]
+    with pytest.raises(BatchInterrupted) as info:
+        run_batch(jobs_mod.signal_self_at, jobs, path, progress=False)
+    assert info.value.signum == signum and info.value.exit_code == 128 + signum
+    assert (info.value.done, info.value.total) == (2, 4)
+    message = interrupted_message(info.value, "av-drake experiments x --out d")
+    assert f"2 of 4 runs done, kept in {path}" in message
+    assert message.endswith("resume with: av-drake experiments x --out d")
+    assert [r["x"] for r in _lines(path)] == [0, 1]
 
 
 # --- CLI flags -------------------------------------------------------------------------
@@ -401,3 +421,25 @@ def test_batch_flags_map_to_run_batch_options(tmp_path):
 def test_batch_flags_errors(argv, match):
     with pytest.raises(ValueError, match=match):
         batch_options(_parse(argv))
+
+
+# --- seeds from the run's own parameters -------------------------------------------------
+
+def test_run_seed_is_a_stable_function_of_the_condition():
+    a = run_seed(0, {"object": "box", "angle": 60.0})
+    assert a == run_seed(0, {"angle": 60.0, "object": "box"})  # key order does not matter
+    assert 0 <= a < 2 ** 31
+    assert a != run_seed(1, {"object": "box", "angle": 60.0})  # the base seed does
+    assert a != run_seed(0, {"object": "mug", "angle": 60.0})
+    # Fixed by the SHA-256 of the canonical JSON, not by this interpreter's hash():
+    digest = hashlib.sha256(b'{"base_seed":0,"object":"box"}').digest()
+    assert run_seed(0, {"object": "box"}) == int.from_bytes(digest[:4], "big") >> 1
+    with pytest.raises(ValueError, match="base_seed must be an int"):
+        run_seed(1.5, {})
+
+
+def test_job_seeds_do_not_depend_on_workers(tmp_path):
+    jobs = [{"x": x, "seed": run_seed(3, {"x": x})} for x in range(4)]
+    one = run_batch(jobs_mod.seeded_draw, jobs, tmp_path / "a.jsonl", progress=False)
+    two = run_batch(jobs_mod.seeded_draw, jobs[::-1], tmp_path / "b.jsonl", workers=2, progress=False)
+    assert {r["x"]: r["draw"] for r in one} == {r["x"]: r["draw"] for r in two}

@@ -45,10 +45,10 @@ from typing import Any
 
 from av_drake.batch.results_log import (
     RESERVED_KEYS, _dumps, _finished_records, _read_results, _repair_tail, _write_line, expand_grid,
-    load_results, make_run_id)
+    load_results, make_run_id, run_seed)
 
-__all__ = ["RESERVED_KEYS", "add_batch_arguments", "batch_options", "expand_grid", "load_results",
-           "make_run_id", "run_batch"]
+__all__ = ["RESERVED_KEYS", "BatchInterrupted", "add_batch_arguments", "batch_options", "expand_grid",
+           "load_results", "make_run_id", "run_batch", "run_seed"]
 
 try:
     import fcntl
@@ -157,6 +157,41 @@ def batch_options(args: argparse.Namespace) -> dict[str, Any]:
             "progress": not args.no_progress}
 
 
+class BatchInterrupted(KeyboardInterrupt):
+    """A batch stopped by Ctrl-C (SIGINT) or SIGTERM; every line written so far is complete.
+
+    Attributes
+    ----------
+    signum : int
+        The signal (``signal.SIGINT`` for Ctrl-C).
+    done, total : int
+        Runs with a successful line in the results file, and runs in the batch.
+    results_path : Path
+    """
+
+    def __init__(self, *, signum: int, done: int, total: int, results_path: Path):
+        super().__init__(f"signal {signum}: {done} of {total} runs done in {results_path}")
+        self.signum, self.done, self.total, self.results_path = int(signum), done, total, Path(results_path)
+
+    @property
+    def exit_code(self) -> int:
+        """The shell's status for death by this signal: 130 (SIGINT), 143 (SIGTERM)."""
+        return 128 + self.signum
+
+
+def interrupted_message(exc: BatchInterrupted, resume_command: str) -> str:
+    """What to print when a batch was interrupted: how far it got and how to go on."""
+    name = signal.Signals(exc.signum).name
+    return (f"interrupted ({name}): {exc.done} of {exc.total} runs done, kept in {exc.results_path}\n"
+            f"resume with: {resume_command}")
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C would raise KeyboardInterrupt."""
+
+    signum = signal.SIGTERM
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
     """Treat SIGTERM (``kill``, a CI time-out) like Ctrl-C, so pool workers are stopped too.
@@ -168,7 +203,7 @@ def _sigterm_as_interrupt():
         return
 
     def _raise(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
+        raise _Terminated(f"signal {signum}")
 
     previous = signal.signal(signal.SIGTERM, _raise)
     try:
@@ -230,9 +265,10 @@ def run_batch(
         line whose parameters differ from the job with the same ``run_id``.
     RuntimeError
         If another batch holds the results file.
-    KeyboardInterrupt
-        Re-raised after pending runs are cancelled and workers stopped; every line
-        written so far is complete, so rerunning the same call resumes the batch.
+    BatchInterrupted
+        (a KeyboardInterrupt) on Ctrl-C or SIGTERM, after pending runs are cancelled and
+        workers stopped; every line written so far is complete, so rerunning the same call
+        resumes the batch. It says how many runs are done and which signal stopped it.
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive int, got workers={workers!r}")
@@ -267,11 +303,18 @@ def run_batch(
         todo = [(run_id, params) for run_id, params in normalised if run_id not in finished]
         new: dict[str, dict[str, Any]] = {}
         if todo:
-            with _sigterm_as_interrupt():
-                _run_pending(run_fn, todo, out, new, n_total=len(normalised),
-                             n_done=len(normalised) - len(todo), workers=workers,
-                             executor=executor, dask_scheduler=dask_scheduler,
-                             use_pool=use_pool, progress=progress)
+            try:
+                with _sigterm_as_interrupt():
+                    _run_pending(run_fn, todo, out, new, n_total=len(normalised),
+                                 n_done=len(normalised) - len(todo), workers=workers,
+                                 executor=executor, dask_scheduler=dask_scheduler,
+                                 use_pool=use_pool, progress=progress)
+            except KeyboardInterrupt as exc:
+                if isinstance(exc, BatchInterrupted):
+                    raise
+                done = len(finished) + sum(1 for r in new.values() if r["error"] is None)
+                raise BatchInterrupted(signum=getattr(exc, "signum", signal.SIGINT), done=done,
+                                       total=len(normalised), results_path=path) from None
     return [new[run_id] if run_id in new else finished[run_id] for run_id, _ in normalised]
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from av_drake.batch.report import markdown_table
-from av_drake.batch.runner import run_batch
+from av_drake.batch.runner import run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
 from av_drake.grasping.run import run_grasping
@@ -44,16 +44,20 @@ def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientatio
                         initial_poses=(0, 1), base_seed=0, optimize_budget_sec=40.0) -> list:
     """The run grid of Table II: object x orientation x initial pose, for each method.
 
-    A condition gets the same seed for every method (the baseline does not use it).
+    A run's seed is :func:`~av_drake.batch.runner.run_seed` of ``base_seed`` and its
+    condition (object, orientation, initial pose): the same in any subset (``--only``), job
+    order or number of workers, and the same for both methods of a condition (the baseline
+    does not use it).
     """
     methods = [OPTIMIZER_ALIASES.get(m, m) for m in methods]
     names = list(objects) if objects else list(load_object_set(object_set).names)
     conditions = [(o, a, p) for o in names for a in orientations for p in initial_poses]
     jobs = []
-    for i, (obj, angle, pose) in enumerate(conditions):
+    for obj, angle, pose in conditions:
+        seed = run_seed(base_seed, dict(object=obj, orientation_deg=float(angle), initial_pose=int(pose)))
         for method in methods:
             jobs.append(dict(object_set=str(object_set), object=obj, orientation_deg=float(angle),
-                             initial_pose=int(pose), optimizer=method, seed=base_seed * 100000 + i,
+                             initial_pose=int(pose), optimizer=method, seed=seed,
                              optimize_budget_sec=float(optimize_budget_sec)))
     return jobs
 

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from av_drake.batch.report import markdown_table, mean_of, percent_of, summarize
-from av_drake.batch.runner import load_results, run_batch
+from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
@@ -47,17 +47,21 @@ def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, an
                   lighting_methods=("nn_esc", "passive"), base_seed=0, duration_sec=30.0) -> list:
     """The run grid: Table I (occlusion x angle x object) per method, plus a lighting table.
 
-    A condition (object, angle, occlusion, lighting) gets the same seed for every method,
-    so the methods are compared on the same initial directions.
+    A run's seed is :func:`~av_drake.batch.runner.run_seed` of ``base_seed`` and its
+    condition (object, angle, occlusion, lighting): the same in any subset (``--only``), any
+    job order and any number of workers, and the same for every method of a condition, so
+    the methods are compared on the same initial directions (the pairs of McNemar's test).
     """
     names = list(objects) if objects else list(load_object_set(object_set).names)
     conditions = [(o, a, occ, "nominal") for occ in (False, True) for a in angles for o in names]
     conditions += [(o, a, False, light) for light in ("dim", "side") for a in angles for o in names]
     jobs = []
-    for i, (obj, angle, occ, light) in enumerate(conditions):
+    for obj, angle, occ, light in conditions:
+        seed = run_seed(base_seed, dict(object=obj, platform_angle_deg=float(angle), occlusion=bool(occ),
+                                        lighting=light))
         for method in (methods if light == "nominal" else [m for m in methods if m in lighting_methods]):
             jobs.append(dict(object_set=str(object_set), object=obj, platform_angle_deg=angle, occlusion=occ,
-                             lighting=light, optimizer=method, seed=base_seed * 100000 + i,
+                             lighting=light, optimizer=method, seed=seed,
                              model_dir=str(model_dir), duration_sec=duration_sec))
     # Run the main comparison first (NN-ESC and passive, then the lighting table, then the
     # other baselines), so a batch stopped early has the most important rows complete.
