@@ -244,3 +244,23 @@ def test_a_runs_seed_does_not_depend_on_the_subset_or_the_order():
     assert len({j["seed"] for j in full}) == 36  # one per condition
     other = gr.grasp_protocol_jobs(gr.default_grasp_object_set(), objects=["box"], base_seed=1)
     assert {j["seed"] for j in other}.isdisjoint({j["seed"] for j in full})
+
+
+def test_report_only_rewrites_the_table_with_intervals_and_the_paired_test(tmp_path, capsys):
+    lines = []
+    for i, (obj, pose, nn, base) in enumerate([("box", 0, True, False), ("box", 1, True, True),
+                                              ("mug", 0, False, False), ("mug", 1, True, False)]):
+        for method, ok in (("nn_esc", nn), ("none", base)):  # an old results file says "none"
+            lines.append(json.dumps(dict(run_id=f"{i}-{method}", object_set="set.yaml", object=obj,
+                                         orientation_deg=0.0, initial_pose=pose, optimizer=method, seed=i,
+                                         optimize_budget_sec=40.0, success=ok, final_valid=True,
+                                         final_quality=1.0, physics_error=None, error=None)))
+    (tmp_path / "results.jsonl").write_text("\n".join(lines) + "\n")
+    args = argparse.ArgumentParser()
+    gr_cli.add_protocol_arguments(args)
+    assert gr_cli.protocol_from_args(args.parse_args(["--out", str(tmp_path), "--report-only"])) == 0
+    table = (tmp_path / "table.md").read_text()
+    assert "| overall" in table and "3/4 [30, 95]%" in table and "1/4 [5, 70]%" in table
+    # 2 runs only NN-ESC grasped, none only the baseline: p = 2 / 4.
+    assert "| all objects | passive  |           4 |" in table and "| 0.5" in table
+    assert table in capsys.readouterr().out + "\n"

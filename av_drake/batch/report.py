@@ -71,6 +71,28 @@ def percent_of(key: str) -> Metric:
     return lambda records: percent_true(record.get(key) for record in records)
 
 
+def percent_with_interval_of(key: str) -> Metric:
+    """Metric: ``"44.4 [34.6, 54.7]"``, the percentage of true ``key`` and its 95% Wilson interval."""
+    from av_drake.batch.stats import rate_with_interval
+
+    return lambda records: rate_with_interval([record.get(key) for record in records])
+
+
+def paired_comparison_table(rows: Sequence[Mapping[str, Any]], *, reference: str, outcome: str,
+                            group_header: str = "condition") -> str:
+    """Markdown table of :func:`av_drake.batch.stats.paired_comparisons` rows.
+
+    One line per (group, other method): the pairs, how many only ``reference`` or only the
+    other got ``outcome``, and McNemar's exact two-sided p-value.
+    """
+    table_rows = [{"group": r["group"], "other": r["other"], "n": r["n"], "a_only": r["a_only"],
+                   "b_only": r["b_only"], "p": f"{r['p_value']:.3g}"} for r in rows]
+    return markdown_table(
+        table_rows, ["group", "other", "n", "a_only", "b_only", "p"],
+        headers=[group_header, "baseline", "paired runs", f"only {reference}: {outcome}",
+                 f"only the baseline: {outcome}", "McNemar exact p"])
+
+
 def mean_of(key: str) -> Metric:
     """Metric: mean of a group's ``key`` values, records with ``None`` or no key skipped."""
     return lambda records: mean_ignoring_none(record.get(key) for record in records)

@@ -11,7 +11,7 @@ from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, finish_batch, make_out_dir, resolve_object_set)
 from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
-from av_drake.grasping.protocol import METHODS, ORIENTATIONS_DEG, run_grasp_protocol
+from av_drake.grasping.protocol import METHODS, ORIENTATIONS_DEG, run_grasp_protocol, write_report
 from av_drake.grasping.run import run_grasping
 from av_drake.paths import default_grasp_object_set
 from av_drake.station import Scenario, validate_scenario
@@ -87,11 +87,16 @@ def add_protocol_arguments(parser) -> None:
                         help=f"initial camera pose indices (of {list(range(len(INITIAL_POSES_DEG)))})")
     parser.add_argument("--budget", type=float, default=40.0, help="viewpoint-search budget per run (simulated s)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
+    parser.add_argument("--report-only", action="store_true",
+                        help="only rewrite table.md from the runs already in results.jsonl")
     add_batch_arguments(parser)
 
 
 def protocol_from_args(args) -> int:
     """Validate the protocol options, run (or resume) the batch, print the table."""
+    if args.report_only:
+        print(write_report(args.out))
+        return 0
     methods = check_methods(args.methods, METHODS, aliases=OPTIMIZER_ALIASES)
     bad = [p for p in args.initial_poses if p not in range(len(INITIAL_POSES_DEG))]
     if bad:

@@ -9,8 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
-from av_drake.batch.report import markdown_table
-from av_drake.batch.runner import run_batch, run_seed
+from av_drake.batch.report import markdown_table, paired_comparison_table
+from av_drake.batch.runner import load_results, run_batch, run_seed
+from av_drake.batch.stats import paired_comparisons, wilson_interval
 from av_drake.experiment_common import make_out_dir
 from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
 from av_drake.grasping.run import run_grasping
@@ -21,6 +22,8 @@ ORIENTATIONS_DEG = (0.0, 120.0, 240.0)
 METHODS = OPTIMIZERS
 METHOD_LABELS = {"nn_esc": "NN-ESC (active)", "passive": "initial view (baseline)"}
 TABLE_TITLE = "# Active grasping protocol (Table II)\n\n"
+#: What makes a run's condition: its seed, and the pairing of the methods in the table's test.
+CONDITION_KEYS = ("object", "orientation_deg", "initial_pose")
 
 
 def grasping_job(params: dict) -> dict:
@@ -63,7 +66,8 @@ def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientatio
 
 
 def grasp_protocol_table(results) -> str:
-    """Markdown table: successes per object, active and baseline side by side, and overall."""
+    """Markdown tables: successes per object with 95% Wilson intervals, active and baseline
+    side by side, and overall; then NN-ESC against the baseline on the same runs (McNemar)."""
     # Runs made before the passive baseline had its name say "none".
     ok = [dict(r, optimizer=OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]))
           for r in results if r.get("error") is None]
@@ -75,14 +79,44 @@ def grasp_protocol_table(results) -> str:
         for m in methods:
             runs = [r for r in ok if r["optimizer"] == m and (name == "overall" or r["object"] == name)]
             wins = sum(bool(r["success"]) for r in runs)
-            row[m] = f"{wins}/{len(runs)}" if runs else "-"
+            if runs:
+                lo, hi = wilson_interval(wins, len(runs))
+                row[m] = f"{wins}/{len(runs)} [{100 * lo:.0f}, {100 * hi:.0f}]%"
+            else:
+                row[m] = "-"
             q = [r["final_quality"] for r in runs if r.get("final_valid")]
             row[f"{m}_q"] = float(np.mean(q)) if q else None
         rows.append(row)
     columns = ["object"] + [c for m in methods for c in (m, f"{m}_q")]
-    headers = ["object"] + [h for m in methods for h in (f"{METHOD_LABELS[m]}: grasped",
+    headers = ["object"] + [h for m in methods for h in (f"{METHOD_LABELS[m]}: grasped [95% CI]",
                                                           f"{METHOD_LABELS[m]}: mean grasp quality")]
-    return markdown_table(rows, columns, headers=headers)
+    table = markdown_table(rows, columns, headers=headers)
+    pairs = paired_comparisons(ok, method_key="optimizer", pair_keys=CONDITION_KEYS,
+                               outcome=lambda r: bool(r["success"]), reference="nn_esc",
+                               others=[m for m in methods if m != "nn_esc"], group=lambda r: "all objects")
+    if not pairs:
+        return table
+    return (table + "\nCI: Wilson score interval. NN-ESC against the baseline on the same runs (same object, "
+            "orientation and initial pose), McNemar's exact test (two-sided binomial test on the runs "
+            "where exactly one of the two grasped):\n\n"
+            + paired_comparison_table(pairs, reference="nn_esc", outcome="grasped", group_header="objects"))
+
+
+def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget, methods) -> str:
+    """Write ``table.md`` (header, tables, notes on diverged contact solves); return it."""
+    table = grasp_protocol_table([dict(r) for r in results])
+    ok = [dict(r, optimizer=OPTIMIZER_ALIASES.get(r.get("optimizer"), r.get("optimizer"))) for r in results]
+    diverged = {m: sum(1 for r in ok if r.get("optimizer") == m and r.get("physics_error")) for m in methods}
+    notes = "".join(f"\n{METHOD_LABELS[m]}: {n} run(s) ended by a diverged contact solve (counted as failures)."
+                    for m, n in diverged.items() if n)
+    poses = ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg" for i, (a, e) in enumerate(INITIAL_POSES_DEG))
+    text = (TABLE_TITLE
+            + f"Object set: `{object_set}`; {n_runs} runs; orientations {list(orientations)} deg; "
+            f"initial poses ({poses}); NN-ESC stopped after one cycle or {budget:g} s.\n"
+            "Success: the object is held more than 5 cm above the turntable 2 s after a 10 cm lift.\n\n"
+            + table + "\n" + notes + ("\n" if notes else ""))
+    (out / "table.md").write_text(text)
+    return text
 
 
 def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
@@ -97,15 +131,21 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
                                initial_poses=initial_poses, base_seed=base_seed,
                                optimize_budget_sec=optimize_budget_sec)
     results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, **batch)
-    table = grasp_protocol_table([dict(r) for r in results])
-    diverged = {m: sum(1 for r in results if r.get("optimizer") == m and r.get("physics_error")) for m in methods}
-    notes = "".join(f"\n{METHOD_LABELS[m]}: {n} run(s) ended by a diverged contact solve (counted as failures)."
-                    for m, n in diverged.items() if n)
-    poses = ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg" for i, (a, e) in enumerate(INITIAL_POSES_DEG))
-    (out / "table.md").write_text(
-        TABLE_TITLE
-        + f"Object set: `{object_set}`; {len(jobs)} runs; orientations {list(orientations)} deg; "
-        f"initial poses ({poses}); NN-ESC stopped after one cycle or {optimize_budget_sec:g} s.\n"
-        "Success: the object is held more than 5 cm above the turntable 2 s after a 10 cm lift.\n\n"
-        + table + "\n" + notes + ("\n" if notes else ""))
+    _write_table(out, results, object_set=object_set, n_runs=len(jobs), orientations=orientations,
+                 budget=optimize_budget_sec, methods=[OPTIMIZER_ALIASES.get(m, m) for m in methods])
     return results
+
+
+def write_report(out_dir) -> str:
+    """Rewrite ``table.md`` from the runs already in ``results.jsonl``; return its text."""
+    path = Path(out_dir) / "results.jsonl"
+    if not path.is_file():
+        raise ValueError(f"--report-only: {path} does not exist")
+    results = [r for r in load_results(path) if r.get("error") is None]
+    if not results:
+        raise ValueError(f"--report-only: {path} has no finished run")
+    latest = {r["run_id"]: r for r in results}  # the newest line of each run counts
+    results = list(latest.values())
+    return _write_table(Path(out_dir), results, object_set=results[0]["object_set"], n_runs=len(results),
+                        orientations=sorted({r["orientation_deg"] for r in results}),
+                        budget=results[0].get("optimize_budget_sec", 40.0), methods=METHODS)

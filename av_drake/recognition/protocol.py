@@ -9,7 +9,9 @@ the passive baseline. ``run_protocol`` writes ``results.jsonl`` (one line per ru
 import time
 from pathlib import Path
 
-from av_drake.batch.report import markdown_table, mean_of, percent_of, summarize
+from av_drake.batch.report import (
+    markdown_table, mean_of, paired_comparison_table, percent_with_interval_of, summarize)
+from av_drake.batch.stats import paired_comparisons
 from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.paths import builtin_object_set
@@ -21,6 +23,8 @@ from av_drake.station.scenario import CameraParams
 
 PLATFORM_ANGLES = tuple(range(0, 360, 60))
 METHODS = OPTIMIZERS
+#: What makes a run's condition: its seed, and the pairing of methods in the table's tests.
+CONDITION_KEYS = ("object", "platform_angle_deg", "occlusion", "lighting")
 TABLE_TITLE = "# Active recognition protocol\n\n"
 
 
@@ -79,21 +83,31 @@ def protocol_table(results) -> str:
         r["time_to_95_if_success"] = r["time_to_95"] if r["success"] else None
         r["time_to_95_if_moved"] = r["time_to_95"] if (r["success"] and not r["initial_success"]) else None
     rows = summarize(ok, group_by=["condition", "optimizer"], metrics={
-        "initial": percent_of("initial_success"),
-        "reached_95": percent_of("success"),
-        "correct_final": percent_of("correct_final"),
+        "initial": percent_with_interval_of("initial_success"),
+        "reached_95": percent_with_interval_of("success"),
+        "correct_final": percent_with_interval_of("correct_final"),
         "mean_time": mean_of("time_to_95_if_success"),
         "mean_time_moved": mean_of("time_to_95_if_moved"),
     })
     order = {m: i for i, m in enumerate(OPTIMIZERS)}
     cond_order = {"no occlusion": 0, "occlusion": 1, "dim light": 2, "side light": 3}
     rows.sort(key=lambda r: (cond_order.get(r["condition"], 9), order.get(r["optimizer"], 9)))
-    return markdown_table(
+    table = markdown_table(
         rows, ["condition", "optimizer", "n", "initial", "reached_95", "correct_final", "mean_time",
                "mean_time_moved"],
-        headers=["condition", "method", "runs", "initial view 95% & correct (%)",
-                 "reached 95% & correct (%)", "correct final guess (%)", "mean time to 95% (s)",
-                 "mean time, initial view not enough (s)"])
+        headers=["condition", "method", "runs", "initial view 95% & correct (%) [95% CI]",
+                 "reached 95% & correct (%) [95% CI]", "correct final guess (%) [95% CI]",
+                 "mean time to 95% (s)", "mean time, initial view not enough (s)"])
+    pairs = paired_comparisons(ok, method_key="optimizer", pair_keys=CONDITION_KEYS,
+                               outcome=lambda r: bool(r["success"]), reference="nn_esc",
+                               others=[m for m in OPTIMIZERS if m != "nn_esc"], group=lambda r: r["condition"])
+    pairs.sort(key=lambda r: (cond_order.get(r["group"], 9), order.get(r["other"], 9)))
+    if not pairs:
+        return table
+    return (table + "\nCI: Wilson score interval. NN-ESC against each baseline on the same runs (same object, "
+            "angle, occlusion and lighting), reached 95% & correct, McNemar's exact test (two-sided "
+            "binomial test on the runs where exactly one of the two succeeded):\n\n"
+            + paired_comparison_table(pairs, reference="nn_esc", outcome="reached 95%"))
 
 
 def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
