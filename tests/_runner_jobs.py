@@ -95,7 +95,6 @@ def main(results_path, n, sleep):
 
 def signal_self_at(params):
     """Like square, but sends this process params["signal"] during the run x == stop_at."""
-    import signal
     import time
 
     if params["x"] == params["stop_at"]:

@@ -312,7 +312,11 @@ def run_batch(
             except KeyboardInterrupt as exc:
                 if isinstance(exc, BatchInterrupted):
                     raise
-                done = len(finished) + sum(1 for r in new.values() if r["error"] is None)
+                # Count from the file: the signal may land between a line's write and its
+                # bookkeeping here.
+                wanted = {run_id for run_id, _ in normalised}
+                done = len({r.get("run_id") for r in _read_results(path)[0]
+                            if r.get("error") is None and r.get("run_id") in wanted})
                 raise BatchInterrupted(signum=getattr(exc, "signum", signal.SIGINT), done=done,
                                        total=len(normalised), results_path=path) from None
     return [new[run_id] if run_id in new else finished[run_id] for run_id, _ in normalised]
