@@ -1,0 +1,277 @@
+"""Short-term background model of the second paper (Ude et al. 2008, Sec. 3, eqs. 9-10).
+
+Learnt from frames of the scene with the object out of view, just before the robot brings
+it in: a per-pixel Gaussian in hue-saturation (eq. 9) from strongly smoothed frames, and a
+per-pixel disparity mean with a constant standard deviation ``sigma_D`` (eq. 10).
+
+Colour coordinates
+------------------
+Hue and saturation are used as the point ``c = (s cos h, s sin h)`` of the colour disc
+(saturation in [0, 1]): the same two dimensions as the paper's (h, s), but without the wrap
+of hue at 0/360 degrees and without the hue's noise at low saturation, where a grey pixel's
+hue is arbitrary and a Gaussian in (h, s) would fail.  :func:`chroma_image` converts an RGB
+frame (after the Gaussian smoothing the paper insists on) through OpenCV's 8-bit HSV and a
+lookup table, so a frame costs one blur, one colour conversion and one table look-up.
+
+Likelihood ratios
+-----------------
+The EM segmenter (:mod:`av_drake.perception.em_segmenter`) mixes densities over different
+quantities (colour for background and hand, image position for the object, nothing for the
+outlier).  To make the mixture (eq. 13) well defined every process is written as a density
+over (position, colour, disparity), with a uniform density over what it does not model: the
+outlier process is uniform in all three, and every process's likelihood is reported as its
+ratio to the outlier's.  The background's ratio is then
+``A_c N(c_u; cbar_u, Sigma_u) * R_D N(D_u; Dbar_u, sigma_D)`` with ``A_c = pi`` the colour
+disc's area and ``R_D`` the disparity range; pixels with no valid disparity (in the model or
+in the frame) get the disparity factor 1 (no evidence either way).
+
+Background with something moving
+--------------------------------
+A learner cannot tell a static object from background, but an object that moves while the
+background is learnt (the robot carrying it out of view, a person walking by) shows as a
+large per-pixel variance over the frames.  :func:`learn_background` raises ``ValueError``
+when more than ``max_unstable_fraction`` of the pixels are unstable: chroma standard
+deviation over the frames above ``max_chroma_std`` or disparity standard deviation above
+``max_disparity_std``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+COLOUR_DISC_AREA = float(np.pi)  # area of the (s cos h, s sin h) disc, s in [0, 1]
+
+
+def _chroma_lut() -> np.ndarray:
+    """(180 * 256, 2) float32 colour-disc coordinates of OpenCV's 8-bit (H, S)."""
+    h = np.deg2rad(2.0 * np.arange(180))[:, None]  # OpenCV stores hue / 2
+    s = (np.arange(256) / 255.0)[None, :]
+    lut = np.stack([s * np.cos(h), s * np.sin(h)], axis=-1)
+    return lut.reshape(-1, 2).astype(np.float32)
+
+
+CHROMA_LUT = _chroma_lut()
+
+
+def check_rgb(image, what: str = "image") -> np.ndarray:
+    """Return ``image`` as an (H, W, 3) uint8 view (an alpha channel is dropped)."""
+    a = np.asarray(image)
+    if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] not in (3, 4) or 0 in a.shape[:2]:
+        raise ValueError(
+            f"{what} must be an (H, W, 3|4) uint8 RGB(A) array, got shape={a.shape} dtype={a.dtype}"
+        )
+    return a[..., :3]
+
+
+def smooth(image: np.ndarray, blur_sigma: float) -> np.ndarray:
+    """Gaussian-smoothed copy of an (H, W, 3) uint8 image (``blur_sigma`` px, 0: none)."""
+    if blur_sigma <= 0.0:
+        return np.ascontiguousarray(image)
+    return cv2.GaussianBlur(np.ascontiguousarray(image), (0, 0), blur_sigma)
+
+
+def hs_index(image, blur_sigma: float) -> np.ndarray:
+    """(H, W) int32 index ``h * 256 + s`` of each pixel's 8-bit hue and saturation.
+
+    The image (H, W, 3|4) uint8 RGB is smoothed first (the paper's Fig. 4, second panel).
+    """
+    rgb = check_rgb(image)
+    hsv = cv2.cvtColor(smooth(rgb, blur_sigma), cv2.COLOR_RGB2HSV)
+    return hsv[..., 0].astype(np.int32) * 256 + hsv[..., 1]
+
+
+def chroma_image(image, blur_sigma: float) -> np.ndarray:
+    """(H, W, 2) float32 colour-disc coordinates ``(s cos h, s sin h)`` of a smoothed frame."""
+    return CHROMA_LUT[hs_index(image, blur_sigma)]
+
+
+@dataclass(frozen=True)
+class BackgroundParams:
+    """Parameters of :func:`learn_background`.
+
+    Attributes
+    ----------
+    blur_sigma : float
+        Standard deviation (px) of the Gaussian smoothing of every frame (the paper stresses
+        strong smoothing); the segmenter smooths its frames the same way.
+    chroma_std_floor : float
+        Floor added in quadrature to the per-pixel chroma standard deviation (disc units):
+        a rendered or very clean scene has almost zero variance, and eq. 9 would then
+        reject the slightest change.
+    disparity_sigma : float
+        The constant ``sigma_D`` (px) of eq. 10.
+    disparity_range : float
+        ``R_D`` (px): width of the uniform disparity density of the other processes.
+    min_frames : int
+    max_chroma_std, max_disparity_std : float
+        A pixel whose standard deviation over the frames exceeds either is unstable.
+    max_unstable_fraction : float
+        More unstable pixels than this fraction: the frames are not of a static background.
+    """
+
+    blur_sigma: float = 2.0
+    chroma_std_floor: float = 0.03
+    disparity_sigma: float = 1.5
+    disparity_range: float = 64.0
+    min_frames: int = 3
+    max_chroma_std: float = 0.08
+    max_disparity_std: float = 3.0
+    max_unstable_fraction: float = 0.01
+
+    def __post_init__(self):
+        for name in ("chroma_std_floor", "disparity_sigma", "disparity_range", "max_chroma_std",
+                     "max_disparity_std"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0.0):
+                raise ValueError(f"{name} must be positive, got {v!r}")
+        if not (np.isfinite(self.blur_sigma) and self.blur_sigma >= 0.0):
+            raise ValueError(f"blur_sigma must be >= 0, got {self.blur_sigma!r}")
+        if self.min_frames < 2:
+            raise ValueError(f"min_frames must be >= 2, got {self.min_frames!r}")
+        if not 0.0 <= self.max_unstable_fraction < 1.0:
+            raise ValueError(f"max_unstable_fraction must be in [0, 1), got {self.max_unstable_fraction!r}")
+
+
+@dataclass(frozen=True)
+class BackgroundModel:
+    """Per-pixel background statistics (eqs. 9-10) of an H x W camera.
+
+    Attributes
+    ----------
+    chroma_mean : (H, W, 2) float32
+        Mean colour-disc coordinates ``cbar_u``.
+    chroma_inv_cov : (H, W, 3) float32
+        ``Sigma_u^-1`` as (a, b, c) of ``[[a, b], [b, c]]`` (floored covariance).
+    chroma_scale : (H, W) float32
+        ``A_c / (2 pi sqrt(det Sigma_u))``: eq. 9's normaliser times the disc area.
+    disparity_mean : (H, W) float32
+        ``Dbar_u`` (0 where ``disparity_valid`` is False).
+    disparity_valid : (H, W) bool
+        Pixels with a valid disparity in at least half the frames.
+    params : BackgroundParams
+    """
+
+    chroma_mean: np.ndarray
+    chroma_inv_cov: np.ndarray
+    chroma_scale: np.ndarray
+    disparity_mean: np.ndarray
+    disparity_valid: np.ndarray
+    params: BackgroundParams
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Image (H, W)."""
+        return self.chroma_mean.shape[:2]
+
+    def likelihood_ratio(self, chroma: np.ndarray, disparity: np.ndarray | None) -> np.ndarray:
+        """Background likelihood (eq. 10) of each pixel as a ratio to the outlier density.
+
+        Parameters
+        ----------
+        chroma : (H, W, 2) float32, from :func:`chroma_image`
+        disparity : (H, W) float or None
+            Disparity (px); values <= 0 or non-finite are invalid.  None: colour only.
+
+        Returns
+        -------
+        (H, W) float32, >= 0.
+        """
+        if chroma.shape != self.chroma_mean.shape:
+            raise ValueError(f"chroma image is {chroma.shape}, the background model {self.chroma_mean.shape}")
+        d = chroma - self.chroma_mean
+        dx, dy = d[..., 0], d[..., 1]
+        a, b, c = self.chroma_inv_cov[..., 0], self.chroma_inv_cov[..., 1], self.chroma_inv_cov[..., 2]
+        q = a * dx * dx + 2.0 * b * dx * dy + c * dy * dy  # eq. 9's Mahalanobis form
+        ratio = self.chroma_scale * np.exp(-0.5 * q)
+        if disparity is not None:
+            disp = np.asarray(disparity, np.float32)
+            if disp.shape != self.shape:
+                raise ValueError(f"disparity is {disp.shape}, the background model {self.shape}")
+            p = self.params
+            valid = self.disparity_valid & np.isfinite(disp) & (disp > 0.0)
+            z = np.where(valid, disp - self.disparity_mean, 0.0) / p.disparity_sigma
+            dfac = (p.disparity_range / (np.sqrt(2.0 * np.pi) * p.disparity_sigma)) * np.exp(-0.5 * z * z)
+            ratio = ratio * np.where(valid, dfac, 1.0).astype(np.float32)  # eq. 10
+        return ratio.astype(np.float32, copy=False)
+
+
+def learn_background(
+    frames: Sequence[np.ndarray],
+    disparities: Sequence[np.ndarray] | None = None,
+    params: BackgroundParams | None = None,
+) -> BackgroundModel:
+    """Learn the background model from frames with the object out of view (eqs. 9-10).
+
+    Parameters
+    ----------
+    frames : sequence of N (H, W, 3|4) uint8 RGB(A)
+    disparities : sequence of N (H, W) float, or None
+        Disparity images (px) of the same frames; <= 0 or non-finite marks invalid pixels.
+    params : BackgroundParams, optional
+
+    Raises
+    ------
+    ValueError
+        Fewer than ``min_frames`` frames, mismatched shapes, or frames that are not of a
+        static background (see the module notes).
+    """
+    p = params or BackgroundParams()
+    frames = list(frames)
+    if len(frames) < p.min_frames:
+        raise ValueError(f"background learning needs >= {p.min_frames} frames, got {len(frames)}")
+    chroma = np.stack([chroma_image(check_rgb(f, "background frame"), p.blur_sigma) for f in frames])
+    shape = chroma.shape[1:3]
+    if any(f.shape[:2] != shape for f in frames):
+        raise ValueError(f"background frames differ in size: {sorted({f.shape[:2] for f in frames})}")
+    chroma = chroma.astype(np.float64)
+    mean = chroma.mean(axis=0)
+    dev = chroma - mean
+    sxx = (dev[..., 0] ** 2).mean(axis=0)
+    sxy = (dev[..., 0] * dev[..., 1]).mean(axis=0)
+    syy = (dev[..., 1] ** 2).mean(axis=0)
+    unstable = np.sqrt(sxx + syy) > p.max_chroma_std
+
+    if disparities is not None:
+        disparities = [np.asarray(d, np.float64) for d in disparities]
+        if len(disparities) != len(frames):
+            raise ValueError(f"{len(frames)} frames but {len(disparities)} disparity images")
+        if any(d.shape != shape for d in disparities):
+            raise ValueError(f"disparity images must be {shape}, got {sorted({d.shape for d in disparities})}")
+        disp = np.stack(disparities)
+        ok = np.isfinite(disp) & (disp > 0.0)
+        count = ok.sum(axis=0)
+        safe = np.where(ok, disp, 0.0)
+        d_mean = safe.sum(axis=0) / np.maximum(count, 1)
+        d_var = (np.where(ok, disp - d_mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1)
+        d_valid = count >= 0.5 * len(frames)
+        unstable |= d_valid & (np.sqrt(d_var) > p.max_disparity_std)
+    else:
+        d_mean = np.zeros(shape)
+        d_valid = np.zeros(shape, bool)
+
+    fraction = float(unstable.mean())
+    if fraction > p.max_unstable_fraction:
+        rows, cols = np.nonzero(unstable)
+        raise ValueError(
+            f"background frames are not static: {100 * fraction:.1f}% of the pixels vary more "
+            f"than max_chroma_std={p.max_chroma_std} or max_disparity_std={p.max_disparity_std} "
+            f"(allowed {100 * p.max_unstable_fraction:.1f}%), in rows {rows.min()}-{rows.max()}, "
+            f"columns {cols.min()}-{cols.max()}: is an object moving in view?"
+        )
+    floor = p.chroma_std_floor ** 2
+    sxx, syy = sxx + floor, syy + floor
+    det = sxx * syy - sxy * sxy
+    inv = np.stack([syy / det, -sxy / det, sxx / det], axis=-1)
+    scale = COLOUR_DISC_AREA / (2.0 * np.pi * np.sqrt(det))
+    return BackgroundModel(
+        chroma_mean=mean.astype(np.float32),
+        chroma_inv_cov=inv.astype(np.float32),
+        chroma_scale=scale.astype(np.float32),
+        disparity_mean=np.where(d_valid, d_mean, 0.0).astype(np.float32),
+        disparity_valid=d_valid,
+        params=p,
+    )

@@ -1,0 +1,209 @@
+"""EM segmenter (eqs. 12-19) on synthetic frames with known processes, and its LeafSystem."""
+
+import cv2
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
+
+from av_drake.perception.background_model import BackgroundParams, learn_background
+from av_drake.perception.em_segmenter import EmParams, EmSegmenter, initial_estimate, segment
+from av_drake.perception.hand_model import HandModelParams, learn_hand_model
+
+H, W = 120, 160
+CENTER = np.array([92.0, 55.0])  # (column, row)
+AXES = (30.0, 16.0)  # semi-axes (px)
+ANGLE = 25.0  # degrees
+
+
+def _background(rng):
+    """A smooth bluish-grey random texture (H, W, 3) float."""
+    low = rng.uniform(-35, 35, size=(6, 8, 3))
+    field = cv2.resize(low, (W, H), interpolation=cv2.INTER_CUBIC)
+    return np.clip(np.array([90.0, 100.0, 140.0]) + field, 0, 255)
+
+
+def _ellipse_mask(center=CENTER, axes=AXES, angle=ANGLE):
+    m = np.zeros((H, W), np.uint8)
+    cv2.ellipse(m, (center * 16).astype(int).tolist(), (np.array(axes) * 16).astype(int).tolist(),
+                angle, 0, 360, 1, -1, cv2.LINE_8, 4)
+    return m.astype(bool)
+
+
+def _hand_mask():
+    m = np.zeros((H, W), bool)
+    m[40:72, 118:150] = True  # the gripper beside the object
+    return m
+
+
+def _frame(bg, rng, *, obj=True, hand=True, noise=3.0):
+    """RGB frame and disparity: background at 10 px, hand and object at 30 px."""
+    img = bg.copy()
+    disp = np.full((H, W), 10.0, np.float32)
+    if hand:
+        hm = _hand_mask()
+        img[hm] = [40, 160, 60]
+        disp[hm] = 30.0
+    if obj:
+        om = _ellipse_mask()
+        yy, xx = np.mgrid[0:H, 0:W]
+        stripes = 40.0 * np.sin(xx / 3.0)[..., None]
+        img[om] = (np.array([200.0, 60.0, 40.0]) + stripes)[om]
+        disp[om] = 30.0
+    img = img + rng.normal(0.0, noise, img.shape)
+    disp = disp + rng.normal(0.0, 0.3, disp.shape).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.uint8), disp
+
+
+def _scene(blur):
+    rng = np.random.default_rng(0)
+    bg = _background(rng)
+    frames = [_frame(bg, rng, obj=False, hand=False) for _ in range(5)]
+    background = learn_background([f for f, _ in frames], [d for _, d in frames],
+                                  BackgroundParams(blur_sigma=blur))
+    hand_frames = [_frame(bg, rng, obj=False)[0] for _ in range(2)]
+    hand = learn_hand_model(hand_frames, _hand_mask(), HandModelParams(seed=0, blur_sigma=blur))
+    return bg, background, hand, rng
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """Models learnt from unsmoothed frames: the processes are exactly the generating ones."""
+    return _scene(0.0)
+
+
+@pytest.fixture(scope="module")
+def smoothed_scene():
+    """Models learnt from smoothed frames (the paper's practice)."""
+    return _scene(1.0)
+
+
+def _true_moments():
+    m = _ellipse_mask()
+    rows, cols = np.nonzero(m)
+    pts = np.stack([cols, rows], axis=1).astype(float)
+    return pts.mean(axis=0), np.cov(pts.T, bias=True)
+
+
+def test_em_recovers_object_mean_and_covariance(scene):
+    bg, background, hand, rng = scene
+    image, disp = _frame(bg, rng)
+    seg = segment(image, disp, background, hand, None, params=EmParams())
+    est = seg.estimate
+    mean, cov = _true_moments()
+    assert est.present
+    np.testing.assert_allclose(est.center, mean, atol=0.5)
+    np.testing.assert_allclose(est.covariance, cov, rtol=0.05)
+    assert abs(est.size - _ellipse_mask().sum()) < 0.05 * _ellipse_mask().sum()
+    assert est.weights.shape == (4,) and abs(est.weights.sum() - 1.0) < 1e-9
+    truth = _ellipse_mask()
+    iou = (seg.object_mask & truth).sum() / (seg.object_mask | truth).sum()
+    assert iou > 0.85, iou
+    # the hand's pixels go to the hand process, not the object
+    assert seg.object_mask[_hand_mask()].mean() < 0.05
+    assert est.weights[1] > 0.5 * _hand_mask().mean()
+
+
+def test_em_on_smoothed_frames_has_a_bounded_bias(smoothed_scene):
+    # Smoothing mixes the object's border with the background; the mixed pixels fit no
+    # background Gaussian and join the object, which grows by about the blur radius.
+    bg, background, hand, rng = smoothed_scene
+    image, disp = _frame(bg, rng)
+    est = segment(image, disp, background, hand, None).estimate
+    mean, cov = _true_moments()
+    np.testing.assert_allclose(est.center, mean, atol=1.0)
+    np.testing.assert_allclose(est.covariance, cov, rtol=0.2)
+    assert np.all(np.diag(est.covariance) >= np.diag(cov) - 2.0)
+
+
+def test_em_without_hand_model_and_colour_only(scene):
+    bg, background, _, rng = scene
+    image, _ = _frame(bg, rng, hand=False)
+    est = segment(image, None, background, None, None).estimate
+    mean, _ = _true_moments()
+    assert est.present and est.weights[1] == 0.0
+    np.testing.assert_allclose(est.center, mean, atol=1.5)
+
+
+def test_frame_without_object_gives_no_object(scene):
+    bg, background, hand, rng = scene
+    image, disp = _frame(bg, rng, obj=False)
+    seg = segment(image, disp, background, hand, None)
+    est = seg.estimate
+    init = initial_estimate((H, W), EmParams())
+    assert not est.present and est.size == 0.0 and not seg.object_mask.any()
+    np.testing.assert_array_equal(est.center, init.center)
+    np.testing.assert_array_equal(est.covariance, init.covariance)
+    assert np.all(np.isfinite(est.weights))
+
+
+def test_arm_mask_excludes_pixels(scene):
+    bg, background, _, rng = scene
+    image, disp = _frame(bg, rng, hand=True)
+    arm = _hand_mask()  # pretend the hand is the arm: projected, left out
+    seg = segment(image, disp, background, None, None, arm_mask=arm)
+    mean, _ = _true_moments()
+    np.testing.assert_allclose(seg.estimate.center, mean, atol=1.0)
+    assert not seg.object_mask[arm].any()
+
+
+def test_background_with_moving_object_is_rejected():
+    rng = np.random.default_rng(1)
+    bg = _background(rng)
+    frames = []
+    for k in range(5):
+        img, _ = _frame(bg, rng, obj=False, hand=False)
+        img[30:70, 10 + 25 * k:40 + 25 * k] = [220, 40, 40]  # an object moving through the view
+        frames.append(img)
+    with pytest.raises(ValueError, match="not static"):
+        learn_background(frames)
+
+
+def test_bad_background_and_hand_inputs():
+    rng = np.random.default_rng(2)
+    bg = _background(rng)
+    img = _frame(bg, rng, obj=False)[0]
+    with pytest.raises(ValueError, match="frames"):
+        learn_background([img])
+    with pytest.raises(ValueError, match="min_pixels"):
+        learn_hand_model([img], np.zeros((H, W), bool))
+    with pytest.raises(ValueError, match="hand mask"):
+        learn_hand_model([img], np.zeros((H + 1, W), bool))
+
+
+def test_em_segmenter_system_tracks_from_previous_frame(scene):
+    bg, background, hand, rng = scene
+    image, disp = _frame(bg, rng)
+    dut = EmSegmenter(background, hand, period_sec=0.1)
+    context = dut.CreateDefaultContext()
+    color = ImageRgba8U(W, H)
+    color.mutable_data[..., :3] = image
+    color.mutable_data[..., 3] = 255
+    d = ImageDepth32F(W, H)
+    d.mutable_data[..., 0] = disp
+    dut.GetInputPort("color_image").FixValue(context, color)
+    dut.GetInputPort("disparity").FixValue(context, d)
+    assert dut.GetOutputPort("object_present").Eval(context)[0] == 0.0
+    sim = Simulator(dut, context)
+    sim.AdvanceTo(0.15)  # two updates: the second starts from the first's estimate
+    mean, cov = _true_moments()
+    assert dut.GetOutputPort("object_present").Eval(context)[0] == 1.0
+    np.testing.assert_allclose(dut.GetOutputPort("center").Eval(context), mean, atol=1.0)
+    c3 = dut.GetOutputPort("covariance").Eval(context)
+    np.testing.assert_allclose(c3, [cov[0, 0], cov[0, 1], cov[1, 1]], atol=0.12 * np.abs(cov).max())
+    assert dut.GetOutputPort("size").Eval(context)[0] > 0.0
+    mask = dut.GetOutputPort("object_mask").Eval(context).data[..., 0]
+    assert (mask > 0)[_ellipse_mask()].mean() > 0.9
+    # an arm mask over the whole object: nothing left to segment
+    arm = ImageGrey8U(W, H)
+    arm.mutable_data[..., 0] = _ellipse_mask().astype(np.uint8) * 255
+    dut.GetInputPort("arm_mask").FixValue(context, arm)
+    sim.AdvanceTo(0.25)
+    assert dut.GetOutputPort("object_present").Eval(context)[0] == 0.0
+    assert dut.GetOutputPort("size").Eval(context)[0] == 0.0
+
+
+def test_segmenter_rejects_mismatched_frame(scene):
+    _, background, hand, _ = scene
+    with pytest.raises(ValueError, match="background model"):
+        segment(np.zeros((H + 2, W, 3), np.uint8), None, background, hand)
