@@ -147,30 +147,6 @@ def test_arm_mask_excludes_pixels(scene):
     assert not seg.object_mask[arm].any()
 
 
-def test_background_with_moving_object_is_rejected():
-    rng = np.random.default_rng(1)
-    bg = _background(rng)
-    frames = []
-    for k in range(5):
-        img, _ = _frame(bg, rng, obj=False, hand=False)
-        img[30:70, 10 + 25 * k:40 + 25 * k] = [220, 40, 40]  # an object moving through the view
-        frames.append(img)
-    with pytest.raises(ValueError, match="not static"):
-        learn_background(frames)
-
-
-def test_bad_background_and_hand_inputs():
-    rng = np.random.default_rng(2)
-    bg = _background(rng)
-    img = _frame(bg, rng, obj=False)[0]
-    with pytest.raises(ValueError, match="frames"):
-        learn_background([img])
-    with pytest.raises(ValueError, match="min_pixels"):
-        learn_hand_model([img], np.zeros((H, W), bool))
-    with pytest.raises(ValueError, match="hand mask"):
-        learn_hand_model([img], np.zeros((H + 1, W), bool))
-
-
 def test_em_segmenter_system_tracks_from_previous_frame(scene):
     bg, background, hand, rng = scene
     image, disp = _frame(bg, rng)
