@@ -1,0 +1,106 @@
+"""Ellipse warp and Gabor jets (Sec. 4, eq. 20)."""
+
+import cv2
+import numpy as np
+import pytest
+
+from av_drake.perception.gabor_jets import (
+    GaborJets, GaborParams, ellipse_affine, gabor_kernel, warp_snapshot, wave_vectors, window_ellipse)
+
+
+@pytest.fixture(scope="module")
+def jets():
+    return GaborJets()
+
+
+def _textured(seed, shape=(240, 320)):
+    rng = np.random.default_rng(seed)
+    low = rng.uniform(0, 255, size=(shape[0] // 8, shape[1] // 8))
+    tex = cv2.resize(low, shape[::-1], interpolation=cv2.INTER_CUBIC)
+    return np.clip(tex, 0, 255).astype(np.uint8)
+
+
+def test_kernel_is_eq_20_with_zero_dc():
+    sigma = 2.0 * np.pi
+    for k, phi in [(np.pi / 2, 0.0), (np.pi / 8, 3 * np.pi / 8)]:
+        # at the origin eq. 20 is |k|^2 / sigma^2 (1 - exp(-sigma^2 / 2))
+        np.testing.assert_allclose(gabor_kernel(k, phi, sigma, 0.0, 0.0),
+                                   k * k / sigma ** 2 * (1 - np.exp(-sigma ** 2 / 2)), rtol=1e-12)
+        # along the wave vector at one wavelength: the carrier is back to 1, the envelope decays
+        lam = 2 * np.pi / k
+        x, y = lam * np.cos(phi), lam * np.sin(phi)
+        env = k * k / sigma ** 2 * np.exp(-k * k * lam * lam / (2 * sigma ** 2))
+        np.testing.assert_allclose(gabor_kernel(k, phi, sigma, x, y), env * (1 - np.exp(-sigma ** 2 / 2)), rtol=1e-12)
+        yy, xx = np.mgrid[-200:201, -200:201].astype(float)
+        kern = gabor_kernel(k, phi, sigma, xx, yy)
+        assert abs(kern.sum()) < 1e-6 * np.abs(kern).sum()  # zero DC response
+        # it is tuned to its wave vector: a plane wave along k answers more than one across it
+        along = np.cos(k * (np.cos(phi) * xx + np.sin(phi) * yy))
+        across = np.cos(k * (-np.sin(phi) * xx + np.cos(phi) * yy))
+        assert abs((kern * along).sum()) > 10 * abs((kern * across).sum())
+
+
+def test_fft_jets_equal_direct_convolution(jets):
+    rng = np.random.default_rng(0)
+    gray = rng.uniform(0, 255, (120, 160)).astype(np.float32)
+    inside = window_ellipse() <= 1.0
+    r = jets.responses(gray, inside)
+    g = np.where(inside, gray - gray[inside].mean(), 0.0)
+    yy, xx = np.mgrid[0:120, 0:160]
+    for point in (0, jets.num_points // 2, jets.num_points - 1):
+        c, row = jets.grid[point]
+        for j in (0, 21, 39):
+            k, phi = wave_vectors(jets.params)[j]
+            direct = (g * gabor_kernel(k, phi, jets.params.sigma, c - xx, row - yy)).sum()
+            np.testing.assert_allclose(r[point, j], direct, rtol=2e-4, atol=1e-3)
+
+
+def test_grid_size(jets):
+    # the paper's 6-pixel grid in the 160 x 120 window's ellipse: 402 points; ours:
+    assert jets.num_points == 400 and jets.num_jets == 40 and jets.num_features == 16000
+    assert np.all(window_ellipse()[jets.grid[:, 1], jets.grid[:, 0]] <= 0.975)
+
+
+def test_warp_maps_the_ellipse_onto_the_inscribed_ellipse():
+    image = np.zeros((240, 320), np.uint8)
+    center, axes, angle = (170, 110), (70, 30), 35.0
+    cv2.ellipse(image, center, axes, angle, 0, 360, 255, -1)
+    cv2.circle(image, (int(170 + 55 * np.cos(np.deg2rad(35))), int(110 + 55 * np.sin(np.deg2rad(35)))), 4, 128, -1)
+    rows, cols = np.nonzero(image)
+    pts = np.stack([cols, rows], axis=1).astype(float)
+    gray, inside = warp_snapshot(image, pts.mean(axis=0), np.cov(pts.T, bias=True))
+    window = window_ellipse() <= 1.0
+    warped = gray > 64
+    iou = (warped & window).sum() / (warped | window).sum()
+    assert iou > 0.97, iou
+    assert np.array_equal(inside, window)  # the ellipse lies inside the camera image
+    # the marker on the major axis lands on the window's horizontal axis, right of centre
+    r, c = np.nonzero((gray > 100) & (gray < 160) & (window_ellipse() < 0.9))
+    assert abs(r.mean() - 59.5) < 3 and c.mean() > 130
+    # a point on the ellipse in the image maps to the window's ellipse
+    m = np.vstack([ellipse_affine(pts.mean(axis=0), np.cov(pts.T, bias=True)), [0, 0, 1]])
+    w = np.linalg.solve(m, [170 + 70 * np.cos(np.deg2rad(35)), 110 + 70 * np.sin(np.deg2rad(35)), 1])
+    assert abs(window_ellipse()[int(round(w[1])), min(int(round(w[0])), 159)] - 1.0) < 0.05
+
+
+def test_jets_are_invariant_to_brightness_scaling(jets):
+    image = _textured(1)
+    center, cov = (160.0, 120.0), np.array([[60.0 ** 2, 300.0], [300.0, 40.0 ** 2]])
+    f = jets.snapshot_features(image, center, cov)
+    dim = jets.snapshot_features((image * 0.5).round().astype(np.uint8), center, cov)
+    other = jets.snapshot_features(_textured(2), center, cov)
+    assert f.shape == (16000,) and np.all(np.isfinite(f))
+    np.testing.assert_allclose(np.linalg.norm(f.reshape(400, 40), axis=1), 1.0, atol=1e-2)
+    assert np.abs(f - dim).max() < 0.03
+    assert np.abs(f - other).mean() > 10 * np.abs(f - dim).mean()
+
+
+def test_bad_snapshot_inputs(jets):
+    with pytest.raises(ValueError, match="positive definite"):
+        warp_snapshot(np.zeros((10, 10), np.uint8), (5, 5), [[1.0, 0.0], [0.0, 0.0]])
+    with pytest.raises(ValueError, match="uint8"):
+        warp_snapshot(np.zeros((10, 10), np.float32), (5, 5), np.eye(2))
+    with pytest.raises(ValueError, match="no pixel"):
+        jets.features(np.zeros((120, 160), np.float32), np.zeros((120, 160), bool))
+    with pytest.raises(ValueError, match="grid_radius"):
+        GaborParams(grid_radius=0.0)
