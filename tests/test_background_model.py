@@ -5,7 +5,7 @@ import pytest
 from scipy.stats import multivariate_normal, norm
 
 from av_drake.perception.background_model import (
-    COLOUR_DISC_AREA, BackgroundParams, chroma_image, learn_background)
+    COLOUR_DISC_AREA, BackgroundAccumulator, BackgroundParams, chroma_image, learn_background)
 from av_drake.perception.hand_model import HandModelParams, learn_hand_model
 from tests.test_em_segmenter import H, W, _background, _frame, _hand_mask
 
@@ -72,3 +72,24 @@ def test_bad_background_and_hand_inputs():
         learn_hand_model([img], np.zeros((H, W), bool))
     with pytest.raises(ValueError, match="hand mask"):
         learn_hand_model([img], np.zeros((H + 1, W), bool))
+
+
+def test_accumulator_folds_frames_one_at_a_time():
+    rng = np.random.default_rng(5)
+    bg = _background(rng)
+    frames = [_frame(bg, rng, obj=False, hand=False) for _ in range(4)]
+    acc = BackgroundAccumulator(BackgroundParams(min_frames=3))
+    for f, d in frames[:2]:
+        acc.add(f, d)
+    with pytest.raises(ValueError, match=">= 3 frames, got 2"):
+        acc.model()
+    acc.add(*frames[2])
+    with pytest.raises(ValueError, match="with every background frame"):
+        acc.add(frames[3][0])
+    with pytest.raises(ValueError, match="earlier frames"):
+        acc.add(np.zeros((H + 1, W, 3), np.uint8), frames[3][1])
+    batch = learn_background([f for f, _ in frames[:3]], [d for _, d in frames[:3]], BackgroundParams(min_frames=3))
+    one_by_one = acc.model()
+    np.testing.assert_allclose(one_by_one.chroma_mean, batch.chroma_mean)
+    np.testing.assert_allclose(one_by_one.disparity_mean, batch.disparity_mean, rtol=1e-6)
+    assert one_by_one.disparity_valid.all()

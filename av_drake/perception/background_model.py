@@ -199,6 +199,92 @@ class BackgroundModel:
         return ratio.astype(np.float32, copy=False)
 
 
+class BackgroundAccumulator:
+    """Running per-pixel sums of background frames, one frame at a time (eqs. 9-10).
+
+    About 10 s of video (300 frames) need not be kept: :meth:`add` folds each frame into
+    float64 sums of the colour-disc coordinates, their products and the valid disparities;
+    :meth:`model` turns them into a :class:`BackgroundModel` (and applies the static-scene
+    check of the module notes).  A station can feed it at its camera rate.
+    """
+
+    def __init__(self, params: BackgroundParams | None = None):
+        self.params = params or BackgroundParams()
+        self.count = 0
+        self._shape = None
+        self._has_disparity = None
+
+    def add(self, frame, disparity=None) -> None:
+        """Fold in one (H, W, 3|4) uint8 RGB(A) frame and optionally its (H, W) disparity (px)."""
+        c = chroma_image(check_rgb(frame, "background frame"), self.params.blur_sigma).astype(np.float64)
+        if self._shape is None:
+            self._shape, self._has_disparity = c.shape[:2], disparity is not None
+            h, w = self._shape
+            self._c = np.zeros((h, w, 2))
+            self._cc = np.zeros((h, w, 3))
+            self._d = np.zeros((h, w))
+            self._dd = np.zeros((h, w))
+            self._dn = np.zeros((h, w))
+        if c.shape[:2] != self._shape:
+            raise ValueError(f"background frame is {c.shape[:2]}, earlier frames {self._shape}")
+        if (disparity is not None) != self._has_disparity:
+            raise ValueError("give a disparity image with every background frame or with none")
+        self._c += c
+        self._cc += np.stack([c[..., 0] ** 2, c[..., 0] * c[..., 1], c[..., 1] ** 2], axis=-1)
+        if disparity is not None:
+            d = np.asarray(disparity, np.float64)
+            if d.shape != self._shape:
+                raise ValueError(f"disparity image is {d.shape}, the frames {self._shape}")
+            ok = np.isfinite(d) & (d > 0.0)
+            d = np.where(ok, d, 0.0)
+            self._d += d
+            self._dd += d * d
+            self._dn += ok
+        self.count += 1
+
+    def model(self) -> BackgroundModel:
+        """The background model of the frames so far; ValueError if too few or not static."""
+        p = self.params
+        if self.count < p.min_frames:
+            raise ValueError(f"background learning needs >= {p.min_frames} frames, got {self.count}")
+        mean = self._c / self.count
+        second = self._cc / self.count
+        sxx = np.maximum(second[..., 0] - mean[..., 0] ** 2, 0.0)
+        sxy = second[..., 1] - mean[..., 0] * mean[..., 1]
+        syy = np.maximum(second[..., 2] - mean[..., 1] ** 2, 0.0)
+        unstable = np.sqrt(sxx + syy) > p.max_chroma_std
+        if self._has_disparity:
+            n = np.maximum(self._dn, 1.0)
+            d_mean = self._d / n
+            d_std = np.sqrt(np.maximum(self._dd / n - d_mean ** 2, 0.0))
+            d_valid = self._dn >= 0.5 * self.count
+            unstable |= d_valid & (d_std > p.max_disparity_std)
+        else:
+            d_mean, d_valid = np.zeros(self._shape), np.zeros(self._shape, bool)
+        fraction = float(unstable.mean())
+        if fraction > p.max_unstable_fraction:
+            rows, cols = np.nonzero(unstable)
+            raise ValueError(
+                f"background frames are not static: {100 * fraction:.1f}% of the pixels vary more "
+                f"than max_chroma_std={p.max_chroma_std} or max_disparity_std={p.max_disparity_std} "
+                f"(allowed {100 * p.max_unstable_fraction:.1f}%), in rows {rows.min()}-{rows.max()}, "
+                f"columns {cols.min()}-{cols.max()}: is an object moving in view?"
+            )
+        floor = p.chroma_std_floor ** 2
+        sxx, syy = sxx + floor, syy + floor
+        det = sxx * syy - sxy * sxy
+        inv = np.stack([syy / det, -sxy / det, sxx / det], axis=-1)
+        scale = COLOUR_DISC_AREA / (2.0 * np.pi * np.sqrt(det))
+        return BackgroundModel(
+            chroma_mean=mean.astype(np.float32),
+            chroma_inv_cov=inv.astype(np.float32),
+            chroma_scale=scale.astype(np.float32),
+            disparity_mean=np.where(d_valid, d_mean, 0.0).astype(np.float32),
+            disparity_valid=d_valid,
+            params=p,
+        )
+
+
 def learn_background(
     frames: Sequence[np.ndarray],
     disparities: Sequence[np.ndarray] | None = None,
@@ -219,59 +305,12 @@ def learn_background(
         Fewer than ``min_frames`` frames, mismatched shapes, or frames that are not of a
         static background (see the module notes).
     """
-    p = params or BackgroundParams()
     frames = list(frames)
-    if len(frames) < p.min_frames:
-        raise ValueError(f"background learning needs >= {p.min_frames} frames, got {len(frames)}")
-    chroma = np.stack([chroma_image(check_rgb(f, "background frame"), p.blur_sigma) for f in frames])
-    shape = chroma.shape[1:3]
-    if any(f.shape[:2] != shape for f in frames):
-        raise ValueError(f"background frames differ in size: {sorted({f.shape[:2] for f in frames})}")
-    chroma = chroma.astype(np.float64)
-    mean = chroma.mean(axis=0)
-    dev = chroma - mean
-    sxx = (dev[..., 0] ** 2).mean(axis=0)
-    sxy = (dev[..., 0] * dev[..., 1]).mean(axis=0)
-    syy = (dev[..., 1] ** 2).mean(axis=0)
-    unstable = np.sqrt(sxx + syy) > p.max_chroma_std
-
     if disparities is not None:
-        disparities = [np.asarray(d, np.float64) for d in disparities]
+        disparities = list(disparities)
         if len(disparities) != len(frames):
             raise ValueError(f"{len(frames)} frames but {len(disparities)} disparity images")
-        if any(d.shape != shape for d in disparities):
-            raise ValueError(f"disparity images must be {shape}, got {sorted({d.shape for d in disparities})}")
-        disp = np.stack(disparities)
-        ok = np.isfinite(disp) & (disp > 0.0)
-        count = ok.sum(axis=0)
-        safe = np.where(ok, disp, 0.0)
-        d_mean = safe.sum(axis=0) / np.maximum(count, 1)
-        d_var = (np.where(ok, disp - d_mean, 0.0) ** 2).sum(axis=0) / np.maximum(count, 1)
-        d_valid = count >= 0.5 * len(frames)
-        unstable |= d_valid & (np.sqrt(d_var) > p.max_disparity_std)
-    else:
-        d_mean = np.zeros(shape)
-        d_valid = np.zeros(shape, bool)
-
-    fraction = float(unstable.mean())
-    if fraction > p.max_unstable_fraction:
-        rows, cols = np.nonzero(unstable)
-        raise ValueError(
-            f"background frames are not static: {100 * fraction:.1f}% of the pixels vary more "
-            f"than max_chroma_std={p.max_chroma_std} or max_disparity_std={p.max_disparity_std} "
-            f"(allowed {100 * p.max_unstable_fraction:.1f}%), in rows {rows.min()}-{rows.max()}, "
-            f"columns {cols.min()}-{cols.max()}: is an object moving in view?"
-        )
-    floor = p.chroma_std_floor ** 2
-    sxx, syy = sxx + floor, syy + floor
-    det = sxx * syy - sxy * sxy
-    inv = np.stack([syy / det, -sxy / det, sxx / det], axis=-1)
-    scale = COLOUR_DISC_AREA / (2.0 * np.pi * np.sqrt(det))
-    return BackgroundModel(
-        chroma_mean=mean.astype(np.float32),
-        chroma_inv_cov=inv.astype(np.float32),
-        chroma_scale=scale.astype(np.float32),
-        disparity_mean=np.where(d_valid, d_mean, 0.0).astype(np.float32),
-        disparity_valid=d_valid,
-        params=p,
-    )
+    acc = BackgroundAccumulator(params)
+    for k, f in enumerate(frames):
+        acc.add(f, None if disparities is None else disparities[k])
+    return acc.model()
