@@ -183,3 +183,21 @@ def test_segmenter_rejects_mismatched_frame(scene):
     _, background, hand, _ = scene
     with pytest.raises(ValueError, match="background model"):
         segment(np.zeros((H + 2, W, 3), np.uint8), None, background, hand)
+
+
+def test_em_segmenter_depth_shortcut_port(scene):
+    bg, background, hand, rng = scene
+    image, disp = _frame(bg, rng)
+    focal, baseline = 200.0, 0.05
+    dut = EmSegmenter(background, hand, period_sec=0.1, depth_to_disparity=(focal, baseline))
+    assert dut.HasInputPort("depth") and not dut.HasInputPort("disparity")
+    context = dut.CreateDefaultContext()
+    color, depth = ImageRgba8U(W, H), ImageDepth32F(W, H)
+    color.mutable_data[..., :3] = image
+    depth.mutable_data[..., 0] = focal * baseline / disp  # the depth that gives this disparity
+    dut.GetInputPort("color_image").FixValue(context, color)
+    dut.GetInputPort("depth").FixValue(context, depth)
+    Simulator(dut, context).AdvanceTo(0.05)
+    expected = segment(image, disp, background, hand).estimate
+    np.testing.assert_allclose(dut.GetOutputPort("center").Eval(context), expected.center, atol=1e-3)
+    np.testing.assert_allclose(dut.GetOutputPort("weights").Eval(context), expected.weights, atol=1e-5)

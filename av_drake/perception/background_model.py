@@ -74,14 +74,32 @@ def smooth(image: np.ndarray, blur_sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(np.ascontiguousarray(image), (0, 0), blur_sigma)
 
 
+def _hsv(image, blur_sigma: float) -> np.ndarray:
+    """(H, W, 3) uint8 OpenCV HSV of the smoothed RGB(A) image."""
+    return cv2.cvtColor(smooth(check_rgb(image), blur_sigma), cv2.COLOR_RGB2HSV)
+
+
 def hs_index(image, blur_sigma: float) -> np.ndarray:
     """(H, W) int32 index ``h * 256 + s`` of each pixel's 8-bit hue and saturation.
 
     The image (H, W, 3|4) uint8 RGB is smoothed first (the paper's Fig. 4, second panel).
     """
-    rgb = check_rgb(image)
-    hsv = cv2.cvtColor(smooth(rgb, blur_sigma), cv2.COLOR_RGB2HSV)
+    hsv = _hsv(image, blur_sigma)
     return hsv[..., 0].astype(np.int32) * 256 + hsv[..., 1]
+
+
+def chroma_planes(image, blur_sigma: float):
+    """Smoothed frame -> (hs index (H, W) int32, x (H, W) float32, y (H, W) float32).
+
+    ``(x, y) = (s cos h, s sin h)`` equals :data:`CHROMA_LUT` at the index (one pass of
+    ``cv2.polarToCart`` instead of a gather; the segmenter's per-frame path).
+    """
+    hsv = _hsv(image, blur_sigma)
+    h, s = hsv[..., 0], hsv[..., 1]
+    idx = h.astype(np.int32) * 256 + s
+    x, y = cv2.polarToCart(s.astype(np.float32) * np.float32(1.0 / 255.0),
+                           h.astype(np.float32) * np.float32(2.0), angleInDegrees=True)
+    return idx, x, y
 
 
 def chroma_image(image, blur_sigma: float) -> np.ndarray:
@@ -167,6 +185,18 @@ class BackgroundModel:
         """Image (H, W)."""
         return self.chroma_mean.shape[:2]
 
+    def __post_init__(self):
+        # channel planes, contiguous, for the per-frame evaluation
+        planes = {
+            "_mx": self.chroma_mean[..., 0], "_my": self.chroma_mean[..., 1],
+            "_ia": self.chroma_inv_cov[..., 0], "_ib2": 2.0 * self.chroma_inv_cov[..., 1],
+            "_ic": self.chroma_inv_cov[..., 2],
+        }
+        for name, plane in planes.items():
+            object.__setattr__(self, name, np.ascontiguousarray(plane, np.float32))
+        p = self.params
+        object.__setattr__(self, "_dpeak", np.float32(p.disparity_range / (np.sqrt(2.0 * np.pi) * p.disparity_sigma)))
+
     def likelihood_ratio(self, chroma: np.ndarray, disparity: np.ndarray | None) -> np.ndarray:
         """Background likelihood (eq. 10) of each pixel as a ratio to the outlier density.
 
@@ -182,21 +212,40 @@ class BackgroundModel:
         """
         if chroma.shape != self.chroma_mean.shape:
             raise ValueError(f"chroma image is {chroma.shape}, the background model {self.chroma_mean.shape}")
-        d = chroma - self.chroma_mean
-        dx, dy = d[..., 0], d[..., 1]
-        a, b, c = self.chroma_inv_cov[..., 0], self.chroma_inv_cov[..., 1], self.chroma_inv_cov[..., 2]
-        q = a * dx * dx + 2.0 * b * dx * dy + c * dy * dy  # eq. 9's Mahalanobis form
-        ratio = self.chroma_scale * np.exp(-0.5 * q)
+        return self.likelihood_ratio_planes(np.ascontiguousarray(chroma[..., 0], np.float32),
+                                            np.ascontiguousarray(chroma[..., 1], np.float32), disparity)
+
+    def likelihood_ratio_planes(self, x: np.ndarray, y: np.ndarray, disparity: np.ndarray | None) -> np.ndarray:
+        """:meth:`likelihood_ratio` from the chroma planes x, y (H, W) float32 of :func:`chroma_planes`."""
+        if x.shape != self.shape or y.shape != self.shape:
+            raise ValueError(f"image is {x.shape}, the background model {self.shape}")
+        dx = x - self._mx
+        dy = y - self._my
+        q = self._ia * dx
+        q *= dx
+        dx *= dy
+        dx *= self._ib2
+        q += dx
+        dy *= dy
+        dy *= self._ic
+        q += dy  # eq. 9's Mahalanobis form
+        q *= np.float32(-0.5)
+        ratio = np.exp(q, out=q)
+        ratio *= self.chroma_scale
         if disparity is not None:
             disp = np.asarray(disparity, np.float32)
             if disp.shape != self.shape:
                 raise ValueError(f"disparity is {disp.shape}, the background model {self.shape}")
-            p = self.params
-            valid = self.disparity_valid & np.isfinite(disp) & (disp > 0.0)
-            z = np.where(valid, disp - self.disparity_mean, 0.0) / p.disparity_sigma
-            dfac = (p.disparity_range / (np.sqrt(2.0 * np.pi) * p.disparity_sigma)) * np.exp(-0.5 * z * z)
-            ratio = ratio * np.where(valid, dfac, 1.0).astype(np.float32)  # eq. 10
-        return ratio.astype(np.float32, copy=False)
+            invalid = ~(self.disparity_valid & (disp > 0.0) & (disp < np.inf))
+            z = disp - self.disparity_mean
+            z *= np.float32(1.0 / self.params.disparity_sigma)
+            z *= z
+            z *= np.float32(-0.5)
+            dfac = np.exp(z, out=z)
+            dfac *= self._dpeak
+            np.copyto(dfac, np.float32(1.0), where=invalid)
+            ratio *= dfac  # eq. 10
+        return ratio
 
 
 class BackgroundAccumulator:

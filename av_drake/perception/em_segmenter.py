@@ -46,7 +46,7 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
-from av_drake.perception.background_model import BackgroundModel, CHROMA_LUT, hs_index
+from av_drake.perception.background_model import BackgroundModel, chroma_planes
 from av_drake.perception.hand_model import HandColourModel
 
 PROCESSES = ("background", "hand", "object", "outlier")  # order of the weight vectors
@@ -222,10 +222,10 @@ def prepare_frame(image, disparity, background: BackgroundModel, hand: HandColou
         raise ValueError(
             f"hand model smoothed with blur_sigma={hand.params.blur_sigma}, background with {blur}"
         )
-    idx = hs_index(image, blur)
+    idx, cx, cy = chroma_planes(image, blur)
     if idx.shape != background.shape:
         raise ValueError(f"image is {idx.shape}, the background model {background.shape}")
-    b = background.likelihood_ratio(CHROMA_LUT[idx], disparity).ravel()
+    b = background.likelihood_ratio_planes(cx, cy, disparity).ravel()
     hh = None
     if hand is not None:
         hh = hand.likelihood_ratio(idx)
