@@ -5,13 +5,14 @@ import json
 import numpy as np
 import pytest
 import yaml
-from pydrake.systems.sensors import CameraInfo, ImageGrey8U, ImageRgba8U
+from pydrake.systems.sensors import CameraInfo, ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.paths import builtin_object_set
 from av_drake.perception.bag_of_features import ModelFormatError
 from av_drake.perception.gabor_jets import GaborJets
 from av_drake.perception.gabor_recognizer import (
-    GaborJetClassifier, GaborJetRecognizer, SvmParams, ellipse_from_mask, object_region_from_depth)
+    DepthObjectRegion, GaborJetClassifier, GaborJetRecognizer, SvmParams, ellipse_from_mask,
+    object_region_from_depth)
 from av_drake.perception.recognizer import Recognizer
 from av_drake.station.objects import load_object_set
 from av_drake.station.views import ViewRenderer
@@ -155,3 +156,12 @@ def test_object_region_from_depth_matches_the_label_image():
     np.testing.assert_allclose(ellipse[0], ellipse_from_mask(label)[0], atol=1.5)
     with pytest.raises(ValueError, match="depth must be"):
         object_region_from_depth(depth[:10], info, X, r.object_center, 0.1)
+    # the same as a system
+    dut = DepthObjectRegion(info, r.object_center, 0.5 * float(np.linalg.norm(r.object_size)) + 0.005,
+                            min_z_W=bottom + 0.002)
+    context = dut.CreateDefaultContext()
+    d = ImageDepth32F(W, H)
+    d.mutable_data[..., 0] = depth
+    dut.GetInputPort("depth_image").FixValue(context, d)
+    dut.GetInputPort("X_WC").FixValue(context, X)
+    np.testing.assert_array_equal(dut.GetOutputPort("object_mask").Eval(context).data[..., 0] > 0, mask)

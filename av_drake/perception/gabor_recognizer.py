@@ -31,7 +31,8 @@ import cv2
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.sensors import ImageGrey8U, ImageRgba8U
+from pydrake.math import RigidTransform
+from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.perception.bag_of_features import (
     BagOfFeatures, ModelFormatError, RecognitionResult, fit_platt)
@@ -307,6 +308,46 @@ def object_region_from_depth(depth, camera_info, X_WC, center_W, radius, min_z_W
     if min_z_W is not None:
         mask &= p_W[..., 2] >= min_z_W
     return mask, ellipse_from_mask(mask)
+
+
+class DepthObjectRegion(LeafSystem):
+    """The object mask from a depth image and a known world point (:func:`object_region_from_depth`).
+
+    .. pydrake_system::
+
+        name: DepthObjectRegion
+        input_ports:
+        - depth_image
+        - X_WC
+        output_ports:
+        - object_mask
+
+    - ``depth_image``: ImageDepth32F (m); ``X_WC``: RigidTransform (abstract), the camera's pose.
+    - ``object_mask``: ImageGrey8U, 255 where the depth lies within ``radius`` of ``center_W``
+      (and above ``min_z_W``); feeds :class:`GaborJetRecognizer`'s ``object_mask``.
+
+    Stateless (direct feedthrough).
+    """
+
+    def __init__(self, camera_info, center_W, radius: float, min_z_W: float | None = None):
+        super().__init__()
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius must be positive, got {radius!r}")
+        c = np.asarray(center_W, float)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"center_W must be a finite 3-vector, got {center_W!r}")
+        self._info, self._center, self._radius, self._min_z = camera_info, c, float(radius), min_z_W
+        w, h = camera_info.width(), camera_info.height()
+        self._depth = self.DeclareAbstractInputPort("depth_image", Value(ImageDepth32F(w, h)))
+        self._pose = self.DeclareAbstractInputPort("X_WC", Value(RigidTransform()))
+        self.DeclareAbstractOutputPort("object_mask", lambda: Value(ImageGrey8U(w, h)), self._calc)
+
+    def _calc(self, context, output):
+        mask, _ = object_region_from_depth(self._depth.Eval(context).data, self._info, self._pose.Eval(context),
+                                           self._center, self._radius, self._min_z)
+        image = ImageGrey8U(self._info.width(), self._info.height())
+        image.mutable_data[..., 0] = mask.astype(np.uint8) * 255
+        output.set_value(image)
 
 
 class GaborJetRecognizer(LeafSystem):
