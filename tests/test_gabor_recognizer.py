@@ -165,3 +165,34 @@ def test_object_region_from_depth_matches_the_label_image():
     dut.GetInputPort("depth_image").FixValue(context, d)
     dut.GetInputPort("X_WC").FixValue(context, X)
     np.testing.assert_array_equal(dut.GetOutputPort("object_mask").Eval(context).data[..., 0] > 0, mask)
+
+
+def test_em_segmenter_feeds_the_recognizer_in_a_diagram(model):
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from av_drake.perception.em_segmenter import EmSegmenter, segment
+    from tests.test_em_segmenter import _frame, _scene
+
+    bg, background, hand, rng = _scene(0.0)
+    image, disp = _frame(bg, rng)
+    builder = DiagramBuilder()
+    em = builder.AddSystem(EmSegmenter(background, hand, period_sec=0.1))
+    rec = builder.AddSystem(GaborJetRecognizer(model, period_sec=0.1, time_constant=0.0))
+    builder.Connect(em.GetOutputPort("object_mask"), rec.GetInputPort("object_mask"))
+    builder.ExportInput(em.GetInputPort("color_image"), "color_image")
+    builder.ExportInput(rec.GetInputPort("color_image"), "recognizer_color_image")
+    builder.ExportInput(em.GetInputPort("disparity"), "disparity")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    color, d = ImageRgba8U(W, H), ImageDepth32F(W, H)
+    color.mutable_data[..., :3] = image
+    d.mutable_data[..., 0] = disp
+    for name, value in (("color_image", color), ("recognizer_color_image", color), ("disparity", d)):
+        diagram.GetInputPort(name).FixValue(context, value)
+    Simulator(diagram, context).AdvanceTo(0.15)  # segment, then recognise the segmented region
+    rc = rec.GetMyContextFromRoot(context)
+    mask = segment(image, disp, background, hand).object_mask
+    assert rec.GetOutputPort("num_features").Eval(rc)[0] == 400
+    np.testing.assert_allclose(rec.GetOutputPort("f_g").Eval(rc)[0],
+                               model.predict(color.data, *ellipse_from_mask(mask)).f_g, rtol=1e-6)
