@@ -63,13 +63,22 @@ def make_scene(w, h, n, seed):
     return background, hands, hand, [frame(c) for c in centers]
 
 
-def timed(fn, items, repeat=1):
-    """Mean wall time (ms) of fn over items (each run ``repeat`` times), and the last results."""
-    out = None
-    t0 = time.perf_counter()
+REPEAT = 3  # passes over the items; the fastest pass is reported (the machine is shared)
+
+
+def timed(fn, items, repeat=REPEAT, reset=None):
+    """Mean wall time (ms) per item of the fastest of ``repeat`` passes of fn over items, and
+    that pass's results; ``reset()`` runs before each pass (untimed)."""
+    best, out = np.inf, None
     for _ in range(repeat):
-        out = [fn(x) for x in items]
-    return 1e3 * (time.perf_counter() - t0) / (repeat * len(items)), out
+        if reset is not None:
+            reset()
+        t0 = time.perf_counter()
+        res = [fn(x) for x in items]
+        dt = time.perf_counter() - t0
+        if dt < best:
+            best, out = dt, res
+    return 1e3 * best / len(items), out
 
 
 def bench_em(w, h, n, seed):
@@ -84,7 +93,10 @@ def bench_em(w, h, n, seed):
     t_m, _ = timed(lambda a: m_step(a[0], a[1][0], a[1][1], init.weights, params), list(zip(prepared, estep)))
     posteriors = [p_o.reshape(h, w) for p_o, _ in estep]
     t_mask, _ = timed(lambda p: object_mask(p, params), posteriors)
-    state = {"prev": None, "iters": []}
+    state = {}
+
+    def reset():
+        state.update(prev=None, iters=[])
 
     def tracked(f):
         seg = segment(f[0], f[1], bgm, hm, state["prev"], params=params)
@@ -92,10 +104,10 @@ def bench_em(w, h, n, seed):
         state["iters"].append(seg.estimate.iterations)
         return seg
 
-    t_total, segs = timed(tracked, frames)
+    t_total, segs = timed(tracked, frames, reset=reset)
     present = np.mean([s.estimate.present for s in segs])
-    iters = float(np.mean(state["iters"]))
-    print(f"\nEM segmenter at {w}x{h} ({n} frames, one core):")
+    iters = float(np.mean([sg.estimate.iterations for sg in segs]))
+    print(f"\nEM segmenter at {w}x{h} ({n} frames, one core, fastest of {REPEAT} passes):")
     print(f"  per-frame likelihoods (eqs. 10-11, once per frame): {t_prep:7.2f} ms")
     print(f"  one E-step (eq. 16):                                {t_e:7.2f} ms")
     print(f"  one M-step (eqs. 17-19):                            {t_m:7.2f} ms")
@@ -114,13 +126,13 @@ def bench_jets_and_svm(seed, n_snapshots):
         images.append(np.clip(cv2.resize(low, (320, 240), interpolation=cv2.INTER_CUBIC), 0, 255).astype(np.uint8))
     cov = np.array([[60.0 ** 2, 300.0], [300.0, 40.0 ** 2]])
     jets.snapshot_features(images[0], (160, 120), cov)
-    t_feat, feats = timed(lambda im: jets.snapshot_features(im, (160.0, 120.0), cov), images, repeat=3)
+    t_feat, feats = timed(lambda im: jets.snapshot_features(im, (160.0, 120.0), cov), images)
     x = np.stack(feats)
     # three synthetic "objects": each a texture family, jittered
     y = np.arange(len(x)) % 3
     x = x + 0.05 * np.stack([np.roll(x[0], 40 * c) for c in y])
     model = GaborJetClassifier.fit(x, y, ["a", "b", "c"], svm=SvmParams(seed=seed))
-    t_svm, _ = timed(lambda f: model.probabilities(model.decision_function(f)), list(x), repeat=3)
+    t_svm, _ = timed(lambda f: model.probabilities(model.decision_function(f)), list(x))
     print(f"\nSnapshot features ({jets.num_points} grid points x {jets.num_jets} kernels = "
           f"{jets.num_features} values, warp included): {t_feat:6.2f} ms = {1e3 / t_feat:6.1f} /s")
     print(f"SVM prediction (3 classes, {model.support_vectors.shape[0]} support vectors, "

@@ -31,7 +31,9 @@ Speed
 The window is filtered in the Fourier domain: one FFT of the padded window, a product with
 the 40 precomputed kernel spectra, and, since only every 6th pixel is needed, the product
 spectrum is folded 6 x 6 (aliasing is exactly the spectrum of the subsampled response)
-before 40 small inverse FFTs.
+before 40 small inverse FFTs.  A kernel's spectrum is a Gaussian around its wave vector,
+so only its entries above 1e-6 of its peak are kept (a sparse product and a scatter-add
+fold); the jets then equal the direct convolution to about 1e-6.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ import numpy as np
 import scipy.fft
 
 _PAD = (192, 240)  # padded FFT size (rows, cols): multiples of the grid step, >= window + 4 kernel sigmas
+_SPECTRUM_TOL = 1e-6  # kernel spectrum entries below this fraction of their peak are dropped
 
 
 @dataclass(frozen=True)
@@ -193,9 +196,23 @@ class GaborJets:
         # kernel spectra on the torus (offsets wrapped to [-P/2, P/2))
         yy = np.fft.fftfreq(hp, 1.0 / hp)[:, None]
         xx = np.fft.fftfreq(wp, 1.0 / wp)[None, :]
-        kernels = np.stack([gabor_kernel(k, phi, p.sigma, xx, yy) for k, phi in wave_vectors(p)])
-        self._spectra = scipy.fft.fft2(kernels).astype(np.complex64)  # (J, hp, wp)
-        self.num_jets = len(kernels)
+        spectra = scipy.fft.fft2(np.stack([gabor_kernel(k, phi, p.sigma, xx, yy) for k, phi in wave_vectors(p)]))
+        self.num_jets = spectra.shape[0]
+        # Each spectrum is a Gaussian around its wave vector: keep the entries above
+        # _SPECTRUM_TOL of its peak, with the folded (subsampled) bin each one adds to.
+        mh, mw = hp // s, wp // s
+        rows, cols = np.mgrid[0:hp, 0:wp]
+        folded_bin = ((rows % mh) * mw + cols % mw).ravel()
+        sel, vals, target = [], [], []
+        for j, spec in enumerate(spectra.reshape(self.num_jets, -1)):
+            keep = np.flatnonzero(np.abs(spec) > _SPECTRUM_TOL * np.abs(spec).max())
+            sel.append(keep)
+            vals.append(spec[keep])
+            target.append(j * mh * mw + folded_bin[keep])
+        self._sel = np.concatenate(sel)
+        self._vals = np.concatenate(vals).astype(np.complex64)
+        self._target = np.concatenate(target)
+        self._folded_shape = (self.num_jets, mh, mw)
 
     @property
     def num_points(self) -> int:
@@ -217,10 +234,12 @@ class GaborJets:
         padded = np.zeros(_PAD, np.float32)
         oy, ox = self._offset
         padded[oy:oy + p.height, ox:ox + p.width] = g
-        spectrum = scipy.fft.fft2(padded, workers=1)
-        product = self._spectra * spectrum[None]
-        folded = product.reshape(self.num_jets, s, hp // s, s, wp // s).sum(axis=(1, 3))
-        sub = scipy.fft.ifft2(folded, axes=(1, 2), workers=1) / np.float32(s * s)
+        spectrum = scipy.fft.fft2(padded, workers=1).ravel()
+        product = self._vals * spectrum[self._sel]
+        n_bins = int(np.prod(self._folded_shape))
+        folded = (np.bincount(self._target, product.real, minlength=n_bins)
+                  + 1j * np.bincount(self._target, product.imag, minlength=n_bins)).reshape(self._folded_shape)
+        sub = scipy.fft.ifft2(folded, axes=(1, 2), workers=1) / (s * s)
         return sub[:, self._grid_sub[0], self._grid_sub[1]].T
 
     def features(self, gray: np.ndarray, inside: np.ndarray) -> np.ndarray:
