@@ -88,7 +88,8 @@ class GaborParams:
         if self.num_wavelengths < 1 or self.num_orientations < 1:
             raise ValueError("num_wavelengths and num_orientations must be >= 1")
         if not (self.k_max > 0 and self.sigma > 0 and self.ellipse_scale > 0):
-            raise ValueError(f"k_max, sigma, ellipse_scale must be positive, got {self.k_max}, {self.sigma}, {self.ellipse_scale}")
+            raise ValueError(f"k_max, sigma, ellipse_scale must be positive, got "
+                             f"{self.k_max}, {self.sigma}, {self.ellipse_scale}")
 
 
 def gabor_kernel(k_nu: float, phi_mu: float, sigma: float, x: np.ndarray, y: np.ndarray) -> np.ndarray:

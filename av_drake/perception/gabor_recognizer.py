@@ -190,7 +190,8 @@ class GaborJetClassifier:
         else:
             xc, yc = np.asarray(calib_features, np.float32), np.asarray(calib_labels)
             if xc.ndim != 2 or xc.shape[1] != x.shape[1] or yc.shape != (xc.shape[0],):
-                raise ValueError(f"calibration set must be (N, {x.shape[1]}) with (N,) labels, got {xc.shape}, {yc.shape}")
+                raise ValueError(f"calibration set must be (N, {x.shape[1]}) with (N,) labels, "
+                                 f"got {xc.shape}, {yc.shape}")
         for which, lab in (("training", y), ("calibration", yc)):
             missing = sorted(set(range(k)) - set(np.unique(lab).tolist()))
             if missing:
