@@ -2,7 +2,8 @@
 
 :class:`GaborJetClassifier` classifies ellipse-normalised snapshots by their Gabor-jet
 features (:mod:`~av_drake.perception.gabor_jets`) with nonlinear multiclass SVMs: one
-RBF ``SVC`` per class against the rest (scikit-learn, seeded), scores in margin units and
+RBF ``SVC`` per class against the rest (scikit-learn, seeded, on one precomputed Gram
+matrix), scores in margin units and
 probabilities exactly as the bag-of-features recognizer makes them (Platt sigmoids fitted
 on a separate calibration set, softmax of their logits; ``fit_platt`` and
 ``BagOfFeatures.probabilities`` are reused, see that module's notes).  So its
@@ -198,16 +199,20 @@ class GaborJetClassifier:
                 raise ValueError(f"the {which} set has no sample of {[names[i] for i in missing]}")
         gamma = float(svm.svm_gamma) if svm.svm_gamma is not None else 1.0 / (x.shape[1] * max(float(x.var()), 1e-12))
         dual_full, intercept = np.zeros((len(y), k)), np.zeros(k)
+        # One RBF Gram matrix serves all K one-vs-rest problems (the same optimisation as
+        # kernel="rbf", without recomputing 16,000-dimensional distances K times).
+        # One thread: the result then cannot depend on the machine's core count.
         with threadpool_limits(limits=1):
+            sq = np.einsum("ij,ij->i", x, x).astype(float)
+            gram_train = np.exp(-gamma * np.maximum(sq[:, None] + sq[None, :] - 2.0 * (x @ x.T), 0.0))
             for c in range(k):
-                model = SVC(C=svm.svm_c, kernel="rbf", gamma=gamma, random_state=svm.seed,
-                            class_weight="balanced" if svm.balanced else None).fit(x, (y == c).astype(int))
+                model = SVC(C=svm.svm_c, kernel="precomputed", random_state=svm.seed,
+                            class_weight="balanced" if svm.balanced else None).fit(gram_train, (y == c).astype(int))
                 dual_full[model.support_, c] = model.dual_coef_[0]
                 intercept[c] = model.intercept_[0]
         used = np.flatnonzero(np.any(dual_full != 0.0, axis=1))
         sv, dual = x[used], dual_full[used]
-        sq = np.einsum("ij,ij->i", sv, sv).astype(float)
-        gram = np.exp(-gamma * np.maximum(sq[:, None] + sq[None, :] - 2.0 * (sv @ sv.T), 0.0))
+        gram = gram_train[np.ix_(used, used)]
         w_norm = np.sqrt(np.maximum(np.einsum("ik,ij,jk->k", dual, gram, dual), 1e-24))
         unit = np.ones(k)
         out = cls(gabor=gabor, svm=svm, class_names=names, gamma=gamma, support_vectors=sv, dual_coef=dual,
