@@ -196,3 +196,16 @@ def test_em_segmenter_feeds_the_recognizer_in_a_diagram(model):
     assert rec.GetOutputPort("num_features").Eval(rc)[0] == 400
     np.testing.assert_allclose(rec.GetOutputPort("f_g").Eval(rc)[0],
                                model.predict(color.data, *ellipse_from_mask(mask)).f_g, rtol=1e-6)
+
+
+def test_fit_is_deterministic(model):
+    rng = np.random.default_rng(0)
+    d = model.jets.num_features
+    centers = rng.uniform(0, 1, (3, d)).astype(np.float32)
+    y = np.arange(30) % 3
+    x = centers[y] + rng.normal(0, 0.3, (30, d)).astype(np.float32)
+    a = GaborJetClassifier.fit(x, y, ["a", "b", "c"], svm=SvmParams(seed=3))
+    b = GaborJetClassifier.fit(x, y, ["a", "b", "c"], svm=SvmParams(seed=3))
+    for name in ("support_vectors", "dual_coef", "intercept", "platt_a", "platt_b"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert np.mean(a.decision_function(x).argmax(axis=1) == y) == 1.0
