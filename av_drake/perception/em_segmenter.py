@@ -22,7 +22,8 @@ with ``n`` the number of pixels used.
 * The hand's likelihood is spread to its neighbours (a grey dilation by ``hand_spread_px``):
   the smoothing mixes the hand's border pixels with what lies behind, neither the hand's
   nor the background's model explains them, and left alone they go to the nearby object
-  and pull its centre toward the hand (by 5 px on the test scene of a 30 px object).
+  and pull its centre toward the hand (by 5-6 px without the spread, in the tests' scene
+  of a 60 x 32 px ellipse beside a 32 px hand, smoothed by 1 to 3 px).
 * The object mask (Fig. 4, right) is the largest 8-connected component of
   ``P(u | Theta_o) > mask_threshold`` after a morphological close (OpenCV).
 
