@@ -201,3 +201,33 @@ def test_em_segmenter_depth_shortcut_port(scene):
     expected = segment(image, disp, background, hand).estimate
     np.testing.assert_allclose(dut.GetOutputPort("center").Eval(context), expected.center, atol=1e-3)
     np.testing.assert_allclose(dut.GetOutputPort("weights").Eval(context), expected.weights, atol=1e-5)
+
+
+def test_em_on_rendered_views_matches_the_label_image(tmp_path):
+    # The background: the same scene with the set's first object shrunk to nothing
+    # (scale 0.001), so table and platform are identical; disparity by the depth shortcut.
+    import yaml
+
+    from av_drake.paths import builtin_object_set
+    from av_drake.perception.stereo import disparity_from_depth
+    from av_drake.station.objects import load_object_set
+    from av_drake.station.views import ViewRenderer
+
+    spec = list(load_object_set(builtin_object_set()))[0]
+    (tmp_path / "tiny.yaml").write_text(yaml.safe_dump(
+        {"objects": [{"name": spec.name, "mesh": str(spec.mesh), "scale": 0.001}]}))
+    w, h = 160, 120
+    scene = ViewRenderer(object_set=builtin_object_set(), object_name=spec.name, width=w, height=h)
+    empty = ViewRenderer(object_set=tmp_path / "tiny.yaml", object_name=spec.name, width=w, height=h)
+    focal = 0.5 * h / np.tan(np.deg2rad(45.0) / 2)  # the renderer's 45 degree vertical field of view
+    ious = []
+    for az in (20.0, 110.0, 200.0):
+        X = scene.view_pose(np.deg2rad(az), np.deg2rad(30.0), 0.35)
+        bg_disp = disparity_from_depth(empty.render_depth(X), focal, 0.06)
+        background = learn_background([empty.render(X)] * 3, [bg_disp] * 3, BackgroundParams(blur_sigma=1.0))
+        disp = disparity_from_depth(scene.render_depth(X), focal, 0.06)
+        mask = segment(scene.render(X), disp, background, None).object_mask
+        truth = scene.render_label(X) == scene.object_label
+        ious.append((mask & truth).sum() / (mask | truth).sum())
+    print("EM vs label image IoU on rendered views:", np.round(ious, 3))
+    assert min(ious) > 0.8 and np.mean(ious) > 0.85
