@@ -201,6 +201,13 @@ def test_em_segmenter_depth_shortcut_port(scene):
     expected = segment(image, disp, background, hand).estimate
     np.testing.assert_allclose(dut.GetOutputPort("center").Eval(context), expected.center, atol=1e-3)
     np.testing.assert_allclose(dut.GetOutputPort("weights").Eval(context), expected.weights, atol=1e-5)
+    # without the disparity port: colour only
+    colour_only = EmSegmenter(background, hand, period_sec=0.1)
+    context = colour_only.CreateDefaultContext()
+    colour_only.GetInputPort("color_image").FixValue(context, color)
+    Simulator(colour_only, context).AdvanceTo(0.05)
+    expected = segment(image, None, background, hand).estimate
+    np.testing.assert_allclose(colour_only.GetOutputPort("center").Eval(context), expected.center, atol=1e-3)
 
 
 def test_em_on_rendered_views_matches_the_label_image(tmp_path):

@@ -369,7 +369,7 @@ class EmSegmenter(LeafSystem):
         name: EmSegmenter
         input_ports:
         - color_image
-        - disparity
+        - disparity (optional)
         - arm_mask (optional)
         output_ports:
         - object_present
@@ -384,6 +384,7 @@ class EmSegmenter(LeafSystem):
       from :func:`~av_drake.perception.stereo.compute_disparity`.  With
       ``depth_to_disparity=(f_px, baseline_m)`` the port is named ``depth`` instead, holds
       the depth image (m) and is converted by ``f B / Z`` (the documented shortcut).
+      Unconnected: colour only (eq. 9 without eq. 10's disparity factor).
     - ``arm_mask`` (optional): ImageGrey8U, non-zero pixels are left out (the arm).
     - ``object_present`` (1): 1 or 0 (see the module's no-object rule).
     - ``center`` (2): ``ubar`` (column, row); ``covariance`` (3): ``(S_uu, S_uv, S_vv)``;
@@ -437,9 +438,11 @@ class EmSegmenter(LeafSystem):
         from av_drake.perception.stereo import disparity_from_depth
 
         image = self._color.Eval(context).data
-        disp = self._disp.Eval(context).data[..., 0]
-        if self._depth_to_disparity:
-            disp = disparity_from_depth(disp, *self._depth_to_disparity)
+        disp = None
+        if self._disp.HasValue(context):
+            disp = self._disp.Eval(context).data[..., 0]
+            if self._depth_to_disparity:
+                disp = disparity_from_depth(disp, *self._depth_to_disparity)
         arm = self._arm.Eval(context).data[..., 0] > 0 if self._arm.HasValue(context) else None
         previous = self._segmentation(context).estimate
         result = segment(image, disp, self._background, self._hand, previous, arm, self.params)
