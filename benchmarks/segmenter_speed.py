@@ -4,12 +4,13 @@ EM segmentation (eqs. 12-19) at 320x240 and 640x480: the per-frame likelihoods
 (background eq. 10, hand eq. 11, computed once per frame), one E-step (eq. 16), one M-step
 (eqs. 17-19), the mask (threshold, close, largest component) and the whole ``segment`` call
 warm-started from the previous frame, as the segmenter runs in a scan.  Then the Gabor-jet
-features of one snapshot (warp + 40 kernels at the grid, eq. 20) and one SVM prediction.
+features of one snapshot (warp + 40 kernels at the grid, eq. 20), and the SVM's training
+time and one prediction at the paper's library size on synthetic jets.
 
 Frames are synthetic (seeded): a smooth random background, a hand-coloured block, and a
 textured elliptical object that drifts a little from frame to frame; disparity with noise.
 
-    .venv/bin/python benchmarks/segmenter_speed.py [--frames 60] [--seed 0]
+    .venv/bin/python benchmarks/segmenter_speed.py [--frames 60] [--classes 14] [--views 104] [--seed 0]
 """
 
 import os
@@ -117,7 +118,15 @@ def bench_em(w, h, n, seed):
     return 1e3 / t_total
 
 
-def bench_jets_and_svm(seed, n_snapshots):
+def _synthetic_jets(rng, n_classes, n_views, n_points, n_jets):
+    """(n_classes * n_views, n_points * n_jets) float32 per-jet normalised magnitudes."""
+    base = rng.uniform(0, 1, (n_classes, n_points, n_jets))
+    x = base[np.repeat(np.arange(n_classes), n_views)] + rng.uniform(0, 1.0, (n_classes * n_views, n_points, n_jets))
+    x /= np.linalg.norm(x, axis=2, keepdims=True)
+    return x.reshape(len(x), -1).astype(np.float32), np.repeat(np.arange(n_classes), n_views)
+
+
+def bench_jets_and_svm(seed, n_snapshots, n_classes, n_views):
     rng = np.random.default_rng(seed)
     jets = GaborJets()
     images = []
@@ -126,29 +135,33 @@ def bench_jets_and_svm(seed, n_snapshots):
         images.append(np.clip(cv2.resize(low, (320, 240), interpolation=cv2.INTER_CUBIC), 0, 255).astype(np.uint8))
     cov = np.array([[60.0 ** 2, 300.0], [300.0, 40.0 ** 2]])
     jets.snapshot_features(images[0], (160, 120), cov)
-    t_feat, feats = timed(lambda im: jets.snapshot_features(im, (160.0, 120.0), cov), images)
-    x = np.stack(feats)
-    # three synthetic "objects": each a texture family, jittered
-    y = np.arange(len(x)) % 3
-    x = x + 0.05 * np.stack([np.roll(x[0], 40 * c) for c in y])
-    model = GaborJetClassifier.fit(x, y, ["a", "b", "c"], svm=SvmParams(seed=seed))
-    t_svm, _ = timed(lambda f: model.probabilities(model.decision_function(f)), list(x))
+    t_feat, _ = timed(lambda im: jets.snapshot_features(im, (160.0, 120.0), cov), images)
     print(f"\nSnapshot features ({jets.num_points} grid points x {jets.num_jets} kernels = "
-          f"{jets.num_features} values, warp included): {t_feat:6.2f} ms = {1e3 / t_feat:6.1f} /s")
-    print(f"SVM prediction (3 classes, {model.support_vectors.shape[0]} support vectors, "
-          f"probabilities included): {t_svm:6.3f} ms = {1e3 / t_svm:7.1f} /s (paper: {PAPER_HZ:.0f} Hz video)")
+          f"{jets.num_features} values, warp included): {t_feat:6.2f} ms = {1e3 / t_feat:6.1f} /s "
+          f"(paper: {PAPER_HZ:.0f} Hz video)")
+    x, y = _synthetic_jets(rng, n_classes, n_views, jets.num_points, jets.num_jets)
+    t0 = time.perf_counter()
+    model = GaborJetClassifier.fit(x, y, [f"c{i}" for i in range(n_classes)], svm=SvmParams(seed=seed))
+    t_fit = time.perf_counter() - t0
+    queries = list(x[rng.choice(len(x), 60, replace=False)])
+    t_svm, _ = timed(lambda f: model.probabilities(model.decision_function(f)), queries)
+    print(f"SVM on synthetic jets, {n_classes} classes x {n_views} views (the paper's library: 14 x 104):"
+          f" training {t_fit:.1f} s; prediction ({model.support_vectors.shape[0]} support vectors,"
+          f" probabilities included) {t_svm:6.3f} ms = {1e3 / t_svm:7.1f} /s")
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--snapshots", type=int, default=60)
+    parser.add_argument("--classes", type=int, default=14, help="SVM classes (paper: 14)")
+    parser.add_argument("--views", type=int, default=104, help="SVM training views per class (paper: 104)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     cv2.setNumThreads(1)
     for w, h in ((320, 240), (640, 480)):
         bench_em(w, h, args.frames, args.seed)
-    bench_jets_and_svm(args.seed, args.snapshots)
+    bench_jets_and_svm(args.seed, args.snapshots, args.classes, args.views)
 
 
 if __name__ == "__main__":
