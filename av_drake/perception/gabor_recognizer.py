@@ -138,6 +138,8 @@ class GaborJetClassifier:
 
     def probabilities(self, scores) -> np.ndarray:
         """Class probabilities from scores: the bag-of-features rule (softmax of Platt logits)."""
+        # The bag-of-features method reads only num_classes, platt_a and platt_b, which this
+        # class has with the same meaning: one rule for both recognizers.
         return BagOfFeatures.probabilities(self, scores)
 
     def result(self, features, num_features: int) -> RecognitionResult:
