@@ -78,7 +78,25 @@ class ModelFormatError(ValueError):
     """A model folder is corrupt, foreign (not ours) or incompatible (other version/shape)."""
 
 
+def platt_softmax(scores, platt_a, platt_b) -> np.ndarray:
+    """Class probabilities (K,) (or (N, K)) from one-vs-rest scores (K,) (or (N, K)).
+
+    Each class's Platt sigmoid ``P(class k | s_k) = 1 / (1 + exp(A_k s_k + B_k))`` gives
+    the logit ``-(A_k s_k + B_k)``; the probabilities are the softmax of those logits
+    (see the module notes).  Shared by every recognizer that calibrates SVM scores this way.
+    """
+    a = np.asarray(platt_a, float)
+    s = np.asarray(scores, float)
+    if s.shape[-1:] != a.shape or s.ndim > 2:
+        raise ValueError(f"scores must be (K,) or (N, K) with K={a.size}, got {s.shape}")
+    logits = -(a * s + np.asarray(platt_b, float))
+    logits = logits - logits.max(axis=-1, keepdims=True)
+    p = np.maximum(np.exp(logits), _PROBABILITY_FLOOR)
+    return p / p.sum(axis=-1, keepdims=True)
+
+
 @dataclass(frozen=True)
+
 class BagOfFeaturesParams:
     """Parameters of :class:`BagOfFeatures`.
 
@@ -326,13 +344,7 @@ class BagOfFeatures:
         the logit ``-(A_k s_k + B_k)``; the probabilities are the softmax of those logits
         (see the module notes).
         """
-        s = np.asarray(scores, float)
-        if s.shape[-1:] != (self.num_classes,) or s.ndim > 2:
-            raise ValueError(f"scores must be (K,) or (N, K) with K={self.num_classes}, got {s.shape}")
-        logits = -(self.platt_a * s + self.platt_b)
-        logits = logits - logits.max(axis=-1, keepdims=True)
-        p = np.maximum(np.exp(logits), _PROBABILITY_FLOOR)
-        return p / p.sum(axis=-1, keepdims=True)
+        return platt_softmax(scores, self.platt_a, self.platt_b)
 
     def predict(self, image) -> RecognitionResult:
         """Recognise one image (H, W, 3|4) uint8; see :class:`RecognitionResult`."""

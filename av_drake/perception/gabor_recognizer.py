@@ -6,7 +6,7 @@ RBF ``SVC`` per class against the rest (scikit-learn, seeded, on one precomputed
 matrix), scores in margin units and
 probabilities exactly as the bag-of-features recognizer makes them (Platt sigmoids fitted
 on a separate calibration set, softmax of their logits; ``fit_platt`` and
-``BagOfFeatures.probabilities`` are reused, see that module's notes).  So its
+``platt_softmax`` are reused, see that module's notes).  So its
 ``f_g`` means the same for the active-recognition loop as the bag-of-features one.
 
 Model files as for the bag-of-features model: ``model.json`` (format, version, parameters,
@@ -35,8 +35,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.math import RigidTransform
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
-from av_drake.perception.bag_of_features import (
-    BagOfFeatures, ModelFormatError, RecognitionResult, fit_platt)
+from av_drake.perception.bag_of_features import ModelFormatError, RecognitionResult, platt_softmax
+from av_drake.perception.bof_training import fit_platt
 from av_drake.perception.gabor_jets import GaborJets, GaborParams
 from av_drake.perception.recognizer import RecognizerParams, filter_probabilities
 
@@ -138,9 +138,7 @@ class GaborJetClassifier:
 
     def probabilities(self, scores) -> np.ndarray:
         """Class probabilities from scores: the bag-of-features rule (softmax of Platt logits)."""
-        # The bag-of-features method reads only num_classes, platt_a and platt_b, which this
-        # class has with the same meaning: one rule for both recognizers.
-        return BagOfFeatures.probabilities(self, scores)
+        return platt_softmax(scores, self.platt_a, self.platt_b)
 
     def result(self, features, num_features: int) -> RecognitionResult:
         """The :class:`RecognitionResult` of a feature vector (D,)."""

@@ -61,7 +61,7 @@ class ViewRenderer:
         self._sg_context = scene_graph.GetMyContextFromRoot(self._context)
         self._scene_graph = scene_graph
         self._world_id = scene_graph.world_frame_id()
-        self._color_camera, _ = make_render_camera(scenario.camera)
+        self._color_camera, self._depth_camera = make_render_camera(scenario.camera)
         self.object_center = info.object_center_W
         self.object_size = info.object_size
         self.object_spec = info.object_spec
@@ -73,6 +73,16 @@ class ViewRenderer:
         """RGBA image (H, W, 4) uint8 seen by a camera at pose ``X_WC``."""
         image = self._query().RenderColorImage(self._color_camera, self._world_id, X_WC)
         return np.array(image.data, copy=True)
+
+    def render_label(self, X_WC) -> np.ndarray:
+        """Label image (H, W) int; the object's pixels equal ``self.object_label``."""
+        image = self._query().RenderLabelImage(self._color_camera, self._world_id, X_WC)
+        return np.array(image.data[:, :, 0], copy=True)
+
+    def render_depth(self, X_WC) -> np.ndarray:
+        """Depth image (H, W) float32 metres (inf where nothing is in range)."""
+        image = self._query().RenderDepthImage(self._depth_camera, self._world_id, X_WC)
+        return np.array(image.data[:, :, 0], copy=True)
 
     def view_pose(self, azimuth, elevation, radius):
         """Pose of the upright camera on the viewsphere around the object centre."""
