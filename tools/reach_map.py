@@ -51,18 +51,21 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Cylinder
+from pydrake.geometry import Cylinder, MakeRenderEngineVtk, RenderEngineVtkParams
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.sensors import RgbdSensor
 
 from av_drake.motion.camera_diff_ik import solve_camera_ik
 from av_drake.paths import builtin_object_set, models_dir, package_xml
 from av_drake.spatial import viewsphere_direction
 from av_drake.station.objects import load_object_set, mesh_bounds, object_sdf
-from av_drake.station.station import PLATFORM_TOP_Z, PLATFORM_XY, ROBOT_SPECS
+from av_drake.station.scenario import CameraParams
+from av_drake.station.station import (PLATFORM_TOP_Z, PLATFORM_XY, ROBOT_SPECS, make_render_camera,
+                                      model_render_labels)
 
 # Status codes of a grid cell.
 REACHED, IK_FAIL, JUMP, SINGULAR, COLLISION, UNTRIED = 0, 1, 2, 3, 4, 5
@@ -88,6 +91,7 @@ class Cell:
     home_el: float = 45.0
     home_q: tuple = ROBOT_SPECS["ur5"].home_q
     object: str = ""  # name in the built-in set; "" = its first object (as Scenario)
+    occluder: tuple = ()  # (x, y, yaw deg) of the scenario's panel occluder; () = none
 
 
 def _urdf_text(cell: Cell) -> str:
@@ -105,10 +109,12 @@ def _urdf_text(cell: Cell) -> str:
 class CellModel:
     """Plant + SceneGraph of a cell with the queries the flood fill needs."""
 
-    def __init__(self, cell: Cell):
+    def __init__(self, cell: Cell, render: bool = False):
         self.cell = cell
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        if render:
+            scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
         parser = Parser(plant)
         parser.package_map().AddPackageXml(str(package_xml()))
         (robot,) = parser.AddModelsFromString(_urdf_text(cell), "urdf")
@@ -139,7 +145,21 @@ class CellModel:
         (obj,) = parser.AddModelsFromString(object_sdf(spec), "sdf")
         X_W_top = X_WP @ RigidTransform([0.0, 0.0, PLATFORM_TOP_Z])
         plant.WeldFrames(world, plant.GetFrameByName("__model__", obj), X_W_top)
+        if cell.occluder:
+            x, y, yaw = cell.occluder
+            (occ,) = parser.AddModels(str(models_dir() / "scene" / "occluder_panel.sdf"))
+            plant.WeldFrames(world, plant.GetFrameByName("__model__", occ),
+                             RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(yaw)), [x, y, 0.0]))
         plant.Finalize()
+        self.sensor = None
+        if render:
+            color, depth = make_render_camera(CameraParams())
+            cam = plant.GetFrameByName("webcam", robot)
+            self.sensor = builder.AddSystem(RgbdSensor(
+                parent_id=plant.GetBodyFrameIdOrThrow(cam.body().index()), X_PB=cam.GetFixedPoseInBodyFrame(),
+                color_camera=color, depth_camera=depth))
+            builder.Connect(scene_graph.get_query_output_port(), self.sensor.query_object_input_port())
+            self.labels = (model_render_labels(plant, scene_graph, robot), model_render_labels(plant, scene_graph, obj))
         self.diagram = builder.Build()
         self.plant, self.scene_graph, self.robot = plant, scene_graph, robot
         self.object_name = spec.name
@@ -182,6 +202,16 @@ class CellModel:
 
     def collides(self, q, margin: float) -> bool:
         return bool(self.close_pairs(q, margin) - self._ignored)
+
+    def view_check(self, q):
+        """(fraction of the image showing the robot, whether the object touches the image border)."""
+        self.plant.SetPositions(self.plant_context, q)
+        ctx = self.sensor.GetMyContextFromRoot(self.context)
+        lab = np.asarray(self.sensor.label_image_output_port().Eval(ctx).data)[..., 0]
+        robot = np.isin(lab, self.labels[0]).mean()
+        o = np.isin(lab, self.labels[1])
+        border = bool(o[0].any() or o[-1].any() or o[:, 0].any() or o[:, -1].any())
+        return float(robot), border
 
     def sigma_min(self, q) -> float:
         """Smallest singular value of the camera frame's 6 x nq spatial Jacobian in W."""
@@ -311,7 +341,8 @@ def seams(qs, n_az, n_el, max_step):
     return bad
 
 
-def reach_map(cell: Cell, lim: Limits = Limits(), az_step=10.0, el_step=10.0, branches=0, homes=None):
+def reach_map(cell: Cell, lim: Limits = Limits(), az_step=10.0, el_step=10.0, branches=0, homes=None,
+              render=False):
     """Flood-fill the reached grid; returns (result dict, CellModel).
 
     ``branches`` > 0: also try that many random seeds for the home view and keep the
@@ -320,7 +351,7 @@ def reach_map(cell: Cell, lim: Limits = Limits(), az_step=10.0, el_step=10.0, br
     tried after the cell's own when its patch does not already hold them.
     """
     t0 = time.perf_counter()
-    model = CellModel(cell)
+    model = CellModel(cell, render=render)
     az_near = home_azimuth(cell, model.center)
     azs = np.arange(0.0, 360.0, az_step)
     els = np.arange(0.0, 90.0 + 1e-9, el_step)
@@ -359,6 +390,15 @@ def reach_map(cell: Cell, lim: Limits = Limits(), az_step=10.0, el_step=10.0, br
                   seams=seams(qs, azs.size, els.size,
                                                           2 * lim.substeps * lim.max_joint_step))
     result["flood_walks"] = n_walks
+    if render:
+        # Render the label image at every reached view (320 x 240, 45 deg): the robot's
+        # share of the image, and whether the object is cut by the image border.
+        checks = {k: model.view_check(np.asarray(q)) for k, q in result["q"].items()}
+        robot = np.array([c[0] for c in checks.values()])
+        result["view_check"] = dict(
+            views=len(checks), robot_in_view_over_1pct=int((robot > 0.01).sum()),
+            robot_share_max=float(robot.max()), object_cut_by_border=int(sum(c[1] for c in checks.values())),
+            cells_robot_over_1pct=sorted(k for k, c in checks.items() if c[0] > 0.01))
     result.update(summ)
     result["seconds"] = time.perf_counter() - t0
     return result, model
@@ -371,7 +411,7 @@ def row_intervals(row_reached, azs, az0):
     rel, r = rel[order], np.asarray(row_reached)[order]
     if r.all():
         return [(-180.0, 180.0)]
-    out, start = [], None
+    out, start, prev = [], None, None
     for a, ok in zip(rel, r):
         if ok and start is None:
             start = a
@@ -493,6 +533,11 @@ def report(result) -> str:
         az_txt = "all round" if box["az_rel"] is None else f"az rel. near side {box['az_rel'][0]:+.0f}..{box['az_rel'][1]:+.0f}"
         lines.append(f"largest all-reached az x el box (for the workspace barrier): el {box['el'][0]:.0f}-"
                      f"{box['el'][1]:.0f}, {az_txt} ({100 * box['fraction']:.1f}% of the hemisphere)")
+    vc = result.get("view_check")
+    if vc:
+        lines.append(f"rendered check of the {vc['views']} reached views: robot > 1% of the image in "
+                     f"{vc['robot_in_view_over_1pct']} (max {100 * vc['robot_share_max']:.1f}%), object cut by "
+                     f"the image border in {vc['object_cut_by_border']}")
     lines.append("unreached cells by first failure: " + ", ".join(
         f"{STATUS_NAMES[s]} {int((st == s).sum())}" for s in STATUS_NAMES if s != REACHED and (st == s).any()))
     for e, ivs in result["rows"].items():
@@ -515,7 +560,7 @@ def plot(result, model: CellModel, path: Path, title: str = ""):
     st = np.asarray(result["status"])
     colors = ["#2ca02c", "#d62728", "#ff7f0e", "#9467bd", "#8c564b", "#dddddd"]
     cmap = ListedColormap(colors)
-    fig = plt.figure(figsize=(11, 4.4))
+    fig = plt.figure(figsize=(11, 4.8))
     ax = fig.add_subplot(1, 2, 1)
     daz, del_ = azs[1] - azs[0], els[1] - els[0]
     ax.imshow(st, cmap=cmap, vmin=-0.5, vmax=5.5, origin="lower", aspect="auto",
@@ -526,9 +571,9 @@ def plot(result, model: CellModel, path: Path, title: str = ""):
     ax.set_ylabel("elevation (deg)")
     ax.set_xticks(np.arange(0, 361, 45))
     handles = [plt.Rectangle((0, 0), 1, 1, color=colors[s]) for s in STATUS_NAMES]
-    ax.legend(handles, list(STATUS_NAMES.values()), fontsize=7, loc="upper right", framealpha=0.8)
+    fig.legend(handles, list(STATUS_NAMES.values()), fontsize=8, loc="lower center", ncol=6, frameon=False)
     frac = result.get("fraction_upper_hemisphere", 0.0)
-    ax.set_title(f"{title} reached {100 * frac:.0f}% of upper hemisphere", fontsize=9)
+    ax.set_title(f"{title} reached {100 * frac:.1f}% of upper hemisphere", fontsize=9)
 
     ax3 = fig.add_subplot(1, 2, 2, projection="3d")
     r = result["cell"]["radius"]
@@ -565,9 +610,13 @@ def plot(result, model: CellModel, path: Path, title: str = ""):
     ax3.set_xlabel("x (m)")
     ax3.set_ylabel("y (m)")
     ax3.set_zlabel("z (m)")
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        axis.set_major_locator(MaxNLocator(4))
     ax3.view_init(elev=25, azim=-60)
     ax3.set_title("viewsphere in the world (table top z = 0)", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     fig.savefig(path, dpi=70)
     plt.close(fig)
 
@@ -592,6 +641,7 @@ def add_cell_arguments(parser):
     parser.add_argument("--home-el", type=float, default=d.home_el, help="home elevation (deg)")
     parser.add_argument("--home-q", default=",".join(map(str, d.home_q)), help="IK seed of the home view (6 rad)")
     parser.add_argument("--object", default="", help="object of the built-in set (default: its first)")
+    parser.add_argument("--occluder", default="", help="panel occluder x,y,yaw (m, m, deg); default none")
 
 
 def cell_from_args(a) -> Cell:
@@ -599,13 +649,14 @@ def cell_from_args(a) -> Cell:
                 base_xyz=_floats(a.base_xyz, 3, "--base-xyz"), base_rpy=_floats(a.base_rpy, 3, "--base-rpy"),
                 mount_xyz=_floats(a.mount_xyz, 3, "--mount-xyz"), mount_rpy=_floats(a.mount_rpy, 3, "--mount-rpy"),
                 radius=a.radius, home_az=a.home_az, home_el=a.home_el, home_q=_floats(a.home_q, 6, "--home-q"),
-                object=a.object)
+                object=a.object, occluder=_floats(a.occluder, 3, "--occluder") if a.occluder else ())
 
 
 def run(cell: Cell, lim: Limits, out: Path, name: str = "reach", title: str = "", branches: int = 0,
-        homes=None):
+        homes=None, step=10.0, render=False):
     out.mkdir(parents=True, exist_ok=True)
-    result, model = reach_map(cell, lim, branches=branches, homes=homes)
+    result, model = reach_map(cell, lim, az_step=step, el_step=step, branches=branches, homes=homes,
+                              render=render)
     text = report(result)
     print(text, flush=True)
     (out / f"{name}.json").write_text(json.dumps(result, indent=1))
@@ -624,13 +675,16 @@ def main(argv=None):
     p.add_argument("--max-joint-step", type=float, default=d.max_joint_step)
     p.add_argument("--min-sigma", type=float, default=d.min_sigma)
     p.add_argument("--margin", type=float, default=d.margin)
+    p.add_argument("--render-check", action="store_true",
+                   help="render the label image at every reached view (robot in view, object cut)")
+    p.add_argument("--step", type=float, default=10.0, help="grid step in azimuth and elevation (deg)")
     p.add_argument("--homes", default="", help="further home views 'daz:el;daz:el' (deg, az rel. near side)")
     p.add_argument("--branches", type=int, default=0,
                    help="also try N random IK seeds at the home view and keep the best branch")
     a = p.parse_args(argv)
     lim = Limits(substeps=a.substeps, max_joint_step=a.max_joint_step, min_sigma=a.min_sigma, margin=a.margin)
     homes = [tuple(float(v) for v in h.split(":")) for h in a.homes.split(";") if h.strip()]
-    run(cell_from_args(a), lim, a.out, a.name, a.title, a.branches, homes)
+    run(cell_from_args(a), lim, a.out, a.name, a.title, a.branches, homes, a.step, a.render_check)
 
 
 if __name__ == "__main__":

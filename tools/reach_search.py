@@ -74,6 +74,28 @@ CANDIDATES = [
                                                     platform_xy=(0.0, 0.0))),
     ("inverted_h0.85_x0.10", "inverted above", dict(base_xyz=(0.0, 0.0, 0.85), base_rpy=(180.0, 0.0, 0.0),
                                                     platform_xy=(0.10, 0.0))),
+    # Tilting the webcam outwards helped the current cell (mount_tilt_+30): more of it on
+    # the best upright cells.
+    ("pedestal_0.20_x0.40_tilt+45", "pedestal+mount", dict(base_xyz=(0.0, 0.0, 0.20), platform_xy=(0.40, 0.0),
+                                                          mount_rpy=(45.0, 0.0, 0.0))),
+    ("pedestal_0.30_x0.40_tilt+45", "pedestal+mount", dict(base_xyz=(0.0, 0.0, 0.30), platform_xy=(0.40, 0.0),
+                                                          mount_rpy=(45.0, 0.0, 0.0))),
+    ("table_x0.45_tilt+45", "mount", dict(platform_xy=(0.45, 0.0), mount_rpy=(45.0, 0.0, 0.0))),
+    # The inverted mount's height window (shoulder 0.6-0.72 m above the sphere centre did
+    # best; built-in centres lie 0.075-0.155 m above the table): a height for every object.
+    ("inverted_h0.87_x0.00", "inverted above", dict(base_xyz=(0.0, 0.0, 0.87), base_rpy=(180.0, 0.0, 0.0),
+                                                    platform_xy=(0.0, 0.0), home_az=180.0)),
+    ("inverted_h0.87_x0.00_match_box", "check", dict(base_xyz=(0.0, 0.0, 0.87), base_rpy=(180.0, 0.0, 0.0),
+                                                     platform_xy=(0.0, 0.0), home_az=180.0, object="match_box")),
+    ("inverted_h0.87_x0.00_soup_can", "check", dict(base_xyz=(0.0, 0.0, 0.87), base_rpy=(180.0, 0.0, 0.0),
+                                                    platform_xy=(0.0, 0.0), home_az=180.0, object="soup_can")),
+    # Low objects miss the el-0 row (the wrist meets the table): a riser under the platform
+    # with the mount raised by as much.
+    ("inverted_h0.95_riser0.08_soup_can", "check", dict(base_xyz=(0.0, 0.0, 0.95), base_rpy=(180.0, 0.0, 0.0),
+                                                        platform_xy=(0.0, 0.0), platform_z=0.08, home_az=180.0,
+                                                        object="soup_can")),
+    ("inverted_h0.95_riser0.08", "check", dict(base_xyz=(0.0, 0.0, 0.95), base_rpy=(180.0, 0.0, 0.0),
+                                               platform_xy=(0.0, 0.0), platform_z=0.08, home_az=180.0)),
     # Checks of the best cell: the home view the pipeline uses today (az 180), the lowest
     # built-in objects (centre 0.075 m above the table instead of 0.155), a higher mount,
     # the sphere radius; and the best upright cell with the camera tilted on the wrist.
@@ -105,11 +127,19 @@ def object_fits(cell: Cell) -> bool:
     return TALLEST_OBJECT <= 2.0 * cell.radius * np.tan(np.deg2rad(FOV_Y_DEG / 2.0))
 
 
+def _view_text(r):
+    vc = r.get("view_check")
+    if not vc:
+        return "not rendered"
+    return (f"{vc['object_cut_by_border']}/{vc['views']} cut, robot > 1% in {vc['robot_in_view_over_1pct']}")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--only", nargs="*", default=None, help="candidate names to run")
-    p.add_argument("--branches", type=int, default=16, help="random IK seeds for the home view")
+    p.add_argument("--branches", type=int, default=8, help="random IK seeds for the home view")
+    p.add_argument("--render-check", action="store_true", help="render the label image at each reached view")
     a = p.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -118,19 +148,22 @@ def main(argv=None):
             continue
         cell = dc.replace(Cell(), **overrides)
         print(f"\n== {name} ({family}): {overrides}", flush=True)
-        r = run(cell, Limits(), a.out, name=name, title=name, branches=a.branches, homes=HOMES)
+        r = run(cell, Limits(), a.out, name=name, title=name, branches=a.branches, homes=HOMES,
+                render=a.render_check)
         if "error" in r:
-            rows.append(f"| {name} | {family} | error: {r['error']} | | | | |")
+            rows.append(f"| {name} | {family} | error: {r['error']} | | | | | | |")
             continue
         els = r["elevations_reached"] or [float("nan")]
         rows.append(
             f"| {name} | {family} | {100 * r['fraction_upper_hemisphere']:.1f}% | "
             f"{r['home_view'][0]:.0f}/{r['home_view'][1]:.0f} | "
             f"{min(els):.0f}-{max(els):.0f} | {r['side_gap_deg']:.0f} | "
-            f"{'yes' if platform_on_table(cell) else 'NO'} | {'yes' if object_fits(cell) else 'NO'} |")
+            f"{'yes' if platform_on_table(cell) else 'NO'} | {'yes' if object_fits(cell) else 'NO'} | "
+            f"{_view_text(r)} |")
     header = ("| candidate | family | reached (upper hemisphere) | home view az/el | elevations reached (deg) | "
-              "largest azimuth gap at el 10-60 (deg) | platform on table | tallest object in view |\n"
-              "|---|---|---|---|---|---|---|---|")
+              "largest azimuth gap at el 10-60 (deg) | platform on table | tallest object < vertical field | "
+              "reached views: object cut by the image border, robot in view |\n"
+              "|---|---|---|---|---|---|---|---|---|")
     table = header + "\n" + "\n".join(rows) + "\n"
     (a.out / "table.md").write_text(table)
     print("\n" + table)
