@@ -53,6 +53,20 @@ class OccluderParams:
 
 
 @dc.dataclass
+class HeldGraspParams:
+    """How the iiwa holds its object: a grasp pose drawn with ``Scenario.seed``.
+
+    The object's bounding-box centre sits at the hand's ``object_mount`` frame, moved by a
+    uniform offset of at most ``max_offset_m`` per axis and turned by at most
+    ``max_yaw_deg`` about the approach axis and ``max_tilt_deg`` about the other two.
+    """
+
+    max_offset_m: float = 0.01
+    max_yaw_deg: float = 20.0
+    max_tilt_deg: float = 5.0
+
+
+@dc.dataclass
 class Scenario:
     """Everything that defines one simulated world.
 
@@ -71,6 +85,8 @@ class Scenario:
     initial_q: list[float] = dc.field(default_factory=list)
     time_step: float = 0.01
     seed: int = 0
+    held_grasp: HeldGraspParams = dc.field(default_factory=HeldGraspParams)
+    stereo_baseline_m: float = 0.07  # iiwa: right camera of the fixed stereo pair along +x_C
 
     def object_set_path(self) -> Path:
         """The object-set YAML this scenario uses."""
@@ -176,6 +192,12 @@ def validate_scenario(scenario: Scenario) -> None:
     for i, v in enumerate(occ.xyz):
         _finite(f"occluder.xyz[{i}]", v)
     _finite("occluder.yaw_deg", occ.yaw_deg)
+    grasp = scenario.held_grasp
+    for name in ("max_offset_m", "max_yaw_deg", "max_tilt_deg"):
+        _finite(f"held_grasp.{name}", getattr(grasp, name))
+        if getattr(grasp, name) < 0:
+            raise ValueError(f"scenario field held_grasp.{name} must be >= 0, got {getattr(grasp, name)!r}")
+    _finite("stereo_baseline_m", scenario.stereo_baseline_m, positive=True)
     for i, v in enumerate(scenario.initial_q):
         _finite(f"initial_q[{i}]", v)
     object_set = load_object_set(scenario.object_set_path())

@@ -21,11 +21,17 @@ plant's positions are exactly the arm's joint positions.
     - camera.depth_image
     - camera.label_image
     - camera.body_pose_in_world
+    - camera_right.color_image (iiwa only)
+    - camera_right.depth_image (iiwa only)
+    - camera_right.label_image (iiwa only)
     - query_object
 
 ``<robot>`` is ``ur5`` or ``iiwa``.  With the UR5 the camera is the wrist webcam
 (eye-in-hand); with the iiwa (object learning) the object is held in the hand
-and the camera is a fixed external one looking at the hand.
+and the camera is a fixed external one looking at the hand; ``camera_right`` is the
+second camera of that stereo pair (``scenario.stereo_baseline_m`` along the camera's +x).
+The held object sits at a grasp pose drawn with ``scenario.seed``
+(``scenario.held_grasp``; :func:`held_grasp_pose`).
 
 Images are rendered when a consumer evaluates a camera port (RgbdSensor caches
 them per state), so the loop's sampling rate (``scenario.camera.rate_hz``) is
@@ -190,6 +196,7 @@ class SceneInfo:
     X_W_platform_top: RigidTransform
     object_center_W: object  # (3,) centre of the object's bounding box in the world (None: held)
     object_size: np.ndarray  # extent of its bounding box (3,)
+    X_mount_center: object = None  # held object: its centre's pose in the mount frame
 
 
 def _parser(plant):
@@ -231,11 +238,13 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
     lo, hi = mesh_bounds(obj)
     (obj_instance,) = parser.AddModelsFromString(object_sdf(obj), "sdf")
     obj_frame = plant.GetFrameByName("__model__", obj_instance)
+    X_mount_center = None
     if spec.object_mount and with_robot:
-        # Held object: weld its bounding-box centre to the hand's mount frame.
+        # Held object: its bounding-box centre at the seeded grasp pose in the mount frame.
         center_O = 0.5 * (lo + hi)
+        X_mount_center = held_grasp_pose(scenario.held_grasp, scenario.seed)
         plant.WeldFrames(plant.GetFrameByName(spec.object_mount, robot), obj_frame,
-                         RigidTransform(-center_O))
+                         X_mount_center @ RigidTransform(-center_O))
         X_W_top = RigidTransform()
     else:
         (platform,) = parser.AddModels(str(models_dir() / "scene" / "platform.sdf"))
@@ -251,7 +260,18 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
                          RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(occ.yaw_deg)), occ.xyz))
     center = None if (spec.object_mount and with_robot) else np.asarray(X_W_top @ (0.5 * (lo + hi)))
     return SceneInfo(robot_instance=robot, object_spec=obj, X_W_platform_top=X_W_top,
-                     object_center_W=center, object_size=np.asarray(hi - lo))
+                     object_center_W=center, object_size=np.asarray(hi - lo),
+                     X_mount_center=X_mount_center)
+
+
+def held_grasp_pose(params, seed: int) -> RigidTransform:
+    """Pose (in the hand's mount frame) of a held object's bounding-box centre, drawn with ``seed``."""
+    rng = np.random.default_rng([int(seed), 11])
+    offset = rng.uniform(-1.0, 1.0, 3) * params.max_offset_m
+    tilt = np.deg2rad(params.max_tilt_deg) * rng.uniform(-1.0, 1.0, 2)
+    yaw = np.deg2rad(params.max_yaw_deg) * rng.uniform(-1.0, 1.0)
+    R = RotationMatrix.MakeZRotation(yaw) @ RotationMatrix.MakeYRotation(tilt[1]) @ RotationMatrix.MakeXRotation(tilt[0])
+    return RigidTransform(R, offset)
 
 
 def _object_label(plant, scene_graph, info: SceneInfo) -> int:
@@ -295,6 +315,8 @@ class Station(Diagram):
     object_label : the value of the object's pixels in ``camera.label_image``.
     object_center : (3,) world centre of the object's bounding box (the viewsphere centre).
     home_q : (nq,) the initial joint positions.
+    sensor_right : the stereo pair's right RgbdSensor (iiwa), else None.
+    X_mount_object_center : the held object's centre pose in the mount frame (iiwa), else None.
     visualizer : the MeshcatVisualizer when built with ``meshcat``, else None.
     """
 
@@ -354,6 +376,18 @@ class Station(Diagram):
         sensor.set_name("camera")
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
 
+        sensor_right = None
+        if not spec.camera_frame:
+            # Fixed stereo pair: the right camera is the left one moved along +x_C.
+            sensor_right = builder.AddSystem(RgbdSensor(
+                parent_id=parent_id, X_PB=X_PB @ RigidTransform([scenario.stereo_baseline_m, 0.0, 0.0]),
+                color_camera=color_cam, depth_camera=depth_cam))
+            sensor_right.set_name("camera_right")
+            builder.Connect(scene_graph.get_query_output_port(), sensor_right.query_object_input_port())
+            builder.ExportOutput(sensor_right.color_image_output_port(), "camera_right.color_image")
+            builder.ExportOutput(sensor_right.depth_image_32F_output_port(), "camera_right.depth_image")
+            builder.ExportOutput(sensor_right.label_image_output_port(), "camera_right.label_image")
+
         builder.ExportInput(integrator.get_input_port(0), f"{robot}.velocity_command")
         builder.ExportOutput(integrator.GetOutputPort("position"), f"{robot}.position")
         builder.ExportOutput(integrator.GetOutputPort("state"), f"{robot}.state")
@@ -365,6 +399,8 @@ class Station(Diagram):
         self.scene_graph = scene_graph
         self.integrator = integrator
         self.sensor = sensor
+        self.sensor_right = sensor_right
+        self.X_mount_object_center = info.X_mount_center
         self.robot_instance = info.robot_instance
         self.camera_frame = camera_frame
         self._X_W_fixed_camera = None if spec.camera_frame else X_PB

@@ -12,6 +12,7 @@
   The hand is one rigid body (palm plus two fixed fingers) welded to the flange; its z axis
   is the flange normal.  A held object is welded to the massless `object_mount` link between
   the fingers (z = approach direction, x across the finger gap).
+  A magenta ball (`hand_marker`, visual only) on the palm lets vision find the hand.
   Geometry is primitive only (no meshes).
 -->
 <robot name="iiwa">
@@ -26,6 +27,9 @@
   </material>
   <material name="hand_grey">
     <color rgba="0.35 0.36 0.4 1.0"/>
+  </material>
+  <material name="hand_marker_magenta">
+    <color rgba="1.0 0.0 1.0 1.0"/>
   </material>
 
   <link name="iiwa_link_0">
@@ -260,6 +264,13 @@
       <origin xyz="0 0 0.02" rpy="0 0 0"/>
       <geometry><box size="0.145 0.05 0.04"/></geometry>
       <material name="hand_grey"/>
+    </visual>
+    <!-- Hand marker for the hand-eye calibration: a magenta ball on the palm's -x end, found
+         in the image by colour (visual only). -->
+    <visual name="hand_marker">
+      <origin xyz="-0.085 0 0.02" rpy="0 0 0"/>
+      <geometry><sphere radius="0.016"/></geometry>
+      <material name="hand_marker_magenta"/>
     </visual>
     <visual>
       <origin xyz="0.0575 0 0.08" rpy="0 0 0"/>
