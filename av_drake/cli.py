@@ -6,6 +6,8 @@
     av-drake experiments recognition --out DIR [--workers N]   the Table I protocol
     av-drake grasp [...]                  one active-grasping run with physics
     av-drake experiments grasping --out DIR [--workers N]      the Table II protocol
+    av-drake calibrate-hand-eye --out DIR [--seed N]            hand-eye transformation (iiwa)
+    av-drake experiments scanning --out DIR [--seed N]          Sec. 5.1: three scanning strategies
 """
 
 import argparse
@@ -58,6 +60,7 @@ def _protocol_grasping(args) -> int:
 
 def _build_parser() -> argparse.ArgumentParser:
     from av_drake.experiments import grasping, recognition, train_recognizer
+    from av_drake.object_learning import cli as object_learning_cli
 
     parser = argparse.ArgumentParser(prog="av-drake", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -79,6 +82,10 @@ def _build_parser() -> argparse.ArgumentParser:
     grasping.add_run_arguments(p)
     p.set_defaults(func=_grasp)
 
+    p = sub.add_parser("calibrate-hand-eye", help="estimate the fixed camera's pose from the hand marker")
+    object_learning_cli.add_calibrate_arguments(p)
+    p.set_defaults(func=object_learning_cli.calibrate_from_args)
+
     p = sub.add_parser("experiments", help="the papers' protocols as resumable batches")
     exp = p.add_subparsers(dest="experiment", required=True)
     q = exp.add_parser("recognition", help="Table I: objects x platform angles x occlusion, lighting, baselines")
@@ -87,6 +94,9 @@ def _build_parser() -> argparse.ArgumentParser:
     q = exp.add_parser("grasping", help="Table II: objects x orientations x initial poses, NN-ESC vs initial view")
     grasping.add_protocol_arguments(q)
     q.set_defaults(func=_protocol_grasping)
+    q = exp.add_parser("scanning", help="Sec. 5.1: view directions of the three scanning strategies")
+    object_learning_cli.add_scanning_arguments(q)
+    q.set_defaults(func=object_learning_cli.scanning_from_args)
     return parser
 
 

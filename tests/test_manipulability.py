@@ -133,3 +133,32 @@ def test_degenerate_or_nan_input_gives_zero_not_nan():
 def test_invalid_parameters(kwargs, needle):
     with pytest.raises(ValueError, match=needle):
         ManipulabilityNullSpaceParams(**kwargs)
+
+
+def test_joint_limit_weighted_gradient_matches_finite_differences():
+    from av_drake.motion.manipulability import joint_limit_weights
+
+    rng = np.random.default_rng(4)
+    fixed = [_rot(rng.normal(size=3), rng.uniform(0, np.pi)) for _ in range(7)]
+    lo, hi = -np.full(7, 2.5), np.full(7, 2.0)
+    q = rng.uniform(-2.2, 1.8, size=7)
+    A = np.linalg.pinv(np.column_stack(_image_axes(1)))
+    h, dh = joint_limit_weights(q, lo, hi)
+    _, grad = manipulability_gradient(_chain_axes(q, fixed), A, h, dh)
+    ref = finite_difference_gradient(
+        lambda qq: manipulability(A @ _chain_axes(qq, fixed), joint_limit_weights(qq, lo, hi)[0]), q)
+    np.testing.assert_allclose(grad, ref, rtol=1e-5, atol=1e-7)
+    assert np.all(joint_limit_weights(lo, lo, hi)[0] == 0.0)
+
+
+def test_system_joint_limit_weighting_matches_its_finite_difference_mode():
+    plant, frame = _iiwa()
+    q = np.array([0.1, 1.9, -0.2, -1.3, 0.3, 1.9, 0.2])  # two joints near their limits
+    out = []
+    for gradient in ("analytic", "finite_difference"):
+        dut = ManipulabilityNullSpace(plant, frame, gradient=gradient, joint_limit_weighting=True)
+        context = dut.CreateDefaultContext()
+        dut.GetInputPort("robot_position").FixValue(context, q)
+        dut.GetInputPort("image_axes").FixValue(context, np.r_[0, 1.0, 0, 0.2, 0, -0.98])
+        out.append(dut.GetOutputPort("gradient").Eval(context).copy())
+    np.testing.assert_allclose(out[0], out[1], rtol=1e-4, atol=1e-6)

@@ -193,7 +193,7 @@ class ImageJacobianServoParams:
 
     period_sec: float = 0.02
     position_gain: float = 2.0
-    size_gain: float = 0.004
+    size_gain: float = 0.01
     desired_uv: Optional[tuple] = None
     desired_size: float = 100.0
     weights: tuple = (1.0, 1.0, 1.0)
@@ -234,6 +234,7 @@ class ImageJacobianServo(LeafSystem):
         - joint_velocities
         - image_axes
         - rotation_joint_directions
+        - task_singular_value
         - status
 
     ================================  ====================================================
@@ -250,6 +251,8 @@ class ImageJacobianServo(LeafSystem):
     ``rotation_joint_directions``     (2 nq) the columns of ``J_task#`` for the two depth
                                       rotations (joint velocity per rad/s), zero unless
                                       scanning; a scan supervisor reads them
+    ``task_singular_value`` (1)       smallest singular value of the task Jacobian
+                                      (``J_pos`` or the stacked one of eq. 8)
     ``status`` (1)                    ``STATUS_*`` code of the last update
     ================================  ====================================================
 
@@ -309,12 +312,14 @@ class ImageJacobianServo(LeafSystem):
         self._v_index = self.DeclareDiscreteState(nq)
         self._axes_index = self.DeclareDiscreteState(6)
         self._dirs_index = self.DeclareDiscreteState(2 * nq)
+        self._sigma_index = self.DeclareDiscreteState(1)
         self._status_index = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(period_sec=p.period_sec, offset_sec=0.0,
                                                 update=self._update)
         self.DeclareStateOutputPort(name="joint_velocities", state_index=self._v_index)
         self.DeclareStateOutputPort(name="image_axes", state_index=self._axes_index)
         self.DeclareStateOutputPort(name="rotation_joint_directions", state_index=self._dirs_index)
+        self.DeclareStateOutputPort(name="task_singular_value", state_index=self._sigma_index)
         self.DeclareStateOutputPort(name="status", state_index=self._status_index)
 
     def params(self) -> ImageJacobianServoParams:
@@ -329,11 +334,13 @@ class ImageJacobianServo(LeafSystem):
             self._plant.SetPositions(value.get_mutable_value(), q)
 
     def _update(self, context, discrete_state) -> None:
-        v, axes, dirs, status = self._solve(context)
+        v, axes, dirs, sigma, status = self._solve(context)
         discrete_state.get_mutable_vector(self._v_index).SetFromVector(v)
         if axes is not None:
             discrete_state.get_mutable_vector(self._axes_index).SetFromVector(axes)
         discrete_state.get_mutable_vector(self._dirs_index).SetFromVector(dirs)
+        if sigma is not None:
+            discrete_state.get_mutable_vector(self._sigma_index).SetFromVector([sigma])
         discrete_state.get_mutable_vector(self._status_index).SetFromVector([float(status)])
 
     def _solve(self, context):
@@ -345,15 +352,15 @@ class ImageJacobianServo(LeafSystem):
         scanning = self._s_c.HasValue(context)
         s_c = self._s_c.Eval(context) if scanning else np.zeros(2)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q_n)) and np.all(np.isfinite(s_c))):
-            return zero, None, zero_dirs, STATUS_BAD_INPUT
+            return zero, None, zero_dirs, None, STATUS_BAD_INPUT
         if not feature[3] > 0.5:
-            return zero, None, zero_dirs, STATUS_OBJECT_NOT_VISIBLE
+            return zero, None, zero_dirs, None, STATUS_OBJECT_NOT_VISIBLE
         if not np.all(np.isfinite(feature[:3])):
-            return zero, None, zero_dirs, STATUS_BAD_INPUT
+            return zero, None, zero_dirs, None, STATUS_BAD_INPUT
         plant_context = self._plant_context.Eval(context)
         p_W = self._frame.CalcPoseInWorld(plant_context).translation()
         if (self._R_CW @ (p_W - self._p_WC))[2] <= 1e-3:
-            return zero, None, zero_dirs, STATUS_BEHIND_CAMERA
+            return zero, None, zero_dirs, None, STATUS_BEHIND_CAMERA
         p = self._params
         J_im = image_jacobian(p_W, self._R_CW, self._p_WC, self._K)  # eq. (1)
         j_u, j_v, N_im = image_axes(J_im, p_W, self._p_WC)  # eq. (2)
@@ -373,10 +380,12 @@ class ImageJacobianServo(LeafSystem):
             if p.hold_ray_rotation:
                 rows.append(N_im[None, :] @ J_rot)
                 rates.append([0.0])
-        q_c, J_pinv = joint_velocity_command(np.vstack(rows), np.concatenate(rates), q_n,
+        J_task = np.vstack(rows)
+        sigma = float(np.linalg.svd(J_task, compute_uv=False)[-1])
+        q_c, J_pinv = joint_velocity_command(J_task, np.concatenate(rates), q_n,
                                              epsilon=p.epsilon, lambda_max=p.lambda_max)  # eqs. (5), (8)
         q_c = limit_joint_velocity(q_c, q, self._q_lo, self._q_hi, self._v_max, p.period_sec)
         dirs = J_pinv[:, 3:5].T.reshape(-1) if scanning else zero_dirs
         if not np.all(np.isfinite(q_c)):
-            return zero, None, zero_dirs, STATUS_BAD_INPUT
-        return q_c, np.concatenate([j_u, j_v]), dirs, STATUS_OK
+            return zero, None, zero_dirs, None, STATUS_BAD_INPUT
+        return q_c, np.concatenate([j_u, j_v]), dirs, sigma, STATUS_OK

@@ -48,11 +48,25 @@ def manipulability(J_dr, W_m=None) -> float:
     return float(np.sqrt(max(np.linalg.det(M), 0.0)))
 
 
-def manipulability_gradient(J_rot, A, W_m=None) -> tuple[float, np.ndarray]:
+def joint_limit_weights(q, q_lower, q_upper) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal weights ``h(q)`` (n,) and their derivatives ``h'(q)`` (n,) that vanish at the limits.
+
+    ``h_i = 1 - s_i^4`` with ``s_i = (2 q_i - lo_i - hi_i) / (hi_i - lo_i)`` (1 mid-range,
+    0 at a limit, flat in between), the optional joint-limit term of ``W_m``.
+    """
+    q, lo, hi = (np.asarray(a, float) for a in (q, q_lower, q_upper))
+    span = hi - lo
+    s = np.clip((2.0 * q - lo - hi) / span, -1.0, 1.0)
+    return 1.0 - s**4, -4.0 * s**3 * 2.0 / span
+
+
+def manipulability_gradient(J_rot, A, W_m=None, dW_m=None) -> tuple[float, np.ndarray]:
     """Analytic ``(w, grad_q w)`` (float, (n,)) for a serial revolute chain.
 
     ``J_rot`` (3, n): joint axes in W in chain order (Drake's angular Jacobian);
-    ``A`` (2, 3) = ``[j_u j_v]^#``, held constant.  Uses
+    ``A`` (2, 3) = ``[j_u j_v]^#``, held constant; ``W_m`` (n,) diagonal weights (or
+    (n, n)); ``dW_m`` (n,) optional derivative of each diagonal weight with respect to its
+    own joint (weights that depend on q, e.g. :func:`joint_limit_weights`).  Uses
     ``dw = tr(adj(M) dM) / (2 w)`` with ``M = J_dr W_m J_dr^T`` (2, 2); at ``w = 0`` the
     gradient is returned as 0 (no direction is preferred there).
     """
@@ -75,6 +89,9 @@ def manipulability_gradient(J_rot, A, W_m=None) -> tuple[float, np.ndarray]:
         dJ = A @ dZ
         dM = dJ @ JW.T + JW @ dJ.T
         grad[k] = np.sum(adj * dM.T) / (2.0 * w)
+    if dW_m is not None:
+        # d M / d q_k from the weight: dW_k J_dr[:, k] J_dr[:, k]^T
+        grad += np.asarray(dW_m, float) * np.einsum("ik,ij,jk->k", J_dr, adj, J_dr) / (2.0 * w)
     return w, grad
 
 
@@ -106,12 +123,16 @@ class ManipulabilityNullSpaceParams:
     gain : K_m of eq. (6) (>= 0; 0 reports w without moving, strategy 1 of Sec. 5.1).
     weights : (n,) diagonal W_m, or None for I.
     gradient : "analytic" (serial revolute chain, checked) or "finite_difference".
+    joint_limit_weighting : multiply ``W_m`` by :func:`joint_limit_weights`, so the
+        gradient also drives joints away from their limits (the paper's "additional
+        conditions can be applied in the null space, e.g. joint limits").
     max_speed : the null-space joint speed is scaled to at most this norm (rad/s).
     """
 
     gain: float = 1.0
     weights: Optional[tuple] = None
     gradient: str = "analytic"
+    joint_limit_weighting: bool = False
     max_speed: float = 0.5
 
     def __post_init__(self):
@@ -198,6 +219,10 @@ class ManipulabilityNullSpace(LeafSystem):
         self._plant = plant
         self._frame = frame
         self._nq = nq
+        self._q_lo = plant.GetPositionLowerLimits()
+        self._q_hi = plant.GetPositionUpperLimits()
+        if p.joint_limit_weighting and not (np.all(np.isfinite(self._q_lo)) and np.all(np.isfinite(self._q_hi))):
+            raise ValueError("joint_limit_weighting needs finite joint position limits")
         self._q = self.DeclareVectorInputPort(name="robot_position", size=nq)
         self._axes = self.DeclareVectorInputPort(name="image_axes", size=6)
         self._plant_context = self.DeclareCacheEntry(
@@ -227,7 +252,13 @@ class ManipulabilityNullSpace(LeafSystem):
     def evaluate(self, plant_context, q, j_u, j_v) -> tuple[float, np.ndarray]:
         """``(w, grad w)`` at ``q`` (uses and overwrites ``plant_context``)."""
         A = np.linalg.pinv(np.column_stack([j_u, j_v]))
-        W_m = self._params.weights
+        base = np.ones(self._nq) if self._params.weights is None else np.asarray(self._params.weights, float)
+
+        def weights(qq):
+            if not self._params.joint_limit_weighting:
+                return base, None
+            h, dh = joint_limit_weights(qq, self._q_lo, self._q_hi)
+            return base * h, base * dh
 
         def J_rot_at(qq):
             self._plant.SetPositions(plant_context, qq)
@@ -236,9 +267,9 @@ class ManipulabilityNullSpace(LeafSystem):
                 self._plant.world_frame(), self._plant.world_frame())
 
         if self._params.gradient == "analytic":
-            return manipulability_gradient(J_rot_at(q), A, W_m)
-        grad = finite_difference_gradient(lambda qq: manipulability(A @ J_rot_at(qq), W_m), q)
-        return manipulability(A @ J_rot_at(q), W_m), grad
+            return manipulability_gradient(J_rot_at(q), A, *weights(q))
+        grad = finite_difference_gradient(lambda qq: manipulability(A @ J_rot_at(qq), weights(qq)[0]), q)
+        return manipulability(A @ J_rot_at(q), weights(q)[0]), grad
 
     def _calc_result(self, context, value) -> None:
         q = self._q.Eval(context)
