@@ -92,8 +92,8 @@ def test_null_space_projection_leaves_task_velocity_unchanged(m):
     J = _arm_jacobian(m, m)
     x = np.arange(1.0, m + 1)
     q_n = np.random.default_rng(9).normal(size=7)
-    q0, _ = joint_velocity_command(J, x)
-    q1, _ = joint_velocity_command(J, x, q_n)
+    q0, _, _ = joint_velocity_command(J, x)
+    q1, _, _ = joint_velocity_command(J, x, q_n)
     np.testing.assert_allclose(J @ q0, x, atol=1e-9)  # regular: the exact inverse
     np.testing.assert_allclose(J @ q1, x, atol=1e-9)  # the null-space term adds no task motion
     assert np.linalg.norm(q1 - q0) > 0.1

@@ -224,3 +224,31 @@ def test_calibrate_command_and_bad_objects_file(tmp_path, capsys):
     assert data["rotation_error_deg"] < 2.0 and data["translation_error_mm"] < 10.0
     with pytest.raises(SystemExit):
         main(["calibrate-hand-eye", "--out", str(tmp_path), "--objects", str(tmp_path / "none.yaml")])
+
+
+def test_scan_ends_when_no_new_view_direction_is_reached():
+    p = ScanParams(start_sec=0.0, stall_sec=1.0, coverage_cells=200)
+    n = 2
+    x = initial_scan_state(n, p.coverage_cells)
+    G = np.zeros((n, 2))
+    G[0, 0] = 1.0
+    args = (np.zeros(n), 1.0, np.zeros(n), G, 1.0, -np.ones(n), np.ones(n))
+    d = np.array([0.0, 0.0, 1.0])
+    t = 0.0
+    for k in range(40):  # a new direction every step: never done
+        t = 0.1 * k
+        x = scan_step(p, x, t, *args, d=np.array([np.sin(0.05 * k), 0.0, np.cos(0.05 * k)]))
+    assert x[7] == 0.0
+    for k in range(1, 12):  # the same direction over and over: done after stall_sec
+        x = scan_step(p, x, t + 0.1 * k, *args, d=d)
+    assert x[7] == 1.0
+    np.testing.assert_array_equal(scan_rates(p, x, t + 2.0), [0.0, 0.0])
+
+
+def test_strategy_ordering_on_the_built_in_station(strategies):
+    """Sec. 5.1's ordering, as measured on the built-in station (seed 0, reversal end).
+
+    The margin between 2 and 1 is small on the iiwa (see the README): this guards the
+    measured behaviour, it is not a general claim."""
+    cov = {s: v[0]["coverage_fraction"] for s, v in strategies.items()}
+    assert cov[3] > cov[2] > cov[1]

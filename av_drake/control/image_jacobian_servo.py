@@ -100,15 +100,16 @@ def weighted_generalized_inverse(J, W=None) -> np.ndarray:
     return A @ np.linalg.inv(J @ A)
 
 
-def damped_pseudo_inverse(J, *, epsilon: float = 0.02, lambda_max: float = 0.05) -> np.ndarray:
+def damped_pseudo_inverse(J, *, epsilon: float = 0.02, lambda_max: float = 0.05, svd=None) -> np.ndarray:
     """Pseudo-inverse (n, m) of ``J`` (m, n), damped near singularities.
 
     ``J^T (J J^T + lambda^2 I)^-1`` with ``lambda^2 = lambda_max^2 (1 - (s_min/epsilon)^2)``
     when the smallest singular value ``s_min < epsilon``, else 0 (the exact inverse away
-    from singularities; bounded joint speed at them).
+    from singularities; bounded joint speed at them).  ``svd`` = ``(U, s, Vt)`` of ``J``
+    (reduced) when already computed.
     """
     J = np.asarray(J, float)
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    U, s, Vt = svd if svd is not None else np.linalg.svd(J, full_matrices=False)
     s_min = s[-1]
     lam2 = lambda_max**2 * (1.0 - (s_min / epsilon) ** 2) if s_min < epsilon else 0.0
     if lam2 > 0:
@@ -118,10 +119,12 @@ def damped_pseudo_inverse(J, *, epsilon: float = 0.02, lambda_max: float = 0.05)
     return (Vt.T * s_inv) @ U.T
 
 
-def null_space_projector(J) -> np.ndarray:
+def null_space_projector(J, svd=None) -> np.ndarray:
     """``N = I - J^+ J`` (n, n): the orthogonal projection onto the null space of ``J`` (m, n)."""
     J = np.asarray(J, float)
-    return np.eye(J.shape[1]) - np.linalg.pinv(J, rcond=1e-10) @ J
+    _, s, Vt = svd if svd is not None else np.linalg.svd(J, full_matrices=False)
+    V_r = Vt[s > 1e-10 * max(s[0], 1e-300)]
+    return np.eye(J.shape[1]) - V_r.T @ V_r
 
 
 def control_velocity(feature, desired, gains, J_im, N_im, W=None) -> np.ndarray:
@@ -141,7 +144,8 @@ def control_velocity(feature, desired, gains, J_im, N_im, W=None) -> np.ndarray:
 
 def depth_rotation_jacobian(j_u, j_v, J_rot) -> np.ndarray:
     """Eq. (7): ``J_dr = [j_u j_v]^# J_rot`` (2, n) from the angular Jacobian (3, n)."""
-    return np.linalg.pinv(np.column_stack([j_u, j_v])) @ np.asarray(J_rot, float)
+    B = np.column_stack([j_u, j_v])
+    return np.linalg.solve(B.T @ B, B.T) @ np.asarray(J_rot, float)  # B^# for independent j_u, j_v
 
 
 def joint_velocity_command(J_task, task_velocity, q_n=None, *, epsilon=0.02, lambda_max=0.05):
@@ -150,14 +154,15 @@ def joint_velocity_command(J_task, task_velocity, q_n=None, *, epsilon=0.02, lam
     ``J_task`` (m, n) is ``J_pos`` (eq. 5) or ``[J_pos; J_dr]`` (eq. 8, optionally with
     a row ``N_im^T J_rot`` that holds the rotation about the ray), ``task_velocity`` (m,),
     ``q_n`` (n,) the null-space joint velocity (default 0).  Returns ``(q_c (n,),
-    J_task# (n, m))``.
+    J_task# (n, m), smallest singular value of J_task)``.
     """
     J_task = np.asarray(J_task, float)
-    J_pinv = damped_pseudo_inverse(J_task, epsilon=epsilon, lambda_max=lambda_max)
+    svd = np.linalg.svd(J_task, full_matrices=False)
+    J_pinv = damped_pseudo_inverse(J_task, epsilon=epsilon, lambda_max=lambda_max, svd=svd)
     q_c = J_pinv @ np.asarray(task_velocity, float)
     if q_n is not None:
-        q_c = q_c + null_space_projector(J_task) @ np.asarray(q_n, float)
-    return q_c, J_pinv
+        q_c = q_c + null_space_projector(J_task, svd) @ np.asarray(q_n, float)
+    return q_c, J_pinv, float(svd[1][-1])
 
 
 def limit_joint_velocity(q_dot, q, q_lower, q_upper, v_limit, period_sec) -> np.ndarray:
@@ -380,9 +385,7 @@ class ImageJacobianServo(LeafSystem):
             if p.hold_ray_rotation:
                 rows.append(N_im[None, :] @ J_rot)
                 rates.append([0.0])
-        J_task = np.vstack(rows)
-        sigma = float(np.linalg.svd(J_task, compute_uv=False)[-1])
-        q_c, J_pinv = joint_velocity_command(J_task, np.concatenate(rates), q_n,
+        q_c, J_pinv, sigma = joint_velocity_command(np.vstack(rows), np.concatenate(rates), q_n,
                                              epsilon=p.epsilon, lambda_max=p.lambda_max)  # eqs. (5), (8)
         q_c = limit_joint_velocity(q_c, q, self._q_lo, self._q_hi, self._v_max, p.period_sec)
         dirs = J_pinv[:, 3:5].T.reshape(-1) if scanning else zero_dirs

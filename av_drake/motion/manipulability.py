@@ -82,13 +82,13 @@ def manipulability_gradient(J_rot, A, W_m=None, dW_m=None) -> tuple[float, np.nd
         return w, np.zeros(n)
     adj = np.array([[M[1, 1], -M[0, 1]], [-M[1, 0], M[0, 0]]])
     JW = J_dr @ W  # (2, n)
-    grad = np.zeros(n)
-    for k in range(n - 1):
-        dZ = np.zeros_like(Z)
-        dZ[:, k + 1:] = np.cross(Z[:, k], Z[:, k + 1:].T).T  # dz_i/dq_k = z_k x z_i, i > k
-        dJ = A @ dZ
-        dM = dJ @ JW.T + JW @ dJ.T
-        grad[k] = np.sum(adj * dM.T) / (2.0 * w)
+    # dZ[k, :, i] = dz_i/dq_k = z_k x z_i for i > k, else 0 (written out: np.cross is slow)
+    a, b = Z.T[:, None, :], Z.T[None, :, :]  # (n, 1, 3), (1, n, 3)
+    cross = a[..., [1, 2, 0]] * b[..., [2, 0, 1]] - a[..., [2, 0, 1]] * b[..., [1, 2, 0]]  # (k, i, 3)
+    cross *= np.triu(np.ones((n, n)), 1)[:, :, None]
+    dJ = np.einsum("ab,kib->kai", A, cross)  # (k, 2, n): d J_dr / d q_k
+    dM = np.einsum("kai,bi->kab", dJ, JW)  # (k, 2, 2), plus its transpose
+    grad = np.einsum("ab,kba->k", adj, dM + dM.transpose(0, 2, 1)) / (2.0 * w)
     if dW_m is not None:
         # d M / d q_k from the weight: dW_k J_dr[:, k] J_dr[:, k]^T
         grad += np.asarray(dW_m, float) * np.einsum("ik,ij,jk->k", J_dr, adj, J_dr) / (2.0 * w)

@@ -2,6 +2,7 @@
 
     av-drake calibrate-hand-eye --out DIR [--seed N] [--objects FILE] [--object NAME]
     av-drake experiments scanning --out DIR [--objects FILE] [--object NAME] [--seed N]
+    examples/scanning_diagram.py --out DIR [--strategy 1|2|3] [--meshcat] [--html FILE]   (one scan)
 """
 
 from __future__ import annotations
@@ -63,7 +64,10 @@ def add_scanning_arguments(parser: argparse.ArgumentParser) -> None:
     _add_common(parser)
     parser.add_argument("--feature", choices=("label", "projected"), default="label",
                         help="object centre/size from the label image (rendered) or projected (no render)")
-    parser.add_argument("--max-duration", type=float, default=60.0, help="longest scan (s)")
+    parser.add_argument("--max-duration", type=float, default=240.0, help="longest scan (s)")
+    parser.add_argument("--stall", type=float, default=15.0,
+                        help="end a scan when no new view direction was reached for this long (s); "
+                             "0 = after 3 reversals of each rotation")
 
 
 def scanning_from_args(args) -> int:
@@ -71,7 +75,83 @@ def scanning_from_args(args) -> int:
     from av_drake.object_learning.scanning import ScanParams
 
     results = run_scanning_protocol(args.out, scenario=_scenario(args), feature=args.feature,
-                                    scan=ScanParams(max_duration_sec=args.max_duration))
+                                    scan=ScanParams(max_duration_sec=args.max_duration, stall_sec=args.stall))
     print((Path(args.out) / "table.md").read_text())
     print(json.dumps(results["hand_eye"], indent=None))
     return 0
+
+
+def add_scan_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of one scan (``examples/scanning_diagram.py``)."""
+    _add_common(parser)
+    parser.add_argument("--strategy", type=int, choices=(1, 2, 3), default=3, help="Sec. 5.1 strategy")
+    parser.add_argument("--feature", choices=("label", "projected"), default="label")
+    parser.add_argument("--max-duration", type=float, default=240.0, help="longest scan (s)")
+    parser.add_argument("--stall", type=float, default=15.0,
+                        help="end the scan when no new view direction was reached for this long (s)")
+    parser.add_argument("--images", type=int, default=4, help="camera images to save during the scan")
+    parser.add_argument("--meshcat", action="store_true", help="show the run in Meshcat")
+    parser.add_argument("--html", default=None, help="save a standalone Meshcat HTML recording here")
+
+
+def scan_run_from_args(args) -> dict:
+    """One scan in one diagram; writes the run folder and returns its summary."""
+    import time
+
+    import cv2
+    import numpy as np
+
+    from av_drake.diagram_io import MeshcatRecording, start_meshcat, write_graphviz
+    from av_drake.object_learning import loop
+    from av_drake.object_learning.hand_eye import calibrate_hand_eye
+    from av_drake.object_learning.protocol import plot_view_directions
+    from av_drake.object_learning.scanning import ScanParams, azimuth_elevation
+    from av_drake.station.station import MakeStation
+
+    if args.images < 0:
+        raise ValueError(f"--images must be >= 0, got {args.images}")
+    scan = ScanParams(max_duration_sec=args.max_duration, stall_sec=args.stall)
+    scenario = _scenario(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    hand_eye = calibrate_hand_eye(MakeStation(scenario), seed=args.seed)
+    hand_eye.write(out / "hand_eye.json")
+    meshcat = start_meshcat() if (args.meshcat or args.html) else None
+    end = scan.start_sec + scan.max_duration_sec
+    shots = list(np.linspace(scan.start_sec, end, args.images)) if args.images else []
+    state = {"recording": None}
+
+    def on_publish(root):
+        t = root.get_time()
+        if shots and t >= shots[0] - 1e-9:
+            shots.pop(0)
+            station = state["obs"].station
+            image = station.GetOutputPort("camera.color_image").Eval(station.GetMyContextFromRoot(root)).data
+            cv2.imwrite(str(out / f"camera_{t:06.2f}s.png"), cv2.cvtColor(image[:, :, :3], cv2.COLOR_RGB2BGR))
+
+    obs = loop.build_observation_diagram(scenario, hand_eye.pose(),
+                                         loop.ObservationParams(strategy=args.strategy, feature=args.feature,
+                                                                scan=scan), meshcat=meshcat)
+    state["obs"] = obs
+    if meshcat is not None and obs.station.visualizer is not None:
+        state["recording"] = MeshcatRecording(meshcat, obs.station.visualizer)
+    start = time.perf_counter()
+    record = loop.simulate(obs, on_publish=on_publish)
+    summary = record.summary(args.strategy)
+    summary["wall_time_sec"] = time.perf_counter() - start
+    summary["hand_eye"] = {k: getattr(hand_eye, k) for k in ("rotation_error_deg", "translation_error_mm",
+                                                              "reprojection_error_px", "num_points")}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    az, el = azimuth_elevation(record.directions)
+    np.savetxt(out / "directions.csv", np.c_[record.directions, np.degrees(az), np.degrees(el)], delimiter=",",
+               header="x,y,z,azimuth_deg,elevation_deg", comments="", fmt="%.6f")
+    np.savetxt(out / "trajectory.csv", np.c_[record.times, record.q, record.manipulability, record.task_sigma,
+                                             record.feature[:, :3]], delimiter=",", comments="", fmt="%.6f",
+               header="t," + ",".join(f"q{i}" for i in range(record.q.shape[1]))
+               + ",manipulability,task_sigma_min,u,v,size")
+    plot_view_directions(out / "view_directions.png", {args.strategy: record.directions})
+    write_graphviz(obs.diagram, out)
+    if state["recording"] is not None and args.html:
+        state["recording"].save(args.html)
+    print(json.dumps(summary, indent=2))
+    return summary

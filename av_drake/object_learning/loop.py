@@ -29,6 +29,7 @@ from av_drake.object_learning.features import LabelImageFeature, ProjectedObject
 from av_drake.object_learning.scanning import (
     ScanParams,
     ScanSupervisor,
+    ViewDirectionEstimate,
     azimuth_elevation,
     coverage_fraction,
     view_directions,
@@ -162,6 +163,11 @@ def build_observation_diagram(scenario, X_WC_estimate, params: ObservationParams
                         supervisor.GetInputPort("rotation_joint_directions"))
         builder.Connect(servo.GetOutputPort("task_singular_value"), supervisor.GetInputPort("task_singular_value"))
         builder.Connect(supervisor.GetOutputPort("depth_rotation_rate"), servo.GetInputPort("depth_rotation_rate"))
+        if params.scan.stall_sec > 0:
+            view = builder.AddSystem(ViewDirectionEstimate(plant, grasp_frame, X_WC_estimate))
+            view.set_name("view_direction_estimate")
+            builder.Connect(q_port, view.get_input_port())
+            builder.Connect(view.get_output_port(), supervisor.GetInputPort("view_direction"))
     logs = []
     for port, name in ((q_port, "q_log"), (manip.GetOutputPort("manipulability"), "w_log"),
                        (servo.GetOutputPort("task_singular_value"), "sigma_log"),

@@ -4,8 +4,12 @@ how much of the view sphere a scan covered.
 :class:`ScanSupervisor` commands the two depth-rotation rates ``s_c`` of eq. (8) (the
 paper's 0.2 and 0.1 rad/s about ``j_u`` and ``j_v``).  As in Sec. 5.1, a rotation goes on
 until the arm reaches the end of its workspace (a joint limit or a singularity), then its
-direction is reversed; the scan ends when each rotation has been reversed
-``min_reversals`` times (the reachable range was crossed) or at ``max_duration_sec``.
+direction is reversed.  The scan ends "when the reachable range is covered": with
+``stall_sec > 0``, when no new view direction has been reached for ``stall_sec`` (the
+robot's own estimate: the camera direction in its grasp frame from forward kinematics
+and the hand-eye estimate, :class:`ViewDirectionEstimate`, on a lattice of
+``coverage_cells`` directions); with ``stall_sec = 0``, when each rotation has been
+reversed ``min_reversals`` times.  ``max_duration_sec`` bounds both.
 
 Which rotation to reverse: at a joint within ``limit_margin_rad`` of a limit, every
 rotation whose joint-velocity direction (the servo's ``rotation_joint_directions``)
@@ -23,10 +27,12 @@ the fraction of the sphere of directions within 10 deg of a visited one.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 # State layout of ScanSupervisor / scan_step.
 _SIGN = slice(0, 2)
@@ -47,7 +53,11 @@ class ScanParams:
     rates : the two depth-rotation speeds (rad/s) about j_u and j_v.
     start_sec : time of the centring phase before the rotation starts.
     max_duration_sec : the scan's end at the latest (s after ``start_sec``).
-    min_reversals : each rotation reversed this often = the reachable range crossed.
+    min_reversals : each rotation reversed this often = the reachable range crossed
+        (the end criterion when ``stall_sec`` is 0).
+    stall_sec : end the scan when no new view direction was reached for this long
+        (0 = use ``min_reversals``).
+    coverage_cells : lattice size of the supervisor's own coverage bookkeeping.
     singular_w : manipulability (eq. 6) below which the arm is at a singularity.
     singular_sigma : smallest singular value of the task Jacobian below which it is.
     limit_margin_rad : a joint this close to a limit is at the limit.
@@ -58,6 +68,8 @@ class ScanParams:
     start_sec: float = 3.0
     max_duration_sec: float = 60.0
     min_reversals: int = 3
+    stall_sec: float = 0.0
+    coverage_cells: int = 1000
     singular_w: float = 0.15
     singular_sigma: float = 0.05
     limit_margin_rad: float = 0.03
@@ -76,15 +88,26 @@ class ScanParams:
         for name in ("singular_w", "singular_sigma"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"scan {name} must be >= 0, got {getattr(self, name)!r}")
+        if not (np.isfinite(self.stall_sec) and self.stall_sec >= 0):
+            raise ValueError(f"scan stall_sec must be >= 0, got {self.stall_sec!r}")
+        if not (isinstance(self.coverage_cells, int) and self.coverage_cells >= 10):
+            raise ValueError(f"scan coverage_cells must be an int >= 10, got {self.coverage_cells!r}")
         if not (isinstance(self.min_reversals, int) and self.min_reversals >= 1):
             raise ValueError(f"scan min_reversals must be an int >= 1, got {self.min_reversals!r}")
 
 
-def initial_scan_state(n: int) -> np.ndarray:
-    """The supervisor state (8 + n,) at the start: both rotations positive, no events."""
-    x = np.zeros(8 + n)
+def initial_scan_state(n: int, cells: int = 0) -> np.ndarray:
+    """The supervisor state (9 + n + cells,) at the start: both rotations positive, no
+    events, no view direction visited (``[..., at-limit flags (n), time of the last new
+    direction, visited flags (cells)]``)."""
+    x = np.zeros(9 + n + cells)
     x[_SIGN] = 1.0
     return x
+
+
+@functools.lru_cache(maxsize=8)
+def _lattice(cells: int) -> np.ndarray:
+    return sphere_points(cells)
 
 
 def scan_rates(params: ScanParams, x, t: float) -> np.ndarray:
@@ -94,12 +117,13 @@ def scan_rates(params: ScanParams, x, t: float) -> np.ndarray:
     return np.asarray(params.rates, float) * x[_SIGN]
 
 
-def scan_step(params: ScanParams, x, t, q, w, grad, G, sigma, q_lower, q_upper) -> np.ndarray:
-    """One supervisor update: the next state (8 + n,).
+def scan_step(params: ScanParams, x, t, q, w, grad, G, sigma, q_lower, q_upper, d=None) -> np.ndarray:
+    """One supervisor update: the next state (see :func:`initial_scan_state`).
 
     ``q`` (n,) joints, ``w`` manipulability, ``grad`` (n,) its gradient, ``G`` (n, 2) the
     joint velocity per unit rate of each rotation, ``sigma`` the task Jacobian's smallest
-    singular value, ``q_lower``/``q_upper`` (n,) limits.
+    singular value, ``q_lower``/``q_upper`` (n,) limits, ``d`` (3,) the current view
+    direction (any fixed frame on the object) for the ``stall_sec`` criterion.
     """
     x = np.array(x, float)
     if t < params.start_sec or x[_DONE] > 0.5:
@@ -127,7 +151,17 @@ def scan_step(params: ScanParams, x, t, q, w, grad, G, sigma, q_lower, q_upper) 
     x[_AT_LIMIT:_AT_LIMIT + n] = at_limit
     x[_SIGN] = np.where(flip, -x[_SIGN], x[_SIGN])
     x[_REVERSALS] += flip
-    if np.min(x[_REVERSALS]) >= params.min_reversals or t - params.start_sec >= params.max_duration_sec:
+    last_new = _AT_LIMIT + n
+    if params.stall_sec > 0 and d is not None:
+        visited = x[last_new + 1:]
+        near = _lattice(visited.size) @ (np.asarray(d) / np.linalg.norm(d)) >= np.cos(np.deg2rad(10.0))
+        if np.any(near & (visited < 0.5)) or x[last_new] < params.start_sec:
+            x[last_new] = t
+        visited[near] = 1.0
+        covered = t - x[last_new] >= params.stall_sec
+    else:
+        covered = np.min(x[_REVERSALS]) >= params.min_reversals
+    if covered or t - params.start_sec >= params.max_duration_sec:
         x[_DONE] = 1.0
     return x
 
@@ -144,6 +178,7 @@ class ScanSupervisor(LeafSystem):
         - manipulability_gradient
         - rotation_joint_directions
         - task_singular_value
+        - view_direction (optional)
         output_ports:
         - depth_rotation_rate
         - done
@@ -152,7 +187,8 @@ class ScanSupervisor(LeafSystem):
     ``depth_rotation_rate`` (2) goes to the servo; ``done`` (1) is 1 once the scan has
     ended; ``events`` (4) = ``[reversals about j_u, reversals about j_v, joint-limit hits,
     singularity hits]``.  The state (signs, counters, flags) is discrete, updated every
-    ``period_sec`` by :func:`scan_step`.
+    ``period_sec`` by :func:`scan_step`.  ``view_direction`` (3) feeds the ``stall_sec``
+    end criterion (:class:`ViewDirectionEstimate`).
     """
 
     def __init__(self, *, params: ScanParams, q_lower, q_upper):
@@ -166,7 +202,8 @@ class ScanSupervisor(LeafSystem):
         self._grad = self.DeclareVectorInputPort("manipulability_gradient", n)
         self._dirs = self.DeclareVectorInputPort("rotation_joint_directions", 2 * n)
         self._sigma = self.DeclareVectorInputPort("task_singular_value", 1)
-        self._x = self.DeclareDiscreteState(initial_scan_state(n))
+        self._view = self.DeclareVectorInputPort("view_direction", 3)
+        self._x = self.DeclareDiscreteState(initial_scan_state(n, params.coverage_cells if params.stall_sec > 0 else 0))
         self.DeclarePeriodicDiscreteUpdateEvent(params.period_sec, 0.0, self._update)
         self.DeclareVectorOutputPort(
             "depth_rotation_rate", 2,
@@ -192,8 +229,53 @@ class ScanSupervisor(LeafSystem):
             return
         if not np.any(G):  # the servo has not produced a scanning step yet
             return
+        d = self._view.Eval(context) if self._view.HasValue(context) else None
+        if d is not None and not (np.all(np.isfinite(d)) and np.linalg.norm(d) > 0):
+            d = None
         discrete_state.get_mutable_vector(self._x).SetFromVector(
-            scan_step(self._params, x, context.get_time(), q, w, grad, G, sigma, self._lo, self._hi))
+            scan_step(self._params, x, context.get_time(), q, w, grad, G, sigma, self._lo, self._hi, d))
+
+
+class ViewDirectionEstimate(LeafSystem):
+    """The robot's own view direction: the camera's direction seen from the grasp frame.
+
+    .. pydrake_system::
+
+        name: ViewDirectionEstimate
+        input_ports:
+        - robot_position
+        output_ports:
+        - view_direction
+
+    ``view_direction`` (3) = ``R_GW (p_WC - p_WG) / |.|`` with the grasp frame G from
+    forward kinematics and the camera position ``p_WC`` of the hand-eye *estimate*; the
+    held object is rigid in G, so this is the object's view direction up to a fixed
+    rotation.  Zero when the input is not finite.
+    """
+
+    def __init__(self, plant, grasp_frame, X_WC_estimate):
+        super().__init__()
+        self._plant = plant
+        self._frame = grasp_frame
+        self._p_WC = X_WC_estimate.translation().copy()
+        self._q = self.DeclareVectorInputPort("robot_position", plant.num_positions())
+        self._plant_context = self.DeclareCacheEntry(
+            description="scratch plant context",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
+                                         calc=lambda c, v: None),
+            prerequisites_of_calc={self.nothing_ticket()})
+        self.DeclareVectorOutputPort("view_direction", 3, self._calc)
+
+    def _calc(self, context, output):
+        q = self._q.Eval(context)
+        if not np.all(np.isfinite(q)):
+            output.SetFromVector(np.zeros(3))
+            return
+        pc = self._plant_context.Eval(context)
+        self._plant.SetPositions(pc, q)
+        X_WG = self._frame.CalcPoseInWorld(pc)
+        v = X_WG.rotation().inverse().multiply(self._p_WC - X_WG.translation())
+        output.SetFromVector(v / np.linalg.norm(v))
 
 
 # --------------------------------------------------------------------------- view directions
