@@ -252,3 +252,11 @@ def test_strategy_ordering_on_the_built_in_station(strategies):
     measured behaviour, it is not a general claim."""
     cov = {s: v[0]["coverage_fraction"] for s, v in strategies.items()}
     assert cov[3] > cov[2] > cov[1]
+
+
+def test_circular_azimuth_range():
+    from av_drake.object_learning.scanning import circular_range
+
+    assert np.degrees(circular_range(np.deg2rad([170, -170, 175]))) == pytest.approx(20.0)
+    assert np.degrees(circular_range(np.deg2rad(np.arange(-180, 180, 5)))) == pytest.approx(355.0)
+    assert circular_range([0.3]) == 0.0

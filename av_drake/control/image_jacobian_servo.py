@@ -76,7 +76,9 @@ def image_axes(J_im, p_W=None, p_WC=None) -> tuple[np.ndarray, np.ndarray, np.nd
     J_im = np.asarray(J_im, float)
     j_u = J_im[0] / np.linalg.norm(J_im[0])
     j_v = J_im[1] / np.linalg.norm(J_im[1])
-    n = np.cross(j_u, j_v)
+    n = np.array([j_u[1] * j_v[2] - j_u[2] * j_v[1],  # j_u x j_v (np.cross is slow for one pair)
+                  j_u[2] * j_v[0] - j_u[0] * j_v[2],
+                  j_u[0] * j_v[1] - j_u[1] * j_v[0]])
     N_im = n / np.linalg.norm(n)
     if p_W is not None and p_WC is not None and N_im @ (np.asarray(p_WC) - np.asarray(p_W)) < 0:
         N_im = -N_im
@@ -97,7 +99,7 @@ def weighted_generalized_inverse(J, W=None) -> np.ndarray:
         W = np.asarray(W, float)
         W_inv = np.diag(1.0 / W) if W.ndim == 1 else np.linalg.inv(W)
     A = W_inv @ J.T
-    return A @ np.linalg.inv(J @ A)
+    return np.linalg.solve(J @ A, A.T).T  # A (J A)^-1, (J A) symmetric
 
 
 def damped_pseudo_inverse(J, *, epsilon: float = 0.02, lambda_max: float = 0.05, svd=None) -> np.ndarray:

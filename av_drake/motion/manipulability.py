@@ -251,7 +251,8 @@ class ManipulabilityNullSpace(LeafSystem):
 
     def evaluate(self, plant_context, q, j_u, j_v) -> tuple[float, np.ndarray]:
         """``(w, grad w)`` at ``q`` (uses and overwrites ``plant_context``)."""
-        A = np.linalg.pinv(np.column_stack([j_u, j_v]))
+        B = np.column_stack([j_u, j_v])
+        A = np.linalg.solve(B.T @ B, B.T)  # [j_u j_v]^# (2, 3); j_u, j_v independent (checked)
         base = np.ones(self._nq) if self._params.weights is None else np.asarray(self._params.weights, float)
 
         def weights(qq):
@@ -279,7 +280,8 @@ class ManipulabilityNullSpace(LeafSystem):
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(axes))):
             value.set_value(zero)
             return
-        if np.linalg.norm(np.cross(j_u, j_v)) < 1e-6:
+        cos = abs(j_u @ j_v) / max(np.linalg.norm(j_u) * np.linalg.norm(j_v), 1e-300)
+        if not (np.linalg.norm(j_u) > 1e-6 and np.linalg.norm(j_v) > 1e-6 and cos < 1.0 - 1e-9):
             value.set_value(zero)
             return
         w, grad = self.evaluate(self._plant_context.Eval(context), q, j_u, j_v)

@@ -31,6 +31,7 @@ from av_drake.object_learning.scanning import (
     ScanSupervisor,
     ViewDirectionEstimate,
     azimuth_elevation,
+    circular_range,
     coverage_fraction,
     view_directions,
 )
@@ -201,7 +202,7 @@ class ScanRecord:
         return {
             "strategy": strategy,
             "coverage_fraction": coverage_fraction(self.directions),
-            "azimuth_range_deg": float(np.degrees(np.ptp(np.unwrap(az)))) if az.size else 0.0,
+            "azimuth_range_deg": float(np.degrees(circular_range(az))),
             "elevation_range_deg": float(np.degrees(np.ptp(el))) if el.size else 0.0,
             "min_manipulability": float(np.min(self.manipulability[scanning])) if scanning.any() else float("nan"),
             "joint_limit_hits": int(self.events[2]),

@@ -306,6 +306,15 @@ def azimuth_elevation(d) -> tuple[np.ndarray, np.ndarray]:
     return azimuth, elevation
 
 
+def circular_range(angles) -> float:
+    """Extent (rad, <= 2 pi) of a set of angles on the circle: 2 pi minus the largest gap."""
+    a = np.sort(np.mod(np.asarray(angles, float), 2 * np.pi))
+    if a.size < 2:
+        return 0.0
+    gaps = np.diff(np.r_[a, a[0] + 2 * np.pi])
+    return float(2 * np.pi - gaps.max())
+
+
 def sphere_points(n: int = 4000) -> np.ndarray:
     """``n`` nearly uniform unit vectors (n, 3) (Fibonacci lattice)."""
     i = np.arange(n) + 0.5
