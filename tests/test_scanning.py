@@ -260,3 +260,21 @@ def test_circular_azimuth_range():
     assert np.degrees(circular_range(np.deg2rad([170, -170, 175]))) == pytest.approx(20.0)
     assert np.degrees(circular_range(np.deg2rad(np.arange(-180, 180, 5)))) == pytest.approx(355.0)
     assert circular_range([0.3]) == 0.0
+
+
+def test_example_writes_one_scan_folder(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "scanning_diagram.py"
+    spec = importlib.util.spec_from_file_location("scanning_diagram", path)
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    out = tmp_path / "run"
+    assert example.main(["--out", str(out), "--strategy", "2", "--max-duration", "1.5", "--images", "2"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["strategy"] == 2 and summary["duration_sec"] == pytest.approx(1.5, abs=0.1)
+    assert len(list(out.glob("camera_*.png"))) == 2
+    for name in ("diagram.dot", "directions.csv", "trajectory.csv", "view_directions.png", "hand_eye.json"):
+        assert (out / name).stat().st_size > 0
+    assert "image_jacobian_servo" in (out / "diagram.dot").read_text()
