@@ -278,3 +278,37 @@ def test_example_writes_one_scan_folder(tmp_path):
     for name in ("diagram.dot", "directions.csv", "trajectory.csv", "view_directions.png", "hand_eye.json"):
         assert (out / name).stat().st_size > 0
     assert "image_jacobian_servo" in (out / "diagram.dot").read_text()
+
+
+def _documented_ports(cls):
+    import re
+
+    doc = cls.__doc__
+    block = doc[doc.index(".. pydrake_system::"):]
+    def names(section):
+        part = re.search(section + r":\n((?:\s+- .*\n)+)", block).group(1)
+        return [re.sub(r"\s*\(optional\)", "", line.strip()[2:]) for line in part.strip().splitlines()]
+    return names("input_ports"), names("output_ports")
+
+
+def test_pydrake_system_blocks_match_the_ports(estimate):
+    from av_drake.motion.manipulability import ManipulabilityNullSpace
+    from av_drake.object_learning.features import LabelImageFeature, ProjectedObjectFeature
+    from av_drake.object_learning.scanning import ScanSupervisor, ViewDirectionEstimate
+
+    scenario, X_WC = estimate
+    station = MakeStation(scenario)
+    plant, frame = station.plant, station.plant.GetFrameByName("object_mount")
+    systems = [
+        ImageJacobianServo(plant, frame, X_WC, (200.0, 200.0, 80.0, 60.0)),
+        ManipulabilityNullSpace(plant, frame),
+        ScanSupervisor(params=ScanParams(), q_lower=-np.ones(7), q_upper=np.ones(7)),
+        ViewDirectionEstimate(plant, frame, X_WC),
+        LabelImageFeature(width=16, height=16, object_label=1, period_sec=0.1),
+        ProjectedObjectFeature(plant, frame, np.zeros(3), X_WC, (200.0, 200.0, 80.0, 60.0), width=16,
+                               height=16, extent=0.1),
+    ]
+    for dut in systems:
+        inputs, outputs = _documented_ports(type(dut))
+        assert inputs == [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())], type(dut)
+        assert outputs == [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())], type(dut)

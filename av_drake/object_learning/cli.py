@@ -14,7 +14,7 @@ from pathlib import Path
 from av_drake.station.scenario import CameraParams, Scenario, validate_scenario
 
 
-def _positive_int(text):
+def _non_negative_int(text):
     value = int(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
@@ -23,7 +23,7 @@ def _positive_int(text):
 
 def _add_common(parser):
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--seed", type=_positive_int, default=0,
+    parser.add_argument("--seed", type=_non_negative_int, default=0,
                         help="seed of the grasp pose and of the calibration motion")
     parser.add_argument("--objects", default=None, help="object-set YAML (default: the built-in set)")
     parser.add_argument("--object", default="", help="object name in the set (default: its first)")

@@ -21,15 +21,14 @@ plant's positions are exactly the arm's joint positions.
     - camera.depth_image
     - camera.label_image
     - camera.body_pose_in_world
-    - camera_right.color_image (iiwa only)
-    - camera_right.depth_image (iiwa only)
-    - camera_right.label_image (iiwa only)
     - query_object
 
 ``<robot>`` is ``ur5`` or ``iiwa``.  With the UR5 the camera is the wrist webcam
 (eye-in-hand); with the iiwa (object learning) the object is held in the hand
 and the camera is a fixed external one looking at the hand; ``camera_right`` is the
-second camera of that stereo pair (``scenario.stereo_baseline_m`` along the camera's +x).
+second camera of that stereo pair (``scenario.stereo_baseline_m`` along the camera's +x),
+whose ports ``camera_right.color_image``, ``camera_right.depth_image`` and
+``camera_right.label_image`` the iiwa station exports in addition to those above.
 The held object sits at a grasp pose drawn with ``scenario.seed``
 (``scenario.held_grasp``; :func:`held_grasp_pose`).
 
