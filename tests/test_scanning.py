@@ -312,3 +312,22 @@ def test_pydrake_system_blocks_match_the_ports(estimate):
         inputs, outputs = _documented_ports(type(dut))
         assert inputs == [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())], type(dut)
         assert outputs == [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())], type(dut)
+
+
+def test_a_user_object_set_is_calibrated_centred_and_scanned(tmp_path):
+    from av_drake.paths import models_dir
+
+    mesh = models_dir() / "grasp_objects" / "spray_bottle" / "spray_bottle.obj"
+    (tmp_path / "mine.yaml").write_text(f"objects:\n  - name: my_widget\n    mesh: {mesh}\n    scale: 0.8\n")
+    scenario = Scenario(robot="iiwa", object_set=str(tmp_path / "mine.yaml"), seed=4, camera=SMALL)
+    result = calibrate_hand_eye(MakeStation(scenario), seed=4, num_samples=60)
+    assert result.rotation_error_deg < 2.0 and result.translation_error_mm < 10.0
+    obs = build_observation_diagram(scenario, result.pose(), ObservationParams(
+        strategy=3, feature="label", size_fraction=0.35, scan=ScanParams(start_sec=4.0, max_duration_sec=2.0)))
+    assert obs.station.object_spec.name == "my_widget"
+    rec = simulate(obs)
+    centred = rec.feature[np.searchsorted(rec.times, 3.9)]
+    assert np.linalg.norm(centred[:2] - obs.servo.desired_uv()) < 2.0
+    assert centred[2] == pytest.approx(0.35 * SMALL.height, rel=0.05)
+    assert len(rec.directions) > 10 and np.all(np.isfinite(rec.directions))
+    assert np.degrees(np.arccos(np.clip(rec.directions[-1] @ rec.directions[0], -1, 1))) > 5.0  # it rotated

@@ -252,7 +252,7 @@ class ImageJacobianServo(LeafSystem):
     ``robot_position`` (nq)           arm joint positions
     ``null_space_velocity`` (nq)      ``q_n`` of eq. (5)/(8); zero when not connected
     ``depth_rotation_rate`` (2)       ``s_c`` of eq. (8) (rad/s about ``j_u``, ``j_v``);
-                                      not connected = centring only (eq. 5)
+                                      zero or not connected = centring only (eq. 5)
     ``joint_velocities`` (nq)         the command, held for one period
     ``image_axes`` (6)                ``[j_u; j_v]`` in W (eq. 2) at the last update
     ``rotation_joint_directions``     (2 nq) the columns of ``J_task#`` for the two depth
@@ -356,8 +356,8 @@ class ImageJacobianServo(LeafSystem):
         q = self._q.Eval(context)
         feature = self._feature.Eval(context)
         q_n = self._q_n.Eval(context) if self._q_n.HasValue(context) else np.zeros(n)
-        scanning = self._s_c.HasValue(context)
-        s_c = self._s_c.Eval(context) if scanning else np.zeros(2)
+        s_c = self._s_c.Eval(context) if self._s_c.HasValue(context) else np.zeros(2)
+        scanning = bool(np.any(s_c != 0.0))  # eq. (8) while rotating, eq. (5) otherwise
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(q_n)) and np.all(np.isfinite(s_c))):
             return zero, None, zero_dirs, None, STATUS_BAD_INPUT
         if not feature[3] > 0.5:
