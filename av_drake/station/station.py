@@ -25,7 +25,12 @@ plant's positions are exactly the arm's joint positions.
 
 ``<robot>`` is ``ur5`` or ``iiwa``.  With the UR5 the camera is the wrist webcam
 (eye-in-hand); with the iiwa (object learning) the object is held in the hand
-and the camera is a fixed external one looking at the hand.
+and the camera is a fixed external one looking at the hand; ``camera_right`` is the
+second camera of that stereo pair (``scenario.stereo_baseline_m`` along the camera's +x),
+whose ports ``camera_right.color_image``, ``camera_right.depth_image`` and
+``camera_right.label_image`` the iiwa station exports in addition to those above.
+The held object sits at a grasp pose drawn with ``scenario.seed``
+(``scenario.held_grasp``; :func:`held_grasp_pose`).
 
 Images are rendered when a consumer evaluates a camera port (RgbdSensor caches
 them per state), so the loop's sampling rate (``scenario.camera.rate_hz``) is
@@ -190,6 +195,7 @@ class SceneInfo:
     X_W_platform_top: RigidTransform
     object_center_W: object  # (3,) centre of the object's bounding box in the world (None: held)
     object_size: np.ndarray  # extent of its bounding box (3,)
+    X_mount_center: object = None  # held object: its centre's pose in the mount frame
 
 
 def model_parser(plant):
@@ -242,12 +248,12 @@ def add_arm_integrator(builder, plant, home_q, *, period_sec, name) -> "JointVel
     return integrator
 
 
-def add_camera(builder, scene_graph, camera, *, parent_id, X_PB):
-    """An RgbdSensor named ``camera`` at ``X_PB`` on frame ``parent_id``; returns (sensor, CameraInfo)."""
+def add_camera(builder, scene_graph, camera, *, parent_id, X_PB, name="camera"):
+    """An RgbdSensor named ``name`` at ``X_PB`` on frame ``parent_id``; returns (sensor, CameraInfo)."""
     color_cam, depth_cam = make_render_camera(camera)
     sensor = builder.AddSystem(RgbdSensor(parent_id=parent_id, X_PB=X_PB,
                                           color_camera=color_cam, depth_camera=depth_cam))
-    sensor.set_name("camera")
+    sensor.set_name(name)
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     return sensor, color_cam.core().intrinsics()
 
@@ -291,11 +297,13 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
     lo, hi = mesh_bounds(obj)
     (obj_instance,) = parser.AddModelsFromString(object_sdf(obj), "sdf")
     obj_frame = plant.GetFrameByName("__model__", obj_instance)
+    X_mount_center = None
     if spec.object_mount and with_robot:
-        # Held object: weld its bounding-box centre to the hand's mount frame.
+        # Held object: its bounding-box centre at the seeded grasp pose in the mount frame.
         center_O = 0.5 * (lo + hi)
+        X_mount_center = held_grasp_pose(scenario.held_grasp, scenario.seed)
         plant.WeldFrames(plant.GetFrameByName(spec.object_mount, robot), obj_frame,
-                         RigidTransform(-center_O))
+                         X_mount_center @ RigidTransform(-center_O))
         X_W_top = RigidTransform()
     else:
         platform, X_W_top = add_platform(plant, parser, platform_yaw_deg=scenario.platform_angle_deg)
@@ -307,7 +315,18 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
                          RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(occ.yaw_deg)), occ.xyz))
     center = None if (spec.object_mount and with_robot) else np.asarray(X_W_top @ (0.5 * (lo + hi)))
     return SceneInfo(robot_instance=robot, object_spec=obj, X_W_platform_top=X_W_top,
-                     object_center_W=center, object_size=np.asarray(hi - lo))
+                     object_center_W=center, object_size=np.asarray(hi - lo),
+                     X_mount_center=X_mount_center)
+
+
+def held_grasp_pose(params, seed: int) -> RigidTransform:
+    """Pose (in the hand's mount frame) of a held object's bounding-box centre, drawn with ``seed``."""
+    rng = np.random.default_rng([int(seed), 11])
+    offset = rng.uniform(-1.0, 1.0, 3) * params.max_offset_m
+    tilt = np.deg2rad(params.max_tilt_deg) * rng.uniform(-1.0, 1.0, 2)
+    yaw = np.deg2rad(params.max_yaw_deg) * rng.uniform(-1.0, 1.0)
+    R = RotationMatrix.MakeZRotation(yaw) @ RotationMatrix.MakeYRotation(tilt[1]) @ RotationMatrix.MakeXRotation(tilt[0])
+    return RigidTransform(R, offset)
 
 
 def object_label(plant, scene_graph, instance, name) -> int:
@@ -352,6 +371,8 @@ class Station(Diagram):
     object_label : the value of the object's pixels in ``camera.label_image``.
     object_center : (3,) world centre of the object's bounding box (the viewsphere centre).
     home_q : (nq,) the initial joint positions.
+    sensor_right : the stereo pair's right RgbdSensor (iiwa), else None.
+    X_mount_object_center : the held object's centre pose in the mount frame (iiwa), else None.
     visualizer : the MeshcatVisualizer when built with ``meshcat``, else None.
     """
 
@@ -397,6 +418,16 @@ class Station(Diagram):
             sensor, camera_info = add_camera(builder, scene_graph, scenario.camera,
                                              parent_id=scene_graph.world_frame_id(), X_PB=X_PB)
 
+        sensor_right = None
+        if not spec.camera_frame:
+            # Fixed stereo pair: the right camera is the left one moved along +x_C.
+            sensor_right, _ = add_camera(
+                builder, scene_graph, scenario.camera, parent_id=scene_graph.world_frame_id(),
+                X_PB=X_PB @ RigidTransform([scenario.stereo_baseline_m, 0.0, 0.0]), name="camera_right")
+            builder.ExportOutput(sensor_right.color_image_output_port(), "camera_right.color_image")
+            builder.ExportOutput(sensor_right.depth_image_32F_output_port(), "camera_right.depth_image")
+            builder.ExportOutput(sensor_right.label_image_output_port(), "camera_right.label_image")
+
         builder.ExportInput(integrator.get_input_port(0), f"{robot}.velocity_command")
         builder.ExportOutput(integrator.GetOutputPort("position"), f"{robot}.position")
         builder.ExportOutput(integrator.GetOutputPort("state"), f"{robot}.state")
@@ -408,6 +439,8 @@ class Station(Diagram):
         self.scene_graph = scene_graph
         self.integrator = integrator
         self.sensor = sensor
+        self.sensor_right = sensor_right
+        self.X_mount_object_center = info.X_mount_center
         self.robot_instance = info.robot_instance
         self.camera_frame = camera_frame
         self._X_W_fixed_camera = X_PB
