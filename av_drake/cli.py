@@ -1,8 +1,8 @@
 """The one ``av-drake`` command line entry point, with subcommands.
 
     av-drake check-objects FILE           validate an object-set YAML and list it
-    av-drake train-recognizer --out DIR   render views, train and save a recognizer
-    av-drake recognize [...]              one active-recognition run (like the example)
+    av-drake train-recognizer --out DIR [--recognizer bof|gabor]   render views, train, save a recognizer
+    av-drake recognize [--recognizer gabor --model DIR] [...]      one active-recognition run
     av-drake experiments recognition --out DIR [--workers N]   the Table I protocol
     av-drake grasp [...]                  one active-grasping run with physics
     av-drake experiments grasping --out DIR [--workers N]      the Table II protocol
@@ -69,7 +69,7 @@ def _build_parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     p.set_defaults(func=_check_objects)
 
-    p = sub.add_parser("train-recognizer", help="train a bag-of-features recognizer on rendered views")
+    p = sub.add_parser("train-recognizer", help="train a recognizer (bag of features or Gabor jets) on rendered views")
     train_recognizer.add_arguments(p)
     p.set_defaults(func=_train)
 

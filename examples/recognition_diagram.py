@@ -2,10 +2,13 @@
 
     python examples/recognition_diagram.py [--object NAME] [--platform-angle DEG]
         [--occlusion] [--lighting nominal|dim|side] [--optimizer nn_esc|perturbation_esc|...]
-        [--seed N] [--objects FILE] [--meshcat] [--html FILE] [--out DIR]
+        [--seed N] [--objects FILE] [--recognizer bof|gabor] [--model DIR]
+        [--meshcat] [--html FILE] [--out DIR]
 
 camera -> recognizer -> objective -> NN-ESC -> viewsphere -> differential IK -> UR5.
-Trains (and caches) a recognizer for the object set on first use.  Writes
+``--recognizer bof`` (default) trains (and caches) a bag-of-features recognizer for the
+object set on first use; ``--recognizer gabor --model DIR`` uses a saved Gabor-jet
+classifier, its object region from the camera's depth image and the viewsphere.  Writes
 summary.json, trajectory.csv, plots, first/last images and diagram.dot into --out.
 """
 

@@ -10,7 +10,7 @@ UNWRITABLE = "/proc/av_drake_cannot_be_here/run"
 @pytest.mark.parametrize("argv", [
     ["grasp", "--out", UNWRITABLE],
     ["experiments", "grasping", "--out", UNWRITABLE, "--only", "box"],
-    ["recognize", "--out", UNWRITABLE, "--model", "/nonexistent-model"],
+    ["recognize", "--out", UNWRITABLE],
     ["experiments", "recognition", "--out", UNWRITABLE, "--only", "tea_box"],
 ])
 def test_out_folder_that_cannot_be_created_is_named(argv, capsys):

@@ -13,8 +13,9 @@ from av_drake.experiment_common import (
     make_out_dir, resolve_object_set)
 from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
-from av_drake.recognition.model_cache import ensure_recognizer, load_model
+from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import METHODS, PLATFORM_ANGLES, run_protocol, write_report
+from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
 from av_drake.station import OccluderParams, Scenario, validate_scenario
 
@@ -30,11 +31,19 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seeds the initial velocity direction")
     parser.add_argument("--duration", type=float, default=30.0, help="time budget (simulated s)")
     parser.add_argument("--out", type=Path, default=Path("runs/recognition"), help="run folder")
-    parser.add_argument("--model", type=Path, default=None,
-                        help="trained recognizer folder (default: cached one for the set, trained if missing)")
+    add_recognizer_arguments(parser)
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
     parser.add_argument("--no-progress", action="store_true")
+
+
+def add_recognizer_arguments(parser) -> None:
+    """``--recognizer`` and ``--model``: which recognizer, trained where."""
+    parser.add_argument("--recognizer", default="bof",
+                        help=f"one of {', '.join(RECOGNIZERS)}: bag of features (default) or Gabor-jet SVM")
+    parser.add_argument("--model", type=Path, default=None,
+                        help="trained model folder (bof: default the cached one for the set, trained if "
+                             "missing; gabor: required, a saved Gabor-jet classifier)")
 
 
 def run_from_args(args) -> dict:
@@ -46,17 +55,16 @@ def run_from_args(args) -> dict:
                         platform_angle_deg=args.platform_angle, occluder=OccluderParams(enabled=args.occlusion),
                         lighting=args.lighting, seed=args.seed)
     validate_scenario(scenario)
-    params = RecognitionParams(optimizer=args.optimizer, duration_sec=args.duration)
+    params = RecognitionParams(optimizer=args.optimizer, duration_sec=args.duration, recognizer=args.recognizer)
+    model_dir = check_model_dir(params.recognizer, args.model)
     make_out_dir(args.out)
-    if args.model is not None:
-        model_dir = args.model
-    else:
+    if model_dir is None:
         model_dir = ensure_recognizer(scenario.object_set_path(), scenario.camera, params.radius,
                                       progress=not args.no_progress)
-    model = load_model(model_dir)
+    model = load_recognizer_model(params.recognizer, model_dir)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html)
-    print(f"{summary['object']}: initial guess {summary['initial_guess']} (p_true {summary['initial_p_true']:.2f}), "
+    print(f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} (p_true {summary['initial_p_true']:.2f}), "
           f"final guess {summary['final_guess']} ({'correct' if summary['correct_final'] else 'wrong'}), "
           f"95% reached: {summary['stopped_at_95']} at t = {summary['time_to_95']}, "
           f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s")
@@ -74,6 +82,7 @@ def add_protocol_arguments(parser) -> None:
                         help="platform angles (deg)")
     parser.add_argument("--duration", type=float, default=30.0, help="time budget per run (simulated s)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
+    add_recognizer_arguments(parser)
     parser.add_argument("--report-only", action="store_true",
                         help="only rewrite table.md from the runs already in results.jsonl")
     add_batch_arguments(parser)
@@ -87,11 +96,13 @@ def protocol_from_args(args) -> int:
     if args.report_only:
         print(write_report(args.out))
         return 0
-    RecognitionParams(duration_sec=args.duration)  # its checks name a bad budget
+    RecognitionParams(duration_sec=args.duration, recognizer=args.recognizer)  # its checks name bad values
+    model_dir = check_model_dir(args.recognizer, args.model)
     for angle in args.angles:
         validate_scenario(Scenario(object_set=str(object_set), platform_angle_deg=angle))
     options = batch_options(args)
     make_out_dir(args.out)
     results = run_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
-                           angles=args.angles, duration_sec=args.duration, base_seed=args.seed, **options)
+                           angles=args.angles, duration_sec=args.duration, base_seed=args.seed,
+                           recognizer=args.recognizer, model_dir=model_dir, **options)
     return finish_batch(args.out, results)

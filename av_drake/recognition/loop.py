@@ -3,6 +3,8 @@
 All Drake systems, wired in one DiagramBuilder::
 
     station.camera.color_image -> Recognizer -> f_g, probabilities, best_class
+        (or, with the Gabor-jet recognizer, also camera.depth_image, camera pose
+         -> DepthObjectRegion -> object_mask -> GaborJetRecognizer: the same outputs)
     ObjectiveValue(f_g, workspace = viewsphere coordinates) -> objective      (eqs. 14-16)
     optimizer(objective, restart) -> velocity         (NN-ESC, eqs. 1-13, or a baseline)
     MatrixGain R(theta) (seeded random initial direction) -> ViewsphereIntegrator
@@ -29,8 +31,7 @@ from av_drake.control.objective import ObjectiveParams
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
-from av_drake.perception.bag_of_features import BagOfFeatures
-from av_drake.perception.recognizer import Recognizer
+from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
 from av_drake.station import MakeStation, Scenario
 
 #: The optimizers of a run, the main method first; ``passive`` is the initial view only.
@@ -46,9 +47,13 @@ class RecognitionParams:
     The workspace barrier keeps the elevation inside ``elevation_limits_deg`` and the
     azimuth within ``azimuth_half_range_deg`` of the start: the patch of the viewsphere
     the UR5 reaches from its home branch without folding into the table.
+    ``recognizer`` names the recognizer kind (:mod:`av_drake.recognition.recognizers`):
+    ``bof`` (bag of features, the default) or ``gabor`` (Gabor-jet SVM); the model given
+    to :func:`build_recognition_loop` must be of that kind.
     """
 
     optimizer: str = "nn_esc"
+    recognizer: str = "bof"
     duration_sec: float = 30.0
     stop_probability: float = 0.95
     loop_hz: float = 7.0
@@ -66,6 +71,7 @@ class RecognitionParams:
     def __post_init__(self):
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
+        check_recognizer(self.recognizer)
         for name in ("duration_sec", "loop_hz", "motion_hz", "radius", "speed"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -227,21 +233,26 @@ class RecognitionLoop:
     center: np.ndarray
 
 
-def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model: BagOfFeatures,
-                           *, meshcat=None) -> RecognitionLoop:
-    """Wire station, recognizer, supervisor and the ESC search (objective to diff IK)."""
+def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model, *, meshcat=None) -> RecognitionLoop:
+    """Wire station, recognizer, supervisor and the ESC search (objective to diff IK).
+
+    ``model``: a BagOfFeatures (``params.recognizer == "bof"``) or a GaborJetClassifier
+    (``"gabor"``); see :func:`~av_drake.recognition.recognizers.add_recognizer`.  If the
+    model's classes do not include the scene's object, ``true_class`` is -1 (no p_true).
+    """
+    kind = recognizer_kind(model)
+    if kind != params.recognizer:
+        raise ValueError(f"RecognitionParams.recognizer is {params.recognizer!r} but the model is a "
+                         f"{type(model).__name__} (recognizer {kind!r})")
     names = list(model.class_names)
     builder = DiagramBuilder()
     station = builder.AddSystem(MakeStation(scenario, meshcat=meshcat))
     robot = station.robot
     true_class = names.index(station.object_spec.name) if station.object_spec.name in names else -1
     period = 1.0 / params.loop_hz
-    cam = scenario.camera
 
-    recognizer = builder.AddSystem(Recognizer(model, period_sec=period, time_constant=params.filter_time_constant,
-                                              width=cam.width, height=cam.height))
-    recognizer.set_name("recognizer")
-    builder.Connect(station.GetOutputPort("camera.color_image"), recognizer.GetInputPort("color_image"))
+    recognizer = add_recognizer(builder, station, model, period_sec=period,
+                                time_constant=params.filter_time_constant, radius=params.radius)
 
     supervisor = builder.AddSystem(RecognitionSupervisor(num_classes=len(names), period_sec=period,
                                                          stop_probability=params.stop_probability))
@@ -271,6 +282,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model:
     builder.Connect(supervisor.GetOutputPort("restart"), optimizer.GetInputPort("restart"))
 
     signals = builder.AddSystem(RunSignals(num_classes=len(names), true_class=true_class))
+    signals.set_name("run_signals")
     builder.Connect(station.GetOutputPort("camera.body_pose_in_world"), signals.GetInputPort("X_WC"))
     builder.Connect(objective.GetOutputPort("objective"), signals.GetInputPort("objective"))
     builder.Connect(recognizer.GetOutputPort("f_g"), signals.GetInputPort("f_g"))

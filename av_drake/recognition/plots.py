@@ -1,6 +1,9 @@
-"""Plots of one recognition run, like the paper's figures (matplotlib, Agg backend, PNG files)."""
+"""Plots of one recognition run, like the paper's figures, and a recognizer's recognizability
+over the viewsphere (matplotlib, Agg backend, PNG files)."""
 
 from pathlib import Path
+
+import numpy as np
 
 from av_drake.experiment_common import pyplot
 
@@ -44,3 +47,52 @@ def plot_recognition_run(out_dir, trajectory, summary, class_names) -> list:
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
     return paths
+
+
+def plot_recognizability(path, names, correct, elevation_range_deg, per_class_accuracy) -> Path:
+    """Write a PNG with one panel per object: P(correct class) over azimuth and elevation.
+
+    Parameters
+    ----------
+    path : path of the PNG.
+    names : K object names.
+    correct : (K, E, A) probability of the correct class on the cells of
+        :func:`av_drake.recognition.training.plot_grid`
+        (A azimuths tiling [-180, 180) deg, E elevations tiling the band).
+    elevation_range_deg : (2,) the band.
+    per_class_accuracy : dict name -> held-out accuracy (shown in the titles).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    k = len(names)
+    cols = min(k, 4)
+    rows = int(np.ceil(k / cols))
+    fig, axes = plt.subplots(
+        rows, cols, figsize=(3.6 * cols + 1.0, 2.6 * rows + 0.5), squeeze=False, layout="constrained"
+    )
+    # Cell edges of the evenly tiled grid of plot_grid().
+    n_el, n_az = correct.shape[1:]
+    az_edges = np.linspace(-180.0, 180.0, n_az + 1)
+    el_edges = np.linspace(*elevation_range_deg, n_el + 1)
+    mesh = None
+    for c in range(rows * cols):
+        ax = axes[c // cols][c % cols]
+        if c >= k:
+            ax.axis("off")
+            continue
+        mesh = ax.pcolormesh(
+            az_edges, el_edges, correct[c], vmin=0.0, vmax=1.0, cmap="viridis", shading="flat"
+        )
+        ax.set_title(f"{names[c]} (test acc {per_class_accuracy[names[c]]:.2f})", fontsize=9)
+        ax.set_xlabel("azimuth in object frame (deg)", fontsize=8)
+        ax.set_ylabel("elevation (deg)", fontsize=8)
+        ax.tick_params(labelsize=7)
+    fig.colorbar(mesh, ax=axes.ravel().tolist(), label="P(correct class)")
+    fig.suptitle("Recognizability over the viewsphere")
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

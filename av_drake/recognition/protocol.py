@@ -16,7 +16,8 @@ from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
-from av_drake.recognition.model_cache import TrainingSize, ensure_recognizer, load_model
+from av_drake.recognition.model_cache import TrainingSize, ensure_recognizer
+from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
 from av_drake.station import OccluderParams, Scenario, load_object_set
 from av_drake.station.scenario import CameraParams
@@ -32,15 +33,17 @@ def recognition_job(params: dict) -> dict:
     """One protocol run from its job dict (top-level, so worker processes import it).
 
     Keys: ``object_set, object, platform_angle_deg, occlusion, lighting, optimizer, seed,
-    model_dir`` and optionally ``duration_sec``. Returns the run's summary.
+    model_dir`` and optionally ``duration_sec`` and ``recognizer`` (default ``bof``).
+    Returns the run's summary (its ``recognizer`` says which).
     """
     scenario = Scenario(object_set=params["object_set"], object=params["object"],
                         platform_angle_deg=float(params["platform_angle_deg"]),
                         occluder=OccluderParams(enabled=bool(params["occlusion"])),
                         lighting=params["lighting"], seed=int(params["seed"]))
-    run_params = RecognitionParams(optimizer=params["optimizer"],
+    kind = params.get("recognizer", "bof")
+    run_params = RecognitionParams(optimizer=params["optimizer"], recognizer=kind,
                                    duration_sec=float(params.get("duration_sec", 30.0)))
-    return run_recognition(scenario, run_params, load_model(params["model_dir"]))
+    return run_recognition(scenario, run_params, load_recognizer_model(kind, params["model_dir"]))
 
 
 #: The name the batch runner called before the job took its dict directly.
@@ -48,8 +51,12 @@ recognition_job_from_dict = recognition_job
 
 
 def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
-                  lighting_methods=("nn_esc", "passive"), base_seed=0, duration_sec=30.0) -> list:
+                  lighting_methods=("nn_esc", "passive"), base_seed=0, duration_sec=30.0,
+                  recognizer="bof") -> list:
     """The run grid: Table I (occlusion x angle x object) per method, plus a lighting table.
+
+    A ``gabor`` job carries ``recognizer: "gabor"``; a ``bof`` job has no such key (its dict,
+    hence its run id, is the one it had before the recognizer could be chosen).
 
     A run's seed is :func:`~av_drake.batch.runner.run_seed` of ``base_seed`` and its
     condition (object, angle, occlusion, lighting): the same in any subset (``--only``), any
@@ -67,6 +74,8 @@ def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, an
             jobs.append(dict(object_set=str(object_set), object=obj, platform_angle_deg=angle, occlusion=occ,
                              lighting=light, optimizer=method, seed=seed,
                              model_dir=str(model_dir), duration_sec=duration_sec))
+            if recognizer != "bof":
+                jobs[-1]["recognizer"] = recognizer
     # Run the main comparison first (NN-ESC and passive, then the lighting table, then the
     # other baselines), so a batch stopped early has the most important rows complete.
     first = {"nn_esc": 0, "passive": 0}
@@ -112,19 +121,28 @@ def protocol_table(results) -> str:
 
 def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
                  duration_sec=30.0, base_seed=0, size: TrainingSize = TrainingSize(), progress=True,
-                 **batch) -> list:
+                 recognizer="bof", model_dir=None, **batch) -> list:
     """Run (or resume) the whole protocol into ``out_dir``; write results.jsonl and table.md.
 
+    ``recognizer``/``model_dir``: see :func:`~av_drake.recognition.recognizers.check_model_dir`
+    (``bof`` without a folder: the cached recognizer of the set, trained if missing).
     Returns the results lines of every job (see :func:`av_drake.batch.runner.run_batch`).
     """
     object_set = Path(object_set) if object_set else builtin_object_set()
-    model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
-                                  progress=progress)
+    model_dir = check_model_dir(recognizer, model_dir)
+    if model_dir is None:
+        model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
+                                      progress=progress)
     out = make_out_dir(out_dir)
     jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
-                         base_seed=base_seed, duration_sec=duration_sec)
+                         base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer)
     path = out / "results.jsonl"
-    done_before = len({r["run_id"] for r in load_results(path) if r.get("error") is None})
+    before = load_results(path)
+    others = sorted({r.get("recognizer", "bof") for r in before} - {recognizer})
+    if others:
+        raise ValueError(f"--out {out_dir} holds runs of the {others[0]} recognizer; its table would mix "
+                         f"recognizers: give --recognizer {recognizer} its own folder")
+    done_before = len({r["run_id"] for r in before if r.get("error") is None})
     start = time.perf_counter()
     results = run_batch(recognition_job, jobs, path, progress=progress, **batch)
     wall = time.perf_counter() - start
@@ -132,7 +150,9 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     workers = batch.get("workers", 1) if not batch.get("dask_scheduler") else "dask"
     (out / "table.md").write_text(
         TABLE_TITLE
-        + f"Object set: `{object_set}`; {len(jobs)} runs; time budget {duration_sec:g} s per run.\n\n"
+        + f"Object set: `{object_set}`; "
+        + ("" if recognizer == "bof" else f"recognizer {recognizer} (model `{model_dir}`); ")
+        + f"{len(jobs)} runs; time budget {duration_sec:g} s per run.\n\n"
         + table + "\n\n"
         f"Last invocation: {len(jobs) - min(done_before, len(jobs))} runs in {wall:.0f} s wall "
         f"with workers={workers} ({done_before} already finished before it).\n")

@@ -9,7 +9,6 @@ from pydrake.systems.framework import EventStatus
 from av_drake.experiment_common import (
     finish_run_folder, logged_trajectory, start_run_folder, timing_and_search_summary, write_summary,
     write_trajectory_csv)
-from av_drake.perception.bag_of_features import BagOfFeatures
 from av_drake.recognition.loop import (
     TRAJECTORY_COLUMNS, RecognitionLoop, RecognitionParams, build_recognition_loop)
 from av_drake.station import Scenario
@@ -83,9 +82,13 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams):
     return summary, trajectory, simulator
 
 
-def run_recognition(scenario: Scenario, params: RecognitionParams, model: BagOfFeatures, *,
+def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
                     out_dir=None, meshcat=None, html=None) -> dict:
-    """One active-recognition run; with ``out_dir``, write the run folder. Returns the summary."""
+    """One active-recognition run; with ``out_dir``, write the run folder. Returns the summary.
+
+    ``model`` is of the kind ``params.recognizer`` names (see :func:`build_recognition_loop`);
+    the summary's ``recognizer`` says which.
+    """
     loop = build_recognition_loop(scenario, params, model, meshcat=meshcat)
     out, recording = start_run_folder(out_dir, loop.diagram, meshcat=meshcat, visualizer=loop.station.visualizer,
                                       html=html)
@@ -97,6 +100,7 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model: BagOfF
         occlusion=bool(scenario.occluder.enabled),
         lighting=scenario.lighting,
         optimizer=params.optimizer,
+        recognizer=params.recognizer,
         seed=scenario.seed,
         **summary,
     )

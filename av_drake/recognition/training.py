@@ -30,6 +30,7 @@ import numpy as np
 
 from av_drake.paths import builtin_object_set
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams, SiftDescriber
+from av_drake.recognition.plots import plot_recognizability
 from av_drake.station.objects import load_object_set
 
 _SPLITS = ("train", "calib", "test")
@@ -165,6 +166,95 @@ def plot_grid(n_azimuth: int, n_elevation: int, sampling: ViewSampling):
     return azimuth, elevation
 
 
+def training_views(object_set_path, names, sampling: ViewSampling, seed: int, counts: dict, grid):
+    """The rendered views of a training run, in a fixed (seeded) order.
+
+    For each object (label = index in ``names``): a seeded start angle and
+    ``sampling.n_platform_angles`` platform angles; ``counts[split]`` viewpoints per split
+    (:func:`_sample_viewpoints`, each at a seeded platform angle), then the ``grid``
+    (azimuths, elevations) of the recognizability plot at the first angle.  The random
+    streams depend on the seed and the object's index only (not its name).
+
+    Yields
+    ------
+    (split, label, renderer, X_WC): the split name (a key of ``counts`` or ``"grid"``), the
+    object's label, a :class:`~av_drake.station.views.ViewRenderer` of the object at the
+    view's platform angle (shared by the views at that angle), and the camera pose.
+    """
+    from av_drake.station.views import ViewRenderer
+
+    grid_az, grid_el = grid
+    for label, name in enumerate(names):
+        # One stream per object index (not name), so results depend on the seed only.
+        rng = np.random.default_rng([int(seed), label])
+        theta0 = rng.uniform(0.0, 2.0 * np.pi)
+        angles = theta0 + 2.0 * np.pi * np.arange(sampling.n_platform_angles) / sampling.n_platform_angles
+        jobs = []  # (split, platform angle index, object-frame azimuth, elevation)
+        for split, n in counts.items():
+            az, el = _sample_viewpoints(rng, n, sampling)
+            which = rng.integers(0, sampling.n_platform_angles, n)
+            jobs += [(split, int(w), float(a), float(e)) for w, a, e in zip(which, az, el)]
+        jobs += [("grid", 0, float(a), float(e)) for e in grid_el for a in grid_az]
+        for k, theta in enumerate(angles):
+            if not any(w == k for _, w, _, _ in jobs):
+                continue
+            renderer = ViewRenderer(
+                object_set=object_set_path,
+                object_name=name,
+                platform_angle_deg=float(np.rad2deg(theta)),
+                lighting="nominal",
+                width=sampling.width,
+                height=sampling.height,
+                fov_y_deg=sampling.fov_y_deg,
+            )
+            for split, w, az, el in jobs:
+                if w == k:
+                    # The platform turns the object by theta: its object-frame azimuth az is
+                    # seen from the world azimuth az + theta.
+                    yield split, label, renderer, renderer.view_pose(az + theta, el, sampling.radius)
+            del renderer
+
+
+def check_training_objects(object_set, objects) -> list:
+    """The object names to train on (default: all, in file order); ValueError if bad."""
+    names = list(objects) if objects is not None else list(object_set.names)
+    if len(names) < 2:
+        raise ValueError(f"need at least 2 objects to train a recognizer, got {names!r}")
+    for name in names:
+        object_set.get(name)  # ValueError naming the unknown object
+    if len(set(names)) != len(names):
+        raise ValueError(f"objects must be distinct, got {names!r}")
+    return names
+
+
+def check_view_counts(n_train, n_calib, n_test, plot_azimuths, plot_elevations) -> None:
+    """ValueError naming a view count < 1 or a negative plot grid."""
+    for name, n in (("n_train", n_train), ("n_calib", n_calib), ("n_test", n_test)):
+        if not (isinstance(n, (int, np.integer)) and n >= 1):
+            raise ValueError(f"{name} must be an int >= 1, got {n!r}")
+    if plot_azimuths < 0 or plot_elevations < 0:
+        raise ValueError(
+            f"plot grid must be >= 0, got {plot_azimuths!r} x {plot_elevations!r}"
+        )
+
+
+def training_metadata(object_set_path, names, sampling: ViewSampling, seed, n_train, n_calib, n_test) -> dict:
+    """A trained model's metadata: the object set (path, hash), the objects, the view sampling."""
+    return {
+        "object_set": str(object_set_path),
+        "object_set_sha256": object_set_digest(object_set_path),
+        "objects": list(names),
+        "training": {
+            "n_train": n_train,
+            "n_calib": n_calib,
+            "n_test": n_test,
+            "seed": int(seed),
+            "lighting": "nominal",
+            **{k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(sampling).items()},
+        },
+    }
+
+
 def train_recognizer(
     object_set_path,
     out_dir,
@@ -211,16 +301,8 @@ def train_recognizer(
     """
     from tqdm.auto import tqdm
 
-    from av_drake.station.views import ViewRenderer
-
     start = time.perf_counter()
-    for name, n in (("n_train", n_train), ("n_calib", n_calib), ("n_test", n_test)):
-        if not (isinstance(n, (int, np.integer)) and n >= 1):
-            raise ValueError(f"{name} must be an int >= 1, got {n!r}")
-    if plot_azimuths < 0 or plot_elevations < 0:
-        raise ValueError(
-            f"plot grid must be >= 0, got {plot_azimuths!r} x {plot_elevations!r}"
-        )
+    check_view_counts(n_train, n_calib, n_test, plot_azimuths, plot_elevations)
     sampling = sampling or ViewSampling()
     params = params or BagOfFeaturesParams()
     params = dataclasses.replace(
@@ -230,69 +312,22 @@ def train_recognizer(
     )
     object_set_path = Path(object_set_path).resolve()
     object_set = load_object_set(object_set_path)
-    names = list(objects) if objects is not None else list(object_set.names)
-    if len(names) < 2:
-        raise ValueError(f"need at least 2 objects to train a recognizer, got {names!r}")
-    for name in names:
-        object_set.get(name)  # ValueError naming the unknown object
-    if len(set(names)) != len(names):
-        raise ValueError(f"objects must be distinct, got {names!r}")
+    names = check_training_objects(object_set, objects)
 
     n_grid = plot_azimuths * plot_elevations
     per_object = n_train + n_calib + n_test + n_grid
     describe = SiftDescriber(params)
     views = {split: [] for split in (*_SPLITS, "grid")}
-    grid_az, grid_el = plot_grid(plot_azimuths, plot_elevations, sampling)
     bar = tqdm(total=per_object * len(names), desc="rendering views", unit="view", disable=not progress)
-    for label, name in enumerate(names):
-        # One stream per object index (not name), so results depend on the seed only.
-        rng = np.random.default_rng([int(seed), label])
-        theta0 = rng.uniform(0.0, 2.0 * np.pi)
-        angles = theta0 + 2.0 * np.pi * np.arange(sampling.n_platform_angles) / sampling.n_platform_angles
-        jobs = []  # (split, platform angle index, object-frame azimuth, elevation)
-        for split, n in zip(_SPLITS, (n_train, n_calib, n_test)):
-            az, el = _sample_viewpoints(rng, n, sampling)
-            which = rng.integers(0, sampling.n_platform_angles, n)
-            jobs += [(split, int(w), float(a), float(e)) for w, a, e in zip(which, az, el)]
-        jobs += [("grid", 0, float(a), float(e)) for e in grid_el for a in grid_az]
-        for k, theta in enumerate(angles):
-            if not any(w == k for _, w, _, _ in jobs):
-                continue
-            renderer = ViewRenderer(
-                object_set=object_set_path,
-                object_name=name,
-                platform_angle_deg=float(np.rad2deg(theta)),
-                lighting="nominal",
-                width=sampling.width,
-                height=sampling.height,
-                fov_y_deg=sampling.fov_y_deg,
-            )
-            for split, w, az, el in jobs:
-                if w != k:
-                    continue
-                # The platform turns the object by theta: its object-frame azimuth az is
-                # seen from the world azimuth az + theta.
-                image = renderer.render_view(az + theta, el, sampling.radius)
-                # SIFT descriptors are integers in [0, 255]: uint8 keeps them exactly.
-                d = describe(image).astype(np.uint8)
-                views[split].append(_View(label, d))
-                bar.update(1)
-            del renderer
+    for split, label, renderer, X_WC in training_views(
+            object_set_path, names, sampling, seed, dict(zip(_SPLITS, (n_train, n_calib, n_test))),
+            plot_grid(plot_azimuths, plot_elevations, sampling)):
+        # SIFT descriptors are integers in [0, 255]: uint8 keeps them exactly.
+        views[split].append(_View(label, describe(renderer.render(X_WC)).astype(np.uint8)))
+        bar.update(1)
     bar.close()
 
-    metadata = {
-        "object_set": str(object_set_path),
-        "object_set_sha256": object_set_digest(object_set_path),
-        "objects": names,
-        "training": {
-            "n_train": n_train,
-            "n_calib": n_calib,
-            "n_test": n_test,
-            "seed": int(seed),
-            "lighting": "nominal",
-            **{k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(sampling).items()},
-        },
-    }
+    metadata = training_metadata(object_set_path, names, sampling, seed, n_train, n_calib, n_test)
     model = BagOfFeatures.fit_descriptors(
         [v.descriptors for v in views["train"]],
         [v.label for v in views["train"]],
@@ -305,9 +340,29 @@ def train_recognizer(
     out = Path(out_dir)
     model.save(out)
 
+    return write_training_report(
+        out, names, _probabilities(model, views["test"]), [v.label for v in views["test"]],
+        _probabilities(model, views["grid"]) if n_grid else None, (plot_azimuths, plot_elevations), sampling,
+        (n_train, n_calib, n_test), start)
+
+
+def write_training_report(out, names, test_p, test_labels, grid_p, plot_shape, sampling: ViewSampling,
+                          counts, start) -> TrainingReport:
+    """Score the held-out views, plot the grid, write ``training_report.json``.
+
+    Parameters
+    ----------
+    out : the model folder.
+    names : K class names.
+    test_p : (N, K) probabilities of the test views; test_labels : (N,) their labels.
+    grid_p : (K * E * A, K) probabilities of the plot grid's views in :func:`training_views`
+        order, or None (no plot); plot_shape : (A, E).
+    sampling : the ViewSampling (its elevation band labels the plot).
+    counts : (n_train, n_calib, n_test) per object; start : ``time.perf_counter()`` at the start.
+    """
+    out = Path(out)
     k = len(names)
-    test_p = _probabilities(model, views["test"])
-    y_test = np.array([v.label for v in views["test"]])
+    y_test = np.asarray(test_labels)
     predicted = np.argmax(test_p, axis=1)
     confusion = np.zeros((k, k), int)
     np.add.at(confusion, (y_test, predicted), 1)
@@ -315,19 +370,21 @@ def train_recognizer(
 
     mean_correct = {}
     plot_path = None
-    if n_grid:
-        grid_p = _probabilities(model, views["grid"])
+    plot_azimuths, plot_elevations = plot_shape
+    if grid_p is not None:
         # Rows of the grid in render order: label, then elevation, then azimuth.
-        correct = grid_p[np.arange(len(views["grid"])), [v.label for v in views["grid"]]]
+        labels = np.repeat(np.arange(k), plot_azimuths * plot_elevations)
+        correct = grid_p[np.arange(len(labels)), labels]
         correct = correct.reshape(k, plot_elevations, plot_azimuths)
         mean_correct = {name: float(correct[c].mean()) for c, name in enumerate(names)}
         plot_path = plot_recognizability(
             out / PLOT_FILE, names, correct, sampling.elevation_range_deg, per_class
         )
 
+    n_train, n_calib, n_test = counts
     report = TrainingReport(
         model_dir=out,
-        class_names=names,
+        class_names=list(names),
         accuracy=float(np.mean(predicted == y_test)),
         per_class_accuracy=per_class,
         confusion=confusion,
@@ -348,57 +405,12 @@ def _probabilities(model: BagOfFeatures, views: list) -> np.ndarray:
     return model.probabilities(model.decision_function(hist))
 
 
-def plot_recognizability(path, names, correct, elevation_range_deg, per_class_accuracy) -> Path:
-    """Write a PNG with one panel per object: P(correct class) over azimuth and elevation.
-
-    Parameters
-    ----------
-    path : path of the PNG.
-    names : K object names.
-    correct : (K, E, A) probability of the correct class on the :func:`plot_grid` cells
-        (A azimuths tiling [-180, 180) deg, E elevations tiling the band).
-    elevation_range_deg : (2,) the band.
-    per_class_accuracy : dict name -> held-out accuracy (shown in the titles).
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    k = len(names)
-    cols = min(k, 4)
-    rows = int(np.ceil(k / cols))
-    fig, axes = plt.subplots(
-        rows, cols, figsize=(3.6 * cols + 1.0, 2.6 * rows + 0.5), squeeze=False, layout="constrained"
-    )
-    # Cell edges of the evenly tiled grid of plot_grid().
-    n_el, n_az = correct.shape[1:]
-    az_edges = np.linspace(-180.0, 180.0, n_az + 1)
-    el_edges = np.linspace(*elevation_range_deg, n_el + 1)
-    mesh = None
-    for c in range(rows * cols):
-        ax = axes[c // cols][c % cols]
-        if c >= k:
-            ax.axis("off")
-            continue
-        mesh = ax.pcolormesh(
-            az_edges, el_edges, correct[c], vmin=0.0, vmax=1.0, cmap="viridis", shading="flat"
-        )
-        ax.set_title(f"{names[c]} (test acc {per_class_accuracy[names[c]]:.2f})", fontsize=9)
-        ax.set_xlabel("azimuth in object frame (deg)", fontsize=8)
-        ax.set_ylabel("elevation (deg)", fontsize=8)
-        ax.tick_params(labelsize=7)
-    fig.colorbar(mesh, ax=axes.ravel().tolist(), label="P(correct class)")
-    fig.suptitle("Recognizability over the viewsphere")
-    path = Path(path)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``train-recognizer`` options to ``parser``."""
     d, s = BagOfFeaturesParams(), ViewSampling()
+    parser.add_argument("--recognizer", default="bof",
+                        help="bof (bag of features, the default) or gabor (Gabor-jet SVM, "
+                             "object region from the depth image)")
     parser.add_argument("--objects", type=Path, default=None,
                         help="object-set YAML (default: the built-in set)")
     parser.add_argument("--out", type=Path, required=True, help="model folder to write")
@@ -411,9 +423,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--width", type=int, default=s.width)
     parser.add_argument("--height", type=int, default=s.height)
     parser.add_argument("--fov-y-deg", type=float, default=s.fov_y_deg)
-    parser.add_argument("--radius", type=float, default=s.radius, help="viewsphere radius (m)")
-    parser.add_argument("--elevation", type=float, nargs=2, default=list(s.elevation_range_deg),
-                        metavar=("MIN", "MAX"), help="elevation band (deg)")
+    parser.add_argument("--radius", type=float, default=None,
+                        help=f"viewsphere radius (m; default bof {s.radius}, gabor a UR5 run's)")
+    parser.add_argument("--elevation", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                        help=f"elevation band (deg; default bof {list(s.elevation_range_deg)}, gabor a UR5 run's)")
     parser.add_argument("--platform-angles", type=int, default=s.n_platform_angles,
                         help="platform angles per object")
     parser.add_argument("--vocabulary-size", type=int, default=d.vocabulary_size)
@@ -421,7 +434,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="SIFT keypoints kept per image (0: all)")
     parser.add_argument("--image-scale", type=float, default=d.image_scale,
                         help="resize factor before SIFT, in (0, 1]")
-    parser.add_argument("--svm-c", type=float, default=d.svm_c)
+    parser.add_argument("--svm-c", type=float, default=None, help=f"SVM C (default bof {d.svm_c})")
     parser.add_argument("--plot-grid", type=int, nargs=2, default=[24, 4], metavar=("N_AZ", "N_EL"),
                         help="recognizability plot grid (0 0: no plot)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -430,6 +443,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Train from parsed ``train-recognizer`` arguments; print the held-out accuracy."""
+    from av_drake.recognition.recognizers import check_recognizer
+
+    if check_recognizer(args.recognizer) == "gabor":
+        from av_drake.recognition.gabor_training import run_gabor
+
+        return print_report(run_gabor(args))
+    d, s = BagOfFeaturesParams(), ViewSampling()
     report = train_recognizer(
         args.objects if args.objects is not None else builtin_object_set(),
         args.out,
@@ -441,21 +461,26 @@ def run(args: argparse.Namespace) -> int:
             width=args.width,
             height=args.height,
             fov_y_deg=args.fov_y_deg,
-            radius=args.radius,
-            elevation_range_deg=tuple(args.elevation),
+            radius=args.radius if args.radius is not None else s.radius,
+            elevation_range_deg=tuple(args.elevation) if args.elevation else s.elevation_range_deg,
             n_platform_angles=args.platform_angles,
         ),
         params=BagOfFeaturesParams(
             vocabulary_size=args.vocabulary_size,
             max_features=args.max_features,
             image_scale=args.image_scale,
-            svm_c=args.svm_c,
+            svm_c=args.svm_c if args.svm_c is not None else d.svm_c,
         ),
         objects=args.only,
         plot_azimuths=args.plot_grid[0],
         plot_elevations=args.plot_grid[1],
         progress=not args.no_progress,
     )
+    return print_report(report)
+
+
+def print_report(report: TrainingReport) -> int:
+    """Print a training report (model folder, held-out accuracy per class); return 0."""
     k = len(report.class_names)
     print(f"model written to {report.model_dir} ({k} classes, {report.seconds:.1f} s)")
     print(f"held-out accuracy: {report.accuracy:.3f} on {report.n_test * k} test views (chance {1 / k:.3f})")
