@@ -56,6 +56,7 @@ from typing import Sequence
 
 import numpy as np
 
+from av_drake.perception.model_files import ModelFormatError  # noqa: F401  (re-exported: load raises it)
 from av_drake.perception.sift import DESCRIPTOR_SIZE, SiftDescriber
 
 FORMAT_NAME = "av_drake.bag_of_features"
@@ -72,10 +73,6 @@ _ARRAY_NAMES = (
 # Floor of a one-vs-all sigmoid before normalisation, so that the sum over classes is
 # never zero even when every sigmoid underflows.
 _PROBABILITY_FLOOR = 1e-12
-
-
-class ModelFormatError(ValueError):
-    """A model folder is corrupt, foreign (not ours) or incompatible (other version/shape)."""
 
 
 def platt_softmax(scores, platt_a, platt_b) -> np.ndarray:

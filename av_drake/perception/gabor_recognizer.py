@@ -11,7 +11,7 @@ on a separate calibration set, softmax of their logits; ``fit_platt`` and
 
 Model files as for the bag-of-features model: ``model.json`` (format, version, parameters,
 class names, metadata, SHA-256 of the arrays) + ``arrays.npz`` (``allow_pickle=False``);
-a corrupt or foreign folder raises :class:`~av_drake.perception.bag_of_features.ModelFormatError`.
+a corrupt or foreign folder raises :class:`~av_drake.perception.model_files.ModelFormatError`.
 
 :class:`GaborJetRecognizer` has the output ports of
 :class:`~av_drake.perception.recognizer.Recognizer`; its object region comes from an
@@ -22,7 +22,6 @@ camera that looks at a known viewsphere centre).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,14 +34,14 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.math import RigidTransform
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
-from av_drake.perception.bag_of_features import ModelFormatError, RecognitionResult, platt_softmax
+from av_drake.perception.bag_of_features import RecognitionResult, platt_softmax
 from av_drake.perception.bof_training import fit_platt
 from av_drake.perception.gabor_jets import GaborJets, GaborParams
+from av_drake.perception.model_files import ModelFormatError, read_model_files, write_model_files
 from av_drake.perception.recognizer import RecognizerParams, filter_probabilities
 
 FORMAT_NAME = "av_drake.gabor_jet_classifier"
 FORMAT_VERSION = 1
-_JSON_FILE, _ARRAYS_FILE = "model.json", "arrays.npz"
 _ARRAY_NAMES = ("support_vectors", "dual_coef", "intercept", "w_norm", "platt_a", "platt_b")
 
 
@@ -66,9 +65,6 @@ class SvmParams:
         if not 0.0 < self.calib_fraction < 1.0:
             raise ValueError(f"calib_fraction must be in (0, 1), got {self.calib_fraction!r}")
 
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def ellipse_from_mask(mask) -> tuple[np.ndarray, np.ndarray] | None:
@@ -226,46 +222,23 @@ class GaborJetClassifier:
     # ------------------------------------------------------------------ persistence
     def save(self, directory) -> Path:
         """Write ``model.json`` + ``arrays.npz`` into ``directory``; return its path."""
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        arrays_path = out / _ARRAYS_FILE
-        np.savez(arrays_path, **{n: getattr(self, n) for n in _ARRAY_NAMES})
-        doc = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION,
-               "gabor": dataclasses.asdict(self.gabor), "svm": dataclasses.asdict(self.svm),
+        doc = {"gabor": dataclasses.asdict(self.gabor), "svm": dataclasses.asdict(self.svm),
                "class_names": self.class_names, "gamma": self.gamma,
-               "num_features": self.jets.num_features, "arrays_sha256": _sha256(arrays_path),
-               "metadata": self.metadata}
-        (out / _JSON_FILE).write_text(json.dumps(doc, indent=2, sort_keys=True))
-        return out
+               "num_features": self.jets.num_features, "metadata": self.metadata}
+        return write_model_files(directory, format_name=FORMAT_NAME, format_version=FORMAT_VERSION, doc=doc,
+                                 arrays={n: getattr(self, n) for n in _ARRAY_NAMES})
 
     @classmethod
     def load(cls, directory) -> "GaborJetClassifier":
         """Read a model written by :meth:`save`; :class:`ModelFormatError` if corrupt or foreign."""
         folder = Path(directory)
-        json_path, arrays_path = folder / _JSON_FILE, folder / _ARRAYS_FILE
-        if not json_path.is_file():
-            raise ModelFormatError(f"{folder} is not a Gabor-jet model: no {_JSON_FILE}")
+        doc, arrays = read_model_files(folder, format_name=FORMAT_NAME, format_version=FORMAT_VERSION,
+                                       array_names=_ARRAY_NAMES, kind="Gabor-jet")
         try:
-            doc = json.loads(json_path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise ModelFormatError(f"{json_path} is corrupt: {err}") from err
-        if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
-            found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-            raise ModelFormatError(f"{json_path} is not a {FORMAT_NAME} model (format={found!r})")
-        if doc.get("format_version") != FORMAT_VERSION:
-            raise ModelFormatError(f"{json_path} has format_version={doc.get('format_version')!r}; "
-                                   f"this av_drake reads version {FORMAT_VERSION}: retrain the model")
-        if not arrays_path.is_file():
-            raise ModelFormatError(f"{folder} has no {_ARRAYS_FILE}")
-        if _sha256(arrays_path) != doc.get("arrays_sha256"):
-            raise ModelFormatError(f"{arrays_path} is corrupt: its SHA-256 does not match {_JSON_FILE}")
-        try:
-            with np.load(arrays_path, allow_pickle=False) as z:
-                arrays = {n: np.array(z[n]) for n in _ARRAY_NAMES}
             model = cls(gabor=GaborParams(**doc["gabor"]), svm=SvmParams(**doc["svm"]),
                         class_names=doc["class_names"], gamma=doc["gamma"], metadata=doc.get("metadata", {}),
                         **arrays)
-        except (KeyError, TypeError, ValueError, OSError) as err:
+        except (KeyError, TypeError, ValueError) as err:
             raise ModelFormatError(f"{folder} is corrupt or incompatible: {err}") from err
         if doc.get("num_features") != model.jets.num_features:
             raise ModelFormatError(f"{folder}: num_features={doc.get('num_features')!r}, the grid gives "
