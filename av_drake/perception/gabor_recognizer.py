@@ -30,7 +30,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 from pydrake.math import RigidTransform
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
@@ -38,7 +38,7 @@ from av_drake.perception.bag_of_features import RecognitionResult, platt_softmax
 from av_drake.perception.bof_training import fit_platt
 from av_drake.perception.gabor_jets import GaborJets, GaborParams
 from av_drake.perception.model_files import ModelFormatError, read_model_files, write_model_files
-from av_drake.perception.recognizer import RecognizerParams, filter_probabilities
+from av_drake.perception.recognizer import RecognizerBase, RecognizerParams
 
 FORMAT_NAME = "av_drake.gabor_jet_classifier"
 FORMAT_VERSION = 1
@@ -329,7 +329,7 @@ class DepthObjectRegion(LeafSystem):
         output.set_value(image)
 
 
-class GaborJetRecognizer(LeafSystem):
+class GaborJetRecognizer(RecognizerBase):
     """Recognises the object in its region of the camera image at a fixed rate.
 
     .. pydrake_system::
@@ -356,49 +356,20 @@ class GaborJetRecognizer(LeafSystem):
     """
 
     def __init__(self, model: GaborJetClassifier, params: RecognizerParams | None = None, **overrides):
-        super().__init__()
         if not isinstance(model, GaborJetClassifier):
             raise ValueError(f"model must be a GaborJetClassifier, got {type(model).__name__}")
-        self.params = dataclasses.replace(params or RecognizerParams(), **overrides)
+        super().__init__(model.class_names, params, **overrides)
         self._model = model
-        self.class_names = list(model.class_names)
-        k = model.num_classes
-        self._slices = {"probabilities": slice(0, k), "raw_probabilities": slice(k, 2 * k),
-                        "scores": slice(2 * k, 3 * k), "best_class": slice(3 * k, 3 * k + 1),
-                        "f_g": slice(3 * k + 1, 3 * k + 2), "num_features": slice(3 * k + 2, 3 * k + 3)}
-        self._initialised_index = 3 * k + 3
-        empty = model.no_object_result()
-        self._state_index = self.DeclareDiscreteState(self._state_vector(empty, empty.probabilities, False))
-        w, h = self.params.width, self.params.height
-        self._color = self.DeclareAbstractInputPort(
-            "color_image", Value(ImageRgba8U(w, h) if w else ImageRgba8U()))
-        self._mask = self.DeclareAbstractInputPort(
-            "object_mask", Value(ImageGrey8U(w, h) if w else ImageGrey8U()))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.params.period_sec, 0.0, self._update)
-        for name, sl in self._slices.items():
-            self.DeclareVectorOutputPort(name, sl.stop - sl.start, self._make_output(sl),
-                                         prerequisites_of_calc={self.xd_ticket()})
+        self._color = self.DeclareAbstractInputPort("color_image", self._image_model(ImageRgba8U))
+        self._mask = self.DeclareAbstractInputPort("object_mask", self._image_model(ImageGrey8U))
+        self._declare_outputs(model.no_object_result())
 
-    def _state_vector(self, result: RecognitionResult, filtered, initialised: bool):
-        best = int(np.argmax(filtered))
-        return np.concatenate([filtered, result.probabilities, result.scores,
-                               [best, float(result.scores[best]), result.num_features, float(initialised)]])
-
-    def _update(self, context, discrete_state):
-        image = self._color.Eval(context).data
+    def _recognize(self, context) -> RecognitionResult:
+        color = self._color.Eval(context)
+        self._check_size("color_image", color)
+        image = color.data
         mask = self._mask.Eval(context).data[..., 0]
         if mask.shape != image.shape[:2]:
             raise ValueError(f"object_mask is {mask.shape[::-1]}, color_image {image.shape[1::-1]} (width, height)")
         ellipse = ellipse_from_mask(mask)
-        result = self._model.no_object_result() if ellipse is None else self._model.predict(image, *ellipse)
-        x = context.get_discrete_state(self._state_index).get_value()
-        filtered = filter_probabilities(x[self._slices["probabilities"]], result.probabilities,
-                                        self.params.filter_gain, bool(x[self._initialised_index]))
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            self._state_vector(result, filtered, True))
-
-    def _make_output(self, sl: slice):
-        def calc(context, output: BasicVector):
-            output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[sl])
-
-        return calc
+        return self._model.no_object_result() if ellipse is None else self._model.predict(image, *ellipse)

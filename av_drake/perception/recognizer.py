@@ -82,7 +82,102 @@ def filter_probabilities(
     return filtered + gain * (raw - filtered)
 
 
-class Recognizer(LeafSystem):
+class RecognizerBase(LeafSystem):
+    """What every recognizer system shares: the state layout, the filter and the outputs.
+
+    A subclass declares its input ports, calls :meth:`_declare_outputs` with the result of
+    an empty view, and implements :meth:`_recognize` (context -> RecognitionResult).  The
+    discrete state is ``[filtered p (K), raw p (K), scores (K), best_class, f_g,
+    num_features, initialised]``; the outputs copy its slices, so they depend only on the
+    state (no direct feedthrough).  See :class:`Recognizer` for the ports' meaning.
+    """
+
+    _OUTPUTS = ("probabilities", "raw_probabilities", "scores", "best_class", "f_g", "num_features")
+
+    def __init__(self, class_names, params: RecognizerParams | None = None, **overrides):
+        super().__init__()
+        self.params = dataclasses.replace(params or RecognizerParams(), **overrides)
+        self.class_names = list(class_names)
+        k = len(self.class_names)
+        self._k = k
+        self._slices = {
+            "probabilities": slice(0, k),
+            "raw_probabilities": slice(k, 2 * k),
+            "scores": slice(2 * k, 3 * k),
+            "best_class": slice(3 * k, 3 * k + 1),
+            "f_g": slice(3 * k + 1, 3 * k + 2),
+            "num_features": slice(3 * k + 2, 3 * k + 3),
+        }
+        self._initialised_index = 3 * k + 3
+
+    def _declare_outputs(self, empty: RecognitionResult):
+        """Declare the state (starting at ``empty``), the periodic update and the outputs."""
+        self._state_index = self.DeclareDiscreteState(self._state_vector(empty, empty.probabilities, False))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self.params.period_sec, offset_sec=0.0, update=self._update
+        )
+        for name, sl in self._slices.items():
+            self.DeclareVectorOutputPort(
+                name=name,
+                size=sl.stop - sl.start,
+                calc=self._make_output(sl),
+                prerequisites_of_calc={self.xd_ticket()},
+            )
+
+    def _image_model(self, image_type):
+        """The model value of an image input port of the configured size (or empty)."""
+        if self.params.width is not None:
+            return Value(image_type(self.params.width, self.params.height))
+        return Value(image_type())
+
+    def _check_size(self, name, image):
+        """Reject an image whose size differs from the configured one, naming the port."""
+        if self.params.width is not None and (image.width(), image.height()) != (
+            self.params.width,
+            self.params.height,
+        ):
+            raise ValueError(
+                f"{name} is {image.width()}x{image.height()}, the {type(self).__name__} was built "
+                f"for {self.params.width}x{self.params.height}"
+            )
+
+    def _recognize(self, context) -> RecognitionResult:
+        raise NotImplementedError
+
+    def _state_vector(self, result: RecognitionResult, filtered: np.ndarray, initialised: bool):
+        """Pack a result and the filtered probabilities into the state vector."""
+        best = int(np.argmax(filtered))
+        return np.concatenate([
+            filtered,
+            result.probabilities,
+            result.scores,
+            [best, float(result.scores[best]), result.num_features, float(initialised)],
+        ])
+
+    def _update(self, context, discrete_state):
+        """Periodic update: recognise the current view and filter the probabilities."""
+        result = self._recognize(context)
+        x = context.get_discrete_state(self._state_index).get_value()
+        filtered = filter_probabilities(
+            x[self._slices["probabilities"]],
+            result.probabilities,
+            self.params.filter_gain,
+            bool(x[self._initialised_index]),
+        )
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+            self._state_vector(result, filtered, True)
+        )
+
+    def _make_output(self, sl: slice):
+        """Calc callback copying one slice of the state to an output."""
+
+        def calc(context, output: BasicVector):
+            output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[sl])
+
+        return calc
+
+
+class Recognizer(RecognizerBase):
     """Recognises the object in the camera image at a fixed rate.
 
     .. pydrake_system::
@@ -128,81 +223,15 @@ class Recognizer(LeafSystem):
     """
 
     def __init__(self, model: BagOfFeatures, params: RecognizerParams | None = None, **overrides):
-        super().__init__()
         if not isinstance(model, BagOfFeatures):
             raise ValueError(f"model must be a BagOfFeatures, got {type(model).__name__}")
-        self.params = dataclasses.replace(params or RecognizerParams(), **overrides)
+        super().__init__(model.class_names, params, **overrides)
         self._model = model
-        self.class_names = list(model.class_names)
-        k = model.num_classes
-        self._k = k
-        # State layout: [filtered p (K), raw p (K), scores (K), best_class, f_g,
-        # num_features, initialised].
-        self._slices = {
-            "probabilities": slice(0, k),
-            "raw_probabilities": slice(k, 2 * k),
-            "scores": slice(2 * k, 3 * k),
-            "best_class": slice(3 * k, 3 * k + 1),
-            "f_g": slice(3 * k + 1, 3 * k + 2),
-            "num_features": slice(3 * k + 2, 3 * k + 3),
-        }
-        self._initialised_index = 3 * k + 3
-        empty = model.result_from_histogram(np.zeros(model.params.vocabulary_size), num_features=0)
-        self._state_index = self.DeclareDiscreteState(self._state_vector(empty, empty.probabilities, False))
+        self._color_image = self.DeclareAbstractInputPort(name="color_image",
+                                                          model_value=self._image_model(ImageRgba8U))
+        self._declare_outputs(model.result_from_histogram(np.zeros(model.params.vocabulary_size), num_features=0))
 
-        if self.params.width is not None:
-            image_model = ImageRgba8U(self.params.width, self.params.height)
-        else:
-            image_model = ImageRgba8U()
-        self._color_image = self.DeclareAbstractInputPort(name="color_image", model_value=Value(image_model))
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self.params.period_sec, offset_sec=0.0, update=self._update
-        )
-        for name, sl in self._slices.items():
-            self.DeclareVectorOutputPort(
-                name=name,
-                size=sl.stop - sl.start,
-                calc=self._make_output(sl),
-                prerequisites_of_calc={self.xd_ticket()},
-            )
-
-    def _state_vector(self, result: RecognitionResult, filtered: np.ndarray, initialised: bool):
-        """Pack a result and the filtered probabilities into the state vector."""
-        best = int(np.argmax(filtered))
-        return np.concatenate([
-            filtered,
-            result.probabilities,
-            result.scores,
-            [best, float(result.scores[best]), result.num_features, float(initialised)],
-        ])
-
-    def _update(self, context, discrete_state):
-        """Periodic update: recognise the current image and filter the probabilities."""
+    def _recognize(self, context) -> RecognitionResult:
         image = self._color_image.Eval(context)
-        if self.params.width is not None and (image.width(), image.height()) != (
-            self.params.width,
-            self.params.height,
-        ):
-            raise ValueError(
-                f"color_image is {image.width()}x{image.height()}, the Recognizer was built "
-                f"for {self.params.width}x{self.params.height}"
-            )
-        x = context.get_discrete_state(self._state_index).get_value()
-        result = self._model.predict(image.data)
-        filtered = filter_probabilities(
-            x[self._slices["probabilities"]],
-            result.probabilities,
-            self.params.filter_gain,
-            bool(x[self._initialised_index]),
-        )
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            self._state_vector(result, filtered, True)
-        )
-
-    def _make_output(self, sl: slice):
-        """Calc callback copying one slice of the state to an output."""
-
-        def calc(context, output: BasicVector):
-            output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[sl])
-
-        return calc
+        self._check_size("color_image", image)
+        return self._model.predict(image.data)
