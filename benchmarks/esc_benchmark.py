@@ -1,5 +1,9 @@
 """Compare NN-ESC, perturbation ESC and a random walk on 2-D test objectives.
 
+NN-ESC appears twice: with the module's default ("nested") reading of eq. 8 and with the
+paper's printed sum u = (u_1 + u_2, u_2 + u_3) (``NnEscParams(output_form="paper")``), on the
+same starts and noise.
+
 Closed loop x' = u sampled at 10 Hz for a fixed budget (default the recognition protocol's
 30 s) from seeded random starts; success = the noiseless objective reaches 95 % of its
 maximum within the budget. Prints one table (success rate and median time to 95 % per
@@ -66,6 +70,7 @@ def _cases() -> list[Case]:
 def _controllers():
     return {
         "NN-ESC": lambda seed: NnEscCore(NnEscParams(), PERIOD),
+        "NN-ESC, paper eq. 8": lambda seed: NnEscCore(NnEscParams(output_form="paper"), PERIOD),
         "perturbation ESC": lambda seed: PerturbationEscCore(PerturbationEscParams(), PERIOD),
         "random walk": lambda seed: RandomWalk(NnEscParams().U, seed),
     }

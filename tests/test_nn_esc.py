@@ -280,3 +280,67 @@ def test_leaf_system_non_finite_objective_and_output_before_first_update():
     x = dut_context.get_discrete_state(0).get_value()
     assert x[9] == 11  # samples at t = 0, 0.1, ..., 1.0 all skipped
     assert np.all(np.isfinite(dut.GetOutputPort("velocity").Eval(dut_context)))
+
+
+# --- eq. 8: the nested (default) and the paper's (printed) output forms ------------------
+
+def _both_forms():
+    return {form: NnEscCore(NnEscParams(output_form=form), period_sec=H) for form in ("nested", "paper")}
+
+
+def _feed(cores, f):
+    return {form: tuple(np.round(core.step(f) / U, 12)) for form, core in cores.items()}
+
+
+def test_eq8_forms_agree_while_the_error_rises():
+    cores = _both_forms()
+    for k in range(16):
+        out = _feed(cores, 1.0 - 0.01 * k)
+        assert out["nested"] == out["paper"], k
+    assert cores["paper"].switch_states == (U, U, U)
+
+
+def test_eq8_paper_form_passes_through_the_sums_while_the_error_falls():
+    # e = 0.15 (> delta3, < Delta): every switch on, both forms (0, U).
+    cores = _both_forms()
+    _feed(cores, 1.0)
+    assert _feed(cores, 1.0 - 0.15) == {"nested": (0.0, 1.0), "paper": (0.0, 1.0)}
+    # f rises above the held peak: e = -0.09 flips switch 1 back only.
+    assert cores["paper"].f_p == 1.0
+    out = _feed(cores, 1.09)
+    assert out == {"nested": (0.0, 1.0), "paper": (-2.0, 1.0)}  # (u1+u2, u2+u3) = (-U-U, -U+2U)
+    # The peak rose by M h = 0.02; e = -0.12 flips switch 2 back.
+    f_p = cores["paper"].f_p
+    assert f_p == pytest.approx(1.0 + P.M * H)
+    assert _feed(cores, f_p + 0.12) == {"nested": (-1.0, 0.0), "paper": (-1.0, 2.0)}
+    # e = -0.15 flips switch 3 back: both forms in the first state again.
+    f_p = cores["paper"].f_p
+    assert _feed(cores, f_p + 0.15) == {"nested": (-1.0, 0.0), "paper": (-1.0, 0.0)}
+    assert cores["paper"].switch_states == (-U, 0.0, 0.0)
+
+
+def test_eq8_paper_form_from_the_third_direction():
+    # e = 0.12: switches 1 and 2 on, 3 off: (0, -U) in both forms; then e = -0.09.
+    cores = _both_forms()
+    _feed(cores, 1.0)
+    assert _feed(cores, 1.0 - 0.12) == {"nested": (0.0, -1.0), "paper": (0.0, -1.0)}
+    assert _feed(cores, 1.09) == {"nested": (0.0, -1.0), "paper": (-2.0, -1.0)}
+
+
+def test_eq8_paper_form_during_a_w_reset_is_faster_than_U():
+    speeds = {}
+    for form, core in _both_forms().items():
+        core.step(1.0)
+        seen = []
+        for _ in range(12):  # e = 0.2 > Delta: a reset; the reference falls at W to e < -Delta
+            seen.append(np.linalg.norm(core.step(0.8)))
+        assert core.cycles == 1 and core.f_w == 0.0 and core.switch_states == (-U, 0.0, 0.0)
+        speeds[form] = max(seen)
+    assert speeds["nested"] == pytest.approx(U)
+    assert speeds["paper"] == pytest.approx(math.sqrt(5.0) * U)  # (-2U, U)
+
+
+def test_eq8_form_is_checked():
+    with pytest.raises(ValueError, match="output_form"):
+        NnEscParams(output_form="sum")
+    assert NnEscParams().output_form == "nested"

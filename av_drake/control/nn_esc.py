@@ -46,7 +46,7 @@ as eq. 8 gives while e rises; past Delta every direction has failed and the W sw
 the reference, which starts a new cycle from the current point. A rise of f faster than M
 makes e negative and returns the switches to their first state.
 
-Deviation from eq. 8 (documented, not changed): the paper sums the switch outputs,
+Deviation from eq. 8 (documented; the default, ``output_form="nested"``): the paper sums the switch outputs,
 u = (u_1 + u_2, u_2 + u_3). While e rises the switches flip in the nested order and both
 forms give the same four directions. While e *falls* (a reset, or f rising again) the paper's
 u_1 flips back first, so its sum passes through (-2U, -U), (-2U, U) and (-U, 2U) (speeds up to
@@ -55,6 +55,9 @@ h_2 flips back and then returns (h_1, 0) = (-U, 0), so its speed is always U. Th
 reconstruction was written before the paper's text was available, from the behaviour the
 paper describes and the parameter set of the authors' ROS package ``esc_nn`` (A = U, M,
 B = W, ddelta_1..3, delta = Delta); the equation numbers in the code refer to the list above.
+``NnEscParams(output_form="paper")`` gives eq. 8 as printed: with the paper's u_2 = -h_2 and
+u_3 = 2 h_3, u = (h_1 - h_2, -h_2 + 2 h_3) (the same four directions while e rises; the sums
+above while it falls).
 
 Discretisation and timing
 -------------------------
@@ -86,6 +89,7 @@ from av_drake.control._stepped_system import SteppedOptimizerSystem
 
 __all__ = [
     "GRASPING",
+    "OUTPUT_FORMS",
     "RECOGNITION",
     "STATE_SIZE",
     "NnEsc",
@@ -109,6 +113,9 @@ _CYCLES = 8  # number of W-switch starts since (re)initialisation
 _INVALID = 9  # number of non-finite measurements ignored
 STATE_SIZE = 10
 
+#: The readings of eq. 8 (see the module docstring): the default first.
+OUTPUT_FORMS = ("nested", "paper")
+
 
 @dataclasses.dataclass(frozen=True)
 class NnEscParams:
@@ -130,6 +137,10 @@ class NnEscParams:
     W : float
         Slope at which the W switch pulls the peak detector down during a reset
         (objective units per second).
+    output_form : {"nested", "paper"}
+        How eq. 8 combines the switches (see the module docstring): ``"nested"`` (the
+        default, the form every committed result was made with) keeps the speed at U;
+        ``"paper"`` is the printed sum u = (u_1 + u_2, u_2 + u_3).
     """
 
     U: float = 0.02
@@ -139,8 +150,11 @@ class NnEscParams:
     Delta: float = 0.17
     M: float = 0.2
     W: float = 0.5
+    output_form: str = "nested"
 
     def __post_init__(self):
+        if self.output_form not in OUTPUT_FORMS:
+            raise ValueError(f"NnEscParams.output_form must be one of {OUTPUT_FORMS}, got {self.output_form!r}")
         for name in ("U", "delta1", "delta2", "delta3", "Delta", "M", "W"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -181,6 +195,26 @@ def _hysteresis(e: float, width: float, previous: float, low: float, high: float
     if e <= -width:
         return low
     return previous
+
+
+def switch_output(h1: float, h2: float, h3: float, U: float, form: str = "nested") -> tuple[float, float]:
+    """Eq. 8: the velocity (u_x, u_y) of the switch states h_1 in {-U, U}, h_2, h_3 in {0, U}.
+
+    ``"paper"``: the printed sum u = (u_1 + u_2, u_2 + u_3) with the paper's u_1 = h_1,
+    u_2 = -h_2 (eq. 6: 0 or -U) and u_3 = 2 h_3 (eq. 7: 0 or 2U).  ``"nested"``: switch 3
+    only acts while switch 2 has moved the search to the second axis, (h_1, 0) if h_2 = 0,
+    (0, -U) if h_3 = 0, else (0, U); equal to the paper's sum while e rises (the switches
+    then flip in the nested order).
+    """
+    if form == "paper":
+        return (h1 - h2, -h2 + 2.0 * h3)
+    if form != "nested":
+        raise ValueError(f"eq. 8 form must be one of {OUTPUT_FORMS}, got {form!r}")
+    if h2 == 0.0:
+        return (h1, 0.0)
+    if h3 == 0.0:
+        return (0.0, -U)
+    return (0.0, U)
 
 
 def initial_state() -> np.ndarray:
@@ -233,14 +267,7 @@ def step_state(params: NnEscParams, period_sec: float, x: np.ndarray, f: float) 
     f_w = _hysteresis(e, p.Delta, x[_FW], 0.0, p.W)
     if f_w > 0.0 and x[_FW] == 0.0:
         x_next[_CYCLES] += 1.0
-    # Eq. 8, nested form (see the module docstring): switch 3 only acts while switch 2 has
-    # moved the search to the second axis; equal to the paper's sum while e rises.
-    if h2 == 0.0:
-        u = (h1, 0.0)
-    elif h3 == 0.0:
-        u = (0.0, -p.U)
-    else:
-        u = (0.0, p.U)
+    u = switch_output(h1, h2, h3, p.U, p.output_form)
     # Eqs. 3 and 12 on the reference: during a reset the W switch drives it down at W (so e
     # falls to -Delta and every switch returns to its first state); otherwise it rises
     # towards f at slope at most M (eq. 3, e < 0), never past f, and holds while f is below.
