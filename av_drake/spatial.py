@@ -64,3 +64,32 @@ def viewsphere_pose(center, radius: float, azimuth: float, elevation: float) -> 
         raise ValueError(f"viewsphere radius must be positive, got {radius!r}")
     c = np.asarray(center, float)
     return look_at(c + radius * viewsphere_direction(azimuth, elevation), c)
+
+
+def steps_outside_workspace(p_WC, center, elevation_limits, azimuth_limits) -> int:
+    """How many of the positions ``p_WC`` (N, 3) lie outside a viewsphere workspace.
+
+    A position is outside when its elevation about ``center`` (3,) is below
+    ``elevation_limits[0]`` or above ``elevation_limits[1]``, or its azimuth lies outside
+    ``azimuth_limits`` = (lo, hi) (rad, lo < hi, hi - lo < 2 pi).  The measured azimuth
+    (``atan2``, in (-pi, pi]) is first unwrapped to the turn nearest the interval's middle,
+    so an interval such as (95, 265) deg works as written.  Being exactly on a bound is
+    inside.  Returns 0 for no positions.
+    """
+    p = np.asarray(p_WC, float).reshape(-1, 3)
+    if p.shape[0] == 0:
+        return 0
+    el_lo, el_hi = (float(v) for v in elevation_limits)
+    az_lo, az_hi = (float(v) for v in azimuth_limits)
+    if not (el_lo < el_hi and az_lo < az_hi and az_hi - az_lo < 2.0 * np.pi):
+        raise ValueError(f"need elevation lo < hi and azimuth lo < hi < lo + 2 pi, got "
+                         f"{tuple(elevation_limits)!r}, {tuple(azimuth_limits)!r}")
+    v = p - np.asarray(center, float).reshape(1, 3)
+    r = np.linalg.norm(v, axis=1)
+    if np.any(r == 0.0) or not np.all(np.isfinite(r)):
+        raise ValueError("a camera position coincides with the viewsphere centre or is not finite")
+    elevation = np.arcsin(np.clip(v[:, 2] / r, -1.0, 1.0))
+    middle = 0.5 * (az_lo + az_hi)
+    azimuth = middle + np.angle(np.exp(1j * (np.arctan2(v[:, 1], v[:, 0]) - middle)))
+    outside = (elevation < el_lo) | (elevation > el_hi) | (azimuth < az_lo) | (azimuth > az_hi)
+    return int(np.count_nonzero(outside))

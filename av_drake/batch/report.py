@@ -98,6 +98,30 @@ def mean_of(key: str) -> Metric:
     return lambda records: mean_ignoring_none(record.get(key) for record in records)
 
 
+def total_of(key: str) -> Metric:
+    """Metric: the sum of a group's ``key`` values (ints), for counts such as steps past a bound.
+
+    ``None`` (shown as "–") when no record of the group has the key; when only some have it
+    (results of an older version mixed with newer ones) the text ``"S (n of N runs)"``, never
+    a sum that silently counts the missing runs as 0.
+    """
+
+    def total(records):
+        values = [record.get(key) for record in records]
+        present = _present(values, f"total_of({key!r})")
+        for value in present:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"total_of({key!r}) got a non-number value={value!r}")
+        if not present:
+            return None
+        s = sum(present)
+        if len(present) < len(records):
+            return f"{s:g} ({len(present)} of {len(records)} runs)"
+        return int(s) if all(isinstance(v, int) for v in present) else float(s)
+
+    return total
+
+
 def summarize(
     results: Iterable[Mapping[str, Any]],
     group_by: Sequence[str],

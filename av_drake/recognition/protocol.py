@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from av_drake.batch.report import (
-    markdown_table, mean_of, paired_comparison_table, percent_with_interval_of, summarize)
+    markdown_table, mean_of, paired_comparison_table, percent_with_interval_of, summarize, total_of)
 from av_drake.batch.stats import paired_comparisons
 from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
@@ -97,16 +97,18 @@ def protocol_table(results) -> str:
         "correct_final": percent_with_interval_of("correct_final"),
         "mean_time": mean_of("time_to_95_if_success"),
         "mean_time_moved": mean_of("time_to_95_if_moved"),
+        "steps_past_bound": total_of("steps_past_bound"),
     })
     order = {m: i for i, m in enumerate(OPTIMIZERS)}
     cond_order = {"no occlusion": 0, "occlusion": 1, "dim light": 2, "side light": 3}
     rows.sort(key=lambda r: (cond_order.get(r["condition"], 9), order.get(r["optimizer"], 9)))
     table = markdown_table(
         rows, ["condition", "optimizer", "n", "initial", "reached_95", "correct_final", "mean_time",
-               "mean_time_moved"],
+               "mean_time_moved", "steps_past_bound"],
         headers=["condition", "method", "runs", "initial view 95% & correct (%) [95% CI]",
                  "reached 95% & correct (%) [95% CI]", "correct final guess (%) [95% CI]",
-                 "mean time to 95% (s)", "mean time, initial view not enough (s)"])
+                 "mean time to 95% (s)", "mean time, initial view not enough (s)",
+                 "steps past a workspace bound (total)"])
     pairs = paired_comparisons(ok, method_key="optimizer", pair_keys=CONDITION_KEYS,
                                outcome=lambda r: bool(r["success"]), reference="nn_esc",
                                others=[m for m in OPTIMIZERS if m != "nn_esc"], group=lambda r: r["condition"])

@@ -11,7 +11,25 @@ from av_drake.experiment_common import (
     write_trajectory_csv)
 from av_drake.recognition.loop import (
     TRAJECTORY_COLUMNS, RecognitionLoop, RecognitionParams, build_recognition_loop)
+from av_drake.spatial import steps_outside_workspace
 from av_drake.station import Scenario
+
+
+def steps_past_bound(trajectory, center, params: RecognitionParams) -> int:
+    """Control steps whose *measured* camera position lies outside the workspace bounds.
+
+    ``trajectory`` (N, len(TRAJECTORY_COLUMNS)): the logged rows (the camera position
+    ``x y z`` comes from the RgbdSensor's pose, not from the desired pose); the bounds are
+    the barrier's: elevation in ``params.elevation_limits_deg`` and azimuth within
+    ``params.azimuth_half_range_deg`` of ``params.initial_azimuth_deg``.
+    """
+    t = np.asarray(trajectory, float)
+    if t.shape[0] == 0:
+        return 0
+    cols = [TRAJECTORY_COLUMNS.index(c) for c in ("x", "y", "z")]
+    az0, half = params.initial_azimuth_deg, params.azimuth_half_range_deg
+    return steps_outside_workspace(t[:, cols], center, np.deg2rad(params.elevation_limits_deg),
+                                   np.deg2rad((az0 - half, az0 + half)))
 
 
 def _prime_recognizer(loop: RecognitionLoop, context):
@@ -76,6 +94,7 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams):
         correct_final=bool(final_guess == loop.true_class),
         final_best_class=names[best_end],
         final_p_best=float(p_end[best_end]),
+        steps_past_bound=steps_past_bound(trajectory, loop.center, params),
         **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
                                     seed=loop.station.scenario.seed),
     )

@@ -1,0 +1,145 @@
+"""Steps past a workspace bound (issue #13, part 2): the pure count, the protocol table's
+total, and the UR5 station driven at each bound of the recognition workspace.
+
+The station runs without rendering (nothing reads the camera images), so each run is a
+fraction of a second of wall time. The camera position is the RgbdSensor's measured pose.
+"""
+
+import dataclasses as dc
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from av_drake.batch.report import total_of
+from av_drake.control.nn_esc import NnEsc, NnEscParams
+from av_drake.control.objective import ObjectiveParams
+from av_drake.experiment_common import objective_factory
+from av_drake.motion.esc_search import add_esc_search
+from av_drake.recognition.loop import TRAJECTORY_COLUMNS, RecognitionParams
+from av_drake.recognition.run import steps_past_bound
+from av_drake.spatial import steps_outside_workspace, viewsphere_coordinates, viewsphere_direction
+from av_drake.station import MakeStation, Scenario
+
+DEG = np.pi / 180.0
+P = RecognitionParams()
+EL_LIMITS = (P.elevation_limits_deg[0] * DEG, P.elevation_limits_deg[1] * DEG)
+AZ0 = P.initial_azimuth_deg * DEG
+AZ_LIMITS = (AZ0 - P.azimuth_half_range_deg * DEG, AZ0 + P.azimuth_half_range_deg * DEG)
+LOOP = 1.0 / P.loop_hz
+
+
+# ---- the pure count ------------------------------------------------------------------------
+
+def _on_sphere(az_el_deg, center=(0.6, 0.0, 0.1), r=0.35):
+    return np.array([np.asarray(center) + r * viewsphere_direction(a * DEG, e * DEG) for a, e in az_el_deg])
+
+
+def test_count_outside_workspace_on_closed_form_points():
+    # Inside, on a bound (inside), and past each of the four bounds; azimuths as atan2 gives them.
+    points = _on_sphere([(180, 45), (180, 30), (95, 75), (-175, 50),  # inside (-175 = 185 deg)
+                         (180, 29.9), (180, 75.1), (94, 45), (-94, 45)])  # past el lo, el hi, az lo, az hi
+    center = (0.6, 0.0, 0.1)
+    assert steps_outside_workspace(points[:4], center, EL_LIMITS, AZ_LIMITS) == 0
+    assert steps_outside_workspace(points, center, EL_LIMITS, AZ_LIMITS) == 4
+    for k in range(4, 8):
+        assert steps_outside_workspace(points[k:k + 1], center, EL_LIMITS, AZ_LIMITS) == 1, k
+    assert steps_outside_workspace(np.zeros((0, 3)), center, EL_LIMITS, AZ_LIMITS) == 0
+    with pytest.raises(ValueError, match="azimuth"):
+        steps_outside_workspace(points, center, EL_LIMITS, (1.0, 0.0))
+
+
+def test_trajectory_count_uses_the_logged_camera_position():
+    center = np.array([0.6, 0.0, 0.1])
+    rows = np.zeros((3, len(TRAJECTORY_COLUMNS)))
+    xyz = [TRAJECTORY_COLUMNS.index(c) for c in ("x", "y", "z")]
+    rows[:, xyz] = _on_sphere([(180, 45), (180, 20), (300, 45)])
+    assert steps_past_bound(rows, center, P) == 2
+    assert steps_past_bound(rows, center, dc.replace(P, elevation_limits_deg=(10.0, 75.0),
+                                                     azimuth_half_range_deg=150.0)) == 0
+
+
+def test_protocol_total_shows_missing_never_zero():
+    total = total_of("steps_past_bound")
+    assert total([{"steps_past_bound": 2}, {"steps_past_bound": 0}]) == 2
+    assert total([{"steps_past_bound": 0}]) == 0
+    assert total([{}, {}]) is None  # old result lines: "–"
+    assert total([{"steps_past_bound": 3}, {}]) == "3 (1 of 2 runs)"
+
+
+# ---- the station at the bounds -----------------------------------------------------------
+
+def _run(velocity_source, *, duration, initial_elevation_deg=P.initial_elevation_deg, integrator_limits=None,
+         heading=None, objective=False):
+    """Drive the UR5 station's camera; return the measured (azimuth, elevation) per loop step
+    and the steps past the recognition workspace's bounds."""
+    station_scenario = Scenario(seed=0)
+    builder = DiagramBuilder()
+    station = builder.AddSystem(MakeStation(station_scenario))
+    make_objective = None
+    if objective:
+        # Only the workspace barrier varies: f_g constant, the time barrier out of reach.
+        make_objective = objective_factory(ObjectiveParams(tau_o=1e4), LOOP)
+    search = add_esc_search(
+        builder, velocity_source, plant=station.control_plant, camera_frame=station.control_camera_frame,
+        robot_position=station.GetOutputPort(f"{station.robot}.position"),
+        joint_velocity_command=station.GetInputPort(f"{station.robot}.velocity_command"),
+        center=station.object_center, radius=P.radius, initial_azimuth=AZ0,
+        initial_elevation=initial_elevation_deg * DEG,
+        elevation_limits=integrator_limits or EL_LIMITS, azimuth_half_range=P.azimuth_half_range_deg * DEG,
+        make_objective=make_objective, heading=heading, period_sec=1.0 / P.motion_hz, q_guess=station.home_q)
+    if objective:
+        f_g = builder.AddSystem(ConstantVectorSource([0.5]))
+        builder.Connect(f_g.get_output_port(), search.objective.GetInputPort("f_g"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    station.set_joint_positions(station.GetMyMutableContextFromRoot(context), search.q0)
+    station_ctx = station.GetMyContextFromRoot(context)
+    positions = []
+    for k in range(int(round(duration / LOOP)) + 1):
+        simulator.AdvanceTo(k * LOOP)
+        positions.append(np.array(station.GetOutputPort("camera.body_pose_in_world").Eval(station_ctx).translation()))
+    positions = np.array(positions)
+    center = station.object_center
+    az_el = np.array([viewsphere_coordinates(p, center)[:2] for p in positions])
+    az_el[:, 0] = np.unwrap(AZ0 + np.angle(np.exp(1j * (az_el[:, 0] - AZ0))))
+    return az_el, steps_outside_workspace(positions, center, EL_LIMITS, AZ_LIMITS)
+
+
+def test_velocity_pushing_out_of_the_elevation_bound_is_counted():
+    # A pure velocity source pushing down (+y_C) from 1 deg above the 30 deg bound; the
+    # integrator's own limit is lower (20 deg), so nothing but the count sees the bound.
+    source = ConstantVectorSource([0.0, P.speed])
+    az_el, past = _run(source, duration=2.0, initial_elevation_deg=P.elevation_limits_deg[0] + 1.0,
+                       integrator_limits=(20 * DEG, 80 * DEG))
+    assert az_el[-1, 1] < EL_LIMITS[0] - 3 * DEG
+    assert past >= 8  # about 1.7 s of the 2 s are below the bound, at 7 steps per second
+    assert past == np.count_nonzero(az_el[:, 1] < EL_LIMITS[0])
+
+
+# heading: the NN-ESC's first direction (-U, 0) rotated towards the bound (x_C: +azimuth, y_C: -elevation)
+BOUNDS = {
+    "elevation_lo": (1.5 * np.pi, 8.0),
+    "elevation_hi": (0.5 * np.pi, 12.0),
+    "azimuth_lo": (0.0, 21.0),
+    "azimuth_hi": (np.pi, 21.0),
+}
+
+
+@pytest.mark.parametrize("bound", list(BOUNDS))
+def test_barrier_turns_the_nn_esc_back_at_each_bound(bound):
+    heading, duration = BOUNDS[bound]
+    az_el, past = _run(NnEsc(NnEscParams(U=P.speed), LOOP),
+                       duration=duration, heading=heading, objective=True)
+    index = 1 if bound.startswith("elevation") else 0
+    limits = EL_LIMITS if index == 1 else AZ_LIMITS
+    limit = limits[0] if bound.endswith("lo") else limits[1]
+    distance = np.abs(az_el[:, index] - limit)  # from the measured coordinates
+    closest = int(np.argmin(distance))
+    assert past == 0
+    assert distance[closest] < 5 * DEG, "never came near the bound"
+    assert 0 < closest < len(distance) - 3, "did not turn back within the run"
+    assert distance[-1] > distance[closest] + 1 * DEG, "did not move away from the bound"
