@@ -71,7 +71,7 @@ def test_smoke_run_writes_consistent_run_folder(object_set, model, tmp_path):
     assert on_disk == json.loads(json.dumps(summary))
     for key in ("object", "platform_angle_deg", "occlusion", "lighting", "optimizer", "seed",
                 "initial_p_true", "initial_success", "success", "time_to_95", "final_guess",
-                "correct_final", "viewsphere_center", "viewsphere_radius"):
+                "correct_final", "viewsphere_center", "viewsphere_radius", "steps_past_bound"):
         assert key in on_disk, key
     assert on_disk["object"] == "rice_box" and on_disk["optimizer"] == "nn_esc"
     assert on_disk["sim_time"] == pytest.approx(1.5)
@@ -94,6 +94,12 @@ def test_smoke_run_writes_consistent_run_folder(object_set, model, tmp_path):
     assert np.linalg.norm(last - first) > 0.01
     assert float(rows[0]["p_true"]) == pytest.approx(on_disk["initial_p_true"], abs=1e-6)
     assert "recognizer" in (tmp_path / "diagram.dot").read_text()
+    positions = np.array([[float(row[k]) for k in "xyz"] for row in rows])
+    from av_drake.spatial import steps_outside_workspace
+
+    az0, half = params.initial_azimuth_deg, params.azimuth_half_range_deg
+    assert on_disk["steps_past_bound"] == steps_outside_workspace(
+        positions, center, np.deg2rad(params.elevation_limits_deg), np.deg2rad((az0 - half, az0 + half)))
 
 
 def test_stops_as_soon_as_probability_reached(object_set, model):

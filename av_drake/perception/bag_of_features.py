@@ -57,7 +57,7 @@ from typing import Sequence
 import numpy as np
 
 from av_drake.perception.model_files import ModelFormatError  # noqa: F401  (re-exported: load raises it)
-from av_drake.perception.sift import DESCRIPTOR_SIZE, SiftDescriber
+from av_drake.perception.sift import DESCRIPTOR_SIZE, NORMALIZATIONS, SiftDescriber
 
 FORMAT_NAME = "av_drake.bag_of_features"
 FORMAT_VERSION = 2  # 2: scores in margin units, softmax of Platt logits
@@ -123,6 +123,11 @@ class BagOfFeaturesParams:
         At most this many training descriptors (a seeded random subset) feed k-means.
     seed : int
         Seed of every random choice in training.
+    normalize : str
+        Illumination normalisation of the grey image before SIFT, one of ``NORMALIZATIONS``
+        (:func:`av_drake.perception.sift.normalize_illumination`); ``"none"`` (the default)
+        leaves images as they come. A model file stores it only when it is not ``"none"``, so
+        models trained without it are byte-identical to those of earlier versions.
     """
 
     vocabulary_size: int = 400
@@ -134,8 +139,11 @@ class BagOfFeaturesParams:
     balanced: bool = True
     max_kmeans_descriptors: int = 50_000
     seed: int = 0
+    normalize: str = "none"
 
     def __post_init__(self):
+        if self.normalize not in NORMALIZATIONS:
+            raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
         if not (isinstance(self.vocabulary_size, (int, np.integer)) and self.vocabulary_size >= 2):
             raise ValueError(f"vocabulary_size must be an int >= 2, got {self.vocabulary_size!r}")
         if not (isinstance(self.max_features, (int, np.integer)) and self.max_features >= 0):

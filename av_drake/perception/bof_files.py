@@ -15,10 +15,23 @@ from av_drake.perception.bag_of_features import (
     _ARRAY_NAMES, FORMAT_NAME, FORMAT_VERSION, BagOfFeatures, BagOfFeaturesParams)
 from av_drake.perception.model_files import ModelFormatError, read_model_files, write_model_files
 
+#: Parameters added after format version 2, written only when they differ from their default
+#: (so a model trained without them is byte-identical to one of the earlier versions).
+_OPTIONAL_PARAMS = {"normalize": "none"}
+
+
+def _params_doc(params) -> dict:
+    d = dataclasses.asdict(params)
+    for name, default in _OPTIONAL_PARAMS.items():
+        if d.get(name) == default:
+            d.pop(name)
+    return d
+
+
 def save_model(model, directory) -> Path:
     """Write ``model`` into ``directory`` (created if needed); return its path."""
     doc = {
-        "params": dataclasses.asdict(model.params),
+        "params": _params_doc(model.params),
         "class_names": model.class_names,
         "vocabulary_size": model.params.vocabulary_size,
         "num_classes": model.num_classes,

@@ -7,6 +7,41 @@ import numpy as np
 
 DESCRIPTOR_SIZE = 128  # SIFT descriptor length
 
+#: Illumination normalisations of the grey image before SIFT (``BagOfFeaturesParams.normalize``).
+NORMALIZATIONS = ("none", "stretch", "clahe", "stretch_clahe")
+STRETCH_PERCENTILES = (1.0, 99.0)
+CLAHE_CLIP_LIMIT = 2.0
+CLAHE_TILES = (8, 8)
+
+
+def normalize_illumination(gray: np.ndarray, method: str) -> np.ndarray:
+    """Illumination normalisation of a grey image (H, W) uint8 before feature extraction.
+
+    SIFT sees only the grey image, so this is the normalisation of the L channel:
+
+    * ``"none"``: unchanged (the default; what every committed result used);
+    * ``"stretch"``: a global percentile contrast stretch, the 1st..99th percentile of the
+      image's grey levels mapped linearly onto 0..255 (clipped); a dim image regains the
+      contrast SIFT's contrast threshold needs;
+    * ``"clahe"``: OpenCV's contrast-limited adaptive histogram equalisation (clip limit
+      2.0, 8 x 8 tiles): local, lifts dark faces under a grazing side light;
+    * ``"stretch_clahe"``: the stretch, then CLAHE.
+
+    A constant image is returned unchanged by the stretch (no range to stretch).
+    """
+    g = np.asarray(gray)
+    if g.dtype != np.uint8 or g.ndim != 2:
+        raise ValueError(f"gray must be an (H, W) uint8 array, got shape={g.shape} dtype={g.dtype}")
+    if method not in NORMALIZATIONS:
+        raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {method!r}")
+    if method in ("stretch", "stretch_clahe"):
+        lo, hi = np.percentile(g, STRETCH_PERCENTILES)
+        if hi > lo:
+            g = np.clip((g.astype(np.float32) - lo) * (255.0 / (hi - lo)), 0.0, 255.0).round().astype(np.uint8)
+    if method in ("clahe", "stretch_clahe"):
+        g = cv2.createCLAHE(clipLimit=CLAHE_CLIP_LIMIT, tileGridSize=CLAHE_TILES).apply(g)
+    return g
+
 
 def _check_image(image) -> np.ndarray:
     """Return ``image`` as an (H, W, 3|4) uint8 array or raise ValueError."""
@@ -25,13 +60,17 @@ class SiftDescriber:
     """Callable turning an (H, W, 3|4) uint8 RGB(A) image into SIFT descriptors (N, 128) float32.
 
     Grey conversion, resizing to ``params.working_width`` (if set) times
-    ``params.image_scale``, then OpenCV SIFT keeping the ``params.max_features`` strongest
-    keypoints (``params`` is a BagOfFeaturesParams).
+    ``params.image_scale``, the illumination normalisation ``params.normalize`` (see
+    :func:`normalize_illumination`; ``"none"`` by default), then OpenCV SIFT keeping the
+    ``params.max_features`` strongest keypoints (``params`` is a BagOfFeaturesParams).
     """
 
     def __init__(self, params):
         self.image_scale = float(params.image_scale)
         self.working_width = params.working_width
+        self.normalize = getattr(params, "normalize", "none")
+        if self.normalize not in NORMALIZATIONS:
+            raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
         self._sift = cv2.SIFT_create(nfeatures=int(params.max_features))
 
     def __call__(self, image) -> np.ndarray:
@@ -46,6 +85,8 @@ class SiftDescriber:
             h = max(1, int(round(gray.shape[0] * scale)))
             interpolation = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
             gray = cv2.resize(gray, (w, h), interpolation=interpolation)
+        if self.normalize != "none":
+            gray = normalize_illumination(gray, self.normalize)
         _, desc = self._sift.detectAndCompute(gray, None)
         if desc is None:
             return np.zeros((0, DESCRIPTOR_SIZE), np.float32)

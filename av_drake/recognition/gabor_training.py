@@ -144,7 +144,7 @@ def train_gabor_recognizer(
 
 #: ``train-recognizer`` options of the bag-of-features recognizer only (dest, flag).
 _BOF_ONLY = (("vocabulary_size", "--vocabulary-size"), ("max_features", "--max-features"),
-             ("image_scale", "--image-scale"))
+             ("image_scale", "--image-scale"), ("normalize", "--normalize"))
 
 
 def run_gabor(args) -> TrainingReport:
@@ -157,8 +157,13 @@ def run_gabor(args) -> TrainingReport:
 
     d = BagOfFeaturesParams()
     for dest, flag in _BOF_ONLY:
-        if getattr(args, dest) != getattr(d, dest):
+        if getattr(args, dest, getattr(d, dest)) != getattr(d, dest):
             raise ValueError(f"{flag} is an option of --recognizer bof, not of --recognizer gabor")
+    for dest, flag in (("lighting", "--lighting"), ("test_lighting", "--test-lighting")):
+        if list(getattr(args, dest, ["nominal"])) != ["nominal"]:
+            raise ValueError(f"{flag} is an option of --recognizer bof, not of --recognizer gabor")
+    if getattr(args, "noise_frames", 0):
+        raise ValueError("--noise-frames is an option of --recognizer bof, not of --recognizer gabor")
     s = default_sampling()
     sampling = ViewSampling(width=args.width, height=args.height, fov_y_deg=args.fov_y_deg,
                             radius=args.radius if args.radius is not None else s.radius,

@@ -24,6 +24,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Gain
 
 from av_drake.control.baselines import Passive, RandomWalk, ViewpointSweep, sweep_viewpoints
 from av_drake.control.nn_esc import NnEsc, NnEscParams
@@ -31,6 +32,7 @@ from av_drake.control.objective import ObjectiveParams
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
+from av_drake.recognition.fg_noise import FG_SCALES, fg_scale
 from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
 from av_drake.station import MakeStation, Scenario
 
@@ -50,6 +52,11 @@ class RecognitionParams:
     ``recognizer`` names the recognizer kind (:mod:`av_drake.recognition.recognizers`):
     ``bof`` (bag of features, the default) or ``gabor`` (Gabor-jet SVM); the model given
     to :func:`build_recognition_loop` must be of that kind.
+    ``fg_scale``: ``"margin"`` (the default) passes the recognizer's f_g (SVM margin units)
+    to the objective as it is; ``"noise"`` multiplies it by
+    :func:`~av_drake.recognition.fg_noise.fg_scale` of the model's own f_g noise estimate
+    (delta_1 = 3 noise standard deviations; the model must have been trained with
+    ``--noise-frames``). The logged ``f_g`` column is then the scaled value.
     """
 
     optimizer: str = "nn_esc"
@@ -67,8 +74,11 @@ class RecognitionParams:
     filter_time_constant: float = 0.5
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
+    fg_scale: str = "margin"
 
     def __post_init__(self):
+        if self.fg_scale not in FG_SCALES:
+            raise ValueError(f"RecognitionParams.fg_scale must be one of {FG_SCALES}, got {self.fg_scale!r}")
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
         check_recognizer(self.recognizer)
@@ -277,7 +287,12 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         heading=None if params.optimizer == "viewpoint_sweep" else initial_heading(scenario.seed),
         period_sec=1.0 / params.motion_hz, q_guess=station.home_q)
     objective = search.objective
-    builder.Connect(recognizer.GetOutputPort("f_g"), objective.GetInputPort("f_g"))
+    f_g = recognizer.GetOutputPort("f_g")
+    if params.fg_scale != "margin":
+        scale = builder.AddNamedSystem("f_g_scale", Gain(fg_scale(model, params.fg_scale, params.nn_esc.delta1), 1))
+        builder.Connect(f_g, scale.get_input_port())
+        f_g = scale.get_output_port()
+    builder.Connect(f_g, objective.GetInputPort("f_g"))
     builder.Connect(supervisor.GetOutputPort("restart"), objective.GetInputPort("restart"))
     builder.Connect(supervisor.GetOutputPort("restart"), optimizer.GetInputPort("restart"))
 
@@ -285,7 +300,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     signals.set_name("run_signals")
     builder.Connect(station.GetOutputPort("camera.body_pose_in_world"), signals.GetInputPort("X_WC"))
     builder.Connect(objective.GetOutputPort("objective"), signals.GetInputPort("objective"))
-    builder.Connect(recognizer.GetOutputPort("f_g"), signals.GetInputPort("f_g"))
+    builder.Connect(f_g, signals.GetInputPort("f_g"))
     builder.Connect(search.velocity, signals.GetInputPort("velocity"))
     builder.Connect(recognizer.GetOutputPort("probabilities"), signals.GetInputPort("probabilities"))
     builder.Connect(recognizer.GetOutputPort("best_class"), signals.GetInputPort("best_class"))

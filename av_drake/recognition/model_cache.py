@@ -30,22 +30,64 @@ class TrainingSize:
     seed: int = 0
 
 
-def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = TrainingSize()) -> Path:
-    """The cache folder of the recognizer for an object set (by content) and camera."""
+@dc.dataclass(frozen=True)
+class TrainingOptions:
+    """Options of the cached recognizer's training beyond its size (defaults: as before).
+
+    Attributes
+    ----------
+    lighting : tuple of str
+        Lighting presets of the training and calibration views (default nominal only).
+    normalize : str
+        Illumination normalisation before SIFT (``BagOfFeaturesParams.normalize``).
+    noise_frames : int
+        Jittered renders per held-out view for the model's f_g noise estimate (0: none; see
+        :mod:`av_drake.recognition.fg_noise`), needed by ``RecognitionParams(fg_scale="noise")``.
+    """
+
+    lighting: tuple = ("nominal",)
+    normalize: str = "none"
+    noise_frames: int = 0
+
+    def __post_init__(self):
+        from av_drake.perception.sift import NORMALIZATIONS
+        from av_drake.recognition.training import check_lighting
+
+        object.__setattr__(self, "lighting", check_lighting(self.lighting, "TrainingOptions.lighting"))
+        if self.normalize not in NORMALIZATIONS:
+            raise ValueError(f"TrainingOptions.normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
+        if not (isinstance(self.noise_frames, int) and (self.noise_frames == 0 or self.noise_frames >= 2)):
+            raise ValueError(f"TrainingOptions.noise_frames must be 0 or an int >= 2, got {self.noise_frames!r}")
+
+    def non_default(self) -> dict:
+        """The options that differ from their defaults (the part of the cache key they add)."""
+        default = TrainingOptions()
+        return {f.name: (list(v) if isinstance(v, tuple) else v)
+                for f in dc.fields(self) if (v := getattr(self, f.name)) != getattr(default, f.name)}
+
+
+def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = TrainingSize(),
+                   options: TrainingOptions = TrainingOptions()) -> Path:
+    """The cache folder of the recognizer for an object set (by content) and camera.
+
+    ``options`` enter the key only where they differ from the defaults, so the default
+    recognizer keeps the folder (and the trained model) of earlier versions.
+    """
     from av_drake.recognition.training import object_set_digest
 
     key = json.dumps(dict(set=object_set_digest(object_set), w=scenario_camera.width, h=scenario_camera.height,
                           fov=scenario_camera.fov_y_deg, r=radius, el=TRAINING_ELEVATIONS_DEG,
-                          format=BOF_FORMAT_VERSION, **dc.asdict(size)), sort_keys=True)
+                          format=BOF_FORMAT_VERSION, **dc.asdict(size), **options.non_default()), sort_keys=True)
     return cache_dir() / "recognizers" / hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
 def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize = TrainingSize(),
-                      progress=True) -> Path:
+                      options: TrainingOptions = TrainingOptions(), progress=True) -> Path:
     """Return the folder of a trained recognizer for this set, training one if none is cached."""
+    from av_drake.perception.bag_of_features import BagOfFeaturesParams
     from av_drake.recognition.training import ViewSampling, train_recognizer
 
-    folder = recognizer_dir(object_set, scenario_camera, radius, size)
+    folder = recognizer_dir(object_set, scenario_camera, radius, size, options)
     if (folder / "COMPLETE").is_file():
         return folder
     print(f"training a recognizer for {object_set} (cached in {folder}) ...", flush=True)
@@ -55,7 +97,8 @@ def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize
         sampling=ViewSampling(width=scenario_camera.width, height=scenario_camera.height,
                               fov_y_deg=scenario_camera.fov_y_deg, radius=radius,
                               elevation_range_deg=TRAINING_ELEVATIONS_DEG),
-        progress=progress)
+        params=BagOfFeaturesParams(normalize=options.normalize), lighting=options.lighting,
+        noise_frames=options.noise_frames, progress=progress)
     (tmp / "COMPLETE").write_text(f"held-out accuracy {report.accuracy:.4f}\n")
     print(f"held-out accuracy {report.accuracy:.3f} over {len(report.class_names)} classes", flush=True)
     folder.parent.mkdir(parents=True, exist_ok=True)

@@ -17,7 +17,6 @@ Command line: ``av-drake train-recognizer --objects FILE --out DIR [--seed S ...
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import hashlib
 import json
@@ -28,7 +27,6 @@ from typing import Sequence
 
 import numpy as np
 
-from av_drake.paths import builtin_object_set
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams, SiftDescriber
 from av_drake.recognition.plots import plot_recognizability
 from av_drake.station.objects import load_object_set
@@ -100,6 +98,9 @@ class TrainingReport:
     plot_path : Path or None
     seconds : float
         Wall time of the whole training.
+    accuracy_by_lighting : dict str -> float or None
+        Held-out accuracy of the test viewpoints rendered under each ``test_lighting`` preset
+        (None when only nominal test views were rendered: then it is ``accuracy``).
     """
 
     model_dir: Path
@@ -113,10 +114,13 @@ class TrainingReport:
     n_test: int
     plot_path: Path | None
     seconds: float
+    accuracy_by_lighting: dict | None = None
 
     def to_json(self) -> dict:
-        """JSON-serialisable dict of the report."""
+        """JSON-serialisable dict of the report (``accuracy_by_lighting`` only when measured)."""
         d = dataclasses.asdict(self)
+        if d["accuracy_by_lighting"] is None:
+            d.pop("accuracy_by_lighting")
         d["model_dir"] = str(self.model_dir)
         d["plot_path"] = str(self.plot_path) if self.plot_path else None
         d["confusion"] = np.asarray(self.confusion).tolist()
@@ -129,6 +133,7 @@ class _View:
 
     label: int
     descriptors: np.ndarray
+    lighting: str = "nominal"
 
 
 def object_set_digest(object_set_path) -> str:
@@ -166,7 +171,8 @@ def plot_grid(n_azimuth: int, n_elevation: int, sampling: ViewSampling):
     return azimuth, elevation
 
 
-def training_views(object_set_path, names, sampling: ViewSampling, seed: int, counts: dict, grid):
+def training_views(object_set_path, names, sampling: ViewSampling, seed: int, counts: dict, grid,
+                   lighting: dict | None = None):
     """The rendered views of a training run, in a fixed (seeded) order.
 
     For each object (label = index in ``names``): a seeded start angle and
@@ -175,15 +181,29 @@ def training_views(object_set_path, names, sampling: ViewSampling, seed: int, co
     (azimuths, elevations) of the recognizability plot at the first angle.  The random
     streams depend on the seed and the object's index only (not its name).
 
+    ``lighting`` maps a split to the lighting presets its views are rendered under (default:
+    ``("nominal",)`` for every split): each viewpoint of the split is rendered once per
+    preset, with the same seeded viewpoints (the lighting draws nothing random), so with
+    the default the views and their order are those of earlier versions.
+
     Yields
     ------
     (split, label, renderer, X_WC): the split name (a key of ``counts`` or ``"grid"``), the
     object's label, a :class:`~av_drake.station.views.ViewRenderer` of the object at the
-    view's platform angle (shared by the views at that angle), and the camera pose.
+    view's platform angle and lighting (``renderer.scenario.lighting``; shared by the views
+    at that angle and lighting), and the camera pose.
     """
     from av_drake.station.views import ViewRenderer
 
     grid_az, grid_el = grid
+    lighting = dict(lighting or {})
+
+    def lights(split):
+        return tuple(lighting.get(split, ("nominal",)))
+
+    presets = []  # every preset used, in order of first mention (nominal first by default)
+    for split in (*counts, "grid"):
+        presets += [p for p in lights(split) if p not in presets]
     for label, name in enumerate(names):
         # One stream per object index (not name), so results depend on the seed only.
         rng = np.random.default_rng([int(seed), label])
@@ -198,21 +218,24 @@ def training_views(object_set_path, names, sampling: ViewSampling, seed: int, co
         for k, theta in enumerate(angles):
             if not any(w == k for _, w, _, _ in jobs):
                 continue
-            renderer = ViewRenderer(
-                object_set=object_set_path,
-                object_name=name,
-                platform_angle_deg=float(np.rad2deg(theta)),
-                lighting="nominal",
-                width=sampling.width,
-                height=sampling.height,
-                fov_y_deg=sampling.fov_y_deg,
-            )
-            for split, w, az, el in jobs:
-                if w == k:
-                    # The platform turns the object by theta: its object-frame azimuth az is
-                    # seen from the world azimuth az + theta.
-                    yield split, label, renderer, renderer.view_pose(az + theta, el, sampling.radius)
-            del renderer
+            for light in presets:
+                if not any(w == k and light in lights(split) for split, w, _, _ in jobs):
+                    continue
+                renderer = ViewRenderer(
+                    object_set=object_set_path,
+                    object_name=name,
+                    platform_angle_deg=float(np.rad2deg(theta)),
+                    lighting=light,
+                    width=sampling.width,
+                    height=sampling.height,
+                    fov_y_deg=sampling.fov_y_deg,
+                )
+                for split, w, az, el in jobs:
+                    if w == k and light in lights(split):
+                        # The platform turns the object by theta: its object-frame azimuth az
+                        # is seen from the world azimuth az + theta.
+                        yield split, label, renderer, renderer.view_pose(az + theta, el, sampling.radius)
+                del renderer
 
 
 def check_training_objects(object_set, objects) -> list:
@@ -238,8 +261,29 @@ def check_view_counts(n_train, n_calib, n_test, plot_azimuths, plot_elevations) 
         )
 
 
-def training_metadata(object_set_path, names, sampling: ViewSampling, seed, n_train, n_calib, n_test) -> dict:
-    """A trained model's metadata: the object set (path, hash), the objects, the view sampling."""
+def check_lighting(presets, what="lighting") -> tuple:
+    """``presets`` as a tuple of distinct lighting presets; ValueError naming a bad one."""
+    from av_drake.station.scenario import LIGHTING_PRESETS
+
+    presets = tuple(presets)
+    if not presets:
+        raise ValueError(f"{what} needs at least one lighting preset")
+    for p in presets:
+        if p not in LIGHTING_PRESETS:
+            raise ValueError(f"{what}: unknown lighting preset {p!r}; use {LIGHTING_PRESETS}")
+    if len(set(presets)) != len(presets):
+        raise ValueError(f"{what}: presets must be distinct, got {presets!r}")
+    return presets
+
+
+def training_metadata(object_set_path, names, sampling: ViewSampling, seed, n_train, n_calib, n_test,
+                      lighting=("nominal",)) -> dict:
+    """A trained model's metadata: the object set (path, hash), the objects, the view sampling.
+
+    ``lighting``: the presets of the training and calibration views, recorded as the string
+    ``"nominal"`` when it is the default (as in earlier versions), else as a list.
+    """
+    lighting = tuple(lighting)
     return {
         "object_set": str(object_set_path),
         "object_set_sha256": object_set_digest(object_set_path),
@@ -249,7 +293,7 @@ def training_metadata(object_set_path, names, sampling: ViewSampling, seed, n_tr
             "n_calib": n_calib,
             "n_test": n_test,
             "seed": int(seed),
-            "lighting": "nominal",
+            "lighting": "nominal" if lighting == ("nominal",) else list(lighting),
             **{k: (list(v) if isinstance(v, tuple) else v) for k, v in dataclasses.asdict(sampling).items()},
         },
     }
@@ -269,6 +313,10 @@ def train_recognizer(
     plot_azimuths: int = 24,
     plot_elevations: int = 4,
     progress: bool = True,
+    lighting: Sequence[str] = ("nominal",),
+    test_lighting: Sequence[str] = ("nominal",),
+    noise_frames: int = 0,
+    noise_views: int = 3,
 ) -> TrainingReport:
     """Render views of an object set, train a recognizer, test it, save it and plot it.
 
@@ -294,6 +342,19 @@ def train_recognizer(
         the plot.
     progress : bool
         Show a progress bar on stderr.
+    lighting : sequence of str
+        Lighting presets (:data:`~av_drake.station.scenario.LIGHTING_PRESETS`) of the training
+        and calibration views: each viewpoint is rendered under each (default nominal only,
+        the views of earlier versions).  Combine with ``params.normalize``.
+    test_lighting : sequence of str
+        Presets of the held-out test views (the same viewpoints under each); with more than
+        nominal the report's ``accuracy_by_lighting`` holds the accuracy per preset, and
+        ``accuracy`` is that of the first preset.
+    noise_frames, noise_views : int
+        With ``noise_frames`` >= 2, estimate the f_g noise (:mod:`av_drake.recognition.fg_noise`)
+        at the first ``noise_views`` held-out test viewpoints of each object (nominal light),
+        ``noise_frames`` jittered renders each, and store it in the model's metadata
+        (``fg_noise``); 0 (the default) estimates nothing and leaves the model as before.
 
     Returns
     -------
@@ -314,20 +375,37 @@ def train_recognizer(
     object_set = load_object_set(object_set_path)
     names = check_training_objects(object_set, objects)
 
+    lighting = check_lighting(lighting, "lighting")
+    test_lighting = check_lighting(test_lighting, "test_lighting")
+    if not (noise_frames == 0 or (int(noise_frames) >= 2 and int(noise_views) >= 1)):
+        raise ValueError(f"noise_frames must be 0 (off) or >= 2 with noise_views >= 1, got "
+                         f"{noise_frames!r}, {noise_views!r}")
+    noise_frames_desc = {}  # (label, view index) -> list of per-frame descriptors
     n_grid = plot_azimuths * plot_elevations
-    per_object = n_train + n_calib + n_test + n_grid
+    per_object = (n_train + n_calib) * len(lighting) + n_test * len(test_lighting) + n_grid
     describe = SiftDescriber(params)
     views = {split: [] for split in (*_SPLITS, "grid")}
     bar = tqdm(total=per_object * len(names), desc="rendering views", unit="view", disable=not progress)
     for split, label, renderer, X_WC in training_views(
             object_set_path, names, sampling, seed, dict(zip(_SPLITS, (n_train, n_calib, n_test))),
-            plot_grid(plot_azimuths, plot_elevations, sampling)):
+            plot_grid(plot_azimuths, plot_elevations, sampling),
+            lighting={"train": lighting, "calib": lighting, "test": test_lighting}):
         # SIFT descriptors are integers in [0, 255]: uint8 keeps them exactly.
-        views[split].append(_View(label, describe(renderer.render(X_WC)).astype(np.uint8)))
+        views[split].append(_View(label, describe(renderer.render(X_WC)).astype(np.uint8),
+                                  renderer.scenario.lighting))
+        if noise_frames and split == "test" and renderer.scenario.lighting == "nominal":
+            index = sum(1 for key in noise_frames_desc if key[0] == label)
+            if index < noise_views:
+                from av_drake.recognition.fg_noise import jittered_poses
+
+                rng = np.random.default_rng([int(seed), label, index, 17])
+                noise_frames_desc[(label, index)] = [
+                    describe(renderer.render(X)).astype(np.uint8) for X in jittered_poses(X_WC, noise_frames, rng)]
         bar.update(1)
     bar.close()
 
-    metadata = training_metadata(object_set_path, names, sampling, seed, n_train, n_calib, n_test)
+    metadata = training_metadata(object_set_path, names, sampling, seed, n_train, n_calib, n_test,
+                                 lighting=lighting)
     model = BagOfFeatures.fit_descriptors(
         [v.descriptors for v in views["train"]],
         [v.label for v in views["train"]],
@@ -337,17 +415,32 @@ def train_recognizer(
         params,
         metadata=metadata,
     )
+    if noise_frames:
+        from av_drake.recognition.fg_noise import fg_std_of_frames, noise_summary
+
+        per_view = {name: [] for name in names}
+        for (label, _), frames in sorted(noise_frames_desc.items()):
+            scores = model.decision_function(np.stack([model.histogram(d) for d in frames]))
+            per_view[names[label]].append(fg_std_of_frames(scores, model.probabilities(scores)))
+        model.metadata["fg_noise"] = noise_summary(per_view, n_frames=noise_frames)
     out = Path(out_dir)
     model.save(out)
 
+    by_light = {light: [v for v in views["test"] if v.lighting == light] for light in test_lighting}
+    accuracy_by_lighting = None
+    if test_lighting != ("nominal",):
+        accuracy_by_lighting = {
+            light: float(np.mean(np.argmax(_probabilities(model, vs), axis=1) == [v.label for v in vs]))
+            for light, vs in by_light.items()}
+    first = by_light[test_lighting[0]]
     return write_training_report(
-        out, names, _probabilities(model, views["test"]), [v.label for v in views["test"]],
+        out, names, _probabilities(model, first), [v.label for v in first],
         _probabilities(model, views["grid"]) if n_grid else None, (plot_azimuths, plot_elevations), sampling,
-        (n_train, n_calib, n_test), start)
+        (n_train, n_calib, n_test), start, accuracy_by_lighting=accuracy_by_lighting)
 
 
 def write_training_report(out, names, test_p, test_labels, grid_p, plot_shape, sampling: ViewSampling,
-                          counts, start) -> TrainingReport:
+                          counts, start, accuracy_by_lighting=None) -> TrainingReport:
     """Score the held-out views, plot the grid, write ``training_report.json``.
 
     Parameters
@@ -359,6 +452,7 @@ def write_training_report(out, names, test_p, test_labels, grid_p, plot_shape, s
         order, or None (no plot); plot_shape : (A, E).
     sampling : the ViewSampling (its elevation band labels the plot).
     counts : (n_train, n_calib, n_test) per object; start : ``time.perf_counter()`` at the start.
+    accuracy_by_lighting : optional dict preset -> held-out accuracy (see :class:`TrainingReport`).
     """
     out = Path(out)
     k = len(names)
@@ -394,6 +488,7 @@ def write_training_report(out, names, test_p, test_labels, grid_p, plot_shape, s
         n_test=n_test,
         plot_path=plot_path,
         seconds=time.perf_counter() - start,
+        accuracy_by_lighting=accuracy_by_lighting,
     )
     (out / REPORT_FILE).write_text(json.dumps(report.to_json(), indent=2))
     return report
@@ -405,91 +500,5 @@ def _probabilities(model: BagOfFeatures, views: list) -> np.ndarray:
     return model.probabilities(model.decision_function(hist))
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the ``train-recognizer`` options to ``parser``."""
-    d, s = BagOfFeaturesParams(), ViewSampling()
-    parser.add_argument("--recognizer", default="bof",
-                        help="bof (bag of features, the default) or gabor (Gabor-jet SVM, "
-                             "object region from the depth image)")
-    parser.add_argument("--objects", type=Path, default=None,
-                        help="object-set YAML (default: the built-in set)")
-    parser.add_argument("--out", type=Path, required=True, help="model folder to write")
-    parser.add_argument("--only", nargs="+", default=None, metavar="NAME",
-                        help="train on these objects of the set only")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--n-train", type=int, default=80, help="training views per object")
-    parser.add_argument("--n-calib", type=int, default=40, help="calibration views per object")
-    parser.add_argument("--n-test", type=int, default=40, help="held-out test views per object")
-    parser.add_argument("--width", type=int, default=s.width)
-    parser.add_argument("--height", type=int, default=s.height)
-    parser.add_argument("--fov-y-deg", type=float, default=s.fov_y_deg)
-    parser.add_argument("--radius", type=float, default=None,
-                        help=f"viewsphere radius (m; default bof {s.radius}, gabor a UR5 run's)")
-    parser.add_argument("--elevation", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
-                        help=f"elevation band (deg; default bof {list(s.elevation_range_deg)}, gabor a UR5 run's)")
-    parser.add_argument("--platform-angles", type=int, default=s.n_platform_angles,
-                        help="platform angles per object")
-    parser.add_argument("--vocabulary-size", type=int, default=d.vocabulary_size)
-    parser.add_argument("--max-features", type=int, default=d.max_features,
-                        help="SIFT keypoints kept per image (0: all)")
-    parser.add_argument("--image-scale", type=float, default=d.image_scale,
-                        help="resize factor before SIFT, in (0, 1]")
-    parser.add_argument("--svm-c", type=float, default=None, help=f"SVM C (default bof {d.svm_c})")
-    parser.add_argument("--plot-grid", type=int, nargs=2, default=[24, 4], metavar=("N_AZ", "N_EL"),
-                        help="recognizability plot grid (0 0: no plot)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(func=run)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Train from parsed ``train-recognizer`` arguments; print the held-out accuracy."""
-    from av_drake.recognition.recognizers import check_recognizer
-
-    if check_recognizer(args.recognizer) == "gabor":
-        from av_drake.recognition.gabor_training import run_gabor
-
-        return print_report(run_gabor(args))
-    d, s = BagOfFeaturesParams(), ViewSampling()
-    report = train_recognizer(
-        args.objects if args.objects is not None else builtin_object_set(),
-        args.out,
-        n_train=args.n_train,
-        n_calib=args.n_calib,
-        n_test=args.n_test,
-        seed=args.seed,
-        sampling=ViewSampling(
-            width=args.width,
-            height=args.height,
-            fov_y_deg=args.fov_y_deg,
-            radius=args.radius if args.radius is not None else s.radius,
-            elevation_range_deg=tuple(args.elevation) if args.elevation else s.elevation_range_deg,
-            n_platform_angles=args.platform_angles,
-        ),
-        params=BagOfFeaturesParams(
-            vocabulary_size=args.vocabulary_size,
-            max_features=args.max_features,
-            image_scale=args.image_scale,
-            svm_c=args.svm_c if args.svm_c is not None else d.svm_c,
-        ),
-        objects=args.only,
-        plot_azimuths=args.plot_grid[0],
-        plot_elevations=args.plot_grid[1],
-        progress=not args.no_progress,
-    )
-    return print_report(report)
-
-
-def print_report(report: TrainingReport) -> int:
-    """Print a training report (model folder, held-out accuracy per class); return 0."""
-    k = len(report.class_names)
-    print(f"model written to {report.model_dir} ({k} classes, {report.seconds:.1f} s)")
-    print(f"held-out accuracy: {report.accuracy:.3f} on {report.n_test * k} test views (chance {1 / k:.3f})")
-    width = max(len(n) for n in report.class_names)
-    for name, acc in report.per_class_accuracy.items():
-        line = f"  {name:<{width}}  test acc {acc:.2f}"
-        if report.mean_correct_probability:
-            line += f"  mean P(correct) over grid {report.mean_correct_probability[name]:.2f}"
-        print(line)
-    if report.plot_path:
-        print(f"recognizability plot: {report.plot_path}")
-    return 0
+# The ``train-recognizer`` command line lives in training_cli.py (re-exported here).
+from av_drake.recognition.training_cli import add_arguments, print_report, run  # noqa: E402,F401

@@ -24,7 +24,9 @@ from pydrake.common.yaml import yaml_load_typed
 from av_drake.paths import builtin_object_set
 
 ROBOTS = ("ur5", "iiwa")
-LIGHTING_PRESETS = ("nominal", "dim", "side")
+#: nominal, and the protocol's dim and extreme side light; low and grazing are for training
+#: views under varied light (see ``lighting_parameters`` in station.py).
+LIGHTING_PRESETS = ("nominal", "dim", "side", "low", "grazing")
 OCCLUDER_SHAPES = ("panel", "cylinder")
 
 

@@ -101,7 +101,7 @@ _EXTERNAL_CAMERA_OFFSET = np.array([0.55, 0.0, 0.10])
 
 
 def lighting_parameters(preset: str) -> list:
-    """The RenderEngineVtk lights of a lighting preset ("nominal", "dim", "side")."""
+    """The RenderEngineVtk lights of a lighting preset (``LIGHTING_PRESETS``)."""
     if preset == "nominal":
         return [
             LightParameter(type="directional", frame="camera", intensity=0.8,
@@ -117,7 +117,20 @@ def lighting_parameters(preset: str) -> list:
         # (``direction`` is where the light travels: it hits faces whose normal opposes it.)
         return [LightParameter(type="directional", frame="world", intensity=5.0,
                                direction=[0.6, 1.0, -0.3], color=Rgba(1, 0.97, 0.9))]
-    raise ValueError(f"unknown lighting preset {preset!r}; use nominal, dim or side")
+    # Two further presets for training views under varied light (not the protocol's test
+    # lights): a darker camera light with a weak fill, and a strong grazing light from the
+    # other side than "side".
+    if preset == "low":
+        return [
+            LightParameter(type="directional", frame="camera", intensity=0.3,
+                           direction=[0.0, 0.0, 1.0], color=Rgba(1, 1, 1)),
+            LightParameter(type="directional", frame="world", intensity=0.1,
+                           direction=[0.3, 0.2, -1.0], color=Rgba(1, 1, 1)),
+        ]
+    if preset == "grazing":
+        return [LightParameter(type="directional", frame="world", intensity=3.0,
+                               direction=[-0.8, -0.6, -0.4], color=Rgba(0.95, 0.97, 1))]
+    raise ValueError(f"unknown lighting preset {preset!r}; use one of nominal, dim, side, low, grazing")
 
 
 def make_render_camera(camera, *, renderer="vtk"):
