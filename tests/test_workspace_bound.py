@@ -143,3 +143,31 @@ def test_barrier_turns_the_nn_esc_back_at_each_bound(bound):
     assert distance[closest] < 5 * DEG, "never came near the bound"
     assert 0 < closest < len(distance) - 3, "did not turn back within the run"
     assert distance[-1] > distance[closest] + 1 * DEG, "did not move away from the bound"
+
+
+# ---- the rerun options reach the protocol's jobs only when not the defaults ----------------
+
+def test_protocol_jobs_carry_only_non_default_options(tmp_path):
+    from av_drake.paths import builtin_object_set
+    from av_drake.recognition.protocol import check_folder_options, protocol_jobs, recognition_params
+
+    kw = dict(objects=["a"], angles=[0], methods=["nn_esc"])
+    default = protocol_jobs(builtin_object_set(), tmp_path, **kw)
+    assert protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(fg_scale="margin", output_form="nested"),
+                         training={}, **kw) == default
+    assert not {"fg_scale", "output_form", "training"} & set(default[0])
+    changed = protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(output_form="paper"),
+                            training={"normalize": "clahe"}, **kw)
+    assert changed[0]["output_form"] == "paper" and changed[0]["training"] == {"normalize": "clahe"}
+    params = recognition_params("nn_esc", run_options=dict(fg_scale="noise", output_form="paper"))
+    assert params.fg_scale == "noise" and params.nn_esc.output_form == "paper" and params.nn_esc.U == params.speed
+    assert recognition_params("nn_esc").nn_esc == RecognitionParams().nn_esc
+    with pytest.raises(ValueError, match="unknown run options"):
+        recognition_params("nn_esc", run_options=dict(delta1=0.1))
+    old_lines = [dict(default[0], success=True)]
+    check_folder_options(old_lines, {}, None, tmp_path)  # today's defaults: the old lines fit
+    with pytest.raises(ValueError, match="other options"):
+        check_folder_options(old_lines, dict(output_form="paper"), None, tmp_path)
+    with pytest.raises(ValueError, match="other options"):
+        check_folder_options(old_lines, {}, {"normalize": "clahe"}, tmp_path)
+    check_folder_options([changed[0]], dict(output_form="paper"), {"normalize": "clahe"}, tmp_path)

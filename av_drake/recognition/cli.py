@@ -12,9 +12,10 @@ from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, finish_batch,
     make_out_dir, resolve_object_set)
 from av_drake.paths import builtin_object_set
-from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
+from av_drake.recognition.loop import OPTIMIZERS
 from av_drake.recognition.model_cache import ensure_recognizer
-from av_drake.recognition.protocol import METHODS, PLATFORM_ANGLES, run_protocol, write_report
+from av_drake.recognition.protocol import (
+    METHODS, PLATFORM_ANGLES, recognition_params, run_protocol, write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
 from av_drake.station import OccluderParams, Scenario, validate_scenario
@@ -32,9 +33,42 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=30.0, help="time budget (simulated s)")
     parser.add_argument("--out", type=Path, default=Path("runs/recognition"), help="run folder")
     add_recognizer_arguments(parser)
+    add_option_arguments(parser)
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
     parser.add_argument("--no-progress", action="store_true")
+
+
+def add_option_arguments(parser) -> None:
+    """Options for the next protocol rerun (issue #13); every default is today's behaviour."""
+    parser.add_argument("--fg-scale", default="margin",
+                        help="margin (default: f_g in SVM margin units) or noise (scaled by the model's own "
+                             "f_g noise estimate so that delta_1 = 3 noise stds; needs --noise-frames)")
+    parser.add_argument("--eq8", default="nested",
+                        help="NN-ESC output (eq. 8): nested (default) or paper (u = (u1+u2, u2+u3))")
+    parser.add_argument("--train-lighting", nargs="+", default=["nominal"], metavar="PRESET",
+                        help="lighting presets of the cached bof recognizer's training views (default nominal)")
+    parser.add_argument("--normalize", default="none",
+                        help="illumination normalisation before SIFT of the cached bof recognizer: none "
+                             "(default), stretch, clahe, stretch_clahe")
+    parser.add_argument("--noise-frames", type=int, default=0,
+                        help="jittered frames per held-out view for the cached recognizer's f_g noise "
+                             "estimate (default 0: none)")
+
+
+def training_options(args):
+    """The TrainingOptions of the parsed options (ValueError naming a bad one)."""
+    from av_drake.recognition.model_cache import TrainingOptions
+
+    return TrainingOptions(lighting=tuple(args.train_lighting), normalize=args.normalize,
+                           noise_frames=args.noise_frames)
+
+
+def check_training_options_for(recognizer, model_dir, options) -> None:
+    """Training options need the cached bof recognizer: refuse them with a given model or gabor."""
+    if options.non_default() and (recognizer != "bof" or model_dir is not None):
+        raise ValueError("--train-lighting, --normalize and --noise-frames train the cached bof recognizer; "
+                         "they do not apply with --model or --recognizer gabor")
 
 
 def add_recognizer_arguments(parser) -> None:
@@ -55,19 +89,23 @@ def run_from_args(args) -> dict:
                         platform_angle_deg=args.platform_angle, occluder=OccluderParams(enabled=args.occlusion),
                         lighting=args.lighting, seed=args.seed)
     validate_scenario(scenario)
-    params = RecognitionParams(optimizer=args.optimizer, duration_sec=args.duration, recognizer=args.recognizer)
+    params = recognition_params(args.optimizer, args.recognizer, args.duration,
+                                dict(fg_scale=args.fg_scale, output_form=args.eq8))
     model_dir = check_model_dir(params.recognizer, args.model)
+    options = training_options(args)
+    check_training_options_for(params.recognizer, model_dir, options)
     make_out_dir(args.out)
     if model_dir is None:
         model_dir = ensure_recognizer(scenario.object_set_path(), scenario.camera, params.radius,
-                                      progress=not args.no_progress)
+                                      options=options, progress=not args.no_progress)
     model = load_recognizer_model(params.recognizer, model_dir)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html)
     print(f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} (p_true {summary['initial_p_true']:.2f}), "
           f"final guess {summary['final_guess']} ({'correct' if summary['correct_final'] else 'wrong'}), "
           f"95% reached: {summary['stopped_at_95']} at t = {summary['time_to_95']}, "
-          f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s")
+          f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s, "
+          f"steps past a workspace bound: {summary['steps_past_bound']}")
     print(f"results in {args.out}/")
     return summary
 
@@ -83,6 +121,7 @@ def add_protocol_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, default=30.0, help="time budget per run (simulated s)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
     add_recognizer_arguments(parser)
+    add_option_arguments(parser)
     parser.add_argument("--report-only", action="store_true",
                         help="only rewrite table.md from the runs already in results.jsonl")
     add_batch_arguments(parser)
@@ -96,13 +135,17 @@ def protocol_from_args(args) -> int:
     if args.report_only:
         print(write_report(args.out))
         return 0
-    RecognitionParams(duration_sec=args.duration, recognizer=args.recognizer)  # its checks name bad values
+    run_options = dict(fg_scale=args.fg_scale, output_form=args.eq8)
+    recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
     model_dir = check_model_dir(args.recognizer, args.model)
+    options = training_options(args)
+    check_training_options_for(args.recognizer, model_dir, options)
     for angle in args.angles:
         validate_scenario(Scenario(object_set=str(object_set), platform_angle_deg=angle))
-    options = batch_options(args)
+    batch = batch_options(args)
     make_out_dir(args.out)
     results = run_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
                            angles=args.angles, duration_sec=args.duration, base_seed=args.seed,
-                           recognizer=args.recognizer, model_dir=model_dir, **options)
+                           recognizer=args.recognizer, model_dir=model_dir, run_options=run_options,
+                           training=options, **batch)
     return finish_batch(args.out, results)

@@ -16,7 +16,8 @@ from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
-from av_drake.recognition.model_cache import TrainingSize, ensure_recognizer
+from av_drake.control.nn_esc import NnEscParams
+from av_drake.recognition.model_cache import TrainingOptions, TrainingSize, ensure_recognizer
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
 from av_drake.station import OccluderParams, Scenario, load_object_set
@@ -41,9 +42,30 @@ def recognition_job(params: dict) -> dict:
                         occluder=OccluderParams(enabled=bool(params["occlusion"])),
                         lighting=params["lighting"], seed=int(params["seed"]))
     kind = params.get("recognizer", "bof")
-    run_params = RecognitionParams(optimizer=params["optimizer"], recognizer=kind,
-                                   duration_sec=float(params.get("duration_sec", 30.0)))
+    run_params = recognition_params(params["optimizer"], kind, float(params.get("duration_sec", 30.0)),
+                                    {k: params[k] for k in RUN_OPTIONS if k in params})
     return run_recognition(scenario, run_params, load_recognizer_model(kind, params["model_dir"]))
+
+
+#: Options of a run beyond the grid, with their defaults; a job carries one only when it is
+#: not the default (so the default jobs, hence their run ids, are those of earlier versions).
+RUN_OPTIONS = {"fg_scale": "margin", "output_form": "nested"}
+
+
+def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_options=None) -> RecognitionParams:
+    """The RecognitionParams of a run with the ``RUN_OPTIONS`` given (ValueError if unknown)."""
+    options = {**RUN_OPTIONS, **(run_options or {})}
+    unknown = sorted(set(options) - set(RUN_OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown run options {unknown}; use {sorted(RUN_OPTIONS)}")
+    return RecognitionParams(optimizer=optimizer, recognizer=recognizer, duration_sec=duration_sec,
+                             fg_scale=options["fg_scale"],
+                             nn_esc=NnEscParams(output_form=options["output_form"]))
+
+
+def non_default_run_options(run_options) -> dict:
+    """The entries of ``run_options`` that differ from ``RUN_OPTIONS``' defaults."""
+    return {k: v for k, v in (run_options or {}).items() if RUN_OPTIONS.get(k, object()) != v}
 
 
 #: The name the batch runner called before the job took its dict directly.
@@ -52,11 +74,14 @@ recognition_job_from_dict = recognition_job
 
 def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
                   lighting_methods=("nn_esc", "passive"), base_seed=0, duration_sec=30.0,
-                  recognizer="bof") -> list:
+                  recognizer="bof", run_options=None, training=None) -> list:
     """The run grid: Table I (occlusion x angle x object) per method, plus a lighting table.
 
     A ``gabor`` job carries ``recognizer: "gabor"``; a ``bof`` job has no such key (its dict,
-    hence its run id, is the one it had before the recognizer could be chosen).
+    hence its run id, is the one it had before the recognizer could be chosen). Likewise
+    ``run_options`` (``RUN_OPTIONS``) and ``training`` (the non-default
+    :class:`~av_drake.recognition.model_cache.TrainingOptions`, a dict) enter a job only when
+    they are not the defaults.
 
     A run's seed is :func:`~av_drake.batch.runner.run_seed` of ``base_seed`` and its
     condition (object, angle, occlusion, lighting): the same in any subset (``--only``), any
@@ -76,6 +101,9 @@ def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, an
                              model_dir=str(model_dir), duration_sec=duration_sec))
             if recognizer != "bof":
                 jobs[-1]["recognizer"] = recognizer
+            jobs[-1].update(non_default_run_options(run_options))
+            if training:
+                jobs[-1]["training"] = dict(training)
     # Run the main comparison first (NN-ESC and passive, then the lighting table, then the
     # other baselines), so a batch stopped early has the most important rows complete.
     first = {"nn_esc": 0, "passive": 0}
@@ -121,25 +149,46 @@ def protocol_table(results) -> str:
             + paired_comparison_table(pairs, reference="nn_esc", outcome="reached 95%"))
 
 
+def check_folder_options(results, run_options, training, out_dir) -> None:
+    """ValueError if a results line was made with other run or training options than these.
+
+    ``training``: the non-default TrainingOptions as a dict (or None/empty). A line without
+    an option's key was made with its default (results of earlier versions).
+    """
+    wanted = {**{k: None for k in RUN_OPTIONS}, **non_default_run_options(run_options),
+              "training": dict(training) if training else None}
+    for r in results:
+        got = {k: r.get(k) for k in wanted}
+        if got != wanted:
+            raise ValueError(f"--out {out_dir} holds runs made with other options ({got}; this batch: {wanted}): "
+                             f"give these options their own folder")
+
+
 def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
                  duration_sec=30.0, base_seed=0, size: TrainingSize = TrainingSize(), progress=True,
-                 recognizer="bof", model_dir=None, **batch) -> list:
+                 recognizer="bof", model_dir=None, run_options=None,
+                 training: TrainingOptions = TrainingOptions(), **batch) -> list:
     """Run (or resume) the whole protocol into ``out_dir``; write results.jsonl and table.md.
 
     ``recognizer``/``model_dir``: see :func:`~av_drake.recognition.recognizers.check_model_dir`
-    (``bof`` without a folder: the cached recognizer of the set, trained if missing).
+    (``bof`` without a folder: the cached recognizer of the set, trained if missing, with
+    the ``training`` options). ``run_options``: see ``RUN_OPTIONS``; a folder holds the runs
+    of one set of options only.
     Returns the results lines of every job (see :func:`av_drake.batch.runner.run_batch`).
     """
     object_set = Path(object_set) if object_set else builtin_object_set()
     model_dir = check_model_dir(recognizer, model_dir)
     if model_dir is None:
         model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
-                                      progress=progress)
+                                      options=training, progress=progress)
+    recognition_params("nn_esc", recognizer, duration_sec, run_options)  # checks the options
     out = make_out_dir(out_dir)
     jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
-                         base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer)
+                         base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
+                         run_options=run_options, training=training.non_default() if recognizer == "bof" else None)
     path = out / "results.jsonl"
     before = load_results(path)
+    check_folder_options(before, run_options, training.non_default() if recognizer == "bof" else None, out_dir)
     others = sorted({r.get("recognizer", "bof") for r in before} - {recognizer})
     if others:
         raise ValueError(f"--out {out_dir} holds runs of the {others[0]} recognizer; its table would mix "
