@@ -8,6 +8,7 @@
     av-drake experiments grasping --out DIR [--workers N]      the Table II protocol
     av-drake calibrate-hand-eye --out DIR [--seed N]            hand-eye transformation (iiwa)
     av-drake experiments scanning --out DIR [--seed N]          Sec. 5.1: three scanning strategies
+    av-drake experiments learning --out DIR [--workers N]      Sec. 5.2: Table 1, learning by manipulation
 """
 
 import argparse
@@ -99,6 +100,9 @@ def _build_parser() -> argparse.ArgumentParser:
     q = exp.add_parser("scanning", help="Sec. 5.1: view directions of the three scanning strategies")
     object_learning_cli.add_scanning_arguments(q)
     q.set_defaults(func=object_learning_cli.scanning_from_args)
+    q = exp.add_parser("learning", help="Sec. 5.2 / Table 1: objects learned by manipulation, Gabor-jet SVM")
+    object_learning_cli.add_learning_arguments(q)
+    q.set_defaults(func=object_learning_cli.learning_from_args)
     return parser
 
 

@@ -2,6 +2,7 @@
 
     av-drake calibrate-hand-eye --out DIR [--seed N] [--objects FILE] [--object NAME]
     av-drake experiments scanning --out DIR [--objects FILE] [--object NAME] [--seed N]
+    av-drake experiments learning --out DIR [--objects FILE] [--only NAMES] [--workers N]
     examples/scanning_diagram.py --out DIR [--strategy 1|2|3] [--meshcat] [--html FILE]   (one scan)
 """
 
@@ -155,3 +156,49 @@ def scan_run_from_args(args) -> dict:
         state["recording"].save(args.html)
     print(json.dumps(summary, indent=2))
     return summary
+
+
+def _positive_int(text):
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
+    from av_drake.batch.runner import add_batch_arguments
+
+    parser.add_argument("--out", required=True, help="output folder (resumable)")
+    parser.add_argument("--objects", default=None, help="object-set YAML (default: the built-in set)")
+    parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="only these objects of the set")
+    parser.add_argument("--seed", type=_non_negative_int, default=0,
+                        help="grasp seed of the training scans (the test scans use seed + 1)")
+    parser.add_argument("--train-views", type=_positive_int, default=104, help="snapshots per object for training")
+    parser.add_argument("--test-views", type=_positive_int, default=552, help="snapshots per object for testing")
+    parser.add_argument("--width", type=_positive_int, default=320, help="camera width (px)")
+    parser.add_argument("--height", type=_positive_int, default=240, help="camera height (px)")
+    parser.add_argument("--rate", type=float, default=10.0, help="camera and segmenter rate (Hz)")
+    parser.add_argument("--scan-sec", type=float, default=60.0, help="length of each scan after centring (s)")
+    parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",
+                        help="stereo matching (default) or the depth-image shortcut f B / Z")
+    add_batch_arguments(parser)
+
+
+def learning_from_args(args) -> int:
+    import time
+
+    from av_drake.batch.runner import batch_options
+    from av_drake.object_learning.learning_protocol import run_learning_protocol
+
+    if args.objects is not None and not Path(args.objects).is_file():
+        raise ValueError(f"--objects {args.objects}: no such object-set file")
+    if not args.rate > 0 or not args.scan_sec > 0:
+        raise ValueError(f"--rate and --scan-sec must be positive, got {args.rate}, {args.scan_sec}")
+    start = time.perf_counter()
+    run_learning_protocol(args.out, object_set=args.objects, only=args.only, seed=args.seed,
+                          train_views=args.train_views, test_views=args.test_views, width=args.width,
+                          height=args.height, rate_hz=args.rate, disparity=args.disparity, scan_sec=args.scan_sec,
+                          **batch_options(args))
+    print((Path(args.out) / "table.md").read_text())
+    print(f"wall time: {time.perf_counter() - start:.1f} s")
+    return 0

@@ -108,8 +108,13 @@ class ObservationDiagram:
 
 
 def build_observation_diagram(scenario, X_WC_estimate, params: ObservationParams = ObservationParams(),
-                              *, meshcat=None) -> ObservationDiagram:
-    """Build the observation loop for ``scenario`` (iiwa) with the camera estimate ``X_WC_estimate``."""
+                              *, meshcat=None, feature_builder=None) -> ObservationDiagram:
+    """Build the observation loop for ``scenario`` (iiwa) with the camera estimate ``X_WC_estimate``.
+
+    ``feature_builder(builder, station)``, when given, adds the system that feeds the servo
+    instead of ``params.feature``'s stand-in and returns it (it must have an
+    ``object_feature`` output; e.g. the EM segmenter chain of ``learning.py``).
+    """
     if scenario.robot != "iiwa":
         raise ValueError(f"object observation needs robot 'iiwa', got {scenario.robot!r}")
     builder = DiagramBuilder()
@@ -130,7 +135,9 @@ def build_observation_diagram(scenario, X_WC_estimate, params: ObservationParams
         joint_limit_weighting=params.joint_limit_weighting and strategy["optimize_manipulability"]))
     manip.set_name("manipulability_null_space")
     q_port = station.GetOutputPort("iiwa.position")
-    if params.feature == "label":
+    if feature_builder is not None:
+        feature = feature_builder(builder, station)
+    elif params.feature == "label":
         cam = scenario.camera
         feature = builder.AddSystem(LabelImageFeature(width=cam.width, height=cam.height,
                                                       object_label=station.object_label,

@@ -24,7 +24,7 @@ from pydrake.common.yaml import yaml_load_typed
 from av_drake.paths import builtin_object_set
 
 ROBOTS = ("ur5", "iiwa")
-LIGHTING_PRESETS = ("nominal", "dim", "side")
+LIGHTING_PRESETS = ("nominal", "dim", "side", "overhead")
 OCCLUDER_SHAPES = ("panel", "cylinder")
 
 
@@ -87,6 +87,7 @@ class Scenario:
     seed: int = 0
     held_grasp: HeldGraspParams = dc.field(default_factory=HeldGraspParams)
     stereo_baseline_m: float = 0.07  # iiwa: right camera of the fixed stereo pair along +x_C
+    backdrop: bool = False  # iiwa: a textured lab wall behind the workspace (models/scene/backdrop)
 
     def object_set_path(self) -> Path:
         """The object-set YAML this scenario uses."""
@@ -198,6 +199,8 @@ def validate_scenario(scenario: Scenario) -> None:
         if getattr(grasp, name) < 0:
             raise ValueError(f"scenario field held_grasp.{name} must be >= 0, got {getattr(grasp, name)!r}")
     _finite("stereo_baseline_m", scenario.stereo_baseline_m, positive=True)
+    if not isinstance(scenario.backdrop, bool):
+        raise ValueError(f"scenario field backdrop must be true or false, got {scenario.backdrop!r}")
     for i, v in enumerate(scenario.initial_q):
         _finite(f"initial_q[{i}]", v)
     object_set = load_object_set(scenario.object_set_path())

@@ -66,6 +66,8 @@ from av_drake.station.scenario import Scenario, validate_scenario
 
 PLATFORM_XY = np.array([0.6, 0.0])
 PLATFORM_TOP_Z = 0.03
+# The textured lab wall (``scenario.backdrop``): its centre in the world, facing +x (the camera).
+BACKDROP_XYZ = np.array([-0.9, 0.0, 0.75])
 
 
 @dc.dataclass(frozen=True)
@@ -101,7 +103,7 @@ _EXTERNAL_CAMERA_OFFSET = np.array([0.55, 0.0, 0.10])
 
 
 def lighting_parameters(preset: str) -> list:
-    """The RenderEngineVtk lights of a lighting preset ("nominal", "dim", "side")."""
+    """The RenderEngineVtk lights of a lighting preset ("nominal", "dim", "side", "overhead")."""
     if preset == "nominal":
         return [
             LightParameter(type="directional", frame="camera", intensity=0.8,
@@ -117,7 +119,15 @@ def lighting_parameters(preset: str) -> list:
         # (``direction`` is where the light travels: it hits faces whose normal opposes it.)
         return [LightParameter(type="directional", frame="world", intensity=5.0,
                                direction=[0.6, 1.0, -0.3], color=Rgba(1, 0.97, 0.9))]
-    raise ValueError(f"unknown lighting preset {preset!r}; use nominal, dim or side")
+    if preset == "overhead":
+        # A second lab lighting: warm ceiling light from above the robot, a weaker light at the camera.
+        return [
+            LightParameter(type="directional", frame="camera", intensity=0.45,
+                           direction=[0.0, 0.0, 1.0], color=Rgba(1, 1, 1)),
+            LightParameter(type="directional", frame="world", intensity=0.8,
+                           direction=[-0.4, -0.3, -1.0], color=Rgba(1, 0.93, 0.82)),
+        ]
+    raise ValueError(f"unknown lighting preset {preset!r}; use nominal, dim, side or overhead")
 
 
 def make_render_camera(camera, *, renderer="vtk"):
@@ -308,6 +318,9 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
     else:
         platform, X_W_top = add_platform(plant, parser, platform_yaw_deg=scenario.platform_angle_deg)
         plant.WeldFrames(plant.GetFrameByName("platform_top", platform), obj_frame, RigidTransform())
+    if scenario.backdrop:
+        (wall,) = parser.AddModels(str(models_dir() / "scene" / "backdrop" / "backdrop.sdf"))
+        plant.WeldFrames(world, plant.GetFrameByName("__model__", wall), RigidTransform(BACKDROP_XYZ))
     if scenario.occluder.enabled:
         occ = scenario.occluder
         (occ_instance,) = parser.AddModels(str(models_dir() / "scene" / f"occluder_{occ.shape}.sdf"))

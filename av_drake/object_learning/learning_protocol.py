@@ -1,0 +1,287 @@
+"""The classification experiment of Sec. 5.2 (Table 1, Figs. 4 and 6): learning objects by manipulation.
+
+For every object of a set two scans are made, each a batch job (:func:`learning_job`, one
+JSON line in ``results.jsonl`` and the snapshots' features in ``scans/<object>_<split>.npz``):
+
+* ``train``: grasp seed ``seed``, lighting ``nominal``, ``train_views`` snapshots (the
+  paper's 1456 / 14 = 104);
+* ``test``: another grasp (seed ``seed + 1``: another in-hand pose) under another lighting
+  (``overhead``), ``test_views`` snapshots (the paper's 7728 / 14 = 552).
+
+Each scan learns its own background and hand models (:mod:`~av_drake.object_learning.learning`).
+Then two Gabor-jet SVMs are trained: one on the views segmented with Drake's label image
+(the stand-in for the paper's views "detected by colour" with known colour textures) and one
+on the views segmented by manipulation (the EM segmenter), each tested on its own kind of
+test view.  A test view where the segmenter found no object gives no snapshot; their number
+is reported beside the table.  Outputs::
+
+    hand_eye.json   the calibration all scans use (the camera does not move)
+    results.jsonl   one line per scan;   scans/*.npz   features, IoU, Fig. 4/6 images
+    table.md        Table 1 with Wilson intervals, beside the paper's rates
+    results.json    {"rows": {"label_image": {...}, "em": {...}}, "segmentation_iou": {...}, ...}
+    fig4_segmentation.png, fig6_snapshots.png
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from av_drake.batch.runner import run_batch
+from av_drake.batch.stats import wilson_interval
+from av_drake.station.objects import load_object_set
+from av_drake.station.scenario import CameraParams, Scenario
+
+PAPER_ROWS = {"full library": 94.6, "detected by colour": 94.2, "detected by manipulation": 95.3}
+ROWS = {"label_image": "views segmented with the label image (stand-in: known colour)",
+        "em": "views segmented by manipulation (EM segmenter)"}
+SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}
+
+
+def learning_scenario(object_set: str, name: str, *, seed: int, lighting: str, width: int, height: int,
+                      rate_hz: float) -> Scenario:
+    return Scenario(robot="iiwa", object_set=object_set, object=name, seed=seed, lighting=lighting,
+                    backdrop=True, camera=CameraParams(width=width, height=height, rate_hz=rate_hz))
+
+
+def learning_job(params: dict) -> dict:
+    """One scan (a batch job): learn the models, scan, save the snapshots; the results line."""
+    from pydrake.math import RigidTransform
+
+    from av_drake.object_learning.learning import LearningParams, learn_scan
+
+    p = params
+    scenario = learning_scenario(p["object_set"], p["object"], seed=p["seed"], lighting=p["lighting"],
+                                 width=p["width"], height=p["height"], rate_hz=p["rate_hz"])
+    X_WC = RigidTransform(np.asarray(p["X_WC"], float))
+    scans = Path(p["scans_dir"])
+    lp = LearningParams(disparity=p["disparity"])
+    snaps = learn_scan(scenario, X_WC, num_views=p["views"], scan_sec=p["scan_sec"], params=lp, work_dir=scans / f"{p['object']}_{p['split']}")
+    path = snaps.save(scans / f"{p['object']}_{p['split']}.npz")
+    return dict(snaps.summary, features_file=str(path.name))
+
+
+def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, scans_dir, width, height, rate_hz,
+                  disparity, scan_sec) -> list:
+    jobs = []
+    for name in names:
+        for split, s in SPLITS.items():
+            jobs.append({"run_id": f"{name}__{split}", "object_set": str(object_set), "object": name, "split": split,
+                         "seed": seed + s["seed_offset"], "lighting": s["lighting"],
+                         "views": train_views if split == "train" else test_views, "X_WC": X_WC,
+                         "scans_dir": str(scans_dir), "width": width, "height": height, "rate_hz": rate_hz,
+                         "disparity": disparity, "scan_sec": scan_sec})
+    return jobs
+
+
+def _hand_eye(out: Path, scenario: Scenario, seed: int):
+    from av_drake.object_learning.hand_eye import calibrate_hand_eye, load_hand_eye
+    from av_drake.station.station import MakeStation
+
+    path = out / "hand_eye.json"
+    if path.is_file():
+        return load_hand_eye(path)
+    result = calibrate_hand_eye(MakeStation(scenario), seed=seed)
+    result.write(path)
+    return result.pose()
+
+
+def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_views=104, test_views=552,
+                          width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0, progress=True,
+                          **batch) -> dict:
+    """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results."""
+    from av_drake.paths import builtin_object_set
+
+    start = time.perf_counter()
+    object_set = Path(object_set).resolve() if object_set else builtin_object_set()
+    names = [s.name for s in load_object_set(object_set)]
+    if only:
+        unknown = sorted(set(only) - set(names))
+        if unknown:
+            raise ValueError(f"--only: {unknown} not in the object set {object_set} ({', '.join(names)})")
+        names = [n for n in names if n in set(only)]
+    if len(names) < 2:
+        raise ValueError(f"the classifier needs at least 2 objects, got {names}")
+    for what, v in (("train_views", train_views), ("test_views", test_views)):
+        if not 4 <= v <= int(round(scan_sec * rate_hz)):
+            raise ValueError(f"{what} must be in [4, scan time x rate = {int(round(scan_sec * rate_hz))}], got {v}")
+    out = Path(out_dir)
+    (out / "scans").mkdir(parents=True, exist_ok=True)
+    base = learning_scenario(str(object_set), names[0], seed=seed, lighting="nominal", width=width, height=height,
+                             rate_hz=rate_hz)
+    X_WC = _hand_eye(out, base, seed)
+    jobs = learning_jobs(object_set, names, seed=seed, train_views=train_views, test_views=test_views,
+                         X_WC=X_WC.GetAsMatrix4().tolist(), scans_dir=(out / "scans").resolve(), width=width,
+                         height=height, rate_hz=rate_hz, disparity=disparity, scan_sec=scan_sec)
+    lines = run_batch(learning_job, jobs, out / "results.jsonl", progress=progress, **batch)
+    failed = [ln["run_id"] for ln in lines if ln.get("error")]
+    if failed:
+        raise RuntimeError(f"{len(failed)} scan(s) failed: {failed}; see {out / 'results.jsonl'} and rerun to retry")
+    results = evaluate(out, names, object_set, seed=seed)
+    results["wall_time_sec"] = time.perf_counter() - start
+    results["scan_wall_sec"] = float(sum(ln.get("wall_time_s", 0.0) for ln in lines))
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    (out / "table.md").write_text(format_table(results))
+    plot_fig4(out / "fig4_segmentation.png", out / "scans" / f"{names[0]}_train.npz")
+    plot_fig6(out / "fig6_snapshots.png", [out / "scans" / f"{n}_train.npz" for n in names], names)
+    return results
+
+
+def _load(out: Path, name: str, split: str) -> dict:
+    with np.load(out / "scans" / f"{name}_{split}.npz", allow_pickle=False) as z:
+        return {k: z[k] for k in z.files if not k.startswith("stage_")}
+
+
+def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
+    """Train one classifier per segmentation on the train scans, test on the test scans."""
+    from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams
+
+    data = {(n, s): _load(out, n, s) for n in names for s in SPLITS}
+    rows, per_object = {}, {n: {} for n in names}
+    for row in ROWS:
+        key = "label" if row == "label_image" else "em"
+        x, y = [], []
+        for i, n in enumerate(names):
+            d = data[(n, "train")]
+            x.append(d[f"{key}_features"][d[f"{key}_valid"]].astype(np.float32))
+            y.append(np.full(len(x[-1]), i))
+        model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed))
+        model.save(out / f"classifier_{row}")
+        correct = errors = missing = 0
+        for i, n in enumerate(names):
+            d = data[(n, "test")]
+            ok = d[f"{key}_valid"]
+            missing += int((~ok).sum())
+            if ok.any():
+                pred = np.argmax(model.decision_function(d[f"{key}_features"][ok].astype(np.float32)), axis=1)
+                c = int((pred == i).sum())
+                per_object[n][row] = c / int(ok.sum())
+                correct, errors = correct + c, errors + int(ok.sum()) - c
+        n_all = correct + errors
+        lo, hi = wilson_interval(correct, n_all) if n_all else (None, None)
+        rows[row] = {"correct": correct, "errors": errors, "rate": 100.0 * correct / n_all if n_all else None,
+                     "ci95": [100.0 * lo, 100.0 * hi] if n_all else None, "no_snapshot": missing}
+    iou = {n: float(np.mean(np.concatenate([data[(n, s)]["iou"] for s in SPLITS]))) for n in names}
+    shared = shared_view_share(object_set, names, data)
+    return {"object_set": str(object_set), "objects": list(names), "rows": rows, "segmentation_iou": iou,
+            "per_object_rate": per_object, "shared_only_views": shared,
+            "views": {s: {n: int(len(data[(n, s)]["em_valid"])) for n in names} for s in SPLITS}}
+
+
+def shows_only_shared(manifest: dict, v) -> bool:
+    """True when a view from direction ``v`` (3,) (object frame) shows no face unique to the object.
+
+    A box face is seen when its normal is within ~75 deg of ``v`` (``n . v > 0.25``); a
+    wrapped label's own arc is seen when a part of it faces the camera within 60 deg of
+    azimuth, unless the view is along the axis (``|v_z| > 0.9``: the lid only).
+    """
+    regions = manifest["regions"]
+    v = np.asarray(v, float)
+    own_seen = False
+    for face in manifest["faces"]:
+        region = regions[face["region"]]
+        unique = not region["shared"] and not region["plain"]
+        if not unique:
+            continue
+        if "normal" in face:
+            own_seen |= float(np.dot(face["normal"], v)) > 0.25
+        elif "azimuth_turns" in face and abs(v[2]) < 0.9:
+            a0, a1 = face["azimuth_turns"]
+            phi = np.arctan2(v[1], v[0]) / (2 * np.pi)
+            mid, half = 0.5 * (a0 + a1), 0.5 * (a1 - a0)
+            dist = abs((phi - mid + 0.5) % 1.0 - 0.5)
+            own_seen |= dist < half + 60.0 / 360.0
+    return not own_seen
+
+
+def shared_view_share(object_set, names, data) -> dict | None:
+    """Share of the test views that show only shared (or plain) faces, from each mesh's ``faces.yaml``."""
+    specs = {s.name: s for s in load_object_set(object_set)}
+    total = shared = 0
+    per = {}
+    for n in names:
+        f = specs[n].mesh.parent / "faces.yaml"
+        if not f.is_file():
+            return None
+        manifest = yaml.safe_load(f.read_text())
+        flags = [shows_only_shared(manifest, v) for v in data[(n, "test")]["view_dirs"]]
+        per[n] = float(np.mean(flags)) if flags else None
+        total, shared = total + len(flags), shared + int(np.sum(flags))
+    return {"fraction": shared / total if total else None, "per_object": per}
+
+
+def _fmt_rate(r) -> str:
+    if r["rate"] is None:
+        return "n/a"
+    return f"{r['rate']:.1f} [{r['ci95'][0]:.1f}, {r['ci95'][1]:.1f}]"
+
+
+def format_table(results: dict) -> str:
+    rows = results["rows"]
+    lines = ["Learning by manipulation (Sec. 5.2, Table 1)", "",
+             f"Object set: `{results['object_set']}` ({len(results['objects'])} objects); views per object: "
+             f"train {sorted(set(results['views']['train'].values()))}, test {sorted(set(results['views']['test'].values()))} "
+             "(test: another grasp, another lighting).", "",
+             "| views | correct | errors | recognition rate % [95% Wilson] | paper % |", "|---|---|---|---|---|"]
+    paper = {"label_image": PAPER_ROWS["detected by colour"], "em": PAPER_ROWS["detected by manipulation"]}
+    for key, label in ROWS.items():
+        r = rows[key]
+        lines.append(f"| {label} | {r['correct']} | {r['errors']} | {_fmt_rate(r)} | {paper[key]} |")
+    lines.append(f"| paper: full library | 7307 | 421 | | {PAPER_ROWS['full library']} |")
+    lines.append("")
+    lines.append(f"Test frames where the EM segmenter found no object (no snapshot): {rows['em']['no_snapshot']}; "
+                 f"where the label image showed too little of the object: {rows['label_image']['no_snapshot']}.")
+    iou = results["segmentation_iou"]
+    lines.append("")
+    lines.append("Mean IoU of the EM object mask against the label image, per object (all scanned frames): "
+                 + ", ".join(f"{n} {v:.3f}" for n, v in iou.items()) + f"; mean {np.mean(list(iou.values())):.3f}.")
+    shared = results.get("shared_only_views")
+    if shared and shared["fraction"] is not None:
+        lines.append("")
+        lines.append(f"Share of test views showing only shared or plain faces (from faces.yaml): "
+                     f"{100 * shared['fraction']:.1f}%.")
+    if "wall_time_sec" in results:
+        lines.append("")
+        lines.append(f"Wall time {results['wall_time_sec']:.0f} s.")
+    return "\n".join(lines) + "\n"
+
+
+def plot_fig4(path, scan_file) -> Path | None:
+    """Fig. 4: a background frame, its smoothed version, the EM extent (ellipse) on a frame, the mask."""
+    import cv2
+
+    from av_drake.perception.gabor_jets import ellipse_of
+
+    with np.load(scan_file, allow_pickle=False) as z:
+        st = {k[6:]: z[k] for k in z.files if k.startswith("stage_")}
+    if "frame" not in st:
+        return None
+    frame = st["frame"].copy()
+    axes, dirs = ellipse_of(st["covariance"])
+    angle = float(np.degrees(np.arctan2(dirs[1, 0], dirs[0, 0])))
+    cv2.ellipse(frame, (int(round(st["center"][0])), int(round(st["center"][1]))),
+                (int(round(axes[0])), int(round(axes[1]))), angle, 0, 360, (255, 0, 0), 2)
+    mask = np.repeat((st["mask"].astype(np.uint8) * 255)[..., None], 3, axis=2)
+    tiles = [st["background"], st["smoothed"], frame, mask]
+    image = np.hstack([np.pad(t, ((4, 4), (4, 4), (0, 0)), constant_values=255) for t in tiles])
+    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    return Path(path)
+
+
+def plot_fig6(path, scan_files, names, per_row: int = 4) -> Path:
+    """Fig. 6: warped EM snapshots (160 x 120), one row per object."""
+    import cv2
+
+    rows = []
+    for f in scan_files:
+        with np.load(f, allow_pickle=False) as z:
+            w = z["warped"]
+        tiles = [w[i] if i < len(w) else np.zeros((120, 160), np.uint8) for i in range(per_row)]
+        rows.append(np.hstack([np.pad(t, 2, constant_values=255) for t in tiles]))
+    cv2.imwrite(str(path), np.vstack(rows))
+    return Path(path)
