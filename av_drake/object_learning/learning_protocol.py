@@ -71,7 +71,7 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, sca
     jobs = []
     for name in names:
         for split, s in SPLITS.items():
-            jobs.append({"run_id": f"{name}__{split}", "object_set": str(object_set), "object": name, "split": split,
+            jobs.append({"object_set": str(object_set), "object": name, "split": split,
                          "seed": seed + s["seed_offset"], "lighting": s["lighting"],
                          "views": train_views if split == "train" else test_views, "X_WC": X_WC,
                          "scans_dir": str(scans_dir), "width": width, "height": height, "rate_hz": rate_hz,

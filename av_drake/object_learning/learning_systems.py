@@ -38,10 +38,62 @@ from av_drake.perception.stereo import SgbmParams, compute_disparity, disparity_
 
 @dataclass(frozen=True)
 class RobotShape:
-    """One convex visual primitive of the robot: its body and hull points (P, 3) in the body frame."""
+    """One convex visual primitive of the robot: its body, hull points (P, 3) in the body frame,
+    its kind ("box", "cylinder", "sphere"), dimensions (box half sizes (3,), cylinder (radius,
+    half length), sphere (radius,)) and pose ``X_BG`` in the body."""
 
     body_index: object
     points_B: np.ndarray
+    kind: str = ""
+    dims: tuple = ()
+    X_BG: object = None
+
+
+def _kind_dims(shape):
+    if isinstance(shape, Box):
+        return "box", tuple(np.asarray(shape.size()) / 2.0)
+    if isinstance(shape, Cylinder):
+        return "cylinder", (shape.radius(), shape.length() / 2.0)
+    if isinstance(shape, Sphere):
+        return "sphere", (shape.radius(),)
+    return "", ()
+
+
+def ray_depth(kind: str, dims, o, d) -> np.ndarray:
+    """Ray parameter ``t`` (N,) of the first hit of rays ``o + t d`` (o (3,), d (N, 3), geometry
+    frame) with a primitive; ``inf`` for a miss.  With camera rays ``d_C = (x, y, 1)`` it is the depth."""
+    n = d.shape[0]
+    t = np.full(n, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if kind == "box":
+            s = np.asarray(dims)
+            t1, t2 = (-s - o) / d, (s - o) / d
+            near = np.nanmax(np.minimum(t1, t2), axis=1)
+            far = np.nanmin(np.maximum(t1, t2), axis=1)
+            hit = (near <= far) & (far > 0)
+            t[hit] = np.maximum(near[hit], 0.0)
+        elif kind == "cylinder":
+            r, h = dims
+            a = d[:, 0] ** 2 + d[:, 1] ** 2
+            b = 2 * (o[0] * d[:, 0] + o[1] * d[:, 1])
+            c = o[0] ** 2 + o[1] ** 2 - r * r
+            disc = b * b - 4 * a * c
+            ts = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
+            ok = (disc >= 0) & (a > 0) & (np.abs(o[2] + ts * d[:, 2]) <= h) & (ts > 0)
+            t = np.where(ok, ts, t)
+            for zc in (-h, h):
+                tc = (zc - o[2]) / d[:, 2]
+                ok = (tc > 0) & ((o[0] + tc * d[:, 0]) ** 2 + (o[1] + tc * d[:, 1]) ** 2 <= r * r)
+                t = np.where(ok & (tc < t), tc, t)
+        elif kind == "sphere":
+            r = dims[0]
+            a = np.einsum("ij,ij->i", d, d)
+            b = 2 * d @ o
+            c = o @ o - r * r
+            disc = b * b - 4 * a * c
+            ts = (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a)
+            t = np.where((disc >= 0) & (ts > 0), ts, t)
+    return t
 
 
 def hull_points(shape, *, segments: int = 24) -> np.ndarray:
@@ -65,16 +117,25 @@ def hull_points(shape, *, segments: int = 24) -> np.ndarray:
                      f"got a {type(shape).__name__}")
 
 
+def _parent_joint(plant, body):
+    return next((plant.get_joint(j) for j in plant.GetJointIndices(body.model_instance())
+                 if plant.get_joint(j).child_body().index() == body.index()), None)
+
+
 def hand_bodies(plant, mount_frame) -> set:
-    """Body indices of the hand: the mount frame's body and its ancestors joined by welds."""
+    """Body indices of the hand: the mount frame's body and its ancestors joined by welds,
+    without the arm's last link (the flange the hand is welded to, moved by the last joint)."""
     body = mount_frame.body()
     out = {body.index()}
     while True:
-        joint = next((plant.get_joint(j) for j in plant.GetJointIndices(body.model_instance())
-                      if plant.get_joint(j).child_body().index() == body.index()), None)
+        joint = _parent_joint(plant, body)
         if joint is None or joint.num_velocities() > 0:
             return out
-        body = joint.parent_body()
+        parent = joint.parent_body()
+        up = _parent_joint(plant, parent)
+        if up is None or up.num_velocities() > 0:
+            return out  # ``parent`` is the flange
+        body = parent
         out.add(body.index())
 
 
@@ -90,8 +151,54 @@ def robot_shapes(station, *, part: str) -> list[RobotShape]:
             continue
         for gid in plant.GetVisualGeometriesForBody(plant.get_body(b)):
             X_BG = inspector.GetPoseInFrame(gid)
-            out.append(RobotShape(b, X_BG.multiply(hull_points(inspector.GetShape(gid)).T).T))
+            shape = inspector.GetShape(gid)
+            kind, dims = _kind_dims(shape)
+            out.append(RobotShape(b, X_BG.multiply(hull_points(shape).T).T, kind, dims, X_BG))
     return out
+
+
+def depth_image(plant, plant_context, shapes, X_WC, K, size) -> np.ndarray:
+    """(H, W) float32 depth (m) of the robot's primitives seen by the camera ``X_WC`` (ray cast
+    inside each primitive's projected hull; ``inf`` where no primitive is hit)."""
+    fx, fy, cx, cy = K
+    w, h = size
+    X_CW = X_WC.inverse()
+    depth = np.full((h, w), np.inf, np.float32)
+    scratch = np.zeros((h, w), np.uint8)
+    for s in shapes:
+        X_WB = plant.get_body(s.body_index).EvalPoseInWorld(plant_context)
+        X_CG = X_CW @ X_WB @ s.X_BG
+        p_C = X_CW.multiply(X_WB.multiply(s.points_B.T)).T
+        if np.any(p_C[:, 2] <= 1e-3):
+            continue
+        uv = np.stack([fx * p_C[:, 0] / p_C[:, 2] + cx, fy * p_C[:, 1] / p_C[:, 2] + cy], axis=1)
+        scratch[:] = 0
+        cv2.fillConvexPoly(scratch, cv2.convexHull(np.round(uv * 16).astype(np.int32)), 1, cv2.LINE_8, 4)
+        rows, cols = np.nonzero(scratch)
+        if rows.size == 0:
+            continue
+        d_C = np.stack([(cols - cx) / fx, (rows - cy) / fy, np.ones(rows.size)], axis=1)
+        X_GC = X_CG.inverse()
+        t = ray_depth(s.kind, s.dims, X_GC.translation(), d_C @ X_GC.rotation().matrix().T)
+        depth[rows, cols] = np.minimum(depth[rows, cols], t.astype(np.float32))
+    return depth
+
+
+def depth_arm_mask(depth, disparity=None, *, stereo_fb: float | None = None, dilate_px: int = 3,
+                   disparity_margin_px: float = 2.0) -> np.ndarray:
+    """The arm's pixels (H, W) bool from its depth image: hit pixels, dilated, minus those whose
+    measured disparity puts them more than ``disparity_margin_px`` in front of the arm."""
+    hit = np.isfinite(depth)
+    z = np.where(hit, depth, 1e6).astype(np.float32)
+    if dilate_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * dilate_px + 1,) * 2)
+        hit = cv2.dilate(hit.astype(np.uint8), k) > 0
+        z = cv2.erode(z, k)  # the nearest arm depth around each pixel
+    if disparity is None or stereo_fb is None:
+        return hit
+    d = np.asarray(disparity, np.float32)
+    in_front = (d > 0) & np.isfinite(d) & (d > np.float32(stereo_fb) / z + disparity_margin_px)
+    return hit & ~in_front
 
 
 def project_shapes(shapes_W, X_WC, K, size, *, stereo_fb: float | None = None):
@@ -205,9 +312,9 @@ class ArmMaskProjector(LeafSystem):
         return self._mask(pc, disparity)
 
     def _mask(self, pc, disparity):
-        m, ceiling = project_shapes(posed_shapes(self._plant, pc, self._shapes), self._X_WC, self._K, self._size,
-                                    stereo_fb=self._fb)
-        return arm_mask(m, ceiling, disparity, dilate_px=self._dilate, disparity_margin_px=self._margin)
+        depth = depth_image(self._plant, pc, self._shapes, self._X_WC, self._K, self._size)
+        return depth_arm_mask(depth, disparity, stereo_fb=self._fb, dilate_px=self._dilate,
+                              disparity_margin_px=self._margin)
 
     def _calc(self, context, output):
         q = self._q.Eval(context)

@@ -25,8 +25,10 @@
   <material name="iiwa_dark">
     <color rgba="0.2 0.2 0.22 1.0"/>
   </material>
-  <material name="hand_grey">
-    <color rgba="0.35 0.36 0.4 1.0"/>
+  <!-- The hand (palm and fingers) is a saturated blue, like a coloured glove: its colour
+       model (Ude et al. 2008, eq. 11) must tell it from the greys and whites of object labels. -->
+  <material name="hand_blue">
+    <color rgba="0.08 0.3 0.85 1.0"/>
   </material>
   <material name="hand_marker_magenta">
     <color rgba="1.0 0.0 1.0 1.0"/>
@@ -263,7 +265,7 @@
     <visual>
       <origin xyz="0 0 0.02" rpy="0 0 0"/>
       <geometry><box size="0.145 0.05 0.04"/></geometry>
-      <material name="hand_grey"/>
+      <material name="hand_blue"/>
     </visual>
     <!-- Hand marker for the hand-eye calibration: a magenta ball on the palm's -x end, found
          in the image by colour (visual only). -->
@@ -275,12 +277,12 @@
     <visual>
       <origin xyz="0.0575 0 0.08" rpy="0 0 0"/>
       <geometry><box size="0.015 0.03 0.08"/></geometry>
-      <material name="iiwa_dark"/>
+      <material name="hand_blue"/>
     </visual>
     <visual>
       <origin xyz="-0.0575 0 0.08" rpy="0 0 0"/>
       <geometry><box size="0.015 0.03 0.08"/></geometry>
-      <material name="iiwa_dark"/>
+      <material name="hand_blue"/>
     </visual>
     <collision>
       <origin xyz="0 0 0.02" rpy="0 0 0"/>
