@@ -33,10 +33,14 @@ Usage::
 
     python tools/make_objects.py --seed 0 --out models/objects
     python tools/make_objects.py --set grasp --out models/grasp_objects
+    python tools/make_objects.py --set distinct --seed 1 --out models/distinct_objects
 
 The second writes the grasping set: plain-coloured household objects (a box, a
 spray bottle, a wine glass, beer and water bottles, a table tennis racket) with
-realistic masses, in the same object-set format.
+realistic masses, in the same object-set format.  The third writes a set for learning by
+manipulation (the second paper's Table 1): boxes, cans and bottles of random sizes whose every
+face (box sides, top and bottom; a label's front and back arcs) carries artwork of its own, so
+that no view is shared between objects; textures at half the resolution.
 
 The same seed gives byte-identical files.
 """
@@ -559,9 +563,9 @@ def _label_parts(own: str, shared: str) -> list:
     return [(-_OWN_ARC / 2, _OWN_ARC / 2, own), (_OWN_ARC / 2, 1 - _OWN_ARC / 2, shared)]
 
 
-def _art_size(width_m: float, height_m: float) -> tuple:
+def _art_size(width_m: float, height_m: float, art_px: int = _ART_PX) -> tuple:
     """Pixel size (w, h) of an own-art region of the given physical size."""
-    s = _ART_PX / max(width_m, height_m)
+    s = art_px / max(width_m, height_m)
     return max(64, int(round(width_m * s))), max(64, int(round(height_m * s)))
 
 
@@ -642,7 +646,8 @@ def _default_dims(kind: str, rng: np.random.Generator) -> tuple:
     return (rng.uniform(0.028, 0.04), rng.uniform(0.18, 0.25), rng.uniform(0.011, 0.015))
 
 
-def make_object(kind: str, name: str, seed: int, out_dir, *, dims=None, hue=None) -> dict:
+def make_object(kind: str, name: str, seed: int, out_dir, *, dims=None, hue=None, distinct: bool = False,
+                art_px: int = _ART_PX) -> dict:
     """Write ``out_dir/<name>/`` (OBJ, MTL, PNG atlas, faces.yaml) for one object.
 
     Parameters
@@ -660,6 +665,11 @@ def make_object(kind: str, name: str, seed: int, out_dir, *, dims=None, hue=None
         bottle (radius, height, neck radius).  Random realistic values if omitted.
     hue : float, optional
         Brand hue in turns; random if omitted.
+    distinct : bool
+        Every face its own artwork (no shared panel, no plain side): box sides, top and
+        bottom carry artwork of their own, a wrapped label a front and a back artwork.
+    art_px : int
+        Texels along the longest side of an artwork region.
 
     Returns
     -------
@@ -680,7 +690,18 @@ def make_object(kind: str, name: str, seed: int, out_dir, *, dims=None, hue=None
     brand = _word(rng)
     regions = []
     face_info = []
-    if kind == "box":
+    if kind == "box" and distinct:
+        wy, dx, hz = dims
+        sizes = {"front": (wy, hz), "back": (wy, hz), "side_left": (dx, hz), "side_right": (dx, hz),
+                 "top": (wy, dx), "bottom": (wy, dx)}
+        for region, (a, b) in sizes.items():
+            regions.append(_Region(region, brand_art(*_art_size(a, b, art_px), rng, pal,
+                                                     brand if region == "front" else _word(rng))))
+        faces = {"+x": "front", "-x": "back", "+y": "side_left", "-y": "side_right", "+z": "top", "-z": "bottom"}
+        normals = {"+x": [1, 0, 0], "-x": [-1, 0, 0], "+y": [0, 1, 0], "-y": [0, -1, 0], "+z": [0, 0, 1], "-z": [0, 0, -1]}
+        for key, region in faces.items():
+            face_info.append({"face": key, "region": region, "normal": normals[key]})
+    elif kind == "box":
         wy, dx, hz = dims
         fw, fh = _art_size(wy, hz)
         regions += [
@@ -701,22 +722,27 @@ def make_object(kind: str, name: str, seed: int, out_dir, *, dims=None, hue=None
             label_h = 0.8 * (height - dims[2]) if dims[2] > 0 else height - 0.012
         else:
             label_h = 0.55 * height
-        fw, fh = _art_size(_OWN_ARC * 2 * math.pi * radius, label_h)
+        own_arc = 0.5 if distinct else _OWN_ARC
+        fw, fh = _art_size(own_arc * 2 * math.pi * radius, label_h, art_px if distinct else _ART_PX)
         # Cans have bare metal ends; jar lids and bottle caps take the brand accent.
         lid = _hsv(0.0, 0.0, 0.75) if kind == "cylinder" and dims[2] == 0 else pal.accent
+        safe = (1.0 / 3.0) / own_arc
         regions += [
-            _Region("front", brand_art(fw, fh, rng, pal, brand, safe=_WRAP_SAFE)),
-            _Region("barcode", shared_panel("barcode", seed), shared="barcode"),
+            _Region("front", brand_art(fw, fh, rng, pal, brand, safe=safe)),
+            _Region("back", brand_art(fw, fh, rng, pal, _word(rng), safe=safe)) if distinct
+            else _Region("barcode", shared_panel("barcode", seed), shared="barcode"),
             _Region("plain", _plain(pal.light if kind == "bottle" else pal.plain), plain=True),
             _Region("lid", _plain(lid), plain=True),
         ]
-        parts = _label_parts("front", "barcode")
+        other = "back" if distinct else "barcode"
+        parts = [(-own_arc / 2, own_arc / 2, "front"), (own_arc / 2, 1 - own_arc / 2, other)]
         if kind == "cylinder":
             segs = _cylinder_profile(radius, height, dims[2], parts, "plain", "lid")
         else:
             segs = _bottle_profile(radius, height, dims[2], parts, "plain", "lid")
-        face_info.append({"face": "label_own_arc", "region": "front", "azimuth_turns": [-_OWN_ARC / 2, _OWN_ARC / 2]})
-        face_info.append({"face": "label_shared_arc", "region": "barcode", "azimuth_turns": [_OWN_ARC / 2, 1 - _OWN_ARC / 2]})
+        face_info.append({"face": "label_own_arc", "region": "front", "azimuth_turns": [-own_arc / 2, own_arc / 2]})
+        face_info.append({"face": "label_back_arc" if distinct else "label_shared_arc", "region": other,
+                          "azimuth_turns": [own_arc / 2, 1 - own_arc / 2]})
     atlas, rects = _pack(regions)
     mesh = _Mesh()
     if kind == "box":
@@ -857,16 +883,43 @@ def make_grasp_object(name: str, out_dir) -> dict:
     return {"name": name, "mesh": f"{name}/{name}.obj", "mass": mass, "kind": kind}
 
 
+def _make_distinct_set(out: Path, seed: int, count: int) -> int:
+    """``count`` objects (boxes, cans, bottles in turn, random sizes) with every face distinctive."""
+    if count < 2:
+        raise SystemExit(f"--count must be >= 2, got {count}")
+    rng = np.random.default_rng([seed, 99])
+    hues = (np.arange(count) + rng.uniform(0, 1)) / count
+    hues = hues[rng.permutation(count)]
+    entries = []
+    for i in range(count):
+        kind = KINDS[i % len(KINDS)]
+        name = f"{_word(rng).lower()}_{kind}"
+        while any(e["name"] == name for e in entries):
+            name = f"{_word(rng).lower()}_{kind}"
+        entry = make_object(kind, name, seed, out, hue=float(hues[i]), distinct=True, art_px=_ART_PX // 2)
+        entries.append({"name": name, "mesh": entry["mesh"], "mass": 0.3, "kind": kind})
+    out.mkdir(parents=True, exist_ok=True)
+    header = (f"# Distinct object set (every face its own artwork), generated by tools/make_objects.py "
+              f"--set distinct --seed {seed} --count {count}")
+    (out / "objects.yaml").write_text(header + "; do not edit by hand.\n"
+                                      + yaml.safe_dump({"objects": entries}, sort_keys=False))
+    return 0
+
+
 def main(argv=None) -> int:
     """Write the built-in catalogue (``--set textured``) or the grasping set to ``--out``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--set", choices=("textured", "grasp"), default="textured",
-                        help="textured recognition library (default) or plain grasping objects")
+    parser.add_argument("--set", choices=("textured", "grasp", "distinct"), default="textured",
+                        help="textured recognition library (default), plain grasping objects, or a library "
+                             "whose objects differ from every side (no shared panels; random shapes from --seed)")
+    parser.add_argument("--count", type=int, default=12, help="objects of the distinct set (default 12)")
     parser.add_argument("--seed", type=int, default=0, help="library seed (default 0; textured set only)")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default models/objects or models/grasp_objects)")
     parser.add_argument("--only", nargs="*", default=None, help="generate only these catalogue names")
     args = parser.parse_args(argv)
+    if args.set == "distinct":
+        return _make_distinct_set(args.out or Path("models/distinct_objects"), args.seed, args.count)
     names = [c[1] for c in CATALOGUE] if args.set == "textured" else [c[0] for c in GRASP_CATALOGUE]
     if args.only is not None:
         missing = sorted(set(args.only) - set(names))

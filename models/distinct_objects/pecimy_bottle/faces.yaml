@@ -1,0 +1,52 @@
+name: pecimy_bottle
+kind: bottle
+dims:
+- 0.029222
+- 0.225647
+- 0.014318
+texture: pecimy_bottle.png
+brand: VIDEV
+regions:
+  front:
+    rect_px:
+    - 4
+    - 4
+    - 284
+    - 384
+    shared: null
+    plain: false
+  back:
+    rect_px:
+    - 296
+    - 4
+    - 284
+    - 384
+    shared: null
+    plain: false
+  plain:
+    rect_px:
+    - 588
+    - 4
+    - 32
+    - 32
+    shared: null
+    plain: true
+  lid:
+    rect_px:
+    - 628
+    - 4
+    - 32
+    - 32
+    shared: null
+    plain: true
+faces:
+- face: label_own_arc
+  region: front
+  azimuth_turns:
+  - -0.25
+  - 0.25
+- face: label_back_arc
+  region: back
+  azimuth_turns:
+  - 0.25
+  - 0.75

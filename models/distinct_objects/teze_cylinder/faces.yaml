@@ -1,0 +1,52 @@
+name: teze_cylinder
+kind: cylinder
+dims:
+- 0.049359
+- 0.103399
+- 0.0
+texture: teze_cylinder.png
+brand: TABACOK
+regions:
+  front:
+    rect_px:
+    - 4
+    - 4
+    - 384
+    - 226
+    shared: null
+    plain: false
+  back:
+    rect_px:
+    - 396
+    - 4
+    - 384
+    - 226
+    shared: null
+    plain: false
+  plain:
+    rect_px:
+    - 788
+    - 4
+    - 32
+    - 32
+    shared: null
+    plain: true
+  lid:
+    rect_px:
+    - 828
+    - 4
+    - 32
+    - 32
+    shared: null
+    plain: true
+faces:
+- face: label_own_arc
+  region: front
+  azimuth_turns:
+  - -0.25
+  - 0.25
+- face: label_back_arc
+  region: back
+  azimuth_turns:
+  - 0.25
+  - 0.75
