@@ -389,7 +389,14 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
                                     feature_builder=add_segmenter)
     record = simulate(obs, duration_sec=scan.start_sec + scan.max_duration_sec + 0.5 * period)
     iou = np.asarray(ious, float)
+    f, tt = record.feature, record.times
+    valid = f[:, 3] > 0.5
+    at_start = valid & (tt <= scan.start_sec)
+    centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
     summary = {
+        "initial_center_error_px": float(np.hypot(*(f[valid][0, :2] - centre))) if valid.any() else None,
+        "centred_center_error_px": float(np.hypot(*(f[at_start][-1, :2] - centre))) if at_start.any() else None,
+        "centred_size_ratio": float(f[at_start][-1, 2] / (obs.params.size_fraction * h)) if at_start.any() else None,
         "frames": int(state["k"]),
         "views": len(em_ok),
         "em_views": int(np.sum(em_ok)),

@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses as dc
 import json
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -133,8 +134,17 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
 
 
 def _load(out: Path, name: str, split: str) -> dict:
-    with np.load(out / "scans" / f"{name}_{split}.npz", allow_pickle=False) as z:
-        return {k: z[k] for k in z.files if not k.startswith("stage_")}
+    path = out / "scans" / f"{name}_{split}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files if not k.startswith("stage_")}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(f"scan file {path} is missing or corrupt ({type(err).__name__}: {err}); delete the folder {out} "
+                         f"(or that scan's line in results.jsonl) and rerun") from None
+    missing = {"em_features", "em_valid", "label_features", "label_valid", "iou", "view_dirs"} - set(data)
+    if missing:
+        raise ValueError(f"scan file {path} lacks {sorted(missing)}: not a scan of this protocol")
+    return data
 
 
 def evaluate(out: Path, names, object_set, *, seed: int) -> dict:

@@ -1,0 +1,188 @@
+"""Learning objects by manipulation on the iiwa station (Sec. 3-5.2): the pipeline and its protocol."""
+
+import dataclasses as dc
+import json
+import re
+
+import numpy as np
+import pytest
+
+from av_drake.object_learning import learning_protocol
+from av_drake.object_learning.learning import (
+    LearningParams, check_object_found, learn_background_away, learn_hand, render_frame)
+from av_drake.object_learning.learning_systems import (
+    ArmMaskProjector, DepthDisparity, EmObjectFeature, HandRegionEmSegmenter, SnapshotRecorder, StereoDisparity,
+    depth_image, robot_shapes)
+from av_drake.object_learning.loop import intrinsics
+from av_drake.perception.background_model import learn_background
+from av_drake.perception.hand_model import learn_hand_model
+from av_drake.station.scenario import CameraParams, Scenario
+from av_drake.station.station import MakeStation, model_render_labels
+
+W, H = 160, 120
+
+
+def _scenario(**kw):
+    return Scenario(robot="iiwa", backdrop=True, camera=CameraParams(width=W, height=H, rate_hz=4.0), **kw)
+
+
+@pytest.fixture(scope="module")
+def station():
+    st = MakeStation(_scenario())
+    return st, st.camera_pose(st.home_q), intrinsics(st.camera_info)
+
+
+@pytest.fixture(scope="module")
+def protocol(tmp_path_factory):
+    """A short protocol run on the set's first three objects (small images, few snapshots)."""
+    from av_drake.paths import builtin_object_set
+    from av_drake.station.objects import load_object_set
+
+    out = tmp_path_factory.mktemp("learning")
+    names = [s.name for s in load_object_set(builtin_object_set())][:3]
+    results = learning_protocol.run_learning_protocol(
+        out, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
+        progress=False)
+    return out, names, results
+
+
+def test_short_learning_run_beats_chance_on_held_out_snapshots(protocol):
+    out, names, results = protocol
+    chance = 100.0 / len(names)
+    print(json.dumps(results["rows"]), results["segmentation_iou"])
+    for row in ("label_image", "em"):
+        r = results["rows"][row]
+        assert r["correct"] + r["errors"] >= 0.9 * 16 * len(names)  # the held-out test views
+        assert r["rate"] > chance + 30.0, (row, r)
+        lo, hi = r["ci95"]
+        assert lo <= r["rate"] <= hi
+    assert set(results["segmentation_iou"]) == set(names)
+    assert all(0.0 < v <= 1.0 for v in results["segmentation_iou"].values())
+    for f in ("table.md", "results.json", "fig4_segmentation.png", "fig6_snapshots.png", "hand_eye.json"):
+        assert (out / f).is_file(), f
+    assert "94.2" in (out / "table.md").read_text() and "95.3" in (out / "table.md").read_text()
+
+
+def test_servo_runs_on_the_segmenters_centre_and_size(protocol):
+    out, names, _ = protocol
+    lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
+    assert len(lines) == 2 * len(names)
+    for line in lines:
+        assert line["error"] is None
+        # the EM found the object in every scanned frame and the servo, fed by it, centred it
+        assert line["present_fraction"] > 0.9
+        assert line["centred_center_error_px"] < 0.12 * W, line
+        assert 0.6 < line["centred_size_ratio"] < 1.4, line
+
+
+def test_the_protocol_resumes_without_running_anything_new(protocol, monkeypatch):
+    out, names, results = protocol
+    before = (out / "results.jsonl").read_text()
+
+    def must_not_run(params):
+        raise AssertionError(f"rerun of a finished scan {params['object']} {params['split']}")
+
+    monkeypatch.setattr(learning_protocol, "learning_job", must_not_run)
+    again = learning_protocol.run_learning_protocol(
+        out, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
+        progress=False)
+    assert (out / "results.jsonl").read_text() == before
+    assert again["rows"] == results["rows"]
+
+
+def test_corrupt_scan_file_is_named(protocol, tmp_path):
+    import shutil
+
+    out, names, _ = protocol
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "scans" / f"{names[1]}_test.npz").write_bytes(b"not a zip file")
+    with pytest.raises(ValueError, match=f"{names[1]}_test.npz is missing or corrupt"):
+        learning_protocol.evaluate(copy, names, protocol[2]["object_set"], seed=0)
+
+
+def test_arm_mask_from_the_robots_geometry_matches_the_rendered_arm(station):
+    st, X_WC, K = station
+    ctx = st.CreateDefaultContext()
+    q = np.array(st.home_q)  # the object in front of the arm's upper links
+    st.set_joint_positions(ctx, q)
+    depth = st.GetOutputPort("camera.depth_image").Eval(ctx).data[..., 0]
+    label = st.GetOutputPort("camera.label_image").Eval(ctx).data[..., 0]
+    pc = st.plant.CreateDefaultContext()
+    st.plant.SetPositions(pc, q)
+    shapes = robot_shapes(st, part="arm") + robot_shapes(st, part="hand")
+    ours = depth_image(st.plant, pc, shapes, X_WC, K, (W, H))
+    robot = np.isin(label, model_render_labels(st.plant, st.scene_graph, st.robot_instance))
+    both = robot & np.isfinite(ours)
+    assert both.sum() > 0.97 * robot.sum()
+    assert np.median(np.abs(ours[both] - depth[both])) < 0.005  # ray cast = Drake's render
+    # the object in front of the arm is not masked when the disparity says it is in front
+    _, disp = render_frame(st, ctx, LearningParams(disparity="depth"))
+    arm = ArmMaskProjector(st, X_WC, K, stereo_fb=K[0] * st.scenario.stereo_baseline_m)
+    obj = label == st.object_label
+    assert (arm.mask(q) & obj).sum() > 3 * (arm.mask(q, disp) & obj).sum()
+
+
+def test_background_learned_with_the_object_in_view_is_refused(station):
+    st, X_WC, K = station
+    params = LearningParams()
+    ctx = st.CreateDefaultContext()
+    color, disp = render_frame(st, ctx, params)  # the object in the hand, in view
+    background = learn_background([color] * 3, [disp] * 3, params.background)
+    with pytest.raises(ValueError, match="object in view while the background was learned"):
+        check_object_found(color, disp, background, None, params.em)
+    # an away posture that leaves the hand in view is refused before anything is learned
+    with pytest.raises(ValueError, match=r"away_poses\[0\].*hand in the camera's view"):
+        learn_background_away(st, X_WC, dc.replace(params, away_poses=(tuple(st.home_q),)))
+
+
+def test_hand_out_of_view_gives_an_empty_hand_model_error(tmp_path, station):
+    _, X_WC, _ = station
+    params = LearningParams()
+    away = _scenario(initial_q=list(params.away_poses[0]))
+    with pytest.raises(ValueError, match="min_pixels"):
+        learn_hand(away, X_WC, params, tmp_path)
+
+
+def _documented_ports(cls):
+    doc = cls.__doc__
+    block = doc[doc.index(".. pydrake_system::"):]
+
+    def names(key):
+        m = re.search(rf"{key}:(.*?)(\n\s*\w+_ports:|\n\s*\n)", block + "\n\n", re.S)
+        if m.group(1).strip() == "[]":
+            return []
+        return [re.sub(r"\s*\(optional\)", "", ln.strip()[2:]) for ln in m.group(1).strip().splitlines()]
+
+    return names("input_ports"), names("output_ports")
+
+
+def test_pydrake_system_blocks_match_the_ports(station):
+    st, X_WC, K = station
+    background = learn_background([np.full((H, W, 3), 120, np.uint8)] * 3)
+    rng = np.random.default_rng(0)
+    blue = np.clip(np.array([20, 60, 200]) + rng.normal(0, 12, (H, W, 3)), 0, 255).astype(np.uint8)
+    hand = learn_hand_model([blue], np.ones((H, W), bool))
+    systems = [ArmMaskProjector(st, X_WC, K, stereo_fb=10.0), StereoDisparity(W, H), EmObjectFeature(),
+               SnapshotRecorder(W, H, 0.25, lambda t, f: None), DepthDisparity(W, H, 100.0, 0.07),
+               HandRegionEmSegmenter(background, hand)]
+    for dut in systems:
+        inputs, outputs = _documented_ports(type(dut))
+        assert inputs == [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())], type(dut)
+        assert outputs == [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())], type(dut)
+
+
+def test_shared_panel_views_from_faces_yaml():
+    manifest = {"regions": {"front": {"shared": None, "plain": False}, "nutrition": {"shared": "n", "plain": False},
+                            "top": {"shared": None, "plain": True}},
+                "faces": [{"face": "+x", "region": "front", "normal": [1, 0, 0]},
+                          {"face": "+y", "region": "nutrition", "normal": [0, 1, 0]},
+                          {"face": "+z", "region": "top", "normal": [0, 0, 1]}]}
+    assert not learning_protocol.shows_only_shared(manifest, [1, 0, 0])
+    assert learning_protocol.shows_only_shared(manifest, [0, 1, 0])
+    assert learning_protocol.shows_only_shared(manifest, [0, 0, 1])
+    arc = {"regions": {"front": {"shared": None, "plain": False}, "barcode": {"shared": "b", "plain": False}},
+           "faces": [{"face": "own", "region": "front", "azimuth_turns": [-0.25, 0.25]},
+                     {"face": "shared", "region": "barcode", "azimuth_turns": [0.25, 0.75]}]}
+    assert not learning_protocol.shows_only_shared(arc, [1, 0, 0])
+    assert learning_protocol.shows_only_shared(arc, [-1, 0, 0])
