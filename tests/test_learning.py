@@ -11,8 +11,8 @@ from av_drake.object_learning import learning_protocol
 from av_drake.object_learning.learning import (
     LearningParams, check_object_found, learn_background_away, learn_hand, render_frame)
 from av_drake.object_learning.learning_systems import (
-    ArmMaskProjector, DepthDisparity, EmObjectFeature, HandRegionEmSegmenter, SnapshotRecorder, StereoDisparity,
-    depth_image, robot_shapes)
+    ArmMaskProjector, DepthDisparity, EmObjectFeature, HandRegionEmSegmenter, SnapshotRecorder, StereoDisparity)
+from av_drake.object_learning.robot_geometry import depth_image, robot_shapes
 from av_drake.object_learning.loop import intrinsics
 from av_drake.perception.background_model import learn_background
 from av_drake.perception.hand_model import learn_hand_model

@@ -37,8 +37,9 @@ import numpy as np
 import yaml
 
 from av_drake.object_learning.learning_systems import (
-    ArmMaskProjector, DepthDisparity, EmObjectFeature, HandRegionEmSegmenter, RegionHandModel, SnapshotRecorder, StereoDisparity, hand_mask, project_shapes,
-    posed_shapes, robot_shapes)
+    ArmMaskProjector, DepthDisparity, EmObjectFeature, HandRegionEmSegmenter, RegionHandModel, SnapshotRecorder,
+    StereoDisparity, hand_mask)
+from av_drake.object_learning.robot_geometry import posed_shapes, project_shapes, robot_shapes
 from av_drake.object_learning.loop import ObservationParams, build_observation_diagram, intrinsics, simulate
 from av_drake.object_learning.scanning import ScanParams
 from av_drake.perception.background_model import BackgroundAccumulator, BackgroundModel, BackgroundParams, smooth
@@ -131,8 +132,8 @@ def hand_out_of_view(station, q, X_WC, margin_px: float) -> bool:
     m = int(np.ceil(margin_px))
     fx, fy, cx, cy = intrinsics(info)
     K = (fx, fy, cx + m, cy + m)  # the image with a margin on every side
-    mask, _ = project_shapes(posed_shapes(plant, pc, robot_shapes(station, part="hand")), X_WC, K,
-                             (w + 2 * m, h + 2 * m))
+    mask = project_shapes(posed_shapes(plant, pc, robot_shapes(station, part="hand")), X_WC, K,
+                          (w + 2 * m, h + 2 * m))
     return not mask.any()
 
 

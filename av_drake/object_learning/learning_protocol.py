@@ -24,7 +24,6 @@ is reported beside the table.  Outputs::
 
 from __future__ import annotations
 
-import dataclasses as dc
 import json
 import time
 import zipfile
