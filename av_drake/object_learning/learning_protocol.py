@@ -174,12 +174,43 @@ def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
         n_all = correct + errors
         lo, hi = wilson_interval(correct, n_all) if n_all else (None, None)
         rows[row] = {"correct": correct, "errors": errors, "rate": 100.0 * correct / n_all if n_all else None,
-                     "ci95": [100.0 * lo, 100.0 * hi] if n_all else None, "no_snapshot": missing}
+                     "ci95": [100.0 * lo, 100.0 * hi] if n_all else None, "no_snapshot": missing,
+                     "within_scan_rate": _within_scan_rate(data, names, key, seed)}
     iou = {n: float(np.mean(np.concatenate([data[(n, s)]["iou"] for s in SPLITS]))) for n in names}
+    gaps = []
+    for n in names:
+        tr, te = data[(n, "train")]["view_dirs"], data[(n, "test")]["view_dirs"]
+        if len(tr) and len(te):
+            gaps.append(np.degrees(np.arccos(np.clip(te @ tr.T, -1.0, 1.0).max(axis=1))))
+    gaps = np.concatenate(gaps) if gaps else np.zeros(0)
     shared = shared_view_share(object_set, names, data)
     return {"object_set": str(object_set), "objects": list(names), "rows": rows, "segmentation_iou": iou,
             "per_object_rate": per_object, "shared_only_views": shared,
+            "test_view_gap_deg": {"median": float(np.median(gaps)), "share_over_20": float(np.mean(gaps > 20.0)),
+                                  "share_over_40": float(np.mean(gaps > 40.0))} if gaps.size else None,
             "views": {s: {n: int(len(data[(n, s)]["em_valid"])) for n in names} for s in SPLITS}}
+
+
+def _within_scan_rate(data, names, key: str, seed: int) -> float | None:
+    """Diagnostic: the rate (%) on the odd views of the *training* scans of a classifier trained
+    on their even views (same grasp and lighting, neighbouring frames)."""
+    from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams
+
+    x, y, xt, yt = [], [], [], []
+    for i, n in enumerate(names):
+        d = data[(n, "train")]
+        idx = np.flatnonzero(d[f"{key}_valid"])
+        f = d[f"{key}_features"]
+        x.append(f[idx[::2]].astype(np.float32))
+        xt.append(f[idx[1::2]].astype(np.float32))
+        y.append(np.full(len(x[-1]), i))
+        yt.append(np.full(len(xt[-1]), i))
+    try:
+        model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed))
+    except ValueError:
+        return None  # too few views per object to hold out calibration
+    pred = np.argmax(model.decision_function(np.concatenate(xt)), axis=1)
+    return float(100.0 * np.mean(pred == np.concatenate(yt)))
 
 
 def shows_only_shared(manifest: dict, v) -> bool:
@@ -249,6 +280,16 @@ def format_table(results: dict) -> str:
     lines.append("")
     lines.append("Mean IoU of the EM object mask against the label image, per object (all scanned frames): "
                  + ", ".join(f"{n} {v:.3f}" for n, v in iou.items()) + f"; mean {np.mean(list(iou.values())):.3f}.")
+    lines.append("")
+    lines.append("Diagnostic, same grasp and lighting: trained on the even views of the training scans, tested on "
+                 "their odd views: " + ", ".join(
+                     f"{key} {rows[key]['within_scan_rate']:.1f}%" for key in ROWS
+                     if rows[key].get("within_scan_rate") is not None) + ".")
+    gap = results.get("test_view_gap_deg")
+    if gap:
+        lines.append(f"Angle from a test view's direction to the nearest training view's (object frame): median "
+                     f"{gap['median']:.1f} deg; {100 * gap['share_over_20']:.0f}% over 20 deg, "
+                     f"{100 * gap['share_over_40']:.0f}% over 40 deg.")
     shared = results.get("shared_only_views")
     if shared and shared["fraction"] is not None:
         lines.append("")
@@ -256,7 +297,8 @@ def format_table(results: dict) -> str:
                      f"{100 * shared['fraction']:.1f}%.")
     if "wall_time_sec" in results:
         lines.append("")
-        lines.append(f"Wall time {results['wall_time_sec']:.0f} s.")
+        lines.append(f"Wall time of this invocation {results['wall_time_sec']:.0f} s (scans finished before are "
+                     f"not rerun; the scans' own wall times add up to {results.get('scan_wall_sec', 0.0):.0f} s).")
     return "\n".join(lines) + "\n"
 
 
