@@ -179,6 +179,8 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=_positive_int, default=240, help="camera height (px)")
     parser.add_argument("--rate", type=float, default=10.0, help="camera and segmenter rate (Hz)")
     parser.add_argument("--scan-sec", type=float, default=60.0, help="length of each scan after centring (s)")
+    parser.add_argument("--test-lighting", default="overhead",
+                        help="lighting preset of the test scans (training: nominal; default overhead)")
     parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",
                         help="stereo matching (default) or the depth-image shortcut f B / Z")
     add_batch_arguments(parser)
@@ -192,12 +194,17 @@ def learning_from_args(args) -> int:
 
     if args.objects is not None and not Path(args.objects).is_file():
         raise ValueError(f"--objects {args.objects}: no such object-set file")
+    from av_drake.station.scenario import LIGHTING_PRESETS
+
+    if args.test_lighting not in LIGHTING_PRESETS:
+        raise ValueError(f"--test-lighting must be one of {LIGHTING_PRESETS}, got {args.test_lighting!r}")
     if not args.rate > 0 or not args.scan_sec > 0:
         raise ValueError(f"--rate and --scan-sec must be positive, got {args.rate}, {args.scan_sec}")
     start = time.perf_counter()
     run_learning_protocol(args.out, object_set=args.objects, only=args.only, seed=args.seed,
                           train_views=args.train_views, test_views=args.test_views, width=args.width,
                           height=args.height, rate_hz=args.rate, disparity=args.disparity, scan_sec=args.scan_sec,
+                          test_lighting=args.test_lighting,
                           **batch_options(args))
     print((Path(args.out) / "table.md").read_text())
     print(f"wall time: {time.perf_counter() - start:.1f} s")

@@ -67,12 +67,13 @@ def learning_job(params: dict) -> dict:
 
 
 def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, scans_dir, width, height, rate_hz,
-                  disparity, scan_sec) -> list:
+                  disparity, scan_sec, test_lighting="overhead") -> list:
     jobs = []
     for name in names:
         for split, s in SPLITS.items():
+            lighting = test_lighting if split == "test" else s["lighting"]
             jobs.append({"object_set": str(object_set), "object": name, "split": split,
-                         "seed": seed + s["seed_offset"], "lighting": s["lighting"],
+                         "seed": seed + s["seed_offset"], "lighting": lighting,
                          "views": train_views if split == "train" else test_views, "X_WC": X_WC,
                          "scans_dir": str(scans_dir), "width": width, "height": height, "rate_hz": rate_hz,
                          "disparity": disparity, "scan_sec": scan_sec})
@@ -92,8 +93,8 @@ def _hand_eye(out: Path, scenario: Scenario, seed: int):
 
 
 def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_views=104, test_views=552,
-                          width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0, progress=True,
-                          **batch) -> dict:
+                          width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0,
+                          test_lighting="overhead", progress=True, **batch) -> dict:
     """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results."""
     from av_drake.paths import builtin_object_set
 
@@ -117,12 +118,14 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
     X_WC = _hand_eye(out, base, seed)
     jobs = learning_jobs(object_set, names, seed=seed, train_views=train_views, test_views=test_views,
                          X_WC=X_WC.GetAsMatrix4().tolist(), scans_dir=(out / "scans").resolve(), width=width,
-                         height=height, rate_hz=rate_hz, disparity=disparity, scan_sec=scan_sec)
+                         height=height, rate_hz=rate_hz, disparity=disparity, scan_sec=scan_sec,
+                         test_lighting=test_lighting)
     lines = run_batch(learning_job, jobs, out / "results.jsonl", progress=progress, **batch)
     failed = [ln["run_id"] for ln in lines if ln.get("error")]
     if failed:
         raise RuntimeError(f"{len(failed)} scan(s) failed: {failed}; see {out / 'results.jsonl'} and rerun to retry")
     results = evaluate(out, names, object_set, seed=seed)
+    results["test_lighting"] = test_lighting
     results["wall_time_sec"] = time.perf_counter() - start
     results["scan_wall_sec"] = float(sum(ln.get("wall_time_s", 0.0) for ln in lines))
     (out / "results.json").write_text(json.dumps(results, indent=2))
@@ -266,7 +269,7 @@ def format_table(results: dict) -> str:
     lines = ["Learning by manipulation (Sec. 5.2, Table 1)", "",
              f"Object set: `{results['object_set']}` ({len(results['objects'])} objects); views per object: "
              f"train {sorted(set(results['views']['train'].values()))}, test {sorted(set(results['views']['test'].values()))} "
-             "(test: another grasp, another lighting).", "",
+             f"(test: another grasp, lighting `{results.get('test_lighting', 'overhead')}`; training: `nominal`).", "",
              "| views | correct | errors | recognition rate % [95% Wilson] | paper % |", "|---|---|---|---|---|"]
     paper = {"label_image": PAPER_ROWS["detected by colour"], "em": PAPER_ROWS["detected by manipulation"]}
     for key, label in ROWS.items():
