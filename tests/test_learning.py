@@ -79,7 +79,7 @@ def test_the_protocol_resumes_without_running_anything_new(protocol, monkeypatch
     out, names, results = protocol
     before = (out / "results.jsonl").read_text()
 
-    def must_not_run(params):
+    def must_not_run(params, **_):
         raise AssertionError(f"rerun of a finished scan {params['object']} {params['split']}")
 
     monkeypatch.setattr(learning_protocol, "learning_job", must_not_run)
@@ -87,6 +87,23 @@ def test_the_protocol_resumes_without_running_anything_new(protocol, monkeypatch
         out, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
         progress=False)
     assert (out / "results.jsonl").read_text() == before
+    assert again["rows"] == results["rows"]
+
+
+def test_a_moved_run_folder_resumes(protocol, tmp_path, monkeypatch):
+    import shutil
+
+    out, names, results = protocol
+    moved = tmp_path / "moved"
+    shutil.copytree(out, moved)
+
+    def must_not_run(params, **_):
+        raise AssertionError(f"rerun of a finished scan {params['object']} {params['split']}")
+
+    monkeypatch.setattr(learning_protocol, "learning_job", must_not_run)
+    again = learning_protocol.run_learning_protocol(
+        moved, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
+        progress=False)
     assert again["rows"] == results["rows"]
 
 

@@ -24,6 +24,7 @@ is reported beside the table.  Outputs::
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 import zipfile
@@ -49,8 +50,9 @@ def learning_scenario(object_set: str, name: str, *, seed: int, lighting: str, w
                     backdrop=True, camera=CameraParams(width=width, height=height, rate_hz=rate_hz))
 
 
-def learning_job(params: dict) -> dict:
-    """One scan (a batch job): learn the models, scan, save the snapshots; the results line."""
+def learning_job(params: dict, scans_dir) -> dict:
+    """One scan (a batch job): learn the models, scan, save the snapshots into ``scans_dir``; the
+    results line.  (The folder is not a job parameter: a moved run folder resumes.)"""
     from pydrake.math import RigidTransform
 
     from av_drake.object_learning.learning import LearningParams, learn_scan
@@ -59,14 +61,14 @@ def learning_job(params: dict) -> dict:
     scenario = learning_scenario(p["object_set"], p["object"], seed=p["seed"], lighting=p["lighting"],
                                  width=p["width"], height=p["height"], rate_hz=p["rate_hz"])
     X_WC = RigidTransform(np.asarray(p["X_WC"], float))
-    scans = Path(p["scans_dir"])
+    scans = Path(scans_dir)
     lp = LearningParams(disparity=p["disparity"])
     snaps = learn_scan(scenario, X_WC, num_views=p["views"], scan_sec=p["scan_sec"], params=lp, work_dir=scans / f"{p['object']}_{p['split']}")
     path = snaps.save(scans / f"{p['object']}_{p['split']}.npz")
     return dict(snaps.summary, features_file=str(path.name))
 
 
-def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, scans_dir, width, height, rate_hz,
+def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, width, height, rate_hz,
                   disparity, scan_sec, test_lighting="overhead") -> list:
     jobs = []
     for name in names:
@@ -75,7 +77,7 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, sca
             jobs.append({"object_set": str(object_set), "object": name, "split": split,
                          "seed": seed + s["seed_offset"], "lighting": lighting,
                          "views": train_views if split == "train" else test_views, "X_WC": X_WC,
-                         "scans_dir": str(scans_dir), "width": width, "height": height, "rate_hz": rate_hz,
+                         "width": width, "height": height, "rate_hz": rate_hz,
                          "disparity": disparity, "scan_sec": scan_sec})
     return jobs
 
@@ -117,10 +119,11 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
                              rate_hz=rate_hz)
     X_WC = _hand_eye(out, base, seed)
     jobs = learning_jobs(object_set, names, seed=seed, train_views=train_views, test_views=test_views,
-                         X_WC=X_WC.GetAsMatrix4().tolist(), scans_dir=(out / "scans").resolve(), width=width,
+                         X_WC=X_WC.GetAsMatrix4().tolist(), width=width,
                          height=height, rate_hz=rate_hz, disparity=disparity, scan_sec=scan_sec,
                          test_lighting=test_lighting)
-    lines = run_batch(learning_job, jobs, out / "results.jsonl", progress=progress, **batch)
+    job = functools.partial(learning_job, scans_dir=str((out / "scans").resolve()))
+    lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, **batch)
     failed = [ln["run_id"] for ln in lines if ln.get("error")]
     if failed:
         raise RuntimeError(f"{len(failed)} scan(s) failed: {failed}; see {out / 'results.jsonl'} and rerun to retry")
