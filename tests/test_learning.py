@@ -203,3 +203,16 @@ def test_shared_panel_views_from_faces_yaml():
                      {"face": "shared", "region": "barcode", "azimuth_turns": [0.25, 0.75]}]}
     assert not learning_protocol.shows_only_shared(arc, [1, 0, 0])
     assert learning_protocol.shows_only_shared(arc, [-1, 0, 0])
+
+
+def test_learning_command_rejects_bad_options(tmp_path, capsys):
+    from av_drake.cli import main
+
+    for argv, needle in ((["--only", "no_such_object"], "no_such_object"),
+                         (["--test-lighting", "disco"], "--test-lighting"),
+                         (["--train-views", "10", "--test-views", "1000", "--scan-sec", "10"], "test_views"),
+                         (["--objects", str(tmp_path / "missing.yaml")], "no such object-set file")):
+        with pytest.raises(SystemExit) as exc:
+            main(["experiments", "learning", "--out", str(tmp_path / "o"), *argv])
+        assert exc.value.code == 2
+        assert needle in capsys.readouterr().err
