@@ -26,7 +26,7 @@ from av_drake.paths import builtin_object_set
 ROBOTS = ("ur5", "iiwa")
 #: nominal, and the protocol's dim and extreme side light; low and grazing are for training
 #: views under varied light; overhead is the object-learning scene's second lab light (see
-#: ``lighting_parameters`` in station.py).
+#: ``lighting_parameters`` in lighting.py).
 LIGHTING_PRESETS = ("nominal", "dim", "side", "low", "grazing", "overhead")
 OCCLUDER_SHAPES = ("panel", "cylinder")
 

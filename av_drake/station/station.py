@@ -45,11 +45,9 @@ from pydrake.geometry import (
     ColorRenderCamera,
     DepthRange,
     DepthRenderCamera,
-    LightParameter,
     MakeRenderEngineVtk,
     RenderCameraCore,
     RenderEngineVtkParams,
-    Rgba,
     SceneGraph,
 )
 from pydrake.math import RigidTransform, RotationMatrix
@@ -61,6 +59,7 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from av_drake.paths import models_dir, package_xml
 from av_drake.spatial import look_at
+from av_drake.station.lighting import lighting_parameters
 from av_drake.station.objects import ObjectSpec, load_object_set, mesh_bounds, object_sdf
 from av_drake.station.scenario import Scenario, validate_scenario
 
@@ -100,47 +99,6 @@ ROBOT_SPECS = {
 
 # Fixed camera for the iiwa station, looking at the hand from the front.
 _EXTERNAL_CAMERA_OFFSET = np.array([0.55, 0.0, 0.10])
-
-
-def lighting_parameters(preset: str) -> list:
-    """The RenderEngineVtk lights of a lighting preset (``LIGHTING_PRESETS``)."""
-    if preset == "nominal":
-        return [
-            LightParameter(type="directional", frame="camera", intensity=0.8,
-                           direction=[0.0, 0.0, 1.0], color=Rgba(1, 1, 1)),
-            LightParameter(type="directional", frame="world", intensity=0.4,
-                           direction=[0.3, 0.2, -1.0], color=Rgba(1, 1, 1)),
-        ]
-    if preset == "dim":
-        return [LightParameter(type="directional", frame="camera", intensity=0.15,
-                               direction=[0.0, 0.0, 1.0], color=Rgba(1, 1, 1))]
-    if preset == "side":
-        # Extreme side light: one strong low light grazing from the side, no fill.
-        # (``direction`` is where the light travels: it hits faces whose normal opposes it.)
-        return [LightParameter(type="directional", frame="world", intensity=5.0,
-                               direction=[0.6, 1.0, -0.3], color=Rgba(1, 0.97, 0.9))]
-    # Two further presets for training views under varied light (not the protocol's test
-    # lights): a darker camera light with a weak fill, and a strong grazing light from the
-    # other side than "side".
-    if preset == "low":
-        return [
-            LightParameter(type="directional", frame="camera", intensity=0.3,
-                           direction=[0.0, 0.0, 1.0], color=Rgba(1, 1, 1)),
-            LightParameter(type="directional", frame="world", intensity=0.1,
-                           direction=[0.3, 0.2, -1.0], color=Rgba(1, 1, 1)),
-        ]
-    if preset == "grazing":
-        return [LightParameter(type="directional", frame="world", intensity=3.0,
-                               direction=[-0.8, -0.6, -0.4], color=Rgba(0.95, 0.97, 1))]
-    if preset == "overhead":
-        # A second lab lighting: warm ceiling light from above the robot, a weaker light at the camera.
-        return [
-            LightParameter(type="directional", frame="camera", intensity=0.45,
-                           direction=[0.0, 0.0, 1.0], color=Rgba(1, 1, 1)),
-            LightParameter(type="directional", frame="world", intensity=0.8,
-                           direction=[-0.4, -0.3, -1.0], color=Rgba(1, 0.93, 0.82)),
-        ]
-    raise ValueError(f"unknown lighting preset {preset!r}; use one of nominal, dim, side, low, grazing, overhead")
 
 
 def make_render_camera(camera, *, renderer="vtk"):
