@@ -11,7 +11,7 @@ on a separate calibration set, softmax of their logits; ``fit_platt`` and
 
 Model files as for the bag-of-features model: ``model.json`` (format, version, parameters,
 class names, metadata, SHA-256 of the arrays) + ``arrays.npz`` (``allow_pickle=False``);
-a corrupt or foreign folder raises :class:`~av_drake.perception.bag_of_features.ModelFormatError`.
+a corrupt or foreign folder raises :class:`~av_drake.perception.model_files.ModelFormatError`.
 
 :class:`GaborJetRecognizer` has the output ports of
 :class:`~av_drake.perception.recognizer.Recognizer`; its object region comes from an
@@ -22,7 +22,6 @@ camera that looks at a known viewsphere centre).
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,18 +30,18 @@ from typing import Sequence
 import cv2
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 from pydrake.math import RigidTransform
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
-from av_drake.perception.bag_of_features import ModelFormatError, RecognitionResult, platt_softmax
+from av_drake.perception.bag_of_features import RecognitionResult, platt_softmax
 from av_drake.perception.bof_training import fit_platt
 from av_drake.perception.gabor_jets import GaborJets, GaborParams
-from av_drake.perception.recognizer import RecognizerParams, filter_probabilities
+from av_drake.perception.model_files import ModelFormatError, read_model_files, write_model_files
+from av_drake.perception.recognizer import RecognizerBase, RecognizerParams
 
 FORMAT_NAME = "av_drake.gabor_jet_classifier"
 FORMAT_VERSION = 1
-_JSON_FILE, _ARRAYS_FILE = "model.json", "arrays.npz"
 _ARRAY_NAMES = ("support_vectors", "dual_coef", "intercept", "w_norm", "platt_a", "platt_b")
 
 
@@ -66,9 +65,6 @@ class SvmParams:
         if not 0.0 < self.calib_fraction < 1.0:
             raise ValueError(f"calib_fraction must be in (0, 1), got {self.calib_fraction!r}")
 
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def ellipse_from_mask(mask) -> tuple[np.ndarray, np.ndarray] | None:
@@ -226,46 +222,23 @@ class GaborJetClassifier:
     # ------------------------------------------------------------------ persistence
     def save(self, directory) -> Path:
         """Write ``model.json`` + ``arrays.npz`` into ``directory``; return its path."""
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        arrays_path = out / _ARRAYS_FILE
-        np.savez(arrays_path, **{n: getattr(self, n) for n in _ARRAY_NAMES})
-        doc = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION,
-               "gabor": dataclasses.asdict(self.gabor), "svm": dataclasses.asdict(self.svm),
+        doc = {"gabor": dataclasses.asdict(self.gabor), "svm": dataclasses.asdict(self.svm),
                "class_names": self.class_names, "gamma": self.gamma,
-               "num_features": self.jets.num_features, "arrays_sha256": _sha256(arrays_path),
-               "metadata": self.metadata}
-        (out / _JSON_FILE).write_text(json.dumps(doc, indent=2, sort_keys=True))
-        return out
+               "num_features": self.jets.num_features, "metadata": self.metadata}
+        return write_model_files(directory, format_name=FORMAT_NAME, format_version=FORMAT_VERSION, doc=doc,
+                                 arrays={n: getattr(self, n) for n in _ARRAY_NAMES})
 
     @classmethod
     def load(cls, directory) -> "GaborJetClassifier":
         """Read a model written by :meth:`save`; :class:`ModelFormatError` if corrupt or foreign."""
         folder = Path(directory)
-        json_path, arrays_path = folder / _JSON_FILE, folder / _ARRAYS_FILE
-        if not json_path.is_file():
-            raise ModelFormatError(f"{folder} is not a Gabor-jet model: no {_JSON_FILE}")
+        doc, arrays = read_model_files(folder, format_name=FORMAT_NAME, format_version=FORMAT_VERSION,
+                                       array_names=_ARRAY_NAMES, kind="Gabor-jet")
         try:
-            doc = json.loads(json_path.read_text())
-        except (UnicodeDecodeError, json.JSONDecodeError) as err:
-            raise ModelFormatError(f"{json_path} is corrupt: {err}") from err
-        if not isinstance(doc, dict) or doc.get("format") != FORMAT_NAME:
-            found = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-            raise ModelFormatError(f"{json_path} is not a {FORMAT_NAME} model (format={found!r})")
-        if doc.get("format_version") != FORMAT_VERSION:
-            raise ModelFormatError(f"{json_path} has format_version={doc.get('format_version')!r}; "
-                                   f"this av_drake reads version {FORMAT_VERSION}: retrain the model")
-        if not arrays_path.is_file():
-            raise ModelFormatError(f"{folder} has no {_ARRAYS_FILE}")
-        if _sha256(arrays_path) != doc.get("arrays_sha256"):
-            raise ModelFormatError(f"{arrays_path} is corrupt: its SHA-256 does not match {_JSON_FILE}")
-        try:
-            with np.load(arrays_path, allow_pickle=False) as z:
-                arrays = {n: np.array(z[n]) for n in _ARRAY_NAMES}
             model = cls(gabor=GaborParams(**doc["gabor"]), svm=SvmParams(**doc["svm"]),
                         class_names=doc["class_names"], gamma=doc["gamma"], metadata=doc.get("metadata", {}),
                         **arrays)
-        except (KeyError, TypeError, ValueError, OSError) as err:
+        except (KeyError, TypeError, ValueError) as err:
             raise ModelFormatError(f"{folder} is corrupt or incompatible: {err}") from err
         if doc.get("num_features") != model.jets.num_features:
             raise ModelFormatError(f"{folder}: num_features={doc.get('num_features')!r}, the grid gives "
@@ -356,7 +329,7 @@ class DepthObjectRegion(LeafSystem):
         output.set_value(image)
 
 
-class GaborJetRecognizer(LeafSystem):
+class GaborJetRecognizer(RecognizerBase):
     """Recognises the object in its region of the camera image at a fixed rate.
 
     .. pydrake_system::
@@ -383,49 +356,20 @@ class GaborJetRecognizer(LeafSystem):
     """
 
     def __init__(self, model: GaborJetClassifier, params: RecognizerParams | None = None, **overrides):
-        super().__init__()
         if not isinstance(model, GaborJetClassifier):
             raise ValueError(f"model must be a GaborJetClassifier, got {type(model).__name__}")
-        self.params = dataclasses.replace(params or RecognizerParams(), **overrides)
+        super().__init__(model.class_names, params, **overrides)
         self._model = model
-        self.class_names = list(model.class_names)
-        k = model.num_classes
-        self._slices = {"probabilities": slice(0, k), "raw_probabilities": slice(k, 2 * k),
-                        "scores": slice(2 * k, 3 * k), "best_class": slice(3 * k, 3 * k + 1),
-                        "f_g": slice(3 * k + 1, 3 * k + 2), "num_features": slice(3 * k + 2, 3 * k + 3)}
-        self._initialised_index = 3 * k + 3
-        empty = model.no_object_result()
-        self._state_index = self.DeclareDiscreteState(self._state_vector(empty, empty.probabilities, False))
-        w, h = self.params.width, self.params.height
-        self._color = self.DeclareAbstractInputPort(
-            "color_image", Value(ImageRgba8U(w, h) if w else ImageRgba8U()))
-        self._mask = self.DeclareAbstractInputPort(
-            "object_mask", Value(ImageGrey8U(w, h) if w else ImageGrey8U()))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.params.period_sec, 0.0, self._update)
-        for name, sl in self._slices.items():
-            self.DeclareVectorOutputPort(name, sl.stop - sl.start, self._make_output(sl),
-                                         prerequisites_of_calc={self.xd_ticket()})
+        self._color = self.DeclareAbstractInputPort("color_image", self._image_model(ImageRgba8U))
+        self._mask = self.DeclareAbstractInputPort("object_mask", self._image_model(ImageGrey8U))
+        self._declare_outputs(model.no_object_result())
 
-    def _state_vector(self, result: RecognitionResult, filtered, initialised: bool):
-        best = int(np.argmax(filtered))
-        return np.concatenate([filtered, result.probabilities, result.scores,
-                               [best, float(result.scores[best]), result.num_features, float(initialised)]])
-
-    def _update(self, context, discrete_state):
-        image = self._color.Eval(context).data
+    def _recognize(self, context) -> RecognitionResult:
+        color = self._color.Eval(context)
+        self._check_size("color_image", color)
+        image = color.data
         mask = self._mask.Eval(context).data[..., 0]
         if mask.shape != image.shape[:2]:
             raise ValueError(f"object_mask is {mask.shape[::-1]}, color_image {image.shape[1::-1]} (width, height)")
         ellipse = ellipse_from_mask(mask)
-        result = self._model.no_object_result() if ellipse is None else self._model.predict(image, *ellipse)
-        x = context.get_discrete_state(self._state_index).get_value()
-        filtered = filter_probabilities(x[self._slices["probabilities"]], result.probabilities,
-                                        self.params.filter_gain, bool(x[self._initialised_index]))
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            self._state_vector(result, filtered, True))
-
-    def _make_output(self, sl: slice):
-        def calc(context, output: BasicVector):
-            output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[sl])
-
-        return calc
+        return self._model.no_object_result() if ellipse is None else self._model.predict(image, *ellipse)

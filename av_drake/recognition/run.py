@@ -9,10 +9,27 @@ from pydrake.systems.framework import EventStatus
 from av_drake.experiment_common import (
     finish_run_folder, logged_trajectory, start_run_folder, timing_and_search_summary, write_summary,
     write_trajectory_csv)
-from av_drake.perception.bag_of_features import BagOfFeatures
 from av_drake.recognition.loop import (
     TRAJECTORY_COLUMNS, RecognitionLoop, RecognitionParams, build_recognition_loop)
+from av_drake.spatial import steps_outside_workspace
 from av_drake.station import Scenario
+
+
+def steps_past_bound(trajectory, center, params: RecognitionParams) -> int:
+    """Control steps whose *measured* camera position lies outside the workspace bounds.
+
+    ``trajectory`` (N, len(TRAJECTORY_COLUMNS)): the logged rows (the camera position
+    ``x y z`` comes from the RgbdSensor's pose, not from the desired pose); the bounds are
+    the barrier's: elevation in ``params.elevation_limits_deg`` and azimuth within
+    ``params.azimuth_half_range_deg`` of ``params.initial_azimuth_deg``.
+    """
+    t = np.asarray(trajectory, float)
+    if t.shape[0] == 0:
+        return 0
+    cols = [TRAJECTORY_COLUMNS.index(c) for c in ("x", "y", "z")]
+    az0, half = params.initial_azimuth_deg, params.azimuth_half_range_deg
+    return steps_outside_workspace(t[:, cols], center, np.deg2rad(params.elevation_limits_deg),
+                                   np.deg2rad((az0 - half, az0 + half)))
 
 
 def _prime_recognizer(loop: RecognitionLoop, context):
@@ -77,15 +94,20 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams):
         correct_final=bool(final_guess == loop.true_class),
         final_best_class=names[best_end],
         final_p_best=float(p_end[best_end]),
+        steps_past_bound=steps_past_bound(trajectory, loop.center, params),
         **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
                                     seed=loop.station.scenario.seed),
     )
     return summary, trajectory, simulator
 
 
-def run_recognition(scenario: Scenario, params: RecognitionParams, model: BagOfFeatures, *,
+def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
                     out_dir=None, meshcat=None, html=None) -> dict:
-    """One active-recognition run; with ``out_dir``, write the run folder. Returns the summary."""
+    """One active-recognition run; with ``out_dir``, write the run folder. Returns the summary.
+
+    ``model`` is of the kind ``params.recognizer`` names (see :func:`build_recognition_loop`);
+    the summary's ``recognizer`` says which.
+    """
     loop = build_recognition_loop(scenario, params, model, meshcat=meshcat)
     out, recording = start_run_folder(out_dir, loop.diagram, meshcat=meshcat, visualizer=loop.station.visualizer,
                                       html=html)
@@ -97,6 +119,7 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model: BagOfF
         occlusion=bool(scenario.occluder.enabled),
         lighting=scenario.lighting,
         optimizer=params.optimizer,
+        recognizer=params.recognizer,
         seed=scenario.seed,
         **summary,
     )
