@@ -1,0 +1,106 @@
+"""examples/learn_then_recognize.py (issue #12): the iiwa learns, the UR5 recognises with what it learned.
+
+A shortened run: the built-in set's first three objects (by position), small images, few
+snapshots, short scans and a few simulated seconds of recognition.
+"""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from av_drake.paths import builtin_object_set
+from av_drake.recognition.loop import RecognitionParams
+from av_drake.recognition.recognizers import load_recognizer_model
+from av_drake.recognition.run import run_recognition
+from av_drake.station import Scenario, load_object_set
+from av_drake.station.scenario import CameraParams
+
+ROOT = Path(__file__).resolve().parents[1]
+W, H = 160, 120
+ROW_KEYS = {"object", "learned_snapshots", "learning_accuracy", "platform_angle_deg", "initial_p_true",
+            "final_p_true", "max_p_true", "reached_95", "final_guess", "correct_final", "recognizer"}
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("learn_then_recognize", ROOT / "examples" / "learn_then_recognize.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def example():
+    return _example()
+
+
+@pytest.fixture(scope="module")
+def names():
+    return [s.name for s in load_object_set(builtin_object_set())][:3]
+
+
+@pytest.fixture(scope="module")
+def result(example, tmp_path_factory):
+    out = tmp_path_factory.mktemp("l2r") / "run"
+    assert example.main(["--first", "3", "--out", str(out), "--width", str(W), "--height", str(H),
+                         "--train-views", "12", "--test-views", "8", "--scan-sec", "4", "--rate", "4",
+                         "--duration", "4", "--no-progress"]) == 0
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def test_both_run_folders_and_the_summary_are_written(result, names):
+    out, summary = result
+    assert (out / "summary.md").is_file()
+    for f in ("results.jsonl", "table.md", "results.json", "classifier_em/model.json"):
+        assert (out / "learning" / f).is_file(), f
+    assert [r["object"] for r in summary["objects"]] == names
+    for row in summary["objects"]:
+        assert ROW_KEYS <= set(row), ROW_KEYS - set(row)
+        run_dir = out / "recognition" / row["object"]
+        for f in ("summary.json", "trajectory.csv", "probability.png", "diagram.dot"):
+            assert (run_dir / f).is_file(), (row["object"], f)
+        assert row["learned_snapshots"] > 0 and 0.0 <= row["learning_accuracy"] <= 1.0
+        assert 0.0 <= row["initial_p_true"] <= 1.0 and 0.0 <= row["final_p_true"] <= 1.0
+        assert row["max_p_true"] >= max(row["initial_p_true"], row["final_p_true"]) - 1e-9
+        assert row["object"] in (out / "summary.md").read_text()
+    em = summary["learning"]["em"]
+    assert em["correct"] + em["errors"] > 0 and em["rate"] is not None
+
+
+def test_recognition_runs_used_the_learned_gabor_model(result, names):
+    out, summary = result
+    model_dir = out / "learning" / "classifier_em"
+    assert Path(summary["model_dir"]) == model_dir
+    model = load_recognizer_model("gabor", model_dir)
+    assert list(model.class_names) == names  # learned on exactly the chosen objects
+    for row in summary["objects"]:
+        run = json.loads((out / "recognition" / row["object"] / "summary.json").read_text())
+        assert run["recognizer"] == "gabor" and run["true_class"] == row["object"]
+        assert "GaborJetRecognizer" in (out / "recognition" / row["object"] / "diagram.dot").read_text()
+        # the same scene's initial view through the learned model gives the run's initial p_true
+        scenario = Scenario(object_set=run["object_set"], object=run["object"],
+                            platform_angle_deg=run["platform_angle_deg"], seed=run["seed"],
+                            camera=CameraParams(width=W, height=H))
+        again = run_recognition(scenario, RecognitionParams(optimizer="passive", recognizer="gabor"), model)
+        assert again["initial_p_true"] == pytest.approx(run["initial_p_true"], abs=1e-9)
+
+
+def test_the_correct_class_probability_rises_from_the_initial_view_in_a_run(result):
+    _, summary = result
+    rows = summary["objects"]
+    print([(r["object"], r["initial_p_true"], r["final_p_true"], r["max_p_true"]) for r in rows])
+    assert any(r["final_p_true"] > r["initial_p_true"] for r in rows)
+    assert summary["recognition"]["p_true_rose"] == sum(r["final_p_true"] > r["initial_p_true"] for r in rows)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--only", "no_such_object"], "no_such_object"),
+    (["--first", "1"], "at least 2 objects"),
+    (["--objects", "/nonexistent/set.yaml"], "/nonexistent/set.yaml"),
+])
+def test_bad_options_are_named_before_anything_runs(example, tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit):
+        example.main(argv + ["--out", str(tmp_path / "out")])
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
