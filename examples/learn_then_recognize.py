@@ -3,6 +3,7 @@
     python examples/learn_then_recognize.py [--objects FILE] [--only NAMES | --first N]
         [--out DIR] [--seed N] [--train-views N] [--test-views N] [--scan-sec S]
         [--width W] [--height H] [--rate HZ] [--disparity sgbm|depth] [--duration S]
+        [--transfer-views N]
 
 Neither paper does this; it is what their two halves ask for (issue #12):
 
@@ -25,12 +26,15 @@ example ends in minutes; raise ``--train-views``, ``--test-views``, ``--scan-sec
 
     learning/          the learning protocol's folder (results.jsonl, table.md, classifier_em/, ...)
     recognition/NAME/  one recognition run folder per object (summary.json, trajectory.csv, plots)
-    summary.json, summary.md   per object: learned snapshots, learning accuracy, initial and
-                               final correct-class probability, reached 95%, final guess
+    summary.json, summary.md   per object: learned snapshots, learning accuracy, accuracy on
+                               rendered UR5 views, initial, final and highest correct-class
+                               probability, reached 95%, final guess
 
 The classifier was learned from the iiwa's camera (its distance, its light, the object in
 a hand); the UR5 sees the object standing on a platform from its viewsphere, so how well
-the learned model transfers is what the summary measures, not something assumed.
+the learned model transfers is what the summary measures, not something assumed: besides
+the runs, the classifier's accuracy on ``--transfer-views`` rendered UR5 views per object
+(the views and depth region of ``av-drake train-recognizer --recognizer gabor``'s held-out test).
 """
 
 from __future__ import annotations
@@ -89,6 +93,9 @@ def make_parser() -> argparse.ArgumentParser:
                         help="iiwa: stereo matching (default) or the depth-image shortcut f B / Z")
     parser.add_argument("--duration", type=_positive_float, default=30.0,
                         help="time budget of each recognition run (simulated s)")
+    parser.add_argument("--transfer-views", type=int, default=20,
+                        help="rendered UR5 views per object on which the learned classifier's accuracy is "
+                             "measured (the transfer from the iiwa's camera; 0: skip)")
     parser.add_argument("--no-progress", action="store_true")
     return parser
 
@@ -110,6 +117,33 @@ def chosen_objects(object_set: Path, only, first: int) -> list:
 def platform_angles(seed: int, count: int) -> list:
     """``count`` platform angles (deg, whole degrees in [0, 360)) drawn with ``seed``."""
     return [float(a) for a in np.floor(np.random.default_rng(seed).uniform(0.0, 360.0, count))]
+
+
+def transfer_accuracy(model, object_set: Path, names, camera: CameraParams, views: int, seed: int) -> dict:
+    """The classifier's accuracy on ``views`` rendered UR5 views per object (the views and
+    depth region of ``train-recognizer --recognizer gabor``'s held-out test, drawn with ``seed``).
+
+    Returns ``{"views", "accuracy", "per_object": {name: accuracy}, "confusion": (C, C) list}``
+    (rows: true class, columns: predicted), the classes being ``names`` in the model's order.
+    """
+    import dataclasses as dc
+
+    from av_drake.recognition.gabor_training import default_sampling, view_features
+    from av_drake.recognition.training import training_views
+
+    sampling = dc.replace(default_sampling(), width=camera.width, height=camera.height, fov_y_deg=camera.fov_y_deg)
+    classes = list(model.class_names)
+    confusion = np.zeros((len(classes), len(classes)), int)
+    for _, label, renderer, X_WC in training_views(object_set, names, sampling, seed, {"test": views},
+                                                   (np.zeros(0), np.zeros(0))):
+        f = view_features(renderer, X_WC, sampling, model.jets)
+        f = np.zeros(model.jets.num_features, np.float32) if f is None else f.astype(np.float32)
+        guess = int(np.argmax(model.decision_function(f[None])[0]))
+        confusion[classes.index(names[label]), guess] += 1
+    n = confusion.sum(axis=1)
+    return {"views": int(n.sum()), "accuracy": float(np.trace(confusion) / n.sum()),
+            "per_object": {c: float(confusion[i, i] / n[i]) for i, c in enumerate(classes) if n[i]},
+            "confusion": confusion.tolist()}
 
 
 def _p_true_column(run_dir: Path) -> np.ndarray:
@@ -161,13 +195,20 @@ def format_summary(summary: dict) -> str:
              f"Object set `{summary['object_set']}`; model `{summary['model_dir']}` "
              f"(Gabor-jet SVM learned on the iiwa from EM-segmented snapshots).", "",
              f"Learning accuracy on the held-out scans (another grasp, another light): "
-             f"{_fmt(em['rate'], '{:.1f}%')} ({em['correct']} of {em['correct'] + em['errors']} snapshots).", "",
-             "| object | learned snapshots | learning accuracy | platform angle | p_true initial | p_true final "
-             "| p_true max | reached 95% | final guess |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             f"{_fmt(em['rate'], '{:.1f}%')} ({em['correct']} of {em['correct'] + em['errors']} snapshots)."]
+    transfer = summary.get("transfer")
+    if transfer:
+        lines += ["", f"On {transfer['views']} rendered UR5 views (the wrist camera's viewsphere, depth region; "
+                      f"chance {100.0 / len(summary['objects']):.0f}%) the same classifier is right on "
+                      f"{100 * transfer['accuracy']:.1f}%: the transfer from the iiwa's camera."]
+    lines += ["",
+             "| object | learned snapshots | learning accuracy | UR5 views accuracy | platform angle | p_true initial "
+             "| p_true final | p_true max | reached 95% | final guess |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in summary["objects"]:
         lines.append(f"| {r['object']} | {_fmt(r['learned_snapshots'], '{}')} | "
-                     f"{_fmt(r['learning_accuracy'], '{:.2f}')} | {r['platform_angle_deg']:.0f} | "
+                     f"{_fmt(r['learning_accuracy'], '{:.2f}')} | {_fmt(r.get('transfer_accuracy'), '{:.2f}')} | "
+                     f"{r['platform_angle_deg']:.0f} | "
                      f"{_fmt(r['initial_p_true'])} | {_fmt(r['final_p_true'])} | {_fmt(r['max_p_true'])} | "
                      f"{'yes' if r['reached_95'] else 'no'} | {r['final_guess']} "
                      f"({'correct' if r['correct_final'] else 'wrong'}) |")
@@ -188,6 +229,8 @@ def run(args) -> dict:
                              camera=camera) for i, (n, a) in enumerate(zip(names, angles))}
     for scenario in scenarios.values():
         validate_scenario(scenario)
+    if args.transfer_views < 0:
+        raise ValueError(f"--transfer-views must be >= 0, got {args.transfer_views}")
     params = recognition_params("nn_esc", "gabor", args.duration)
     out = make_out_dir(args.out)
     learning_dir, recognition_dir = out / "learning", out / "recognition"
@@ -205,6 +248,10 @@ def run(args) -> dict:
         print(f"{name}: p_true {r['initial_p_true']:.2f} at the initial view, final guess {r['final_guess']} "
               f"({'correct' if r['correct_final'] else 'wrong'}), 95% reached: {r['stopped_at_95']}")
     rows = object_rows(names, learning, learning_dir, runs, recognition_dir)
+    transfer = (transfer_accuracy(model, object_set, names, camera, args.transfer_views, args.seed)
+                if args.transfer_views else None)
+    for row in rows:
+        row["transfer_accuracy"] = transfer["per_object"].get(row["object"]) if transfer else None
     summary = {
         "object_set": str(object_set),
         "model_dir": str(model_dir),
@@ -213,6 +260,7 @@ def run(args) -> dict:
         "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
         "learning": {"em": learning["rows"]["em"], "label_image": learning["rows"]["label_image"],
                      "segmentation_iou": learning["segmentation_iou"]},
+        "transfer": transfer,
         "recognition": {"runs": len(rows), "correct_final": sum(r["correct_final"] for r in rows),
                         "reached_95": sum(bool(r["reached_95"]) for r in rows),
                         "p_true_rose": sum(r["final_p_true"] > r["initial_p_true"] for r in rows)},

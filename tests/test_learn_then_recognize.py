@@ -45,7 +45,7 @@ def result(example, tmp_path_factory):
     out = tmp_path_factory.mktemp("l2r") / "run"
     assert example.main(["--first", "3", "--out", str(out), "--width", str(W), "--height", str(H),
                          "--train-views", "12", "--test-views", "8", "--scan-sec", "4", "--rate", "4",
-                         "--duration", "4", "--no-progress"]) == 0
+                         "--duration", "4", "--transfer-views", "4", "--no-progress"]) == 0
     return out, json.loads((out / "summary.json").read_text())
 
 
@@ -66,6 +66,12 @@ def test_both_run_folders_and_the_summary_are_written(result, names):
         assert row["object"] in (out / "summary.md").read_text()
     em = summary["learning"]["em"]
     assert em["correct"] + em["errors"] > 0 and em["rate"] is not None
+    transfer = summary["transfer"]
+    confusion = transfer["confusion"]
+    assert transfer["views"] == 4 * len(names) == sum(map(sum, confusion))
+    assert [sum(row) for row in confusion] == [4] * len(names)
+    assert transfer["accuracy"] == pytest.approx(sum(confusion[i][i] for i in range(len(names))) / (4 * len(names)))
+    assert [r["transfer_accuracy"] for r in summary["objects"]] == [transfer["per_object"][n] for n in names]
 
 
 def test_recognition_runs_used_the_learned_gabor_model(result, names):
@@ -98,6 +104,7 @@ def test_the_correct_class_probability_rises_from_the_initial_view_in_a_run(resu
     (["--only", "no_such_object"], "no_such_object"),
     (["--first", "1"], "at least 2 objects"),
     (["--objects", "/nonexistent/set.yaml"], "/nonexistent/set.yaml"),
+    (["--transfer-views", "-1"], "--transfer-views"),
 ])
 def test_bad_options_are_named_before_anything_runs(example, tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
