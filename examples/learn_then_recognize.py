@@ -3,7 +3,7 @@
     python examples/learn_then_recognize.py [--objects FILE] [--only NAMES | --first N]
         [--out DIR] [--seed N] [--train-views N] [--test-views N] [--scan-sec S]
         [--width W] [--height H] [--rate HZ] [--disparity sgbm|depth] [--duration S]
-        [--transfer-views N]
+        [--transfer-views N] [--compare-model DIR]
 
 Neither paper does this; it is what their two halves ask for (issue #12):
 
@@ -96,6 +96,9 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--transfer-views", type=int, default=20,
                         help="rendered UR5 views per object on which the learned classifier's accuracy is "
                              "measured (the transfer from the iiwa's camera; 0: skip)")
+    parser.add_argument("--compare-model", type=Path, default=None,
+                        help="another Gabor-jet model folder (e.g. av-drake train-recognizer --recognizer gabor "
+                             "--seed 1: rendered UR5 views, another seed than --seed) measured on the same UR5 views")
     parser.add_argument("--no-progress", action="store_true")
     return parser
 
@@ -201,6 +204,9 @@ def format_summary(summary: dict) -> str:
         lines += ["", f"On {transfer['views']} rendered UR5 views (the wrist camera's viewsphere, depth region; "
                       f"chance {100.0 / len(summary['objects']):.0f}%) the same classifier is right on "
                       f"{100 * transfer['accuracy']:.1f}%: the transfer from the iiwa's camera."]
+    other = summary.get("transfer_compare_model")
+    if other:
+        lines += ["", f"The model `{other['model_dir']}` is right on {100 * other['accuracy']:.1f}% of the same views."]
     lines += ["",
              "| object | learned snapshots | learning accuracy | UR5 views accuracy | platform angle | p_true initial "
              "| p_true final | p_true max | reached 95% | final guess |",
@@ -232,6 +238,14 @@ def run(args) -> dict:
     if args.transfer_views < 0:
         raise ValueError(f"--transfer-views must be >= 0, got {args.transfer_views}")
     params = recognition_params("nn_esc", "gabor", args.duration)
+    compare = None
+    if args.compare_model is not None:
+        compare = load_recognizer_model("gabor", check_model_dir("gabor", args.compare_model, "--compare-model"))
+        missing = sorted(set(names) - set(compare.class_names))
+        if missing:
+            raise ValueError(f"--compare-model {args.compare_model} does not know {missing}")
+        if not args.transfer_views:
+            raise ValueError("--compare-model needs --transfer-views > 0")
     out = make_out_dir(args.out)
     learning_dir, recognition_dir = out / "learning", out / "recognition"
 
@@ -261,6 +275,9 @@ def run(args) -> dict:
         "learning": {"em": learning["rows"]["em"], "label_image": learning["rows"]["label_image"],
                      "segmentation_iou": learning["segmentation_iou"]},
         "transfer": transfer,
+        "transfer_compare_model": (dict(transfer_accuracy(compare, object_set, names, camera, args.transfer_views,
+                                                          args.seed), model_dir=str(args.compare_model))
+                                   if compare is not None else None),
         "recognition": {"runs": len(rows), "correct_final": sum(r["correct_final"] for r in rows),
                         "reached_95": sum(bool(r["reached_95"]) for r in rows),
                         "p_true_rose": sum(r["final_p_true"] > r["initial_p_true"] for r in rows)},

@@ -92,6 +92,14 @@ def test_recognition_runs_used_the_learned_gabor_model(result, names):
         assert again["initial_p_true"] == pytest.approx(run["initial_p_true"], abs=1e-9)
 
 
+def test_transfer_accuracy_is_reproduced_from_the_model_folder(example, result, names):
+    out, summary = result
+    model = load_recognizer_model("gabor", out / "learning" / "classifier_em")
+    again = example.transfer_accuracy(model, Path(summary["object_set"]), names, CameraParams(width=W, height=H),
+                                      4, 0)
+    assert again == summary["transfer"]
+
+
 def test_the_correct_class_probability_rises_from_the_initial_view_in_a_run(result):
     _, summary = result
     rows = summary["objects"]
@@ -105,6 +113,7 @@ def test_the_correct_class_probability_rises_from_the_initial_view_in_a_run(resu
     (["--first", "1"], "at least 2 objects"),
     (["--objects", "/nonexistent/set.yaml"], "/nonexistent/set.yaml"),
     (["--transfer-views", "-1"], "--transfer-views"),
+    (["--compare-model", "/nonexistent/model"], "--compare-model /nonexistent/model"),
 ])
 def test_bad_options_are_named_before_anything_runs(example, tmp_path, capsys, argv, message):
     with pytest.raises(SystemExit):
