@@ -58,6 +58,9 @@ from av_drake.station.scenario import CameraParams
 
 #: The learning protocol's classifier trained on the EM-segmented views (learning by manipulation).
 MODEL_FOLDER = "classifier_em"
+#: A run "raised" the correct class's probability when it ended more than this above the
+#: initial view's (trajectory.csv keeps 6 significant digits; a tie is not a rise).
+RISE_MARGIN = 0.01
 
 
 def _positive_int(text):
@@ -220,8 +223,8 @@ def format_summary(summary: dict) -> str:
                      f"({'correct' if r['correct_final'] else 'wrong'}) |")
     lines += ["", f"Recognition: {summary['recognition']['correct_final']} of {len(summary['objects'])} final "
                   f"guesses correct, {summary['recognition']['reached_95']} reached 95%, "
-                  f"{summary['recognition']['p_true_rose']} ended with a higher correct-class probability "
-                  "than at the initial view."]
+                  f"{summary['recognition']['p_true_rose']} ended with the correct class's probability more than "
+                  f"{RISE_MARGIN} above the initial view's."]
     return "\n".join(lines) + "\n"
 
 
@@ -280,7 +283,7 @@ def run(args) -> dict:
                                    if compare is not None else None),
         "recognition": {"runs": len(rows), "correct_final": sum(r["correct_final"] for r in rows),
                         "reached_95": sum(bool(r["reached_95"]) for r in rows),
-                        "p_true_rose": sum(r["final_p_true"] > r["initial_p_true"] for r in rows)},
+                        "p_true_rose": sum(r["final_p_true"] > r["initial_p_true"] + RISE_MARGIN for r in rows)},
         "objects": rows,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

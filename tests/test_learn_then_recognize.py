@@ -100,12 +100,13 @@ def test_transfer_accuracy_is_reproduced_from_the_model_folder(example, result, 
     assert again == summary["transfer"]
 
 
-def test_the_correct_class_probability_rises_from_the_initial_view_in_a_run(result):
+def test_the_correct_class_probability_rises_from_the_initial_view_in_a_run(example, result):
     _, summary = result
     rows = summary["objects"]
     print([(r["object"], r["initial_p_true"], r["final_p_true"], r["max_p_true"]) for r in rows])
-    assert any(r["final_p_true"] > r["initial_p_true"] for r in rows)
-    assert summary["recognition"]["p_true_rose"] == sum(r["final_p_true"] > r["initial_p_true"] for r in rows)
+    rose = [r["final_p_true"] > r["initial_p_true"] + example.RISE_MARGIN for r in rows]
+    assert any(rose)
+    assert summary["recognition"]["p_true_rose"] == sum(rose)
 
 
 @pytest.mark.parametrize("argv, message", [
