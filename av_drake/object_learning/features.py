@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageLabel16I
+
+from av_drake.object_learning.plant_scratch import declare_scratch_plant_context
 
 
 def label_feature(label, object_label: int) -> np.ndarray:
@@ -89,11 +91,7 @@ class ProjectedObjectFeature(LeafSystem):
         self._size = (width, height)
         self._extent = float(extent)
         self._q = self.DeclareVectorInputPort("robot_position", plant.num_positions())
-        self._plant_context = self.DeclareCacheEntry(
-            description="scratch plant context",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
-                                         calc=lambda c, v: None),
-            prerequisites_of_calc={self.nothing_ticket()})
+        self._plant_context = declare_scratch_plant_context(self, plant)
         self.DeclareVectorOutputPort("object_feature", 4, self._calc)
 
     def _calc(self, context, output):

@@ -23,26 +23,15 @@ hand colour model (eq. 11) explains it.  :func:`hand_mask` projects it for learn
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import AbstractValue, Value
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.common.value import Value
+from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
+from av_drake.object_learning.plant_scratch import declare_scratch_plant_context
 from av_drake.object_learning.robot_geometry import (
     depth_arm_mask, depth_image, posed_shapes, project_shapes, robot_shapes)
 from av_drake.perception.em_segmenter import EmSegmenter
 from av_drake.perception.stereo import SgbmParams, compute_disparity, disparity_from_depth
-
-
-class _PlantScratch:
-    """A plant context in a cache entry, for forward kinematics inside a system."""
-
-    def declare(self, system, plant):
-        self._plant = plant
-        return system.DeclareCacheEntry(
-            description="scratch plant context",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
-                                         calc=lambda c, v: None),
-            prerequisites_of_calc={system.nothing_ticket()})
 
 
 class ArmMaskProjector(LeafSystem):
@@ -73,7 +62,7 @@ class ArmMaskProjector(LeafSystem):
         self._fb, self._dilate, self._margin = stereo_fb, int(dilate_px), float(disparity_margin_px)
         self._q = self.DeclareVectorInputPort("robot_position", self._plant.num_positions())
         self._disp = self.DeclareAbstractInputPort("disparity", Value(ImageDepth32F(*self._size)))
-        self._scratch = _PlantScratch().declare(self, self._plant)
+        self._scratch = declare_scratch_plant_context(self, self._plant)
         self.DeclareAbstractOutputPort("arm_mask", lambda: Value(ImageGrey8U(*self._size)), self._calc)
 
     def mask(self, q, disparity=None) -> np.ndarray:

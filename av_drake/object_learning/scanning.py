@@ -31,8 +31,10 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
+
+from av_drake.object_learning.plant_scratch import declare_scratch_plant_context
+
 
 # State layout of ScanSupervisor / scan_step.
 _SIGN = slice(0, 2)
@@ -259,11 +261,7 @@ class ViewDirectionEstimate(LeafSystem):
         self._frame = grasp_frame
         self._p_WC = X_WC_estimate.translation().copy()
         self._q = self.DeclareVectorInputPort("robot_position", plant.num_positions())
-        self._plant_context = self.DeclareCacheEntry(
-            description="scratch plant context",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(plant.CreateDefaultContext()),
-                                         calc=lambda c, v: None),
-            prerequisites_of_calc={self.nothing_ticket()})
+        self._plant_context = declare_scratch_plant_context(self, plant)
         self.DeclareVectorOutputPort("view_direction", 3, self._calc)
 
     def _calc(self, context, output):
