@@ -6,6 +6,7 @@ factory for :func:`av_drake.motion.esc_search.add_esc_search`, matplotlib's head
 backend, and the end of a protocol batch.
 """
 
+import argparse
 import csv
 import dataclasses as dc
 import json
@@ -65,6 +66,30 @@ def check_positive_seconds(flag: str, value) -> float:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
         raise ValueError(f"{flag} must be a positive number of seconds, got {value!r}")
     return float(value)
+
+
+def non_negative_int(text) -> int:
+    """argparse ``type=``: an integer >= 0."""
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
+def positive_int(text) -> int:
+    """argparse ``type=``: an integer >= 1."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def positive_float(text) -> float:
+    """argparse ``type=``: a finite number > 0."""
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
 
 
 def make_out_dir(path, flag: str = "--out") -> Path:

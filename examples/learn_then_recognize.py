@@ -47,7 +47,8 @@ from pathlib import Path
 
 import numpy as np
 
-from av_drake.experiment_common import check_object_names, make_out_dir, resolve_object_set
+from av_drake.experiment_common import (
+    check_object_names, make_out_dir, positive_float, positive_int, resolve_object_set)
 from av_drake.object_learning.learning_protocol import run_learning_protocol
 from av_drake.paths import builtin_object_set
 from av_drake.recognition.protocol import recognition_params
@@ -63,38 +64,24 @@ MODEL_FOLDER = "classifier_em"
 RISE_MARGIN = 0.01
 
 
-def _positive_int(text):
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
-def _positive_float(text):
-    value = float(text)
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
-
-
 def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--objects", default=None, help="object-set YAML (default: the built-in set)")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="learn these objects of the set")
-    parser.add_argument("--first", type=_positive_int, default=3,
+    parser.add_argument("--first", type=positive_int, default=3,
                         help="without --only: the set's first N objects (default 3; at least 2)")
     parser.add_argument("--out", type=Path, default=Path("runs/learn_then_recognize"), help="output folder")
     parser.add_argument("--seed", type=int, default=0,
                         help="seeds the grasps, the platform angles and the initial search directions")
-    parser.add_argument("--train-views", type=_positive_int, default=24, help="training snapshots per object")
-    parser.add_argument("--test-views", type=_positive_int, default=24, help="held-out test snapshots per object")
-    parser.add_argument("--scan-sec", type=_positive_float, default=12.0, help="length of each scan (s)")
-    parser.add_argument("--width", type=_positive_int, default=320, help="camera width of both stations (px)")
-    parser.add_argument("--height", type=_positive_int, default=240, help="camera height of both stations (px)")
-    parser.add_argument("--rate", type=_positive_float, default=5.0, help="iiwa camera and segmenter rate (Hz)")
+    parser.add_argument("--train-views", type=positive_int, default=24, help="training snapshots per object")
+    parser.add_argument("--test-views", type=positive_int, default=24, help="held-out test snapshots per object")
+    parser.add_argument("--scan-sec", type=positive_float, default=12.0, help="length of each scan (s)")
+    parser.add_argument("--width", type=positive_int, default=320, help="camera width of both stations (px)")
+    parser.add_argument("--height", type=positive_int, default=240, help="camera height of both stations (px)")
+    parser.add_argument("--rate", type=positive_float, default=5.0, help="iiwa camera and segmenter rate (Hz)")
     parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",
                         help="iiwa: stereo matching (default) or the depth-image shortcut f B / Z")
-    parser.add_argument("--duration", type=_positive_float, default=30.0,
+    parser.add_argument("--duration", type=positive_float, default=30.0,
                         help="time budget of each recognition run (simulated s)")
     parser.add_argument("--transfer-views", type=int, default=20,
                         help="rendered UR5 views per object on which the learned classifier's accuracy is "

@@ -12,19 +12,13 @@ import argparse
 import json
 from pathlib import Path
 
+from av_drake.experiment_common import non_negative_int, positive_int
 from av_drake.station.scenario import CameraParams, Scenario, validate_scenario
-
-
-def _non_negative_int(text):
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
 
 
 def _add_common(parser):
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--seed", type=_non_negative_int, default=0,
+    parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="seed of the grasp pose and of the calibration motion")
     parser.add_argument("--objects", default=None, help="object-set YAML (default: the built-in set)")
     parser.add_argument("--object", default="", help="object name in the set (default: its first)")
@@ -158,25 +152,18 @@ def scan_run_from_args(args) -> dict:
     return summary
 
 
-def _positive_int(text):
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
-
-
 def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     from av_drake.batch.runner import add_batch_arguments
 
     parser.add_argument("--out", required=True, help="output folder (resumable)")
     parser.add_argument("--objects", default=None, help="object-set YAML (default: the built-in set)")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="only these objects of the set")
-    parser.add_argument("--seed", type=_non_negative_int, default=0,
+    parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="grasp seed of the training scans (the test scans use seed + 1)")
-    parser.add_argument("--train-views", type=_positive_int, default=104, help="snapshots per object for training")
-    parser.add_argument("--test-views", type=_positive_int, default=552, help="snapshots per object for testing")
-    parser.add_argument("--width", type=_positive_int, default=320, help="camera width (px)")
-    parser.add_argument("--height", type=_positive_int, default=240, help="camera height (px)")
+    parser.add_argument("--train-views", type=positive_int, default=104, help="snapshots per object for training")
+    parser.add_argument("--test-views", type=positive_int, default=552, help="snapshots per object for testing")
+    parser.add_argument("--width", type=positive_int, default=320, help="camera width (px)")
+    parser.add_argument("--height", type=positive_int, default=240, help="camera height (px)")
     parser.add_argument("--rate", type=float, default=10.0, help="camera and segmenter rate (Hz)")
     parser.add_argument("--scan-sec", type=float, default=60.0, help="length of each scan after centring (s)")
     parser.add_argument("--test-lighting", default="overhead",
