@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from av_drake.control.objective import ObjectiveValue, interval_bounds
+from av_drake.control.objective import ObjectiveValue, WorkspaceBound
 
 
 def cache_dir() -> Path:
@@ -103,10 +103,11 @@ def make_out_dir(path, flag: str = "--out") -> Path:
 
 
 def objective_factory(objective_params, period_sec):
-    """``make_objective`` for ``add_esc_search``: an ObjectiveValue on the search's intervals."""
+    """``make_objective`` for ``add_esc_search``: an ObjectiveValue keeping each of the search's
+    distances to a workspace bound (m along the sphere) above 0."""
 
-    def make(intervals):
-        bounds = [b for lo, hi, name in intervals for b in interval_bounds(lo, hi, name)]
+    def make(names):
+        bounds = [WorkspaceBound(0.0, "lower", name) for name in names]
         return ObjectiveValue(dc.replace(objective_params, bounds=bounds), period_sec=period_sec)
 
     return make

@@ -505,15 +505,16 @@ class _VelocityFromObjective(LeafSystem):
         self.DeclareVectorOutputPort("velocity", 2, lambda c, o: o.SetFromVector(velocity))
 
 
-def test_esc_search_workspace_values_follow_the_intervals(arm):
-    # The barrier's bounds come in interval order; the workspace values must match it.
+def test_esc_search_workspace_values_are_the_margins_to_the_bounds(arm):
+    # The barrier's bounds come in WORKSPACE_BOUNDS order; the workspace values are the
+    # distances (m along the sphere) to them, in that order.
     plant, frame = arm
     builder = DiagramBuilder()
     joints = builder.AddSystem(Integrator(6))
     seen = []
 
-    def make_objective(intervals):
-        seen.extend(intervals)
+    def make_objective(names):
+        seen.extend(names)
         return _WorkspaceProbe()
 
     el0, az_half = np.deg2rad(45.0), np.deg2rad(60.0)
@@ -523,9 +524,7 @@ def test_esc_search_workspace_values_follow_the_intervals(arm):
         center=CENTER, radius=RADIUS, initial_azimuth=HOME_AZ, initial_elevation=el0,
         elevation_limits=(np.deg2rad(30.0), np.deg2rad(75.0)), azimuth_half_range=az_half,
         make_objective=make_objective, heading=0.3, q_guess=view_q(arm, HOME_AZ, el0))
-    assert [name for *_, name in seen] == ["elevation", "azimuth"]
-    assert seen[0][:2] == (np.deg2rad(30.0), np.deg2rad(75.0))
-    assert seen[1][:2] == pytest.approx((HOME_AZ - az_half, HOME_AZ + az_half))
+    assert seen == ["elevation_lo", "elevation_hi", "azimuth_lo", "azimuth_hi"]
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     joints.set_integral_value(joints.GetMyContextFromRoot(context), search.q0)
@@ -533,7 +532,10 @@ def test_esc_search_workspace_values_follow_the_intervals(arm):
     az, el = search.viewsphere.GetOutputPort("viewsphere_coordinates").Eval(
         search.viewsphere.GetMyContextFromRoot(context))
     w = search.objective.get_input_port().Eval(search.objective.GetMyContextFromRoot(context))
-    np.testing.assert_allclose(w, [el, el, az, az])
+    el_lo, el_hi = np.deg2rad(30.0), np.deg2rad(75.0)
+    az_lo, az_hi = HOME_AZ - az_half, HOME_AZ + az_half
+    np.testing.assert_allclose(w, RADIUS * np.array(
+        [el - el_lo, el_hi - el, np.cos(el) * (az - az_lo), np.cos(el) * (az_hi - az)]))
     assert az != pytest.approx(HOME_AZ)  # it moved, so the order is tested on moving values
     v = search.velocity.Eval(search.velocity.get_system().GetMyContextFromRoot(context))
     np.testing.assert_allclose(v, rotation_2d(0.3) @ [0.05, -0.02])

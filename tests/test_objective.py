@@ -9,41 +9,87 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from av_drake.control.nn_esc import NnEscParams
 from av_drake.control.objective import (
     BARRIER_FLOOR,
+    RECOGNITION_BARRIER,
+    BarrierShape,
     ObjectiveParams,
     ObjectiveValue,
     WorkspaceBound,
     interval_bounds,
     objective_value,
     time_barrier,
+    barrier_for_nn_esc,
+    barrier_term,
     time_since_improvement_step,
     workspace_barrier,
 )
 
 
+# A barrier with round numbers: log between margins 0.1 and 1.0, linear (slope 0.3) below.
+SHAPE = BarrierShape(mu_w=0.03, linear_below=0.1, onset=1.0)
+
+
 def test_workspace_barrier_lower_and_upper_bounds():
     lo, hi = interval_bounds(0.1, 1.2, "elevation")
     # Elevation 0.5: margins 0.4 above the lower bound and 0.7 below the upper bound.
-    value = workspace_barrier([0.5, 0.5], [lo, hi], mu_w=0.03)
+    value = workspace_barrier([0.5, 0.5], [lo, hi], SHAPE)
     assert value == pytest.approx(0.03 * (math.log(0.4) + math.log(0.7)))
     assert WorkspaceBound(2.0, "upper").margin(1.5) == 0.5
     assert WorkspaceBound(2.0, "lower").margin(2.5) == 0.5
 
 
-@pytest.mark.parametrize("value", [0.1, 0.0, -5.0, math.nan, math.inf])
-def test_workspace_barrier_floor_at_and_past_bound(value):
+def test_barrier_term_is_zero_far_log_between_linear_near_and_past():
+    assert barrier_term(1.0, SHAPE) == 0.0 and barrier_term(5.0, SHAPE) == 0.0
+    assert barrier_term(0.5, SHAPE) == pytest.approx(0.03 * math.log(0.5))
+    at_join = 0.03 * math.log(0.1)
+    assert barrier_term(0.1, SHAPE) == pytest.approx(at_join)
+    assert SHAPE.slope == pytest.approx(0.3)
+    for margin in (0.05, 0.0, -0.2):  # linear with the log's slope at the join, also past the bound
+        assert barrier_term(margin, SHAPE) == pytest.approx(at_join - 0.3 * (0.1 - margin))
+    # Continuous value and slope at the join (finite differences on both sides).
+    eps = 1e-6
+    left = (barrier_term(0.1, SHAPE) - barrier_term(0.1 - eps, SHAPE)) / eps
+    right = (barrier_term(0.1 + eps, SHAPE) - barrier_term(0.1, SHAPE)) / eps
+    assert left == pytest.approx(right, rel=1e-4)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -1e9])
+def test_barrier_term_floor_for_non_finite_or_far_past(value):
+    assert barrier_term(value, SHAPE) == BARRIER_FLOOR
     lo, hi = interval_bounds(0.1, 1.2)
-    f_s = workspace_barrier([value, 0.5], [lo, hi], mu_w=0.03)
+    f_s = workspace_barrier([value, 0.5], [lo, hi], SHAPE)
     assert f_s == pytest.approx(BARRIER_FLOOR + 0.03 * math.log(0.7))
-    assert math.isfinite(f_s)
 
 
-def test_barrier_term_never_below_floor_near_bound():
-    bound = WorkspaceBound(1.0, "upper")
-    # ln(1e-6) = -13.8 would be below the floor of -10.
-    assert workspace_barrier([1.0 - 1e-6], [bound], mu_w=1.0) == BARRIER_FLOOR
-    assert workspace_barrier([1.0 - 1e-3], [bound], mu_w=1.0) == pytest.approx(math.log(1e-3), rel=1e-6)
+def test_barrier_for_nn_esc_follows_the_derivation():
+    # The module docstring's derivation with the paper's recognition parameters at 7 Hz.
+    p, h = NnEscParams(), 1.0 / 7.0
+    b = barrier_for_nn_esc(p, h)
+    s = p.U * h
+    c = p.M * h
+    n_b = math.ceil((p.Delta + p.delta3 + c) / (p.W * h - c))
+    n_c = math.ceil((p.Delta + p.delta1) / c)
+    assert (n_b, n_c) == (8, 9)
+    assert b.linear_below == pytest.approx((n_b + n_c + 1) * s)
+    assert b.slope * s == pytest.approx(c)  # never steeper than eq. 4's M per sample
+    # The log part falls by Delta + delta_2 (phase A).
+    assert -barrier_term(b.linear_below, b) == pytest.approx(p.Delta + p.delta2)
+    assert b == RECOGNITION_BARRIER == ObjectiveParams().barrier_shape
+    # Twice the speed: the same number of samples, twice the length; a rising f_g: wider.
+    fast = barrier_for_nn_esc(p, h, speed=2 * p.U)
+    assert fast.onset == pytest.approx(2 * b.onset) and fast.mu_w == pytest.approx(b.mu_w)
+    rising = barrier_for_nn_esc(p, h, fg_rate=0.25 * p.M)
+    assert rising.onset > b.onset and rising.linear_below > b.linear_below
+    assert -barrier_term(rising.linear_below, rising) - 0.25 * p.M * h * (rising.onset - rising.linear_below) / s \
+        == pytest.approx(p.Delta + p.delta2)
+    with pytest.raises(ValueError, match="fg_rate"):
+        barrier_for_nn_esc(p, h, fg_rate=p.M)
+    with pytest.raises(ValueError, match="M < W"):
+        barrier_for_nn_esc(NnEscParams(M=0.6, W=0.5), h)
+    with pytest.raises(ValueError, match="period_sec"):
+        barrier_for_nn_esc(p, 0.0)
 
 
 def test_time_barrier_values_and_floor():
@@ -65,7 +111,7 @@ def test_time_since_improvement_resets_on_new_maximum():
 
 
 def test_objective_value_sums_the_terms():
-    params = ObjectiveParams(bounds=interval_bounds(0.1, 1.2))
+    params = ObjectiveParams(barrier=SHAPE, bounds=interval_bounds(0.1, 1.2))
     f, f_s, f_o = objective_value(0.6, [0.5, 0.5], 5.0, params)
     assert f_s == pytest.approx(0.03 * (math.log(0.4) + math.log(0.7)))
     assert f_o == pytest.approx(0.05 * math.log(15.0))
@@ -73,8 +119,12 @@ def test_objective_value_sums_the_terms():
 
 
 def test_params_validation():
+    with pytest.raises(ValueError, match="barrier"):
+        ObjectiveParams(barrier=0.03)
+    with pytest.raises(ValueError, match="linear_below <= onset"):
+        BarrierShape(mu_w=0.1, linear_below=2.0, onset=1.0)
     with pytest.raises(ValueError, match="mu_w"):
-        ObjectiveParams(mu_w=0.0)
+        BarrierShape(mu_w=0.0, linear_below=0.1, onset=1.0)
     with pytest.raises(ValueError, match="tau_o"):
         ObjectiveParams(tau_o=-1.0)
     with pytest.raises(ValueError, match="side"):
@@ -82,11 +132,11 @@ def test_params_validation():
     with pytest.raises(ValueError, match="lo=1.0"):
         interval_bounds(1.0, 0.5)
     with pytest.raises(ValueError, match="3 values for 2 bounds"):
-        workspace_barrier([0.1, 0.2, 0.3], interval_bounds(0.0, 1.0), 0.03)
+        workspace_barrier([0.1, 0.2, 0.3], interval_bounds(0.0, 1.0), SHAPE)
 
 
 def _system(f_g, workspace, restart=None):
-    params = ObjectiveParams(bounds=interval_bounds(0.1, 1.2, "elevation"))
+    params = ObjectiveParams(barrier=SHAPE, bounds=interval_bounds(0.1, 1.2, "elevation"))
     builder = DiagramBuilder()
     dut = builder.AddSystem(ObjectiveValue(params, period_sec=0.1))
     f_g_src = builder.AddSystem(ConstantVectorSource([f_g]))
@@ -122,12 +172,12 @@ def test_leaf_system_restart_keeps_tau_p_at_zero():
     assert context.get_discrete_state(0).get_value()[2] == 0.0
 
 
-def test_leaf_system_past_bound_is_finite_floor():
-    diagram, dut, _ = _system(0.6, [1.5, 1.5])  # elevation above the upper bound
+def test_leaf_system_past_bound_is_finite_and_linear():
+    diagram, dut, _ = _system(0.6, [1.5, 1.5])  # elevation 0.3 above the upper bound
     context = diagram.CreateDefaultContext()
     dut_context = diagram.GetSubsystemContext(dut, context)
     f_s = dut.GetOutputPort("f_s").Eval(dut_context)[0]
-    assert f_s == pytest.approx(0.03 * math.log(1.4) + BARRIER_FLOOR)
+    assert f_s == pytest.approx(0.0 + 0.03 * math.log(0.1) - 0.3 * (0.1 + 0.3))
     assert math.isfinite(dut.GetOutputPort("objective").Eval(dut_context)[0])
 
 

@@ -8,6 +8,8 @@ from pydrake.systems.analysis import Simulator
 from av_drake.motion.viewsphere import (
     ViewsphereIntegrator,
     ViewsphereIntegratorParams,
+    ViewsphereMargins,
+    viewsphere_margins,
     viewsphere_rates,
     viewsphere_spatial_velocity,
     viewsphere_step,
@@ -221,3 +223,43 @@ def test_set_coordinates_moves_the_state_and_validates():
         dut.set_coordinates(context, 1.0, 1.3)
     with pytest.raises(ValueError, match="azimuth"):
         dut.set_coordinates(context, np.nan, 0.5)
+
+
+def test_step_lands_on_the_limit_and_the_rates_agree():
+    # 1 mm from the lower elevation limit, pushing down at 0.1 m/s for 0.1 s: the step is cut
+    # to end on the limit, and the rates with dt say the same (the feed-forward velocity).
+    lo, hi = LIMITS
+    el = lo + 0.001 / RADIUS
+    az, new_el = viewsphere_step(1.0, el, [0.0, 0.1], RADIUS, 0.1, LIMITS)
+    assert new_el == lo and az == 1.0
+    _, el_rate = viewsphere_rates(el, [0.0, 0.1], RADIUS, LIMITS, dt=0.1)
+    assert el + 0.1 * el_rate == pytest.approx(lo)
+
+
+def test_azimuth_clamp_only_with_azimuth_limits():
+    el = 0.5
+    v = [0.2, 0.0]  # +x_C: increasing azimuth, 0.2 m/s
+    free, _ = viewsphere_step(1.0, el, v, RADIUS, 0.1, LIMITS)
+    assert free == pytest.approx(1.0 + 0.1 * 0.2 / (RADIUS * np.cos(el)))
+    clamped, _ = viewsphere_step(1.0, el, v, RADIUS, 0.1, LIMITS, azimuth_limits=(0.0, 1.01))
+    assert clamped == 1.01
+    at_limit, _ = viewsphere_rates(el, v, RADIUS, LIMITS, azimuth=1.01, azimuth_limits=(0.0, 1.01))
+    assert at_limit == 0.0
+    inward, _ = viewsphere_rates(el, [-0.2, 0.0], RADIUS, LIMITS, azimuth=1.01, azimuth_limits=(0.0, 1.01))
+    assert inward < 0.0
+    with pytest.raises(ValueError, match="azimuth_limits"):
+        ViewsphereIntegrator(CENTER, RADIUS, initial_azimuth=np.pi, initial_elevation=EL0,
+                             elevation_limits=LIMITS, azimuth_limits=(0.0, 1.0))
+
+
+def test_margins_are_lengths_along_the_sphere():
+    el_limits, az_limits = (0.2, 1.2), (2.0, 4.0)
+    m = viewsphere_margins(3.0, 0.5, RADIUS, el_limits, az_limits)
+    np.testing.assert_allclose(m, RADIUS * np.array([0.3, 0.7, np.cos(0.5), np.cos(0.5)]))
+    assert viewsphere_margins(4.5, 0.5, RADIUS, el_limits, az_limits)[3] < 0.0  # past: negative
+    dut = ViewsphereMargins(radius=RADIUS, elevation_limits=el_limits, azimuth_limits=az_limits)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port().FixValue(context, [3.0, 0.5])
+    np.testing.assert_allclose(dut.get_output_port().Eval(context), m)
+    with pytest.raises(ValueError, match="azimuth_limits"):
+        ViewsphereMargins(radius=RADIUS, elevation_limits=el_limits, azimuth_limits=(4.0, 2.0))

@@ -1,5 +1,6 @@
 """Steps past a workspace bound (issue #13, part 2): the pure count, the protocol table's
-total, and the UR5 station driven at each bound of the recognition workspace.
+total, the clamp, and the UR5 station's NN-ESC turned back by the barrier at each bound of
+the recognition workspace with an f_g that rises towards the bound.
 
 The station runs without rendering (nothing reads the camera images), so each run is a
 fraction of a second of wall time. The camera position is the RgbdSensor's measured pose.
@@ -11,15 +12,16 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
 from av_drake.batch.report import total_of
 from av_drake.control.nn_esc import NnEsc, NnEscParams
-from av_drake.control.objective import ObjectiveParams
+from av_drake.control.objective import ObjectiveParams, barrier_for_nn_esc
 from av_drake.experiment_common import objective_factory
 from av_drake.motion.esc_search import add_esc_search
 from av_drake.recognition.loop import TRAJECTORY_COLUMNS, RecognitionParams
 from av_drake.recognition.run import steps_past_bound
+from av_drake.motion.viewsphere import ViewsphereMargins, viewsphere_margins
 from av_drake.spatial import steps_outside_workspace, viewsphere_coordinates, viewsphere_direction
 from av_drake.station import MakeStation, Scenario
 
@@ -71,78 +73,117 @@ def test_protocol_total_shows_missing_never_zero():
 
 # ---- the station at the bounds -----------------------------------------------------------
 
-def _run(velocity_source, *, duration, initial_elevation_deg=P.initial_elevation_deg, integrator_limits=None,
-         heading=None, objective=False):
-    """Drive the UR5 station's camera; return the measured (azimuth, elevation) per loop step
-    and the steps past the recognition workspace's bounds."""
+def _run(velocity_source, *, duration, initial_azimuth=AZ0, initial_elevation_deg=P.initial_elevation_deg,
+         azimuth_half_range=P.azimuth_half_range_deg * DEG, integrator_limits=None, heading=None,
+         barrier=None, f_g_slope=None, bound_index=0):
+    """Drive the UR5 station's camera; return the measured (azimuth, elevation) per loop step,
+    the desired ones (the integrator's state) and the steps past the run's bounds.
+
+    With ``barrier``: the objective with that barrier and f_g = -f_g_slope * (distance to bound
+    ``bound_index``), i.e. rising towards that bound (the time barrier out of reach)."""
     station_scenario = Scenario(seed=0)
     builder = DiagramBuilder()
     station = builder.AddSystem(MakeStation(station_scenario))
+    el_limits = integrator_limits or EL_LIMITS
+    az_limits = (initial_azimuth - azimuth_half_range, initial_azimuth + azimuth_half_range)
     make_objective = None
-    if objective:
-        # Only the workspace barrier varies: f_g constant, the time barrier out of reach.
-        make_objective = objective_factory(ObjectiveParams(tau_o=1e4), LOOP)
+    if barrier is not None:
+        make_objective = objective_factory(ObjectiveParams(barrier=barrier, tau_o=1e4), LOOP)
     search = add_esc_search(
         builder, velocity_source, plant=station.control_plant, camera_frame=station.control_camera_frame,
         robot_position=station.GetOutputPort(f"{station.robot}.position"),
         joint_velocity_command=station.GetInputPort(f"{station.robot}.velocity_command"),
-        center=station.object_center, radius=P.radius, initial_azimuth=AZ0,
+        center=station.object_center, radius=P.radius, initial_azimuth=initial_azimuth,
         initial_elevation=initial_elevation_deg * DEG,
-        elevation_limits=integrator_limits or EL_LIMITS, azimuth_half_range=P.azimuth_half_range_deg * DEG,
-        make_objective=make_objective, heading=heading, period_sec=1.0 / P.motion_hz, q_guess=station.home_q)
-    if objective:
-        f_g = builder.AddSystem(ConstantVectorSource([0.5]))
+        elevation_limits=el_limits, azimuth_half_range=azimuth_half_range,
+        make_objective=make_objective, heading=heading, period_sec=1.0 / P.motion_hz, q_guess=station.home_q,
+        clamp_inset=P.speed / P.motion_hz)
+    if barrier is not None:
+        margins = builder.AddSystem(ViewsphereMargins(radius=P.radius, elevation_limits=el_limits,
+                                                      azimuth_limits=az_limits))
+        builder.Connect(search.viewsphere.GetOutputPort("viewsphere_coordinates"), margins.get_input_port())
+        gain = np.zeros((1, 4))
+        gain[0, bound_index] = -f_g_slope
+        f_g = builder.AddSystem(MatrixGain(gain))
+        builder.Connect(margins.get_output_port(), f_g.get_input_port())
         builder.Connect(f_g.get_output_port(), search.objective.GetInputPort("f_g"))
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     station.set_joint_positions(station.GetMyMutableContextFromRoot(context), search.q0)
     station_ctx = station.GetMyContextFromRoot(context)
-    positions = []
+    vs_ctx = search.viewsphere.GetMyContextFromRoot(context)
+    positions, desired = [], []
     for k in range(int(round(duration / LOOP)) + 1):
         simulator.AdvanceTo(k * LOOP)
         positions.append(np.array(station.GetOutputPort("camera.body_pose_in_world").Eval(station_ctx).translation()))
+        desired.append(np.array(search.viewsphere.GetOutputPort("viewsphere_coordinates").Eval(vs_ctx)))
     positions = np.array(positions)
     center = station.object_center
     az_el = np.array([viewsphere_coordinates(p, center)[:2] for p in positions])
-    az_el[:, 0] = np.unwrap(AZ0 + np.angle(np.exp(1j * (az_el[:, 0] - AZ0))))
-    return az_el, steps_outside_workspace(positions, center, EL_LIMITS, AZ_LIMITS)
+    az_el[:, 0] = np.unwrap(initial_azimuth + np.angle(np.exp(1j * (az_el[:, 0] - initial_azimuth))))
+    return az_el, np.array(desired), steps_outside_workspace(positions, center, el_limits, az_limits)
 
 
 def test_velocity_pushing_out_of_the_elevation_bound_is_counted():
     # A pure velocity source pushing down (+y_C) from 1 deg above the 30 deg bound; the
     # integrator's own limit is lower (20 deg), so nothing but the count sees the bound.
     source = ConstantVectorSource([0.0, P.speed])
-    az_el, past = _run(source, duration=2.0, initial_elevation_deg=P.elevation_limits_deg[0] + 1.0,
+    az_el, _, _ = _run(source, duration=2.0, initial_elevation_deg=P.elevation_limits_deg[0] + 1.0,
                        integrator_limits=(20 * DEG, 80 * DEG))
     assert az_el[-1, 1] < EL_LIMITS[0] - 3 * DEG
+    past = steps_outside_workspace(np.array([P.radius * viewsphere_direction(a, e) for a, e in az_el]),
+                                   np.zeros(3), EL_LIMITS, AZ_LIMITS)
     assert past >= 8  # about 1.7 s of the 2 s are below the bound, at 7 steps per second
     assert past == np.count_nonzero(az_el[:, 1] < EL_LIMITS[0])
 
 
-# heading: the NN-ESC's first direction (-U, 0) rotated towards the bound (x_C: +azimuth, y_C: -elevation)
-BOUNDS = {
-    "elevation_lo": (1.5 * np.pi, 8.0),
-    "elevation_hi": (0.5 * np.pi, 12.0),
-    "azimuth_lo": (0.0, 21.0),
-    "azimuth_hi": (np.pi, 21.0),
-}
+def test_the_clamp_keeps_the_measured_camera_inside():
+    # No barrier: a velocity pushing straight down; only the integrator's clamp (one motion
+    # step inside the bound) stops it, and the arm's tracking keeps the camera inside.
+    source = ConstantVectorSource([0.0, P.speed])
+    az_el, desired, past = _run(source, duration=2.0, initial_elevation_deg=P.elevation_limits_deg[0] + 1.0)
+    assert desired[-1, 1] == pytest.approx(EL_LIMITS[0] + (P.speed / P.motion_hz) / P.radius)
+    assert past == 0 and az_el[:, 1].min() > EL_LIMITS[0]
 
 
-@pytest.mark.parametrize("bound", list(BOUNDS))
+# The NN-ESC's first direction (-U, 0) rotated out through each bound (x_C: +azimuth,
+# y_C: -elevation); f_g rises towards the bound at a quarter of the peak detector's M.
+HEADING_OUT = {"elevation_lo": 1.5 * np.pi, "elevation_hi": 0.5 * np.pi, "azimuth_lo": 0.0, "azimuth_hi": np.pi}
+FG_RATE = 0.25 * NnEscParams().M
+RISING_BARRIER = barrier_for_nn_esc(NnEscParams(U=P.speed), LOOP, fg_rate=FG_RATE)
+
+
+@pytest.mark.parametrize("bound", list(HEADING_OUT))
 def test_barrier_turns_the_nn_esc_back_at_each_bound(bound):
-    heading, duration = BOUNDS[bound]
-    az_el, past = _run(NnEsc(NnEscParams(U=P.speed), LOOP),
-                       duration=duration, heading=heading, objective=True)
-    index = 1 if bound.startswith("elevation") else 0
-    limits = EL_LIMITS if index == 1 else AZ_LIMITS
-    limit = limits[0] if bound.endswith("lo") else limits[1]
-    distance = np.abs(az_el[:, index] - limit)  # from the measured coordinates
-    closest = int(np.argmin(distance))
+    # Start at the barrier's onset from the bound, heading straight out, f_g rising outwards.
+    index = ("elevation_lo", "elevation_hi", "azimuth_lo", "azimuth_hi").index(bound)
+    onset = RISING_BARRIER.onset
+    el_mid = 0.5 * (EL_LIMITS[0] + EL_LIMITS[1])
+    kw = dict(initial_elevation_deg=el_mid / DEG)
+    if bound == "elevation_lo":
+        kw["initial_elevation_deg"] = (EL_LIMITS[0] + onset / P.radius) / DEG
+    elif bound == "elevation_hi":
+        kw["initial_elevation_deg"] = (EL_LIMITS[1] - onset / P.radius) / DEG
+    else:  # the azimuth interval around the start, its half range the onset's angle
+        half = onset / (P.radius * np.cos(el_mid))
+        kw.update(azimuth_half_range=half, initial_azimuth=AZ0 + (half - P.azimuth_half_range_deg * DEG) *
+                  (1.0 if bound == "azimuth_lo" else -1.0))
+    az_el, desired, past = _run(NnEsc(NnEscParams(U=P.speed), LOOP), duration=8.0, heading=HEADING_OUT[bound],
+                                barrier=RISING_BARRIER, f_g_slope=FG_RATE / P.speed, bound_index=index, **kw)
+    el_limits = EL_LIMITS
+    az0 = kw.get("initial_azimuth", AZ0)
+    half = kw.get("azimuth_half_range", P.azimuth_half_range_deg * DEG)
+    measured = np.array([viewsphere_margins(a, e, P.radius, el_limits, (az0 - half, az0 + half))[index]
+                         for a, e in az_el])
+    step = P.speed * LOOP
     assert past == 0
-    assert distance[closest] < 5 * DEG, "never came near the bound"
-    assert 0 < closest < len(distance) - 3, "did not turn back within the run"
-    assert distance[-1] > distance[closest] + 1 * DEG, "did not move away from the bound"
+    assert measured.min() > 0.0
+    assert measured.min() < onset - 2 * step, "never went into the barrier"
+    assert np.any(measured - np.minimum.accumulate(measured) > 5 * step), "did not turn back"
+    # The integrator's clamp never acted: the desired direction stayed clear of the bound.
+    clear = [viewsphere_margins(a, e, P.radius, el_limits, (az0 - half, az0 + half))[index] for a, e in desired]
+    assert min(clear) > P.speed / P.motion_hz
 
 
 # ---- the rerun options reach the protocol's jobs only when not the defaults ----------------

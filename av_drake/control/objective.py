@@ -3,50 +3,84 @@
 f = f_g + f_s + f_o (eq. 14): the task's success value f_g (e.g. the recognition probability
 of the best class) plus two logarithmic barriers:
 
-* workspace barrier (eq. 15)  f_s = mu_w * sum_n ln(r_n - w_n), over configurable bounds;
+* workspace barrier (eq. 15)  f_s = sum_n b(margin_n), a *relaxed* form of the paper's
+  mu_w ln(r_n - w_n) (see *The workspace barrier in discrete time*), over configurable bounds;
 * time barrier (eq. 16)       f_o = mu_o * ln(tau_o - tau_p), where tau_p is the time since
   the maximum of f_g was measured in the optimizer's current state (reset to 0 when the
   optimizer restarts). It makes a stale region look worse and worse so the NN-ESC's W switch
   fires and the search moves on.
 
+The workspace barrier in discrete time
+--------------------------------------
+The NN-ESC samples f every h seconds while the camera moves s = U h along the sphere (at
+7 Hz and U = 0.02 m/s: 2.9 mm per sample). A barrier is only useful if the optimizer reacts
+before the bound, and its reaction takes samples. The slowest reaction (``barrier_for_nn_esc``)
+is a camera heading straight at the bound in the fourth search direction of a cycle with the
+error e = f_p - f just above -delta_2: the objective must first fall by Delta + delta_2 (the
+W switch starts a reset, phase A), then the reset pulls the reference down by W h per sample
+while the camera keeps going until e <= -delta_3 (phase B; then the direction flips away).
+During phase B the barrier itself keeps falling, so it must fall by less than W h per sample,
+or the reset never ends and the camera crosses (what the old barrier did: ln of a margin of
+one sample falls without bound, and its floor of -10 at the bound turned every touch into a
+~20 s reset). Hence, with the margin k counted in samples (k = margin / s):
+
+* b(k) = mu_w ln(k / k_on) for k_lin <= k <= k_on: the paper's eq. 15 (shifted by a constant
+  so it is 0 at the onset k_on, and 0 beyond it: far from every bound the barrier does not
+  bias the search);
+* b(k) continues linearly below k_lin with the log's value and slope there, c = mu_w / k_lin
+  per sample, also past the bound (a *relaxed* log barrier, as in Hauser & Saccon 2006 and
+  Feller & Ebenbauer 2017): never a cliff, never a floor within reach;
+* c = W h / 2: the barrier never falls faster than half of the reset's pull-down, so a reset
+  started at the barrier always ends, after n_B = (Delta + delta_3 + c) / (W h - c) samples;
+  k_lin = n_B + 1 covers phase B with one sample to spare (tracking error);
+* mu_w = c k_lin (value and slope continuous at k_lin) and k_on = k_lin exp((Delta + delta_2)
+  / mu_w): the log part alone falls by Delta + delta_2, phase A.
+
+With the recognition parameters at 7 Hz: c = 0.036 per sample, k_lin = 11, mu_w = 0.39,
+k_on = 22.4 samples, i.e. the barrier starts 64 mm from a bound (10.5 deg of elevation on the
+0.35 m viewsphere), is -0.28 where the linear part begins 31 mm from it and -0.67 at the bound. An f_g that rises
+towards the bound eats into phase A and shortens phase B; the closed-loop tests drive an f_g
+rising at M / (2 U) (half the rate the peak detector follows, eq. 4) into each bound.
+The margins are lengths along the sphere (metres), the unit in which the optimizer's speed
+is given; :mod:`av_drake.motion.esc_search` computes them from the viewsphere coordinates.
+
 Against the paper (Calli et al. 2018, eqs. 14-16, text in ``shared/papers/``)
 ---------------------------------------------------------------------------
 * Eq. 14 is implemented as written: f = f_g + f_s + f_o.
 * Eq. 15 sums mu_w ln(r_sn - w_sn) over the k degrees of freedom of the robot's state. Here
-  the barrier is over any list of one-sided bounds on measured values; the loops bound the
-  viewsphere elevation and azimuth from both sides (four terms), and every term is floored
-  (see *Floors*), which the paper does not specify.
+  the barrier is over any list of one-sided bounds on measured values (the loops: the four
+  distances to the viewsphere's elevation and azimuth bounds, in metres along the sphere),
+  each term is the paper's mu_w ln(margin) only between k_lin and k_on samples from its bound,
+  0 farther away and linear (the relaxed barrier) nearer and past it; mu_w and both distances
+  are derived from the optimizer's own parameters (above) rather than chosen freely. The
+  paper does not say what happens at or past a bound or between samples.
 * Eq. 16: the paper's tau_p is "the elapsed time since the maximum value of f_g is measured
   in the current state of the optimizer". Here "the current state" is read as "since the
   optimizer last (re)started" (the ``restart`` input, driven by the recognition supervisor
   when the best class changes); tau_p is not reset when the NN-ESC changes direction or
-  starts a W-switch cycle. Past tau_o the term is floored, as in eq. 15.
+  starts a W-switch cycle. Past tau_o the term is floored at ``BARRIER_FLOOR``.
 
 Sign convention of the workspace bounds
 ---------------------------------------
-Each bound is ``WorkspaceBound(limit, side)`` applied to one measured value w_n (e.g. the
-viewsphere elevation). Its margin is ``limit - w`` for an ``"upper"`` bound (w must stay
-below the limit) and ``w - limit`` for a ``"lower"`` bound; the term is mu_w * ln(margin), the
-paper's ln(r_n - w_n) written so that both kinds of bounds work. An interval lo <= w <= hi is
-two bounds on the same value (see ``interval_bounds``).
+Each bound is ``WorkspaceBound(limit, side)`` applied to one measured value w_n. Its margin is
+``limit - w`` for an ``"upper"`` bound (w must stay below the limit) and ``w - limit`` for a
+``"lower"`` bound (a distance that must stay positive is a lower bound at 0). An interval
+lo <= w <= hi is two bounds on the same value (see ``interval_bounds``).
 
 Floors
 ------
-At or past a bound (margin <= 0, or a non-finite value) the log is undefined; each barrier
-term is then ``BARRIER_FLOOR`` instead, and every term is clamped to be >= ``BARRIER_FLOOR``,
-so the barriers are always finite. The floor (-10) is large compared with the [0, 1] range of
-f_g, i.e. "certainly worse than anything inside", yet small enough that the NN-ESC's peak
-detector (pulled down at slope W during a reset) recovers from it in tens of seconds rather
-than never.
+A non-finite value gives ``BARRIER_FLOOR`` for its term, and no term is below it, so the
+barriers are always finite. The linear part reaches the floor (-10) only about 260 samples
+(0.75 m, with the defaults) past a bound. The time barrier is floored at and past tau_o.
 
 Defaults
 --------
-``mu_w = 0.03``: 0.01 rad from a bound the term is 0.03 ln 0.01 = -0.14, comparable to the
-hysteresis widths, so the optimizer turns back before the bound; 0.5 rad away it is -0.02.
-``tau_o = 20 s``, ``mu_o = 0.05``: f_o drops by 0.15 between tau_p = 0 and 19 s and by 0.27
-at 19.9 s, more than the recognition Delta (0.17), so a region that has not improved f_g for
-about 20 s (two thirds of the 30 s recognition budget) is left. A tau_o above the budget
-would make the time barrier inert in the experiment.
+``ObjectiveParams()`` leaves the barrier to the loop, which derives it from its own NN-ESC
+and rate (the recognition loop does); alone it is ``RECOGNITION_BARRIER``, the paper's
+recognition NN-ESC at 7 Hz and U = 0.02 m/s (``barrier_for_nn_esc(NnEscParams(), 1 / 7)``). ``tau_o = 20 s``, ``mu_o = 0.05``: f_o drops by 0.15 between
+tau_p = 0 and 19 s and by 0.27 at 19.9 s, more than the recognition Delta (0.17), so a region
+that has not improved f_g for about 20 s (two thirds of the 30 s recognition budget) is left.
+A tau_o above the budget would make the time barrier inert in the experiment.
 """
 
 from __future__ import annotations
@@ -59,11 +93,17 @@ import numpy as np
 
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from av_drake.control.nn_esc import NnEscParams
+
 __all__ = [
     "BARRIER_FLOOR",
+    "BarrierShape",
     "ObjectiveParams",
+    "RECOGNITION_BARRIER",
     "ObjectiveValue",
     "WorkspaceBound",
+    "barrier_for_nn_esc",
+    "barrier_term",
     "interval_bounds",
     "objective_value",
     "time_barrier",
@@ -113,31 +153,148 @@ def interval_bounds(lo: float, hi: float, name: str = "") -> tuple[WorkspaceBoun
 
 
 def _log_term(weight: float, margin: float) -> float:
-    """weight * ln(margin), BARRIER_FLOOR at or past the bound, never below the floor."""
+    """weight * ln(margin), BARRIER_FLOOR at or past the bound, never below the floor (eq. 16)."""
     if not math.isfinite(margin) or margin <= 0.0:
         return BARRIER_FLOOR
     return max(weight * math.log(margin), BARRIER_FLOOR)
 
 
-def workspace_barrier(values: Sequence[float], bounds: Sequence[WorkspaceBound], mu_w: float) -> float:
-    """Eq. 15: f_s = mu_w * sum_n ln(margin_n(w_n)), each term floored.
+@dataclasses.dataclass(frozen=True)
+class BarrierShape:
+    """The relaxed workspace barrier of one bound (see the module docstring).
+
+    Attributes
+    ----------
+    mu_w : float
+        Weight of eq. 15's ln (> 0).
+    linear_below : float
+        Margin (the value's units, m in the loops) below which the term is linear (> 0).
+    onset : float
+        Margin at and beyond which the term is 0 (>= ``linear_below``).
+    """
+
+    mu_w: float
+    linear_below: float
+    onset: float
+
+    def __post_init__(self):
+        for name in ("mu_w", "linear_below", "onset"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"BarrierShape.{name} must be finite and > 0, got {value!r}")
+        if self.onset < self.linear_below:
+            raise ValueError(f"BarrierShape needs linear_below <= onset, got linear_below="
+                             f"{self.linear_below!r}, onset={self.onset!r}")
+
+    @property
+    def slope(self) -> float:
+        """Steepest slope (objective per unit margin): that of the linear part."""
+        return self.mu_w / self.linear_below
+
+
+def barrier_term(margin: float, shape: BarrierShape) -> float:
+    """One bound's term of eq. 15, relaxed: 0 beyond ``onset``, mu_w ln(margin / onset) down
+    to ``linear_below``, then linear with the log's value and slope there (also past the
+    bound, margin <= 0); ``BARRIER_FLOOR`` for a non-finite margin, never below it."""
+    if not math.isfinite(margin):
+        return BARRIER_FLOOR
+    if margin >= shape.onset:
+        return 0.0
+    if margin >= shape.linear_below:
+        return shape.mu_w * math.log(margin / shape.onset)
+    at_join = shape.mu_w * math.log(shape.linear_below / shape.onset)
+    return max(at_join - shape.slope * (shape.linear_below - margin), BARRIER_FLOOR)
+
+
+def barrier_for_nn_esc(nn_esc: NnEscParams, period_sec: float, speed: float | None = None,
+                       fg_rate: float = 0.0) -> BarrierShape:
+    """The barrier the NN-ESC turns back from before a bound (module docstring), in metres.
+
+    Parameters
+    ----------
+    nn_esc : NnEscParams
+        Hysteresis widths delta_1..3, Delta, the peak detector's M and the W switch's W; its U
+        is the speed unless ``speed`` is given.
+    period_sec : float
+        The optimizer's sample time h (s).
+    speed : float, optional
+        Speed along the sphere (m/s); default ``nn_esc.U``.
+    fg_rate : float
+        The fastest rise of f_g (objective units per second at ``speed``) towards a bound the
+        barrier must still turn the optimizer back from; 0 (default): f_g is flat there.
+        Must stay below M.
+
+    Returns
+    -------
+    BarrierShape with margins in metres: ``linear_below`` = k_lin s, ``onset`` = k_on s,
+    s = speed * period_sec.
+
+    Raises
+    ------
+    ValueError
+        A bad number, M >= W (no reset outruns the barrier) or fg_rate >= M.
+    """
+    if not isinstance(nn_esc, NnEscParams):
+        raise ValueError(f"nn_esc must be an NnEscParams, got {nn_esc!r}")
+    if not (isinstance(period_sec, (int, float)) and math.isfinite(period_sec) and period_sec > 0):
+        raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
+    speed = nn_esc.U if speed is None else speed
+    if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be finite and > 0, got {speed!r}")
+    if not (isinstance(fg_rate, (int, float)) and math.isfinite(fg_rate) and 0 <= fg_rate < nn_esc.M):
+        raise ValueError(f"fg_rate must be in [0, M={nn_esc.M!r}), got {fg_rate!r}")
+    if not nn_esc.M < nn_esc.W:
+        raise ValueError(f"barrier_for_nn_esc needs M < W (a reset must outrun the barrier), got "
+                         f"M={nn_esc.M!r}, W={nn_esc.W!r}")
+    step = speed * period_sec  # s: metres along the sphere per sample
+    pull_down = nn_esc.W * period_sec  # the reset's fall of the reference per sample
+    c = nn_esc.M * period_sec  # the barrier's steepest change per sample: eq. 4's |df/dt| < M
+    rise = fg_rate * period_sec  # f_g's largest rise per sample towards the bound
+    phase_b = math.ceil((nn_esc.Delta + nn_esc.delta3 + c) / (pull_down - c))
+    phase_c = math.ceil((nn_esc.Delta + nn_esc.delta1) / (c - rise))
+    k_lin = phase_b + phase_c + 1
+    mu_w = c * k_lin
+    # Phase A on the log part: mu_w ln(k_on / k_lin) - rise (k_on - k_lin) >= Delta + delta_2.
+    need = nn_esc.Delta + nn_esc.delta2
+    k_on = k_lin * math.exp(need / mu_w)
+    for _ in range(200):  # fixed point; diverges when the rise outruns the log's slope
+        exponent = (need + rise * (k_on - k_lin)) / mu_w
+        if exponent > 50.0:
+            k_on = math.inf
+            break
+        k_next = k_lin * math.exp(exponent)
+        if abs(k_next - k_on) < 1e-9:
+            break
+        k_on = k_next
+    if not (math.isfinite(k_on) and rise * k_on < mu_w):
+        raise ValueError(f"no barrier outruns an f_g rising at fg_rate={fg_rate!r} with these NN-ESC parameters")
+    return BarrierShape(mu_w=mu_w, linear_below=k_lin * step, onset=k_on * step)
+
+
+#: The barrier of the paper's recognition NN-ESC at the 7 Hz camera rate (margins in metres).
+RECOGNITION_BARRIER = barrier_for_nn_esc(NnEscParams(), 1.0 / 7.0)
+
+
+def workspace_barrier(values: Sequence[float], bounds: Sequence[WorkspaceBound], shape: BarrierShape) -> float:
+    """Eq. 15 relaxed: f_s = sum_n barrier_term(margin_n(w_n), shape).
 
     Parameters
     ----------
     values : (n,) floats
         Measured values w_n, one per bound (repeat a value for two bounds on it).
     bounds : n WorkspaceBound
-    mu_w : float
-        Barrier weight (> 0).
+    shape : BarrierShape
 
     Returns
     -------
     float, finite, >= n * BARRIER_FLOOR.
     """
+    if not isinstance(shape, BarrierShape):
+        raise ValueError(f"shape must be a BarrierShape, got {shape!r}")
     values = np.asarray(values, dtype=float).reshape(-1)
     if values.shape[0] != len(bounds):
         raise ValueError(f"workspace_barrier got {values.shape[0]} values for {len(bounds)} bounds")
-    return float(sum(_log_term(mu_w, b.margin(v)) for b, v in zip(bounds, values)))
+    return float(sum(barrier_term(b.margin(v), shape) for b, v in zip(bounds, values)))
 
 
 def time_barrier(tau_p: float, tau_o: float, mu_o: float) -> float:
@@ -177,8 +334,10 @@ class ObjectiveParams:
 
     Attributes
     ----------
-    mu_w : float
-        Workspace barrier weight (> 0).
+    barrier : BarrierShape or None
+        The workspace barrier of every bound. None (the default): a loop derives it from its
+        own optimizer and rate (``barrier_for_nn_esc``); used as it is, ``RECOGNITION_BARRIER``
+        (the paper's recognition NN-ESC at 7 Hz, margins in metres).
     mu_o : float
         Time barrier weight (> 0).
     tau_o : float
@@ -187,13 +346,15 @@ class ObjectiveParams:
         The workspace bounds; the ``workspace`` input port has one entry per bound.
     """
 
-    mu_w: float = 0.03
+    barrier: BarrierShape | None = None
     mu_o: float = 0.05
     tau_o: float = 20.0
     bounds: tuple = ()
 
     def __post_init__(self):
-        for name in ("mu_w", "mu_o", "tau_o"):
+        if self.barrier is not None and not isinstance(self.barrier, BarrierShape):
+            raise ValueError(f"ObjectiveParams.barrier must be a BarrierShape, got {self.barrier!r}")
+        for name in ("mu_o", "tau_o"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"ObjectiveParams.{name} must be finite and > 0, got {value!r}")
@@ -201,11 +362,16 @@ class ObjectiveParams:
             if not isinstance(b, WorkspaceBound):
                 raise ValueError(f"ObjectiveParams.bounds must hold WorkspaceBound, got {b!r}")
 
+    @property
+    def barrier_shape(self) -> BarrierShape:
+        """``barrier``, or ``RECOGNITION_BARRIER`` when it is None."""
+        return RECOGNITION_BARRIER if self.barrier is None else self.barrier
+
 
 def objective_value(f_g: float, workspace_values: Sequence[float], tau_p: float,
                     params: ObjectiveParams) -> tuple[float, float, float]:
     """Eq. 14: return (f, f_s, f_o) with f = f_g + f_s + f_o."""
-    f_s = workspace_barrier(workspace_values, params.bounds, params.mu_w)
+    f_s = workspace_barrier(workspace_values, params.bounds, params.barrier_shape)
     f_o = time_barrier(tau_p, params.tau_o, params.mu_o)
     return f_g + f_s + f_o, f_s, f_o
 
@@ -290,7 +456,7 @@ class ObjectiveValue(LeafSystem):
 
     def _calc_f_s(self, context, output: BasicVector) -> None:
         output.SetAtIndex(0, workspace_barrier(
-            self._workspace_values(context), self._params.bounds, self._params.mu_w))
+            self._workspace_values(context), self._params.bounds, self._params.barrier_shape))
 
     def _calc_f_o(self, context, output: BasicVector) -> None:
         output.SetAtIndex(0, time_barrier(self._tau_p(context), self._params.tau_o, self._params.mu_o))

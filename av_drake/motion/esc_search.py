@@ -5,7 +5,7 @@
     (objective, optional) --objective--> optimizer --velocity--> R(initial heading)
         --velocity--> ViewsphereIntegrator --X_WC_desired, V_WC_desired--> [between]
         --> CameraDiffIK --joint_velocities--> the arm's joint-velocity command
-    ViewsphereIntegrator --viewsphere_coordinates--> workspace values --> objective.workspace
+    ViewsphereIntegrator --viewsphere_coordinates--> ViewsphereMargins --margins--> objective.workspace
     the arm's joint positions --robot_position--> CameraDiffIK
 
 The optimizer (NN-ESC, perturbation ESC or a baseline) comes in as a System with an
@@ -26,12 +26,12 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort, Sys
 from pydrake.systems.primitives import MatrixGain
 
 from av_drake.motion.camera_diff_ik import CameraDiffIK, CameraDiffIKParams, solve_camera_ik
-from av_drake.motion.viewsphere import DEFAULT_ELEVATION_LIMITS, ViewsphereIntegrator
+from av_drake.motion.viewsphere import DEFAULT_ELEVATION_LIMITS, ViewsphereIntegrator, ViewsphereMargins
 from av_drake.spatial import viewsphere_pose
 
-#: The workspace intervals the objective's barrier receives, in this order; the
-#: ``workspace`` input holds each interval's value twice (its lower, then upper bound).
-WORKSPACE_INTERVALS = ("elevation", "azimuth")
+#: The workspace bounds the objective's barrier receives, in this order: the ``workspace``
+#: input holds the distance (m along the sphere) to each, which must stay > 0.
+WORKSPACE_BOUNDS = ViewsphereMargins.BOUND_NAMES
 
 
 def initial_heading(seed: int) -> float:
@@ -82,6 +82,7 @@ def add_esc_search(
     q_guess=None,
     between: Optional[Callable[[OutputPort, OutputPort], tuple]] = None,
     use_feedforward: bool = True,
+    clamp_inset: float = 0.0,
     name_prefix: str = "",
 ) -> EscSearch:
     """Add the optimizer, objective, viewsphere and camera diff IK to ``builder``; connect them.
@@ -98,11 +99,13 @@ def add_esc_search(
     center, radius, initial_azimuth, initial_elevation, elevation_limits
         The viewsphere (rad, m), see :class:`ViewsphereIntegrator`.
     azimuth_half_range : float, optional
-        The workspace barrier's azimuth interval is ``initial_azimuth +- azimuth_half_range``.
+        The workspace's azimuth interval is ``initial_azimuth +- azimuth_half_range``; given,
+        the viewsphere integrator clamps the azimuth to it too (last line of defence).
     make_objective : callable, optional
-        ``make_objective(intervals) -> System`` with inputs ``workspace`` (4,) and output
-        ``objective``; ``intervals`` is ``[(lo, hi, name), ...]`` in ``WORKSPACE_INTERVALS``
-        order, matching the ``workspace`` values (each interval's value twice).
+        ``make_objective(names) -> System`` with inputs ``workspace`` (4,) and output
+        ``objective``; ``names`` is ``WORKSPACE_BOUNDS``, the order of the ``workspace``
+        values: the distances (m along the sphere, :func:`viewsphere_margins`) to the
+        elevation and azimuth bounds, each to be kept > 0 by the barrier.
     heading : float, optional
         Rotate the optimizer's velocity by this angle (rad): its first direction is fixed.
     period_sec : float
@@ -114,6 +117,10 @@ def add_esc_search(
     between : callable, optional
         ``between(X_WC_desired, V_WC_desired) -> (X_port, V_port)``: a stage between the
         viewsphere and the diff IK (the grasp executor); it adds its own systems.
+    clamp_inset : float
+        The viewsphere integrator clamps this far (m along the sphere) inside the workspace
+        bounds, so that the arm's tracking error cannot carry the measured camera past them
+        (e.g. one integrator step at the optimizer's speed); the barrier sees the true bounds.
     name_prefix : str
         Prefix of the added systems' names.
 
@@ -135,22 +142,30 @@ def add_esc_search(
     if make_objective is not None and azimuth_half_range is None:
         raise ValueError("make_objective needs azimuth_half_range (the barrier's azimuth interval)")
 
+    if not (np.isfinite(clamp_inset) and clamp_inset >= 0):
+        raise ValueError(f"clamp_inset must be finite and >= 0, got {clamp_inset!r}")
     builder.AddSystem(optimizer)
+    azimuth_limits = (None if azimuth_half_range is None else
+                      (initial_azimuth - azimuth_half_range, initial_azimuth + azimuth_half_range))
+    el_inset = clamp_inset / radius
+    clamp_elevation = (elevation_limits[0] + el_inset, elevation_limits[1] - el_inset)
+    clamp_azimuth = None
+    if azimuth_limits is not None:
+        # The same length is the most azimuth at the highest |elevation| (conservative).
+        az_inset = clamp_inset / (radius * np.cos(max(abs(elevation_limits[0]), abs(elevation_limits[1]))))
+        clamp_azimuth = (azimuth_limits[0] + az_inset, azimuth_limits[1] - az_inset)
     viewsphere = builder.AddNamedSystem(f"{name_prefix}viewsphere", ViewsphereIntegrator(
         center, radius, initial_azimuth=initial_azimuth, initial_elevation=initial_elevation,
-        elevation_limits=elevation_limits, period_sec=period_sec))
+        elevation_limits=clamp_elevation, period_sec=period_sec, azimuth_limits=clamp_azimuth))
     coordinates = viewsphere.GetOutputPort("viewsphere_coordinates")  # (azimuth, elevation)
 
     objective = None
     if make_objective is not None:
-        intervals = [(*elevation_limits, "elevation"),
-                     (initial_azimuth - azimuth_half_range, initial_azimuth + azimuth_half_range, "azimuth")]
-        objective = builder.AddNamedSystem(f"{name_prefix}objective", make_objective(intervals))
-        # Workspace values in WORKSPACE_INTERVALS order, each twice: el, el, az, az.
-        workspace = builder.AddNamedSystem(f"{name_prefix}workspace_values", MatrixGain(
-            np.array([[0.0, 1.0], [0.0, 1.0], [1.0, 0.0], [1.0, 0.0]])))
-        builder.Connect(coordinates, workspace.get_input_port())
-        builder.Connect(workspace.get_output_port(), objective.GetInputPort("workspace"))
+        objective = builder.AddNamedSystem(f"{name_prefix}objective", make_objective(list(WORKSPACE_BOUNDS)))
+        margins = builder.AddNamedSystem(f"{name_prefix}workspace_margins", ViewsphereMargins(
+            radius=radius, elevation_limits=elevation_limits, azimuth_limits=azimuth_limits))
+        builder.Connect(coordinates, margins.get_input_port())
+        builder.Connect(margins.get_output_port(), objective.GetInputPort("workspace"))
         builder.Connect(objective.GetOutputPort("objective"), optimizer.GetInputPort("objective"))
     if optimizer.HasInputPort("viewsphere_coordinates"):
         builder.Connect(coordinates, optimizer.GetInputPort("viewsphere_coordinates"))

@@ -27,7 +27,12 @@ always kept inside limits that lie strictly inside ``(-pi/2, pi/2)`` (checked at
 construction).  Inside them the azimuth rate is bounded by ``|v_x| / (r cos el_max)``:
 near a limit a fixed tangential speed sweeps the azimuth faster, which is the geometric
 truth, not an error.  At a limit, the elevation component pushing outwards is dropped
-(the camera slides along the limit circle); the azimuth component is kept.
+(the camera slides along the limit circle); the azimuth component is kept.  With
+``azimuth_limits`` the azimuth is clamped the same way.  A step that would pass a limit
+is cut to end on it, and the feed-forward velocity ``V_WC_desired`` is cut the same way,
+so the arm is not told to keep moving past it.  This clamp is the last line of defence
+only: the objective's workspace barrier (:mod:`av_drake.control.objective`) is meant to
+turn the optimizer back before a bound (:func:`viewsphere_margins` gives it the distances).
 
 The azimuth is *not* wrapped: it is a continuous (unbounded) angle, so a workspace
 barrier or a plot reading ``viewsphere_coordinates`` never sees a jump of 2 pi.
@@ -64,6 +69,9 @@ class ViewsphereIntegratorParams:
         Initial direction (rad); the elevation must be inside ``elevation_limits``.
     elevation_limits : (2,) tuple of float
         ``(lo, hi)`` in rad with ``-pi/2 < lo <= hi < pi/2`` (see the module notes).
+    azimuth_limits : (2,) tuple of float or None
+        ``(lo, hi)`` in rad (unwrapped, lo < hi): the azimuth is clamped to it like the
+        elevation; None (the default) leaves the azimuth free.
     period_sec : float
         Update period (s), > 0.
     """
@@ -74,6 +82,7 @@ class ViewsphereIntegratorParams:
     initial_elevation: float = float(np.deg2rad(30.0))
     elevation_limits: tuple[float, float] = DEFAULT_ELEVATION_LIMITS
     period_sec: float = 0.01
+    azimuth_limits: tuple[float, float] | None = None
 
     def __post_init__(self):
         center = np.asarray(self.center, dtype=float)
@@ -101,6 +110,13 @@ class ViewsphereIntegratorParams:
         object.__setattr__(self, "elevation_limits", limits)
         if not np.isfinite(self.initial_azimuth):
             raise ValueError(f"initial_azimuth must be finite, got {self.initial_azimuth!r}")
+        if self.azimuth_limits is not None:
+            az = tuple(float(x) for x in np.asarray(self.azimuth_limits, float).ravel())
+            if len(az) != 2 or not (np.all(np.isfinite(az)) and az[0] < az[1]):
+                raise ValueError(f"azimuth_limits must be finite (lo, hi) with lo < hi, got {self.azimuth_limits!r}")
+            if not az[0] <= self.initial_azimuth <= az[1]:
+                raise ValueError(f"initial_azimuth={self.initial_azimuth!r} is outside azimuth_limits={az!r}")
+            object.__setattr__(self, "azimuth_limits", az)
         if not lo <= self.initial_elevation <= hi:
             raise ValueError(
                 f"initial_elevation={self.initial_elevation!r} is outside "
@@ -108,8 +124,20 @@ class ViewsphereIntegratorParams:
             )
 
 
+def _limited_rate(x: float, rate: float, limits, dt) -> float:
+    """The rate kept inside ``limits``: 0 outwards at a limit; with ``dt``, also at most what
+    reaches the limit in one step (so a step lands on it, and the feed-forward agrees)."""
+    lo, hi = limits
+    if (x >= hi and rate > 0.0) or (x <= lo and rate < 0.0):
+        return 0.0
+    if dt is not None:
+        return float(np.clip(x + dt * rate, lo, hi) - x) / dt
+    return rate
+
+
 def viewsphere_rates(
-    elevation: float, velocity, radius: float, elevation_limits: tuple[float, float]
+    elevation: float, velocity, radius: float, elevation_limits: tuple[float, float], *,
+    azimuth: float | None = None, azimuth_limits: tuple[float, float] | None = None, dt: float | None = None,
 ) -> tuple[float, float]:
     """Angular rates of the direction for a tangential velocity.
 
@@ -123,6 +151,12 @@ def viewsphere_rates(
         Sphere radius (m).
     elevation_limits : (lo, hi)
         At a limit, an elevation rate pointing outwards is set to zero.
+    azimuth, azimuth_limits : float, (lo, hi), optional
+        The same clamp for the azimuth (both or neither).
+    dt : float, optional
+        Step length (s): each rate is also cut so that one step of it ends on its limit
+        rather than past it (the clamp of :func:`viewsphere_step`, and the feed-forward
+        velocity of :class:`ViewsphereIntegrator` consistent with it).
 
     Returns
     -------
@@ -134,11 +168,10 @@ def viewsphere_rates(
         raise ValueError(f"velocity must have 2 entries, got shape {v.shape}")
     if not np.all(np.isfinite(v)):
         return 0.0, 0.0
-    lo, hi = elevation_limits
     azimuth_rate = v[0] / (radius * np.cos(elevation))
-    elevation_rate = -v[1] / radius
-    if (elevation >= hi and elevation_rate > 0.0) or (elevation <= lo and elevation_rate < 0.0):
-        elevation_rate = 0.0
+    elevation_rate = _limited_rate(elevation, -v[1] / radius, elevation_limits, dt)
+    if azimuth_limits is not None:
+        azimuth_rate = _limited_rate(azimuth, azimuth_rate, azimuth_limits, dt)
     return float(azimuth_rate), float(elevation_rate)
 
 
@@ -149,15 +182,68 @@ def viewsphere_step(
     radius: float,
     dt: float,
     elevation_limits: tuple[float, float],
+    azimuth_limits: tuple[float, float] | None = None,
 ) -> tuple[float, float]:
-    """One explicit-Euler step of the direction, elevation clamped to its limits.
+    """One explicit-Euler step of the direction, clamped to its limits (the azimuth only
+    with ``azimuth_limits``): the last line of defence behind the workspace barrier.
 
     Returns the new ``(azimuth, elevation)`` in rad (azimuth unwrapped).
     """
-    azimuth_rate, elevation_rate = viewsphere_rates(elevation, velocity, radius, elevation_limits)
+    azimuth_rate, elevation_rate = viewsphere_rates(
+        elevation, velocity, radius, elevation_limits, azimuth=azimuth, azimuth_limits=azimuth_limits, dt=dt)
     lo, hi = elevation_limits
     new_elevation = float(np.clip(elevation + dt * elevation_rate, lo, hi))
-    return float(azimuth + dt * azimuth_rate), new_elevation
+    new_azimuth = azimuth + dt * azimuth_rate
+    if azimuth_limits is not None:
+        new_azimuth = float(np.clip(new_azimuth, *azimuth_limits))
+    return float(new_azimuth), new_elevation
+
+
+def viewsphere_margins(azimuth: float, elevation: float, radius: float, elevation_limits, azimuth_limits) -> np.ndarray:
+    """Distances (4,) in m along the sphere from the direction to its bounds.
+
+    ``[r (el - el_lo), r (el_hi - el), r cos(el) (az - az_lo), r cos(el) (az_hi - az)]``:
+    the path length to each bound moving straight at it (along a meridian, or along the
+    latitude circle), the unit in which the optimizer's speed is given; negative past a
+    bound. These are the ``workspace`` values of the objective's barrier.
+    """
+    el_lo, el_hi = elevation_limits
+    az_lo, az_hi = azimuth_limits
+    ce = np.cos(elevation)
+    return radius * np.array([elevation - el_lo, el_hi - elevation, ce * (azimuth - az_lo), ce * (az_hi - azimuth)])
+
+
+class ViewsphereMargins(LeafSystem):
+    """Distances to the workspace bounds along the sphere (:func:`viewsphere_margins`).
+
+    .. pydrake_system::
+
+        name: ViewsphereMargins
+        input_ports:
+        - viewsphere_coordinates
+        output_ports:
+        - margins
+
+    ``viewsphere_coordinates`` (2): (azimuth, elevation) in rad; ``margins`` (4): m, in the
+    order elevation low, elevation high, azimuth low, azimuth high.
+    """
+
+    BOUND_NAMES = ("elevation_lo", "elevation_hi", "azimuth_lo", "azimuth_hi")
+
+    def __init__(self, *, radius: float, elevation_limits, azimuth_limits):
+        super().__init__()
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius must be positive and finite, got {radius!r}")
+        self._args = (float(radius), tuple(map(float, elevation_limits)), tuple(map(float, azimuth_limits)))
+        for name, (lo, hi) in (("elevation_limits", self._args[1]), ("azimuth_limits", self._args[2])):
+            if not lo < hi:
+                raise ValueError(f"{name} must satisfy lo < hi, got {(lo, hi)!r}")
+        self._coordinates = self.DeclareVectorInputPort(name="viewsphere_coordinates", size=2)
+        self.DeclareVectorOutputPort(name="margins", size=4, calc=self._calc)
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        azimuth, elevation = self._coordinates.Eval(context)
+        output.SetFromVector(viewsphere_margins(azimuth, elevation, *self._args))
 
 
 def viewsphere_spatial_velocity(
@@ -217,6 +303,7 @@ class ViewsphereIntegrator(LeafSystem):
         initial_elevation: float = float(np.deg2rad(30.0)),
         elevation_limits: tuple[float, float] = DEFAULT_ELEVATION_LIMITS,
         period_sec: float = 0.01,
+        azimuth_limits: tuple[float, float] | None = None,
     ):
         super().__init__()
         self._params = ViewsphereIntegratorParams(
@@ -226,6 +313,7 @@ class ViewsphereIntegrator(LeafSystem):
             initial_elevation=initial_elevation,
             elevation_limits=elevation_limits,
             period_sec=period_sec,
+            azimuth_limits=azimuth_limits,
         )
         p = self._params
         self._center = np.array(p.center)
@@ -289,6 +377,9 @@ class ViewsphereIntegrator(LeafSystem):
         lo, hi = self._params.elevation_limits
         if not np.isfinite(azimuth):
             raise ValueError(f"azimuth must be finite, got {azimuth!r}")
+        az_limits = self._params.azimuth_limits
+        if az_limits is not None and not az_limits[0] <= azimuth <= az_limits[1]:
+            raise ValueError(f"azimuth={azimuth!r} is outside azimuth_limits={az_limits!r}")
         if not lo <= elevation <= hi:
             raise ValueError(
                 f"elevation={elevation!r} is outside elevation_limits={(lo, hi)!r}"
@@ -308,6 +399,7 @@ class ViewsphereIntegrator(LeafSystem):
             p.radius,
             p.period_sec,
             p.elevation_limits,
+            p.azimuth_limits,
         )
         discrete_state.set_value(self._state_index, np.array(new))
 
@@ -319,5 +411,6 @@ class ViewsphereIntegrator(LeafSystem):
         p = self._params
         azimuth, elevation = self._coordinates(context)
         velocity = self._velocity.Eval(context)
-        rates = viewsphere_rates(elevation, velocity, p.radius, p.elevation_limits)
+        rates = viewsphere_rates(elevation, velocity, p.radius, p.elevation_limits, azimuth=azimuth,
+                                 azimuth_limits=p.azimuth_limits, dt=p.period_sec)
         output.SetFromVector(viewsphere_spatial_velocity(p.radius, azimuth, elevation, *rates))

@@ -28,7 +28,7 @@ from pydrake.systems.primitives import Gain
 
 from av_drake.control.baselines import Passive, RandomWalk, ViewpointSweep, sweep_viewpoints
 from av_drake.control.nn_esc import NnEsc, NnEscParams
-from av_drake.control.objective import ObjectiveParams
+from av_drake.control.objective import ObjectiveParams, barrier_for_nn_esc
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
@@ -281,11 +281,13 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         joint_velocity_command=station.GetInputPort(f"{robot}.velocity_command"),
         center=station.object_center, radius=params.radius, initial_azimuth=az0, initial_elevation=el0,
         elevation_limits=el_limits, azimuth_half_range=az_half,
-        make_objective=objective_factory(params.objective, period),
+        make_objective=objective_factory(loop_objective_params(params), period),
         # The optimizers' first direction is fixed (-U, 0): rotate it by a seeded angle.
         # The sweep heads for its viewpoints itself.
         heading=None if params.optimizer == "viewpoint_sweep" else initial_heading(scenario.seed),
-        period_sec=1.0 / params.motion_hz, q_guess=station.home_q)
+        period_sec=1.0 / params.motion_hz, q_guess=station.home_q,
+        # The clamp (last line of defence) one motion step inside the bounds: the arm's lag.
+        clamp_inset=params.speed / params.motion_hz)
     objective = search.objective
     f_g = recognizer.GetOutputPort("f_g")
     if params.fg_scale != "margin":
@@ -311,6 +313,14 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     return RecognitionLoop(diagram=diagram, station=station, recognizer=recognizer, supervisor=supervisor,
                            viewsphere=search.viewsphere, log=log, q0=search.q0, true_class=true_class,
                            class_names=names, center=np.asarray(station.object_center))
+
+
+def loop_objective_params(params: RecognitionParams) -> ObjectiveParams:
+    """``params.objective`` with its workspace barrier derived from the run's NN-ESC, speed and
+    camera rate when not given (the same barrier for every optimizer: one objective)."""
+    if params.objective.barrier is not None:
+        return params.objective
+    return dc.replace(params.objective, barrier=barrier_for_nn_esc(params.nn_esc, 1.0 / params.loop_hz, params.speed))
 
 
 def make_optimizer(params: RecognitionParams, period, seed, az0, el0, el_limits, az_half):
