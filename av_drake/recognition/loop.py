@@ -48,7 +48,10 @@ class RecognitionParams:
     centre; the camera starts at (``initial_azimuth_deg``, ``initial_elevation_deg``).
     The workspace barrier keeps the elevation inside ``elevation_limits_deg`` and the
     azimuth within ``azimuth_half_range_deg`` of the start: the patch of the viewsphere
-    the UR5 reaches from its home branch without folding into the table.
+    the UR5 reaches from its home branch without folding into the table.  The barrier is
+    ``objective.barrier``, or when that is None derived from ``nn_esc``, ``speed`` and
+    ``loop_hz`` (:func:`~av_drake.control.objective.barrier_for_nn_esc`; every optimizer sees
+    the same objective); the viewsphere integrator clamps one motion step inside the bounds.
     ``recognizer`` names the recognizer kind (:mod:`av_drake.recognition.recognizers`):
     ``bof`` (bag of features, the default) or ``gabor`` (Gabor-jet SVM); the model given
     to :func:`build_recognition_loop` must be of that kind.
