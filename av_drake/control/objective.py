@@ -15,14 +15,19 @@ The workspace barrier in discrete time
 The NN-ESC samples f every h seconds while the camera moves s = U h along the sphere (at
 7 Hz and U = 0.02 m/s: 2.9 mm per sample). A barrier is only useful if the optimizer reacts
 before the bound, and its reaction takes samples. The slowest reaction (``barrier_for_nn_esc``)
-is a camera heading straight at the bound in the fourth search direction of a cycle with the
-error e = f_p - f just above -delta_2: the objective must first fall by Delta + delta_2 (the
-W switch starts a reset, phase A), then the reset pulls the reference down by W h per sample
-while the camera keeps going until e <= -delta_3 (phase B; then the direction flips away).
-During phase B the barrier itself keeps falling, so it must fall by less than W h per sample,
-or the reset never ends and the camera crosses (what the old barrier did: ln of a margin of
-one sample falls without bound, and its floor of -10 at the bound turned every touch into a
-~20 s reset). Hence, with the margin k counted in samples (k = margin / s):
+is a camera heading at the bound in the fourth search direction of a cycle with the error
+e = f_p - f just above -delta_2:
+
+* phase A: the objective must fall by Delta + delta_2 until the W switch starts a reset;
+* phase B: the reset pulls the reference down by W h per sample while the camera keeps going
+  until e <= -delta_3 (then the direction flips away). The barrier keeps falling meanwhile, so
+  it must fall by less than W h per sample, or the reset never ends and the camera crosses
+  (what the old barrier did: ln of a margin of one sample falls without bound, and its floor
+  of -10 at the bound turned every touch into a ~20 s reset);
+* phase C: the reset ends with e = -Delta and the first direction, which after an oblique
+  approach can lead out again; the objective must fall by Delta + delta_1 before it reverses.
+
+Hence, with the margin k counted in samples (k = margin / s):
 
 * b(k) = mu_w ln(k / k_on) for k_lin <= k <= k_on: the paper's eq. 15 (shifted by a constant
   so it is 0 at the onset k_on, and 0 beyond it: far from every bound the barrier does not
@@ -30,17 +35,22 @@ one sample falls without bound, and its floor of -10 at the bound turned every t
 * b(k) continues linearly below k_lin with the log's value and slope there, c = mu_w / k_lin
   per sample, also past the bound (a *relaxed* log barrier, as in Hauser & Saccon 2006 and
   Feller & Ebenbauer 2017): never a cliff, never a floor within reach;
-* c = W h / 2: the barrier never falls faster than half of the reset's pull-down, so a reset
-  started at the barrier always ends, after n_B = (Delta + delta_3 + c) / (W h - c) samples;
-  k_lin = n_B + 1 covers phase B with one sample to spare (tracking error);
-* mu_w = c k_lin (value and slope continuous at k_lin) and k_on = k_lin exp((Delta + delta_2)
-  / mu_w): the log part alone falls by Delta + delta_2, phase A.
+* c = M h: the barrier changes by at most what the peak detector follows (eq. 4, |df/dt| < M;
+  a steeper rise moving away leaves e far below -Delta, which lengthens phase C), and M < W,
+  so a reset always outruns it: n_B = (Delta + delta_3 + c) / (W h - c),
+  n_C = (Delta + delta_1) / (c - r) samples, r the largest rise of f_g per sample towards the
+  bound (``fg_rate`` h, default 0); k_lin = n_B + n_C + 1 (one sample to spare);
+* mu_w = c k_lin (value and slope continuous at k_lin) and k_on from
+  mu_w ln(k_on / k_lin) - r (k_on - k_lin) = Delta + delta_2: the log part covers phase A.
 
-With the recognition parameters at 7 Hz: c = 0.036 per sample, k_lin = 11, mu_w = 0.39,
-k_on = 22.4 samples, i.e. the barrier starts 64 mm from a bound (10.5 deg of elevation on the
-0.35 m viewsphere), is -0.28 where the linear part begins 31 mm from it and -0.67 at the bound. An f_g that rises
-towards the bound eats into phase A and shortens phase B; the closed-loop tests drive an f_g
-rising at M / (2 U) (half the rate the peak detector follows, eq. 4) into each bound.
+With the recognition parameters at 7 Hz (r = 0): c = 0.029 per sample, n_B = 8, n_C = 9,
+k_lin = 18, mu_w = 0.51, k_on = 31.0 samples, i.e. the barrier starts 89 mm from a bound
+(14.5 deg of elevation on the 0.35 m viewsphere), is -0.28 where the linear part begins 51 mm
+from it and -0.79 at the bound. An f_g that rises towards the bound at ``fg_rate`` needs the
+wider barrier ``barrier_for_nn_esc(..., fg_rate=...)``; the closed-loop tests drive an f_g
+rising at M / 4 into each bound with it, and a flat one with the default. Not covered: a
+corner of two bounds (every direction away from one leads towards the other) and f_g noise
+far above the hysteresis widths; there the viewsphere integrator's clamp acts.
 The margins are lengths along the sphere (metres), the unit in which the optimizer's speed
 is given; :mod:`av_drake.motion.esc_search` computes them from the viewsphere coordinates.
 
@@ -70,8 +80,8 @@ lo <= w <= hi is two bounds on the same value (see ``interval_bounds``).
 Floors
 ------
 A non-finite value gives ``BARRIER_FLOOR`` for its term, and no term is below it, so the
-barriers are always finite. The linear part reaches the floor (-10) only about 260 samples
-(0.75 m, with the defaults) past a bound. The time barrier is floored at and past tau_o.
+barriers are always finite. The linear part reaches the floor (-10) only about 320 samples
+(0.9 m, with the defaults) past a bound. The time barrier is floored at and past tau_o.
 
 Defaults
 --------
