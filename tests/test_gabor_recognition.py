@@ -8,6 +8,7 @@ The objects are the first three of the built-in set (by position, not by name).
 import dataclasses as dc
 import importlib.util
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -190,10 +191,25 @@ def test_protocol_jobs_and_results_carry_the_recognizer(names, gabor_dir, bof_di
     run_batch(rec.recognition_job, jobs[:1], tmp_path / "results.jsonl", progress=False)
     (line,) = load_results(tmp_path / "results.jsonl")
     assert line["error"] is None and line["recognizer"] == "gabor" and line["optimizer"] == "passive"
-    # A folder with runs of one recognizer does not take the other's.
-    with pytest.raises(ValueError, match="holds runs of the gabor recognizer"):
-        rec.run_protocol(tmp_path, objects=names[:1], methods=("passive",), angles=(0,), recognizer="bof",
-                         model_dir=bof_dir, progress=False)
+    # Both recognizers in one folder: one table with a recognizer column and NN-ESC compared
+    # across recognizers on the same conditions.
+    rec.run_protocol(tmp_path, objects=names[:1], methods=("nn_esc",), angles=(0,), recognizer="gabor",
+                     model_dir=gabor_dir, conditions=["no occlusion"], duration_sec=2.0, progress=False)
+    rec.run_protocol(tmp_path, objects=names[:1], methods=("nn_esc",), angles=(0,), recognizer="bof",
+                     model_dir=bof_dir, conditions=["no occlusion"], duration_sec=2.0, progress=False)
+    table = (tmp_path / "table.md").read_text()
+    rows = [ln for ln in table.splitlines() if ln.startswith("| no occlusion ")]
+    assert {ln.split("|")[2].strip() for ln in rows} >= {"bof", "gabor"}, table
+    assert "NN-ESC with the bof recognizer against NN-ESC with the other recognizer" in table
+    assert f"model `{gabor_dir}`" in table and f"model `{bof_dir}`" in table
+    # A folder holds one model per recognizer: another gabor model is refused, naming it.
+    other = tmp_path / "other_model"
+    shutil.copytree(gabor_dir, other)
+    doc = json.loads((other / "model.json").read_text())
+    (other / "model.json").write_text(json.dumps({**doc, "arrays_sha256": "f" * 64}))
+    with pytest.raises(ValueError, match="made with another model"):
+        rec.run_protocol(tmp_path, objects=names[:1], methods=("nn_esc",), angles=(0,), recognizer="gabor",
+                         model_dir=other, conditions=["no occlusion"], duration_sec=2.0, progress=False)
 
 
 @pytest.mark.parametrize("argv, needle", [

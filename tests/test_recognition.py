@@ -10,7 +10,8 @@ import pytest
 
 from av_drake import cli
 from av_drake import recognition as rec
-from av_drake.batch.runner import load_results, run_batch
+from av_drake.batch.runner import load_results, make_run_id, run_batch
+from av_drake.recognition.protocol import condition_name
 from av_drake.paths import builtin_object_set
 from av_drake.perception.bag_of_features import BagOfFeatures
 from av_drake.station import Scenario, load_object_set
@@ -184,6 +185,7 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["recognize", "--objects", "/nonexistent/set.yaml"], "/nonexistent/set.yaml"),
         (["recognize", "--lighting", "disco"], "disco"),
         (["experiments", "recognition", "--out", "x", "--methods", "magic"], "magic"),
+        (["experiments", "recognition", "--out", "x", "--conditions", "fog"], "fog"),
     ],
 )
 def test_bad_cli_input_gives_clear_error(argv, needle, capsys):
@@ -201,10 +203,18 @@ def test_unreadable_object_set(tmp_path, capsys):
     assert "bad.yaml" in capsys.readouterr().err
 
 
+def _model_folder(path, sha="0" * 64):
+    """A folder whose model.json names a model by its arrays' SHA-256 (all protocol_jobs reads)."""
+    path.mkdir(parents=True, exist_ok=True)
+    (path / "model.json").write_text(json.dumps({"arrays_sha256": sha}))
+    return path
+
+
 def test_a_runs_seed_does_not_depend_on_the_subset_or_the_order(tmp_path):
     names = ["a", "b", "c"]
-    full = rec.protocol_jobs("set.yaml", "model", objects=names)
-    subset = rec.protocol_jobs("set.yaml", "model", objects=["c", "a"], angles=(300, 60), methods=("passive", "nn_esc"))
+    model = _model_folder(tmp_path / "model")
+    full = rec.protocol_jobs("set.yaml", model, objects=names)
+    subset = rec.protocol_jobs("set.yaml", model, objects=["c", "a"], angles=(300, 60), methods=("passive", "nn_esc"))
     key = ("object", "platform_angle_deg", "occlusion", "lighting", "optimizer")
     seed = {tuple(j[k] for k in key): j["seed"] for j in full}
     assert subset and all(j["seed"] == seed[tuple(j[k] for k in key)] for j in subset)
@@ -214,3 +224,21 @@ def test_a_runs_seed_does_not_depend_on_the_subset_or_the_order(tmp_path):
         by_condition.setdefault(tuple(j[k] for k in key[:4]), set()).add(j["seed"])
     assert all(len(s) == 1 for s in by_condition.values())
     assert len({next(iter(s)) for s in by_condition.values()}) == len(by_condition)
+
+
+def test_jobs_name_their_model_by_content_and_take_a_subset_of_conditions(tmp_path):
+    a, b = _model_folder(tmp_path / "a", "1" * 64), _model_folder(tmp_path / "b", "2" * 64)
+    jobs = rec.protocol_jobs("set.yaml", a, objects=["x"], angles=(0,), methods=("nn_esc",))
+    assert {j["model_sha256"] for j in jobs} == {"1" * 64}
+    # Retrained in place (same folder, other arrays): other run ids, so no old run counts as done.
+    (a / "model.json").write_text(json.dumps({"arrays_sha256": "3" * 64}))
+    again = rec.protocol_jobs("set.yaml", a, objects=["x"], angles=(0,), methods=("nn_esc",))
+    assert not {make_run_id(j) for j in jobs} & {make_run_id(j) for j in again}
+    two = rec.protocol_jobs("set.yaml", b, objects=["x"], angles=(0,), methods=("nn_esc", "passive"),
+                            conditions=["no-occlusion", "dim_light"])
+    assert sorted({condition_name(j["occlusion"], j["lighting"]) for j in two}) == \
+        ["dim light", "no occlusion"]
+    with pytest.raises(ValueError, match="conditions must be a non-empty subset"):
+        rec.protocol_jobs("set.yaml", b, objects=["x"], conditions=["fog"])
+    with pytest.raises(ValueError, match="no readable arrays_sha256"):
+        rec.protocol_jobs("set.yaml", tmp_path / "nothing", objects=["x"])

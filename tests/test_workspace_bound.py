@@ -152,6 +152,7 @@ def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     from av_drake.recognition.protocol import check_folder_options, protocol_jobs, recognition_params
 
     kw = dict(objects=["a"], angles=[0], methods=["nn_esc"])
+    (tmp_path / "model.json").write_text('{"arrays_sha256": "' + "0" * 64 + '"}')
     default = protocol_jobs(builtin_object_set(), tmp_path, **kw)
     assert protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(fg_scale="margin", output_form="nested"),
                          training={}, **kw) == default

@@ -15,7 +15,7 @@ from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import OPTIMIZERS
 from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import (
-    METHODS, PLATFORM_ANGLES, recognition_params, run_protocol, write_report)
+    CONDITIONS, METHODS, PLATFORM_ANGLES, check_conditions, recognition_params, run_protocol, write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
 from av_drake.station import OccluderParams, Scenario, validate_scenario
@@ -118,6 +118,8 @@ def add_protocol_arguments(parser) -> None:
     parser.add_argument("--methods", nargs="+", default=list(METHODS), help=f"subset of {' '.join(METHODS)}")
     parser.add_argument("--angles", nargs="+", type=float, default=list(PLATFORM_ANGLES),
                         help="platform angles (deg)")
+    parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS), metavar="CONDITION",
+                        help="subset of " + " ".join(c.replace(" ", "-") for c in CONDITIONS) + " (default all)")
     parser.add_argument("--duration", type=float, default=30.0, help="time budget per run (simulated s)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
     add_recognizer_arguments(parser)
@@ -132,6 +134,7 @@ def protocol_from_args(args) -> int:
     methods = check_methods(args.methods, METHODS)
     object_set = resolve_object_set(args.objects, builtin_object_set())
     check_object_names(object_set, args.only)
+    conditions = check_conditions(args.conditions)
     if args.report_only:
         print(write_report(args.out))
         return 0
@@ -147,5 +150,5 @@ def protocol_from_args(args) -> int:
     results = run_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
                            angles=args.angles, duration_sec=args.duration, base_seed=args.seed,
                            recognizer=args.recognizer, model_dir=model_dir, run_options=run_options,
-                           training=options, **batch)
+                           training=options, conditions=conditions, **batch)
     return finish_batch(args.out, results)

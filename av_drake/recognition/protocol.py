@@ -6,13 +6,14 @@ the passive baseline. ``run_protocol`` writes ``results.jsonl`` (one line per ru
 ``table.md``.
 """
 
+import json
 import time
 from pathlib import Path
 
 from av_drake.batch.report import (
     markdown_table, mean_of, paired_comparison_table, percent_with_interval_of, summarize, total_of)
 from av_drake.batch.stats import paired_comparisons
-from av_drake.batch.runner import load_results, run_batch, run_seed
+from av_drake.batch.runner import load_results, make_run_id, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
@@ -28,6 +29,25 @@ METHODS = OPTIMIZERS
 #: What makes a run's condition: its seed, and the pairing of methods in the table's tests.
 CONDITION_KEYS = ("object", "platform_angle_deg", "occlusion", "lighting")
 TABLE_TITLE = "# Active recognition protocol\n\n"
+#: The table's conditions: Table I's two, and the same grid without occlusion under dim and side light.
+CONDITIONS = ("no occlusion", "occlusion", "dim light", "side light")
+
+
+def condition_name(occlusion: bool, lighting: str) -> str:
+    """The table's name of a run's condition, e.g. ``"occlusion"`` or ``"dim light"``."""
+    return ("occlusion" if occlusion else "no occlusion") if lighting == "nominal" else f"{lighting} light"
+
+
+def check_conditions(conditions) -> list:
+    """``conditions`` as a list of ``CONDITIONS`` (ValueError naming an unknown or an empty choice).
+
+    ``-`` and ``_`` stand for spaces, so ``no-occlusion`` and ``dim_light`` are accepted.
+    """
+    chosen = [str(c).replace("-", " ").replace("_", " ") for c in conditions]
+    unknown = [c for c in chosen if c not in CONDITIONS]
+    if unknown or not chosen:
+        raise ValueError(f"conditions must be a non-empty subset of {list(CONDITIONS)}, got {chosen}")
+    return chosen
 
 
 def recognition_job(params: dict) -> dict:
@@ -72,13 +92,29 @@ def non_default_run_options(run_options) -> dict:
 recognition_job_from_dict = recognition_job
 
 
+def model_identity(model_dir) -> str:
+    """What names a trained model in a run id: the SHA-256 of its arrays (``model.json``).
+
+    The folder's path is not used, so a batch folder resumes with the same model trained
+    in another cache or on another machine, and two models never share a run id.
+    """
+    try:
+        doc = json.loads((Path(model_dir) / "model.json").read_text())
+        return str(doc["arrays_sha256"])
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ValueError(f"model folder {model_dir}: no readable arrays_sha256 in model.json ({err})") from err
+
+
 def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
                   lighting_methods=("nn_esc", "passive"), base_seed=0, duration_sec=30.0,
-                  recognizer="bof", run_options=None, training=None) -> list:
+                  recognizer="bof", run_options=None, training=None, conditions=CONDITIONS) -> list:
     """The run grid: Table I (occlusion x angle x object) per method, plus a lighting table.
 
-    A ``gabor`` job carries ``recognizer: "gabor"``; a ``bof`` job has no such key (its dict,
-    hence its run id, is the one it had before the recognizer could be chosen). Likewise
+    ``conditions``: which of ``CONDITIONS`` to run (default all; the lighting conditions
+    only for ``lighting_methods``).
+
+    A ``gabor`` job carries ``recognizer: "gabor"``; a ``bof`` job has no such key. Every job
+    carries ``model_sha256`` (:func:`model_identity`), the model's content. Likewise
     ``run_options`` (``RUN_OPTIONS``) and ``training`` (the non-default
     :class:`~av_drake.recognition.model_cache.TrainingOptions`, a dict) enter a job only when
     they are not the defaults.
@@ -89,8 +125,12 @@ def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, an
     the methods are compared on the same initial directions (the pairs of McNemar's test).
     """
     names = list(objects) if objects else list(load_object_set(object_set).names)
-    conditions = [(o, a, occ, "nominal") for occ in (False, True) for a in angles for o in names]
-    conditions += [(o, a, False, light) for light in ("dim", "side") for a in angles for o in names]
+    model = model_identity(model_dir)
+    wanted = check_conditions(conditions)
+    conditions = [(o, a, occ, "nominal") for occ in (False, True) if condition_name(occ, "nominal") in wanted
+                  for a in angles for o in names]
+    conditions += [(o, a, False, light) for light in ("dim", "side") if condition_name(False, light) in wanted
+                   for a in angles for o in names]
     jobs = []
     for obj, angle, occ, light in conditions:
         seed = run_seed(base_seed, dict(object=obj, platform_angle_deg=float(angle), occlusion=bool(occ),
@@ -104,6 +144,8 @@ def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, an
             jobs[-1].update(non_default_run_options(run_options))
             if training:
                 jobs[-1]["training"] = dict(training)
+            # The model by its content too: a model retrained in the same folder is another model.
+            jobs[-1]["model_sha256"] = model
     # Run the main comparison first (NN-ESC and passive, then the lighting table, then the
     # other baselines), so a batch stopped early has the most important rows complete.
     first = {"nn_esc": 0, "passive": 0}
@@ -115,11 +157,13 @@ def protocol_table(results) -> str:
     """Markdown table of the protocol results (one row per condition and method)."""
     ok = [r for r in results if r.get("error") is None]
     for r in ok:
-        r["condition"] = ("occlusion" if r["occlusion"] else "no occlusion") if r["lighting"] == "nominal" \
-            else f"{r['lighting']} light"
+        r["condition"] = condition_name(r["occlusion"], r["lighting"])
+        r.setdefault("recognizer", "bof")
         r["time_to_95_if_success"] = r["time_to_95"] if r["success"] else None
         r["time_to_95_if_moved"] = r["time_to_95"] if (r["success"] and not r["initial_success"]) else None
-    rows = summarize(ok, group_by=["condition", "optimizer"], metrics={
+    recognizers = sorted({r["recognizer"] for r in ok}, key=lambda k: (k != "bof", k))
+    by = ["recognizer"] if len(recognizers) > 1 else []
+    rows = summarize(ok, group_by=["condition", *by, "optimizer"], metrics={
         "initial": percent_with_interval_of("initial_success"),
         "reached_95": percent_with_interval_of("success"),
         "correct_final": percent_with_interval_of("correct_final"),
@@ -128,25 +172,49 @@ def protocol_table(results) -> str:
         "steps_past_bound": total_of("steps_past_bound"),
     })
     order = {m: i for i, m in enumerate(OPTIMIZERS)}
-    cond_order = {"no occlusion": 0, "occlusion": 1, "dim light": 2, "side light": 3}
-    rows.sort(key=lambda r: (cond_order.get(r["condition"], 9), order.get(r["optimizer"], 9)))
+    cond_order = {c: i for i, c in enumerate(CONDITIONS)}
+    rec_order = {k: i for i, k in enumerate(recognizers)}
+    rows.sort(key=lambda r: (cond_order.get(r["condition"], 9), rec_order[r.get("recognizer", recognizers[0])],
+                             order.get(r["optimizer"], 9)))
     table = markdown_table(
-        rows, ["condition", "optimizer", "n", "initial", "reached_95", "correct_final", "mean_time",
+        rows, ["condition", *by, "optimizer", "n", "initial", "reached_95", "correct_final", "mean_time",
                "mean_time_moved", "steps_past_bound"],
-        headers=["condition", "method", "runs", "initial view 95% & correct (%) [95% CI]",
+        headers=["condition", *by, "method", "runs", "initial view 95% & correct (%) [95% CI]",
                  "reached 95% & correct (%) [95% CI]", "correct final guess (%) [95% CI]",
                  "mean time to 95% (s)", "mean time, initial view not enough (s)",
                  "steps past a workspace bound (total)"])
-    pairs = paired_comparisons(ok, method_key="optimizer", pair_keys=CONDITION_KEYS,
-                               outcome=lambda r: bool(r["success"]), reference="nn_esc",
-                               others=[m for m in OPTIMIZERS if m != "nn_esc"], group=lambda r: r["condition"])
-    pairs.sort(key=lambda r: (cond_order.get(r["group"], 9), order.get(r["other"], 9)))
+    pairs = []
+    for rec in recognizers:
+        found = paired_comparisons([r for r in ok if r["recognizer"] == rec], method_key="optimizer",
+                                   pair_keys=CONDITION_KEYS, outcome=lambda r: bool(r["success"]),
+                                   reference="nn_esc", others=[m for m in OPTIMIZERS if m != "nn_esc"],
+                                   group=lambda r: r["condition"] + (f" ({r['recognizer']})" if by else ""))
+        pairs += [dict(p, _order=(cond_order.get(p["group"].split(" (")[0], 9), rec_order[rec],
+                                  order.get(p["other"], 9))) for p in found]
+    pairs.sort(key=lambda r: r.pop("_order"))
+    if pairs:
+        table += ("\nCI: Wilson score interval. NN-ESC against each baseline on the same runs (same object, "
+                  "angle, occlusion and lighting), reached 95% & correct, McNemar's exact test (two-sided "
+                  "binomial test on the runs where exactly one of the two succeeded):\n\n"
+                  + paired_comparison_table(pairs, reference="nn_esc", outcome="reached 95%"))
+    if by:
+        table += "\n" + recognizer_comparison(ok, recognizers, cond_order)
+    return table
+
+
+def recognizer_comparison(ok, recognizers, cond_order) -> str:
+    """McNemar's test of NN-ESC with the first recognizer against NN-ESC with each other one."""
+    pairs = paired_comparisons([r for r in ok if r["optimizer"] == "nn_esc"], method_key="recognizer",
+                               pair_keys=CONDITION_KEYS, outcome=lambda r: bool(r["success"]),
+                               reference=recognizers[0], others=recognizers[1:], group=lambda r: r["condition"])
+    pairs.sort(key=lambda r: (cond_order.get(r["group"], 9), recognizers.index(r["other"])))
     if not pairs:
-        return table
-    return (table + "\nCI: Wilson score interval. NN-ESC against each baseline on the same runs (same object, "
-            "angle, occlusion and lighting), reached 95% & correct, McNemar's exact test (two-sided "
-            "binomial test on the runs where exactly one of the two succeeded):\n\n"
-            + paired_comparison_table(pairs, reference="nn_esc", outcome="reached 95%"))
+        return ""
+    return (f"\nNN-ESC with the {recognizers[0]} recognizer against NN-ESC with the other recognizer on the same "
+            "conditions (same object, angle, occlusion, lighting and initial direction), reached 95% & correct, "
+            "McNemar's exact test:\n\n"
+            + paired_comparison_table(pairs, reference=f"nn_esc ({recognizers[0]})", outcome="reached 95%")
+            .replace("| baseline ", "| recognizer ", 1))
 
 
 def check_folder_options(results, run_options, training, out_dir) -> None:
@@ -164,16 +232,44 @@ def check_folder_options(results, run_options, training, out_dir) -> None:
                              f"give these options their own folder")
 
 
+def check_one_model(lines, jobs, out_dir) -> None:
+    """ValueError if the folder's runs of this recognizer used another model than ``jobs``.
+
+    A folder holds one model per recognizer, named by its content (``model_sha256``, see
+    :func:`model_identity`), so its table never mixes two models under one name.
+    """
+    if not jobs:
+        return
+    found = {r.get("model_sha256") for r in lines if r.get("error") is None}
+    if found - {jobs[0]["model_sha256"]}:
+        kind = jobs[0].get("recognizer", "bof")
+        raise ValueError(f"--out {out_dir} holds {kind} runs made with another model (arrays SHA-256 "
+                         f"{sorted(map(str, found))}; this batch: {jobs[0]['model_sha256']} in "
+                         f"{jobs[0]['model_dir']}): give this model its own folder")
+
+
+def latest_finished(lines) -> list:
+    """The newest finished line of each run id among ``lines`` (a log keeps reruns)."""
+    newest = {}
+    for r in lines:
+        if r.get("error") is None:
+            newest[r["run_id"]] = r
+    return list(newest.values())
+
+
 def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
                  duration_sec=30.0, base_seed=0, size: TrainingSize = TrainingSize(), progress=True,
                  recognizer="bof", model_dir=None, run_options=None,
-                 training: TrainingOptions = TrainingOptions(), **batch) -> list:
+                 training: TrainingOptions = TrainingOptions(), conditions=CONDITIONS, **batch) -> list:
     """Run (or resume) the whole protocol into ``out_dir``; write results.jsonl and table.md.
 
     ``recognizer``/``model_dir``: see :func:`~av_drake.recognition.recognizers.check_model_dir`
     (``bof`` without a folder: the cached recognizer of the set, trained if missing, with
     the ``training`` options). ``run_options``: see ``RUN_OPTIONS``; a folder holds the runs
-    of one set of options only.
+    of one set of options and one model per recognizer. Several recognizers may share a
+    folder: each batch writes the table of its own runs beside the folder's runs of the other
+    recognizers (one table, a ``recognizer`` column, NN-ESC compared across recognizers on
+    the same conditions). ``conditions``: a subset of ``CONDITIONS``.
     Returns the results lines of every job (see :func:`av_drake.batch.runner.run_batch`).
     """
     object_set = Path(object_set) if object_set else builtin_object_set()
@@ -182,28 +278,33 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
         model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
                                       options=training, progress=progress)
     recognition_params("nn_esc", recognizer, duration_sec, run_options)  # checks the options
+    check_conditions(conditions)
     out = make_out_dir(out_dir)
     jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
                          base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
-                         run_options=run_options, training=training.non_default() if recognizer == "bof" else None)
+                         run_options=run_options, training=training.non_default() if recognizer == "bof" else None,
+                         conditions=conditions)
     path = out / "results.jsonl"
     before = load_results(path)
-    check_folder_options(before, run_options, training.non_default() if recognizer == "bof" else None, out_dir)
-    others = sorted({r.get("recognizer", "bof") for r in before} - {recognizer})
-    if others:
-        raise ValueError(f"--out {out_dir} holds runs of the {others[0]} recognizer; its table would mix "
-                         f"recognizers: give --recognizer {recognizer} its own folder")
-    done_before = len({r["run_id"] for r in before if r.get("error") is None})
+    mine = [r for r in before if r.get("recognizer", "bof") == recognizer]
+    check_folder_options(mine, run_options, training.non_default() if recognizer == "bof" else None, out_dir)
+    check_one_model(mine, jobs, out_dir)
+    wanted = {make_run_id(j) for j in jobs}
+    done_before = len({r["run_id"] for r in before if r.get("error") is None and r["run_id"] in wanted})
     start = time.perf_counter()
     results = run_batch(recognition_job, jobs, path, progress=progress, **batch)
     wall = time.perf_counter() - start
-    table = protocol_table([dict(r) for r in results])
+    # The table shows this batch's runs and, beside them, those of the folder's other recognizers.
+    others = latest_finished([r for r in before if r.get("recognizer", "bof") != recognizer])
+    table = protocol_table([dict(r) for r in [*results, *others]])
     workers = batch.get("workers", 1) if not batch.get("dask_scheduler") else "dask"
+    models = {r.get("recognizer", "bof"): r.get("model_dir") for r in others}
+    models[recognizer] = str(model_dir)
     (out / "table.md").write_text(
         TABLE_TITLE
         + f"Object set: `{object_set}`; "
-        + ("" if recognizer == "bof" else f"recognizer {recognizer} (model `{model_dir}`); ")
-        + f"{len(jobs)} runs; time budget {duration_sec:g} s per run.\n\n"
+        + "; ".join(f"recognizer {k} (model `{v}`)" for k, v in models.items()) + "; "
+        + f"{len(jobs)} runs in this batch; time budget {duration_sec:g} s per run.\n\n"
         + table + "\n\n"
         f"Last invocation: {len(jobs) - min(done_before, len(jobs))} runs in {wall:.0f} s wall "
         f"with workers={workers} ({done_before} already finished before it).\n")
@@ -215,6 +316,6 @@ def write_report(out_dir) -> str:
     path = Path(out_dir) / "results.jsonl"
     if not path.is_file():
         raise ValueError(f"--report-only: {path} does not exist")
-    table = protocol_table(load_results(path))
+    table = protocol_table(latest_finished(load_results(path)))
     (Path(out_dir) / "table.md").write_text(TABLE_TITLE + "(report of the runs finished so far)\n\n" + table + "\n")
     return table
