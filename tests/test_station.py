@@ -9,8 +9,25 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from av_drake.motion.camera_diff_ik import solve_camera_ik
+from av_drake.paths import models_dir
+from av_drake.recognition.loop import RecognitionParams
+from av_drake.spatial import look_at, viewsphere_pose
 from av_drake.station import MakeStation, OccluderParams, Scenario, load_scenario
-from av_drake.station.station import JointVelocityIntegrator
+from av_drake.station.station import (
+    GRASP_PLATFORM_XY,
+    GRASP_ROBOT_SPECS,
+    PLATFORM_RISER_HEIGHT,
+    PLATFORM_TOP_Z,
+    PLATFORM_XY,
+    ROBOT_SPECS,
+    UR5_CEILING_XYZ,
+    JointVelocityIntegrator,
+    make_render_camera,
+    model_render_labels,
+)
+
+DISTINCT = str(models_dir() / "distinct_objects" / "objects.yaml")
 
 
 def _images(scenario, q=None):
@@ -110,6 +127,95 @@ def test_iiwa_station_holds_object_in_view():
     station, color, label = _images(Scenario(robot="iiwa"))
     assert station.home_q.size == 7
     assert np.mean(label) > 0.01
+
+
+# --- the recognition cell: the ceiling-mounted UR5 (results/reach/README.md) ---
+
+def _robot_clearance(station, context, robot):
+    """Smallest signed distance (m) between the arm's collision geometry and anything else."""
+    inspector = station.scene_graph.model_inspector()
+    robot_bodies = {station.plant.get_body(b).index() for b in station.plant.GetBodyIndices(robot)}
+    query = station.GetOutputPort("query_object").Eval(context)
+    best = np.inf
+    for pair in query.ComputeSignedDistancePairwiseClosestPoints(max_distance=0.1):
+        on_robot = [station.plant.GetBodyFromFrameId(inspector.GetFrameId(g)).index() in robot_bodies
+                    for g in (pair.id_A, pair.id_B)]
+        if on_robot.count(True) == 1:
+            best = min(best, pair.distance)
+    return best
+
+
+def test_ceiling_cell_geometry():
+    station = MakeStation(Scenario())
+    spec = ROBOT_SPECS["ur5"]
+    ctx = station.plant.CreateDefaultContext()
+    X_WB = station.plant.GetFrameByName(spec.base_link, station.robot_instance).CalcPoseInWorld(ctx)
+    np.testing.assert_allclose(X_WB.translation(), UR5_CEILING_XYZ)
+    np.testing.assert_allclose(X_WB.rotation().matrix() @ [0, 0, 1], [0, 0, -1], atol=1e-12)  # flange down
+    top = station.X_W_platform_top.translation()
+    np.testing.assert_allclose(top, [*PLATFORM_XY, PLATFORM_TOP_Z])
+    assert PLATFORM_TOP_Z == pytest.approx(PLATFORM_RISER_HEIGHT + 0.03)
+    # home_q puts the camera at the home view: azimuth 180, elevation 45 deg, radius 0.35.
+    p = RecognitionParams()
+    X_home = viewsphere_pose(station.object_center, p.radius, np.deg2rad(p.initial_azimuth_deg),
+                             np.deg2rad(p.initial_elevation_deg))
+    np.testing.assert_allclose(station.camera_pose(station.home_q).translation(), X_home.translation(), atol=2e-3)
+    # The riser is collision geometry: a point just above the table under the turntable is inside it.
+    query = station.GetOutputPort("query_object").Eval(station.CreateDefaultContext())
+    inside = [d for d in query.ComputeSignedDistanceToPoint([*PLATFORM_XY, 0.5 * PLATFORM_RISER_HEIGHT])
+              if d.distance < 0]
+    assert inside, "no collision geometry under the turntable"
+
+
+def test_grasp_cell_keeps_its_geometry():
+    assert GRASP_ROBOT_SPECS["ur5"].X_WB().IsExactlyIdentity()
+    np.testing.assert_allclose(GRASP_PLATFORM_XY, [0.6, 0.0])
+    assert GRASP_ROBOT_SPECS["ur5"].home_q != ROBOT_SPECS["ur5"].home_q
+
+
+@pytest.mark.parametrize("object_set, name", [("", "match_box"), (DISTINCT, "cydyfe_cylinder"),
+                                               (DISTINCT, "zicy_box")])
+def test_workspace_corners_reached_without_collision_or_mount_in_view(object_set, name):
+    """The barrier's corners (RecognitionParams' limits) are reached from home_q for a low and
+    a tall object of a user's set; the arm clears the scene and the ceiling frame is never seen."""
+    station = MakeStation(Scenario(object_set=object_set, object=name))
+    mount = station.plant.GetModelInstanceByName("ceiling_mount")
+    mount_labels = model_render_labels(station.plant, station.scene_graph, mount)
+    assert mount_labels
+    p = RecognitionParams()
+    az0, half = p.initial_azimuth_deg, p.azimuth_half_range_deg
+    ctx = station.CreateDefaultContext()
+    q = station.home_q
+    lo, hi = p.elevation_limits_deg
+    corners = [(az0, p.initial_elevation_deg), (az0, lo), (az0 - half, lo), (az0 - half, hi), (az0 + half, hi),
+               (az0 + half, lo)]
+    for (az_a, el_a), (az, el) in zip(corners[:-1], corners[1:]):
+        # Walk the border in steps of at most 10/3 deg, warm-started (the IK branch of home_q).
+        n = int(np.ceil(max(abs(az - az_a), abs(el - el_a)) / (10.0 / 3.0)))
+        for t in np.linspace(0.0, 1.0, n + 1)[1:]:
+            X = viewsphere_pose(station.object_center, p.radius, np.deg2rad(az_a + t * (az - az_a)),
+                                np.deg2rad(el_a + t * (el - el_a)))
+            q_next = solve_camera_ik(station.plant, station.camera_frame, X, q)
+            assert np.abs(q_next - q).max() < 0.35, (az, el)  # no branch jump (the study's test)
+            q = q_next
+        station.set_joint_positions(ctx, q)
+        assert _robot_clearance(station, ctx, station.robot_instance) > 0.005, (az, el)
+        label = np.array(station.GetOutputPort("camera.label_image").Eval(ctx).data)[:, :, 0]
+        assert not np.isin(label, mount_labels).any(), (az, el)
+        assert np.mean(label == station.object_label) > 0.005, (az, el)
+    # The check can fail: a camera under the frame looking up sees it.
+    X_up = look_at(np.array([0.3, 0.0, 0.6]), np.array([0.0, 0.0, 1.0]))
+    up = station.scene_graph.get_query_output_port().Eval(station.GetSubsystemContext(station.scene_graph, ctx))
+    color_cam, _ = make_render_camera(station.scenario.camera)
+    seen = np.array(up.RenderLabelImage(color_cam, station.scene_graph.world_frame_id(), X_up).data)[:, :, 0]
+    assert np.isin(seen, mount_labels).any()
+
+
+@pytest.mark.parametrize("name", ["match_box", "soup_can"])
+def test_default_occluder_hides_part_of_the_home_view(name):
+    _, _, label0 = _images(Scenario(object=name))
+    _, _, label1 = _images(Scenario(object=name, occluder=OccluderParams(enabled=True)))
+    assert 0.1 * np.sum(label0) < np.sum(label0) - np.sum(label1) < 0.9 * np.sum(label0)
 
 
 # --- bad input: clear ValueErrors naming the field, before any simulation ---

@@ -30,13 +30,16 @@ Prints the reached region (per elevation row the reached azimuth intervals) and 
 area fraction of the upper hemisphere; writes ``reach.png`` (az x el map and the 3-D
 sphere) and ``reach.json`` (cell, grid, status, joint solutions) to ``--out``.
 
-Example (the current cell)::
+Example (the former recognition cell, still the grasping cell)::
 
     python tools/reach_map.py --out /tmp/reach_before
 
-Nothing here changes the station; the defaults reproduce ``av_drake/station/station.py``
-(PLATFORM_XY = (0.6, 0), base at the origin, the URDF's webcam mount, radius 0.35 m,
-home_q of ROBOT_SPECS["ur5"]).
+Nothing here changes the station; the defaults reproduce the upright cell of
+``av_drake/station/cells.py`` (GRASP_PLATFORM_XY = (0.6, 0), base at the origin, the URDF's
+webcam mount, radius 0.35 m, home_q of GRASP_ROBOT_SPECS["ur5"]).  The recognition cell
+(ROBOT_SPECS["ur5"], PLATFORM_XY, PLATFORM_RISER_HEIGHT) is ``--base-xyz 0,0,0.95
+--base-rpy 180,0,0 --platform-xy 0,0 --platform-z 0.08 --home-az 180 --home-q
+0.303,2.931,2.132,-2.730,-1.783,2.925``.
 """
 
 from __future__ import annotations
@@ -64,7 +67,7 @@ from av_drake.paths import builtin_object_set, models_dir, package_xml
 from av_drake.spatial import viewsphere_direction
 from av_drake.station.objects import load_object_set, mesh_bounds, object_sdf
 from av_drake.station.scenario import CameraParams
-from av_drake.station.station import (PLATFORM_TOP_Z, PLATFORM_XY, ROBOT_SPECS, make_render_camera,
+from av_drake.station.station import (GRASP_PLATFORM_XY, GRASP_ROBOT_SPECS, PLATFORM_DISC_HEIGHT, make_render_camera,
                                       model_render_labels)
 
 # Status codes of a grid cell.
@@ -80,7 +83,7 @@ URDF_MOUNT_RPY = (0.0, 0.0, 0.0)
 class Cell:
     """One robot cell.  Lengths in m, angles in deg, world = table frame (top at z = 0)."""
 
-    platform_xy: tuple = tuple(float(v) for v in PLATFORM_XY)
+    platform_xy: tuple = tuple(float(v) for v in GRASP_PLATFORM_XY)
     platform_z: float = 0.0  # riser under the platform (its bottom's height above the table)
     base_xyz: tuple = (0.0, 0.0, 0.0)  # robot base_link origin; z > 0 (upright) adds a pedestal
     base_rpy: tuple = (0.0, 0.0, 0.0)
@@ -89,14 +92,14 @@ class Cell:
     radius: float = 0.35
     home_az: float | None = None  # None: towards the robot base (the near side)
     home_el: float = 45.0
-    home_q: tuple = ROBOT_SPECS["ur5"].home_q
+    home_q: tuple = GRASP_ROBOT_SPECS["ur5"].home_q
     object: str = ""  # name in the built-in set; "" = its first object (as Scenario)
-    occluder: tuple = ()  # (x, y, yaw deg) of the scenario's panel occluder; () = none
+    occluder: tuple = ()  # (x, y, yaw deg[, z]) of the scenario's panel occluder; () = none
 
 
 def _urdf_text(cell: Cell) -> str:
     """The UR5 URDF with the webcam joint's origin replaced by the cell's mount."""
-    text = (models_dir() / ROBOT_SPECS["ur5"].urdf).read_text()
+    text = (models_dir() / GRASP_ROBOT_SPECS["ur5"].urdf).read_text()
     xyz = " ".join(f"{v:.9g}" for v in cell.mount_xyz)
     rpy = " ".join(f"{np.deg2rad(v):.12g}" for v in cell.mount_rpy)
     pattern = r'(<joint name="tool0-webcam_fixed_joint".*?<origin )xyz="[^"]*" rpy="[^"]*"'
@@ -143,13 +146,13 @@ class CellModel:
         spec = objects.get(cell.object) if cell.object else objects.objects[0]
         lo, hi = mesh_bounds(spec)
         (obj,) = parser.AddModelsFromString(object_sdf(spec), "sdf")
-        X_W_top = X_WP @ RigidTransform([0.0, 0.0, PLATFORM_TOP_Z])
+        X_W_top = X_WP @ RigidTransform([0.0, 0.0, PLATFORM_DISC_HEIGHT])
         plant.WeldFrames(world, plant.GetFrameByName("__model__", obj), X_W_top)
         if cell.occluder:
-            x, y, yaw = cell.occluder
+            x, y, yaw, z = (*cell.occluder, 0.0)[:4]
             (occ,) = parser.AddModels(str(models_dir() / "scene" / "occluder_panel.sdf"))
             plant.WeldFrames(world, plant.GetFrameByName("__model__", occ),
-                             RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(yaw)), [x, y, 0.0]))
+                             RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(yaw)), [x, y, z]))
         plant.Finalize()
         self.sensor = None
         if render:
@@ -641,7 +644,7 @@ def add_cell_arguments(parser):
     parser.add_argument("--home-el", type=float, default=d.home_el, help="home elevation (deg)")
     parser.add_argument("--home-q", default=",".join(map(str, d.home_q)), help="IK seed of the home view (6 rad)")
     parser.add_argument("--object", default="", help="object of the built-in set (default: its first)")
-    parser.add_argument("--occluder", default="", help="panel occluder x,y,yaw (m, m, deg); default none")
+    parser.add_argument("--occluder", default="", help="panel occluder x,y,yaw[,z] (m, m, deg, m; z default 0); default none")
 
 
 def cell_from_args(a) -> Cell:
@@ -649,7 +652,8 @@ def cell_from_args(a) -> Cell:
                 base_xyz=_floats(a.base_xyz, 3, "--base-xyz"), base_rpy=_floats(a.base_rpy, 3, "--base-rpy"),
                 mount_xyz=_floats(a.mount_xyz, 3, "--mount-xyz"), mount_rpy=_floats(a.mount_rpy, 3, "--mount-rpy"),
                 radius=a.radius, home_az=a.home_az, home_el=a.home_el, home_q=_floats(a.home_q, 6, "--home-q"),
-                object=a.object, occluder=_floats(a.occluder, 3, "--occluder") if a.occluder else ())
+                object=a.object, occluder=_floats(a.occluder, len(a.occluder.split(",")) if a.occluder.count(",") == 3 else 3, "--occluder")
+                if a.occluder else ())
 
 
 def run(cell: Cell, lim: Limits, out: Path, name: str = "reach", title: str = "", branches: int = 0,

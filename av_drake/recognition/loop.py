@@ -48,7 +48,9 @@ class RecognitionParams:
     centre; the camera starts at (``initial_azimuth_deg``, ``initial_elevation_deg``).
     The workspace barrier keeps the elevation inside ``elevation_limits_deg`` and the
     azimuth within ``azimuth_half_range_deg`` of the start: the patch of the viewsphere
-    the UR5 reaches from its home branch without folding into the table.
+    the ceiling-mounted UR5 reaches from its home branch (``results/reach/README.md``:
+    elevation 0-80 deg at every azimuth; the lower bound keeps 5 deg off the table-level
+    row, the half range 170 deg keeps the pan joint within one turn of home).
     ``recognizer`` names the recognizer kind (:mod:`av_drake.recognition.recognizers`):
     ``bof`` (bag of features, the default) or ``gabor`` (Gabor-jet SVM); the model given
     to :func:`build_recognition_loop` must be of that kind.
@@ -68,8 +70,8 @@ class RecognitionParams:
     radius: float = 0.35
     initial_azimuth_deg: float = 180.0
     initial_elevation_deg: float = 45.0
-    elevation_limits_deg: tuple = (30.0, 75.0)
-    azimuth_half_range_deg: float = 85.0
+    elevation_limits_deg: tuple = (5.0, 80.0)
+    azimuth_half_range_deg: float = 170.0
     speed: float = 0.02  # the NN-ESC's U; baselines move at the same speed
     filter_time_constant: float = 0.5
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams)

@@ -16,8 +16,9 @@ from av_drake.experiment_common import cache_dir
 from av_drake.perception.bag_of_features import FORMAT_VERSION as BOF_FORMAT_VERSION
 from av_drake.perception.bag_of_features import BagOfFeatures
 
-# Training views cover (a little more than) the elevations the arm can reach.
-TRAINING_ELEVATIONS_DEG = (20.0, 80.0)
+# Training views cover (a little more than) the elevations the arm can reach: the barrier
+# band of RecognitionParams (5-80 deg) and 5 deg beyond it on either side.
+TRAINING_ELEVATIONS_DEG = (0.0, 85.0)
 
 
 @dc.dataclass(frozen=True)

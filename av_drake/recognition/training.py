@@ -58,7 +58,7 @@ class ViewSampling:
     height: int = 240
     fov_y_deg: float = 45.0
     radius: float = 0.3
-    elevation_range_deg: tuple = (0.0, 70.0)
+    elevation_range_deg: tuple = (0.0, 85.0)
     n_platform_angles: int = 4
 
     def __post_init__(self):

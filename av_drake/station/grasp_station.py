@@ -70,14 +70,14 @@ from pydrake.systems.primitives import Demultiplexer, MatrixGain
 from av_drake.paths import models_dir
 from av_drake.station.objects import ObjectSpec, load_object_set, mesh_bounds, object_body_name, object_sdf
 from av_drake.station.scenario import Scenario, validate_scenario
-from av_drake.station.station import (
-    ROBOT_SPECS,
+from av_drake.station.station import (  # the grasping cell's own geometry (upright UR5, turntable at (0.6, 0))
+    GRASP_ROBOT_SPECS as ROBOT_SPECS,
     add_arm_integrator,
     add_eye_in_hand_camera,
-    add_platform,
+    add_grasp_platform as add_platform,
     add_table,
     export_camera_and_visualizer,
-    home_positions,
+    grasp_home_positions as home_positions,
     make_scene_graph,
     model_parser,
     object_label,

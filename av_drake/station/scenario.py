@@ -22,6 +22,7 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 from av_drake.paths import builtin_object_set
+from av_drake.station.cells import PLATFORM_RISER_HEIGHT
 
 ROBOTS = ("ur5", "iiwa")
 #: nominal, and the protocol's dim and extreme side light; low and grazing are for training
@@ -46,12 +47,14 @@ class CameraParams:
 class OccluderParams:
     """An occluder standing on the table; the pose is in the world frame.
 
-    The default stands between the home view and the object, hiding part of it.
+    The default stands 7 cm from the turntable's axis towards the home view (azimuth 180
+    deg), on the level of the turntable's bottom (the riser's top), hiding part of the object
+    from the home view.
     """
 
     enabled: bool = False
     shape: str = "panel"
-    xyz: list[float] = dc.field(default_factory=lambda: [0.53, 0.05, 0.0])
+    xyz: list[float] = dc.field(default_factory=lambda: [-0.07, 0.05, PLATFORM_RISER_HEIGHT])
     yaw_deg: float = 90.0
 
 

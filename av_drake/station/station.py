@@ -59,43 +59,23 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from av_drake.paths import models_dir, package_xml
 from av_drake.spatial import look_at
+from av_drake.station.cells import (  # noqa: F401  (re-exported: the station's geometry)
+    BACKDROP_XYZ,
+    GRASP_PLATFORM_XY,
+    GRASP_ROBOT_SPECS,
+    PLATFORM_DISC_HEIGHT,
+    PLATFORM_RADIUS,
+    PLATFORM_RISER_HEIGHT,
+    PLATFORM_TOP_Z,
+    PLATFORM_XY,
+    ROBOT_SPECS,
+    UR5_CEILING_XYZ,
+    RobotSpec,
+    riser_sdf,
+)
 from av_drake.station.lighting import lighting_parameters
 from av_drake.station.objects import ObjectSpec, load_object_set, mesh_bounds, object_sdf
 from av_drake.station.scenario import Scenario, validate_scenario
-
-PLATFORM_XY = np.array([0.6, 0.0])
-PLATFORM_TOP_Z = 0.03
-# The textured lab wall (``scenario.backdrop``): its centre in the world, facing +x (the camera).
-BACKDROP_XYZ = np.array([-0.9, 0.0, 0.75])
-
-
-@dc.dataclass(frozen=True)
-class RobotSpec:
-    """What the station needs to know of an arm model."""
-
-    urdf: str  # relative to models_dir()
-    base_link: str
-    home_q: tuple
-    camera_frame: str = ""  # eye-in-hand camera frame; empty = fixed external camera
-    object_mount: str = ""  # frame where a held object is welded; empty = object on platform
-
-
-ROBOT_SPECS = {
-    # Home: the webcam looks down at the platform (azimuth pi, elevation 45 deg, 0.35 m)
-    # on the IK branch that reaches the widest viewsphere patch without folding into the table.
-    "ur5": RobotSpec(
-        urdf="ur5/ur5.urdf",
-        base_link="base_link",
-        home_q=(-0.484, -2.204, 2.354, -2.445, -1.237, -0.355),
-        camera_frame="webcam",
-    ),
-    "iiwa": RobotSpec(
-        urdf="iiwa/iiwa7_hand.urdf",
-        base_link="iiwa_link_0",
-        home_q=(0.0, 0.5, 0.0, -1.3, 0.0, 1.0, 0.0),
-        object_mount="object_mount",
-    ),
-}
 
 # Fixed camera for the iiwa station, looking at the hand from the front.
 _EXTERNAL_CAMERA_OFFSET = np.array([0.55, 0.0, 0.10])
@@ -201,23 +181,39 @@ def add_table(plant, parser) -> None:
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("__model__", table), RigidTransform())
 
 
-def add_platform(plant, parser, *, platform_yaw_deg: float):
-    """Weld the turntable, turned by ``platform_yaw_deg``; returns (its instance, X_W_top)."""
+def add_platform(plant, parser, *, platform_yaw_deg: float, xy=PLATFORM_XY, riser_height=PLATFORM_RISER_HEIGHT):
+    """Weld the turntable at ``xy`` on a riser of ``riser_height`` (m; 0 = on the table top),
+    turned by ``platform_yaw_deg``; returns (its instance, X_W_top)."""
     world = plant.world_frame()
+    if riser_height > 0:
+        (riser,) = parser.AddModelsFromString(riser_sdf(riser_height), "sdf")
+        plant.WeldFrames(world, plant.GetFrameByName("__model__", riser), RigidTransform([xy[0], xy[1], 0.0]))
     (platform,) = parser.AddModels(str(models_dir() / "scene" / "platform.sdf"))
     X_W_platform = RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(platform_yaw_deg)),
-                                  [PLATFORM_XY[0], PLATFORM_XY[1], 0.0])
+                                  [xy[0], xy[1], float(riser_height)])
     plant.WeldFrames(world, plant.GetFrameByName("__model__", platform), X_W_platform)
     return platform, X_W_platform @ plant.GetFrameByName("platform_top", platform).GetFixedPoseInBodyFrame()
 
 
-def home_positions(scenario: Scenario, nq: int) -> np.ndarray:
-    """The arm's initial joint positions: ``scenario.initial_q`` or the robot's home posture."""
-    home_q = np.asarray(scenario.initial_q if scenario.initial_q else ROBOT_SPECS[scenario.robot].home_q, float)
+def add_grasp_platform(plant, parser, *, platform_yaw_deg: float):
+    """The grasping cell's turntable: :func:`add_platform` at GRASP_PLATFORM_XY, no riser."""
+    return add_platform(plant, parser, platform_yaw_deg=platform_yaw_deg, xy=GRASP_PLATFORM_XY, riser_height=0.0)
+
+
+def home_positions(scenario: Scenario, nq: int, *, specs=None) -> np.ndarray:
+    """The arm's initial joint positions: ``scenario.initial_q`` or the robot's home posture
+    (in ``specs``, default ROBOT_SPECS)."""
+    specs = ROBOT_SPECS if specs is None else specs
+    home_q = np.asarray(scenario.initial_q if scenario.initial_q else specs[scenario.robot].home_q, float)
     if home_q.shape != (nq,):
         raise ValueError(f"scenario field initial_q must have {nq} values for robot "
                          f"{scenario.robot!r}, got {home_q.size}")
     return home_q
+
+
+def grasp_home_positions(scenario: Scenario, nq: int) -> np.ndarray:
+    """:func:`home_positions` of the grasping cell (GRASP_ROBOT_SPECS)."""
+    return home_positions(scenario, nq, specs=GRASP_ROBOT_SPECS)
 
 
 def add_arm_integrator(builder, plant, home_q, *, period_sec, name) -> "JointVelocityIntegrator":
@@ -270,7 +266,10 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
     robot = None
     if with_robot:
         (robot,) = parser.AddModels(str(models_dir() / spec.urdf))
-        plant.WeldFrames(world, plant.GetFrameByName(spec.base_link, robot), RigidTransform())
+        plant.WeldFrames(world, plant.GetFrameByName(spec.base_link, robot), spec.X_WB())
+        if spec.base_mount:
+            (mount,) = parser.AddModels(str(models_dir() / spec.base_mount))
+            plant.WeldFrames(world, plant.GetFrameByName("__model__", mount), RigidTransform(spec.X_WB().translation()))
     add_table(plant, parser)
 
     object_set = load_object_set(scenario.object_set_path())
