@@ -127,17 +127,22 @@ def test_object_region_on_the_ur5_is_the_object(names, gabor_model):
 
 @pytest.mark.parametrize("index", [0, 1, 2])
 def test_gabor_recognizer_raises_the_correct_class_from_a_poor_view(index, names, gabor_model):
-    # The poor view: the platform angle (of four) whose initial view gives the true class
-    # the lowest probability.
-    params = rec.RecognitionParams(recognizer="gabor", duration_sec=6.0, stop_probability=0.999)
-    passive = dc.replace(params, optimizer="passive")
-    p0 = {a: rec.run_recognition(_scenario(names[index], platform_angle_deg=a), passive, gabor_model)
-          ["initial_p_true"] for a in (0.0, 90.0, 180.0, 270.0)}
-    angle = min(p0, key=p0.get)
+    # The poor view: the platform angle (of four) and initial elevation (the default and 10 deg
+    # above the lower bound) whose initial view gives the true class the lowest probability
+    # (a passive run of one step gives the initial view's).
+    base = rec.RecognitionParams(recognizer="gabor", duration_sec=6.0, stop_probability=0.999)
+    p0 = {}
+    for el in (base.initial_elevation_deg, base.elevation_limits_deg[0] + 10.0):
+        passive = dc.replace(base, optimizer="passive", duration_sec=0.1, initial_elevation_deg=el)
+        for a in (0.0, 90.0, 180.0, 270.0):
+            p0[a, el] = rec.run_recognition(_scenario(names[index], platform_angle_deg=a), passive,
+                                            gabor_model)["initial_p_true"]
+    angle, el = min(p0, key=p0.get)
+    params = dc.replace(base, initial_elevation_deg=el)
     loop = rec.build_recognition_loop(_scenario(names[index], platform_angle_deg=angle), params, gabor_model)
     summary, trajectory, _ = rec.simulate_recognition(loop, params)
     assert loop.recognizer.__class__.__name__ == "GaborJetRecognizer"
-    assert summary["initial_p_true"] == pytest.approx(p0[angle], abs=1e-9)
+    assert summary["initial_p_true"] == pytest.approx(p0[angle, el], abs=1e-9)
     assert summary["initial_p_true"] < 0.6
     p_true = trajectory[:, rec.TRAJECTORY_COLUMNS.index("p_true")]
     print(f"{names[index]}: p_true {summary['initial_p_true']:.2f} at angle {angle:g} -> max {p_true.max():.2f}")

@@ -88,10 +88,10 @@ def test_smoke_run_writes_consistent_run_folder(object_set, model, tmp_path):
         q = np.array([float(row[k]) for k in ("qw", "qx", "qy", "qz")])
         assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-4)
         assert 0.0 <= float(row["p_true"]) <= 1.0 and row["best_class"] in SUBSET
-    # The camera moved (the optimizer commands U = 0.02 m/s).
-    first = np.array([float(rows[0][k]) for k in "xyz"])
-    last = np.array([float(rows[-1][k]) for k in "xyz"])
-    assert np.linalg.norm(last - first) > 0.01
+    # The camera moved (the optimizer commands U = 0.02 m/s; it may turn back, so the path
+    # length counts, not the net displacement).
+    path = np.array([[float(row[k]) for k in "xyz"] for row in rows])
+    assert np.linalg.norm(np.diff(path, axis=0), axis=1).sum() > 0.01
     assert float(rows[0]["p_true"]) == pytest.approx(on_disk["initial_p_true"], abs=1e-6)
     assert "recognizer" in (tmp_path / "diagram.dot").read_text()
     positions = np.array([[float(row[k]) for k in "xyz"] for row in rows])

@@ -29,6 +29,8 @@ EL_LIMITS = (P.elevation_limits_deg[0] * DEG, P.elevation_limits_deg[1] * DEG)
 AZ0 = P.initial_azimuth_deg * DEG
 AZ_LIMITS = (AZ0 - P.azimuth_half_range_deg * DEG, AZ0 + P.azimuth_half_range_deg * DEG)
 LOOP = 1.0 / P.loop_hz
+EL_LO, EL_HI = P.elevation_limits_deg  # deg
+AZ0_DEG, HALF = P.initial_azimuth_deg, P.azimuth_half_range_deg
 
 
 # ---- the pure count ------------------------------------------------------------------------
@@ -39,8 +41,10 @@ def _on_sphere(az_el_deg, center=(0.6, 0.0, 0.1), r=0.35):
 
 def test_count_outside_workspace_on_closed_form_points():
     # Inside, on a bound (inside), and past each of the four bounds; azimuths as atan2 gives them.
-    points = _on_sphere([(180, 45), (180, 30), (95, 75), (-175, 50),  # inside (-175 = 185 deg)
-                         (180, 29.9), (180, 75.1), (94, 45), (-94, 45)])  # past el lo, el hi, az lo, az hi
+    points = _on_sphere([(AZ0_DEG, 45), (AZ0_DEG, EL_LO), (AZ0_DEG - HALF + 5, EL_HI),  # inside, on a bound
+                         (AZ0_DEG + HALF - 5 - 360, 50),  # inside (atan2 gives it as a negative angle)
+                         (AZ0_DEG, EL_LO - 0.1), (AZ0_DEG, EL_HI + 0.1),  # past el lo, el hi
+                         (AZ0_DEG - HALF - 1, 45), (AZ0_DEG + HALF + 1 - 360, 45)])  # past az lo, az hi
     center = (0.6, 0.0, 0.1)
     assert steps_outside_workspace(points[:4], center, EL_LIMITS, AZ_LIMITS) == 0
     assert steps_outside_workspace(points, center, EL_LIMITS, AZ_LIMITS) == 4
@@ -55,10 +59,10 @@ def test_trajectory_count_uses_the_logged_camera_position():
     center = np.array([0.6, 0.0, 0.1])
     rows = np.zeros((3, len(TRAJECTORY_COLUMNS)))
     xyz = [TRAJECTORY_COLUMNS.index(c) for c in ("x", "y", "z")]
-    rows[:, xyz] = _on_sphere([(180, 45), (180, 20), (300, 45)])
+    rows[:, xyz] = _on_sphere([(AZ0_DEG, 45), (AZ0_DEG, EL_LO - 5), (AZ0_DEG + HALF + 5, 45)])
     assert steps_past_bound(rows, center, P) == 2
-    assert steps_past_bound(rows, center, dc.replace(P, elevation_limits_deg=(10.0, 75.0),
-                                                     azimuth_half_range_deg=150.0)) == 0
+    assert steps_past_bound(rows, center, dc.replace(P, elevation_limits_deg=(EL_LO - 10, EL_HI),
+                                                     azimuth_half_range_deg=HALF + 9)) == 0
 
 
 def test_protocol_total_shows_missing_never_zero():
@@ -110,22 +114,29 @@ def _run(velocity_source, *, duration, initial_elevation_deg=P.initial_elevation
 
 
 def test_velocity_pushing_out_of_the_elevation_bound_is_counted():
-    # A pure velocity source pushing down (+y_C) from 1 deg above the 30 deg bound; the
-    # integrator's own limit is lower (20 deg), so nothing but the count sees the bound.
+    # A pure velocity source pushing down (+y_C) from 1 deg above the lower bound; the
+    # integrator's own limit is 10 deg lower, so nothing but the count sees the bound.
     source = ConstantVectorSource([0.0, P.speed])
-    az_el, past = _run(source, duration=2.0, initial_elevation_deg=P.elevation_limits_deg[0] + 1.0,
-                       integrator_limits=(20 * DEG, 80 * DEG))
+    az_el, past = _run(source, duration=2.0, initial_elevation_deg=EL_LO + 1.0,
+                       integrator_limits=((EL_LO - 10) * DEG, EL_HI * DEG))
     assert az_el[-1, 1] < EL_LIMITS[0] - 3 * DEG
     assert past >= 8  # about 1.7 s of the 2 s are below the bound, at 7 steps per second
     assert past == np.count_nonzero(az_el[:, 1] < EL_LIMITS[0])
 
 
-# heading: the NN-ESC's first direction (-U, 0) rotated towards the bound (x_C: +azimuth, y_C: -elevation)
+def _duration(arc_m):
+    """Simulated time to travel ``arc_m`` at the NN-ESC's speed, and 6 s to turn back."""
+    return arc_m / P.speed + 6.0
+
+
+# heading: the NN-ESC's first direction (-U, 0) rotated towards the bound (x_C: +azimuth, y_C:
+# -elevation); duration from the arc between the start and the bound.
+_AZ_ARC = P.radius * np.cos(P.initial_elevation_deg * DEG) * HALF * DEG
 BOUNDS = {
-    "elevation_lo": (1.5 * np.pi, 8.0),
-    "elevation_hi": (0.5 * np.pi, 12.0),
-    "azimuth_lo": (0.0, 21.0),
-    "azimuth_hi": (np.pi, 21.0),
+    "elevation_lo": (1.5 * np.pi, _duration(P.radius * (P.initial_elevation_deg - EL_LO) * DEG)),
+    "elevation_hi": (0.5 * np.pi, _duration(P.radius * (EL_HI - P.initial_elevation_deg) * DEG)),
+    "azimuth_lo": (0.0, _duration(_AZ_ARC)),
+    "azimuth_hi": (np.pi, _duration(_AZ_ARC)),
 }
 
 
@@ -139,8 +150,11 @@ def test_barrier_turns_the_nn_esc_back_at_each_bound(bound):
     limit = limits[0] if bound.endswith("lo") else limits[1]
     distance = np.abs(az_el[:, index] - limit)  # from the measured coordinates
     closest = int(np.argmin(distance))
+    # "Near" is within 5 deg of arc on the sphere: an azimuth gap counts times cos(elevation)
+    # (the barrier's margins are angles, and the azimuth angle changes 1/cos(el) times faster).
+    arc = distance[closest] * (np.cos(az_el[closest, 1]) if index == 0 else 1.0)
     assert past == 0
-    assert distance[closest] < 5 * DEG, "never came near the bound"
+    assert arc < 5 * DEG, ("never came near the bound", np.degrees(distance[closest]), np.degrees(az_el[closest]))
     assert 0 < closest < len(distance) - 3, "did not turn back within the run"
     assert distance[-1] > distance[closest] + 1 * DEG, "did not move away from the bound"
 
