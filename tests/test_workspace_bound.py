@@ -31,6 +31,8 @@ EL_LIMITS = (P.elevation_limits_deg[0] * DEG, P.elevation_limits_deg[1] * DEG)
 AZ0 = P.initial_azimuth_deg * DEG
 AZ_LIMITS = (AZ0 - P.azimuth_half_range_deg * DEG, AZ0 + P.azimuth_half_range_deg * DEG)
 LOOP = 1.0 / P.loop_hz
+EL_LO, EL_HI = P.elevation_limits_deg  # deg
+AZ0_DEG, HALF = P.initial_azimuth_deg, P.azimuth_half_range_deg
 
 
 # ---- the pure count ------------------------------------------------------------------------
@@ -41,8 +43,10 @@ def _on_sphere(az_el_deg, center=(0.6, 0.0, 0.1), r=0.35):
 
 def test_count_outside_workspace_on_closed_form_points():
     # Inside, on a bound (inside), and past each of the four bounds; azimuths as atan2 gives them.
-    points = _on_sphere([(180, 45), (180, 30), (95, 75), (-175, 50),  # inside (-175 = 185 deg)
-                         (180, 29.9), (180, 75.1), (94, 45), (-94, 45)])  # past el lo, el hi, az lo, az hi
+    points = _on_sphere([(AZ0_DEG, 45), (AZ0_DEG, EL_LO), (AZ0_DEG - HALF + 5, EL_HI),  # inside, on a bound
+                         (AZ0_DEG + HALF - 5 - 360, 50),  # inside (atan2 gives it as a negative angle)
+                         (AZ0_DEG, EL_LO - 0.1), (AZ0_DEG, EL_HI + 0.1),  # past el lo, el hi
+                         (AZ0_DEG - HALF - 1, 45), (AZ0_DEG + HALF + 1 - 360, 45)])  # past az lo, az hi
     center = (0.6, 0.0, 0.1)
     assert steps_outside_workspace(points[:4], center, EL_LIMITS, AZ_LIMITS) == 0
     assert steps_outside_workspace(points, center, EL_LIMITS, AZ_LIMITS) == 4
@@ -57,10 +61,10 @@ def test_trajectory_count_uses_the_logged_camera_position():
     center = np.array([0.6, 0.0, 0.1])
     rows = np.zeros((3, len(TRAJECTORY_COLUMNS)))
     xyz = [TRAJECTORY_COLUMNS.index(c) for c in ("x", "y", "z")]
-    rows[:, xyz] = _on_sphere([(180, 45), (180, 20), (300, 45)])
+    rows[:, xyz] = _on_sphere([(AZ0_DEG, 45), (AZ0_DEG, EL_LO - 5), (AZ0_DEG + HALF + 5, 45)])
     assert steps_past_bound(rows, center, P) == 2
-    assert steps_past_bound(rows, center, dc.replace(P, elevation_limits_deg=(10.0, 75.0),
-                                                     azimuth_half_range_deg=150.0)) == 0
+    assert steps_past_bound(rows, center, dc.replace(P, elevation_limits_deg=(EL_LO - 10, EL_HI),
+                                                     azimuth_half_range_deg=HALF + 9)) == 0
 
 
 def test_protocol_total_shows_missing_never_zero():
@@ -126,11 +130,11 @@ def _run(velocity_source, *, duration, initial_azimuth=AZ0, initial_elevation_de
 
 
 def test_velocity_pushing_out_of_the_elevation_bound_is_counted():
-    # A pure velocity source pushing down (+y_C) from 1 deg above the 30 deg bound; the
-    # integrator's own limit is lower (20 deg), so nothing but the count sees the bound.
+    # A pure velocity source pushing down (+y_C) from 1 deg above the lower bound; the
+    # integrator's own limit is 10 deg lower, so nothing but the count sees the bound.
     source = ConstantVectorSource([0.0, P.speed])
-    az_el, _, _ = _run(source, duration=2.0, initial_elevation_deg=P.elevation_limits_deg[0] + 1.0,
-                       integrator_limits=(20 * DEG, 80 * DEG))
+    az_el, _, _ = _run(source, duration=2.0, initial_elevation_deg=EL_LO + 1.0,
+                       integrator_limits=((EL_LO - 10) * DEG, EL_HI * DEG))
     assert az_el[-1, 1] < EL_LIMITS[0] - 3 * DEG
     past = steps_outside_workspace(np.array([P.radius * viewsphere_direction(a, e) for a, e in az_el]),
                                    np.zeros(3), EL_LIMITS, AZ_LIMITS)

@@ -48,7 +48,9 @@ class RecognitionParams:
     centre; the camera starts at (``initial_azimuth_deg``, ``initial_elevation_deg``).
     The workspace barrier keeps the elevation inside ``elevation_limits_deg`` and the
     azimuth within ``azimuth_half_range_deg`` of the start: the patch of the viewsphere
-    the UR5 reaches from its home branch without folding into the table.  The barrier is
+    the ceiling-mounted UR5 reaches from its home branch (``results/reach/README.md``:
+    elevation 0-80 deg at every azimuth; the lower bound keeps 5 deg off the table-level
+    row, the half range 170 deg keeps the pan joint within one turn of home).  The barrier is
     ``objective.barrier``, or when that is None derived from ``nn_esc``, ``speed`` and
     ``loop_hz`` (:func:`~av_drake.control.objective.barrier_for_nn_esc`; every optimizer sees
     the same objective); the viewsphere integrator clamps one motion step inside the bounds.
@@ -71,8 +73,8 @@ class RecognitionParams:
     radius: float = 0.35
     initial_azimuth_deg: float = 180.0
     initial_elevation_deg: float = 45.0
-    elevation_limits_deg: tuple = (30.0, 75.0)
-    azimuth_half_range_deg: float = 85.0
+    elevation_limits_deg: tuple = (5.0, 80.0)
+    azimuth_half_range_deg: float = 170.0
     speed: float = 0.02  # the NN-ESC's U; baselines move at the same speed
     filter_time_constant: float = 0.5
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams)
