@@ -3,7 +3,7 @@
     python examples/learn_then_recognize.py [--objects FILE] [--only NAMES | --first N]
         [--out DIR] [--seed N] [--train-views N] [--test-views N] [--scan-sec S]
         [--width W] [--height H] [--rate HZ] [--disparity sgbm|depth] [--duration S]
-        [--transfer-views N] [--compare-model DIR]
+        [--transfer-views N] [--compare-model DIR] [--paper-window]
 
 Neither paper does this; it is what their two halves ask for (issue #12):
 
@@ -89,6 +89,10 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--compare-model", type=Path, default=None,
                         help="another Gabor-jet model folder (e.g. av-drake train-recognizer --recognizer gabor "
                              "--seed 1: rendered UR5 views, another seed than --seed) measured on the same UR5 views")
+    parser.add_argument("--paper-window", action="store_true",
+                        help="snapshot windows as in the paper (every pixel inside the ellipse: the iiwa's hand "
+                             "and backdrop too); default: only the segmented object's pixels, which is what the "
+                             "UR5's depth region also gives")
     parser.add_argument("--no-progress", action="store_true")
     return parser
 
@@ -242,7 +246,8 @@ def run(args) -> dict:
     learning = run_learning_protocol(learning_dir, object_set=object_set, only=names, seed=args.seed,
                                      train_views=args.train_views, test_views=args.test_views, width=args.width,
                                      height=args.height, rate_hz=args.rate, disparity=args.disparity,
-                                     scan_sec=args.scan_sec, progress=not args.no_progress)
+                                     scan_sec=args.scan_sec, mask_object=not args.paper_window,
+                                     progress=not args.no_progress)
     model_dir = check_model_dir("gabor", learning_dir / MODEL_FOLDER)
     model = load_recognizer_model("gabor", model_dir)
     runs = {}

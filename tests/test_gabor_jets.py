@@ -1,6 +1,8 @@
 """Ellipse warp and Gabor jets (Sec. 4, eq. 20)."""
 
 import cv2
+import json
+
 import numpy as np
 import pytest
 
@@ -104,3 +106,36 @@ def test_bad_snapshot_inputs(jets):
         jets.features(np.zeros((120, 160), np.float32), np.zeros((120, 160), bool))
     with pytest.raises(ValueError, match="grid_radius"):
         GaborParams(grid_radius=0.0)
+
+
+def test_mask_object_excludes_the_pixels_off_the_mask_and_is_kept_by_the_model(tmp_path):
+    from av_drake.perception.gabor_jets import GaborParams, warp_snapshot
+    from av_drake.perception.gabor_recognizer import GaborJetClassifier
+
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 255, (120, 160, 3), dtype=np.uint8)
+    mask = np.zeros((120, 160), bool)
+    mask[:, :80] = True  # the object: the left half of the ellipse
+    center, cov = (79.5, 59.5), np.array([[400.0, 0.0], [0.0, 200.0]])
+    _, inside = warp_snapshot(image, center, cov, GaborParams())
+    _, paper = warp_snapshot(image, center, cov, GaborParams(), mask)  # option off: the mask is not read
+    _, masked = warp_snapshot(image, center, cov, GaborParams(mask_object=True), mask)
+    assert np.array_equal(paper, inside)
+    cols = np.nonzero(masked.any(axis=0))[0]
+    assert masked.sum() < 0.6 * inside.sum() and cols.max() < 82  # only the left half is left
+    assert np.array_equal(masked, inside & masked)
+    # A mask that misses the ellipse entirely is ignored rather than leaving no pixel.
+    far = np.zeros_like(mask)
+    far[0, 0] = True
+    assert np.array_equal(warp_snapshot(image, center, cov, GaborParams(mask_object=True), far)[1], inside)
+    with pytest.raises(ValueError, match="mask must be"):
+        warp_snapshot(image, center, cov, GaborParams(mask_object=True), mask[:10])
+    # The model keeps the setting (a model saved without it was trained on the paper's window).
+    d = GaborJets(GaborParams()).num_features
+    x, y = rng.random((12, d)).astype(np.float32), np.repeat([0, 1], 6)
+    model = GaborJetClassifier.fit(x, y, ["a", "b"], gabor=GaborParams(mask_object=True))
+    assert GaborJetClassifier.load(model.save(tmp_path / "m")).gabor.mask_object is True
+    doc = json.loads((tmp_path / "m" / "model.json").read_text())
+    del doc["gabor"]["mask_object"]
+    (tmp_path / "m" / "model.json").write_text(json.dumps(doc))
+    assert GaborJetClassifier.load(tmp_path / "m").gabor.mask_object is False

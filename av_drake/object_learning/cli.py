@@ -170,6 +170,9 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lighting preset of the test scans (training: nominal; default overhead)")
     parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",
                         help="stereo matching (default) or the depth-image shortcut f B / Z")
+    parser.add_argument("--mask-object", action="store_true",
+                        help="snapshot windows keep only the segmented object's pixels (default: the paper's "
+                             "window, every pixel inside the ellipse, the hand and the backdrop too)")
     add_batch_arguments(parser)
 
 
@@ -191,7 +194,7 @@ def learning_from_args(args) -> int:
     run_learning_protocol(args.out, object_set=args.objects, only=args.only, seed=args.seed,
                           train_views=args.train_views, test_views=args.test_views, width=args.width,
                           height=args.height, rate_hz=args.rate, disparity=args.disparity, scan_sec=args.scan_sec,
-                          test_lighting=args.test_lighting,
+                          test_lighting=args.test_lighting, mask_object=args.mask_object,
                           **batch_options(args))
     print((Path(args.out) / "table.md").read_text())
     print(f"wall time: {time.perf_counter() - start:.1f} s")

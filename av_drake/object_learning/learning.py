@@ -324,18 +324,19 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
         views.append(state["view"](frame["q"]))
         cov = frame["covariance"]
         if frame["present"]:
-            f = jets.snapshot_features(frame["color"], frame["center"], cov)
+            f = jets.snapshot_features(frame["color"], frame["center"], cov, frame["mask"])
             em_f.append(f.astype(np.float16))
             em_ok.append(True)
             if len(warped) < num_warped:
-                warped.append(np.clip(warp_snapshot(frame["color"], frame["center"], cov, params.gabor)[0], 0, 255)
+                warped.append(np.clip(warp_snapshot(frame["color"], frame["center"], cov, params.gabor,
+                                                    frame["mask"])[0], 0, 255)
                               .astype(np.uint8))
         else:
             em_f.append(np.zeros(d, np.float16))
             em_ok.append(False)
         ell = ellipse_from_mask(truth) if visible else None
         if ell is not None:
-            lab_f.append(jets.snapshot_features(frame["color"], *ell).astype(np.float16))
+            lab_f.append(jets.snapshot_features(frame["color"], *ell, truth).astype(np.float16))
             lab_ok.append(True)
         else:
             lab_f.append(np.zeros(d, np.float16))

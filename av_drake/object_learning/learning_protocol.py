@@ -56,20 +56,23 @@ def learning_job(params: dict, scans_dir) -> dict:
     from pydrake.math import RigidTransform
 
     from av_drake.object_learning.learning import LearningParams, learn_scan
+    from av_drake.perception.gabor_jets import GaborParams
 
     p = params
     scenario = learning_scenario(p["object_set"], p["object"], seed=p["seed"], lighting=p["lighting"],
                                  width=p["width"], height=p["height"], rate_hz=p["rate_hz"])
     X_WC = RigidTransform(np.asarray(p["X_WC"], float))
     scans = Path(scans_dir)
-    lp = LearningParams(disparity=p["disparity"])
+    lp = LearningParams(disparity=p["disparity"], gabor=GaborParams(mask_object=bool(p.get("mask_object", False))))
     snaps = learn_scan(scenario, X_WC, num_views=p["views"], scan_sec=p["scan_sec"], params=lp, work_dir=scans / f"{p['object']}_{p['split']}")
     path = snaps.save(scans / f"{p['object']}_{p['split']}.npz")
     return dict(snaps.summary, features_file=str(path.name))
 
 
 def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, width, height, rate_hz,
-                  disparity, scan_sec, test_lighting="overhead") -> list:
+                  disparity, scan_sec, test_lighting="overhead", mask_object=False) -> list:
+    """One job per object and split; ``mask_object`` enters a job only when on (so the
+    default jobs, hence their run ids, are those of earlier versions)."""
     jobs = []
     for name in names:
         for split, s in SPLITS.items():
@@ -79,6 +82,8 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, wid
                          "views": train_views if split == "train" else test_views, "X_WC": X_WC,
                          "width": width, "height": height, "rate_hz": rate_hz,
                          "disparity": disparity, "scan_sec": scan_sec})
+            if mask_object:
+                jobs[-1]["mask_object"] = True
     return jobs
 
 
@@ -96,8 +101,13 @@ def _hand_eye(out: Path, scenario: Scenario, seed: int):
 
 def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_views=104, test_views=552,
                           width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0,
-                          test_lighting="overhead", progress=True, **batch) -> dict:
-    """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results."""
+                          test_lighting="overhead", mask_object=False, progress=True, **batch) -> dict:
+    """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results.
+
+    ``mask_object``: the snapshots' windows keep only the segmented object's pixels
+    (:class:`~av_drake.perception.gabor_jets.GaborParams`; off: the paper's window, every
+    pixel inside the ellipse, the hand and the backdrop too); the classifiers keep the setting.
+    """
     from av_drake.paths import builtin_object_set
 
     start = time.perf_counter()
@@ -121,13 +131,13 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
     jobs = learning_jobs(object_set, names, seed=seed, train_views=train_views, test_views=test_views,
                          X_WC=X_WC.GetAsMatrix4().tolist(), width=width,
                          height=height, rate_hz=rate_hz, disparity=disparity, scan_sec=scan_sec,
-                         test_lighting=test_lighting)
+                         test_lighting=test_lighting, mask_object=mask_object)
     job = functools.partial(learning_job, scans_dir=str((out / "scans").resolve()))
     lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, **batch)
     failed = [ln["run_id"] for ln in lines if ln.get("error")]
     if failed:
         raise RuntimeError(f"{len(failed)} scan(s) failed: {failed}; see {out / 'results.jsonl'} and rerun to retry")
-    results = evaluate(out, names, object_set, seed=seed)
+    results = evaluate(out, names, object_set, seed=seed, mask_object=mask_object)
     results["test_lighting"] = test_lighting
     results["wall_time_sec"] = time.perf_counter() - start
     results["scan_wall_sec"] = float(sum(ln.get("wall_time_s", 0.0) for ln in lines))
@@ -152,8 +162,9 @@ def _load(out: Path, name: str, split: str) -> dict:
     return data
 
 
-def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
+def evaluate(out: Path, names, object_set, *, seed: int, mask_object: bool = False) -> dict:
     """Train one classifier per segmentation on the train scans, test on the test scans."""
+    from av_drake.perception.gabor_jets import GaborParams
     from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams
 
     data = {(n, s): _load(out, n, s) for n in names for s in SPLITS}
@@ -165,7 +176,8 @@ def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
             d = data[(n, "train")]
             x.append(d[f"{key}_features"][d[f"{key}_valid"]].astype(np.float32))
             y.append(np.full(len(x[-1]), i))
-        model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed))
+        model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed),
+                                       gabor=GaborParams(mask_object=mask_object))
         model.save(out / f"classifier_{row}")
         correct = errors = missing = 0
         for i, n in enumerate(names):

@@ -17,6 +17,12 @@ Choices the paper leaves open
   mirroring.
 * ``k_max = pi / 2`` and ``sigma = 2 pi`` are Wiskott et al.'s values (the paper's ref. 18);
   the paper prints ``k_nu = 2^(-(nu+2)/2)`` without Wiskott's factor pi.
+* ``mask_object`` (an option, off by default: the paper's window): when the object mask is given,
+  the pixels inside the ellipse but off the mask (the hand holding the object, the
+  background around it) are excluded too.  The paper keeps them: on one robot, the hand
+  and the backdrop are alike in every object's snapshots and the SVM learns to ignore
+  them; but a classifier learned in the hand before a textured wall and used on another
+  camera (the UR5's viewsphere, a platform, no hand) sees other pixels there.
 * Excluded pixels are set to the mean grey of the ellipse's pixels before filtering; the
   kernels have zero DC response (eq. 20's second term), so this puts no step at the ellipse's
   border that a constant could cause, and a global brightness scaling scales every jet.
@@ -68,6 +74,9 @@ class GaborParams:
         Eq. 20's ``sigma`` (the envelope's width in wavelengths times 2 pi).
     ellipse_scale : float
         Enclosing-ellipse semi-axes in standard deviations (2: a filled ellipse's outline).
+    mask_object : bool
+        Exclude the ellipse's pixels off the object mask, when a mask is given (see the
+        module notes; False: the paper's window, every pixel inside the ellipse).
     """
 
     width: int = 160
@@ -79,6 +88,7 @@ class GaborParams:
     k_max: float = np.pi / 2.0
     sigma: float = 2.0 * np.pi
     ellipse_scale: float = 2.0
+    mask_object: bool = False
 
     def __post_init__(self):
         if not (self.width > 0 and self.height > 0 and self.grid_step > 0):
@@ -151,7 +161,7 @@ def to_gray(image) -> np.ndarray:
     return a if a.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(a[..., :3]), cv2.COLOR_RGB2GRAY)
 
 
-def warp_snapshot(image, center, covariance, params: GaborParams | None = None):
+def warp_snapshot(image, center, covariance, params: GaborParams | None = None, mask=None):
     """Warp the object's enclosing ellipse onto the window's inscribed ellipse (Sec. 4).
 
     Parameters
@@ -160,6 +170,9 @@ def warp_snapshot(image, center, covariance, params: GaborParams | None = None):
     center : (2,) float, (column, row)
     covariance : (2, 2) or (3,) float (px^2), e.g. the EM segmenter's
     params : GaborParams, optional
+    mask : (H, W) array, optional
+        The object mask (non-zero on the object); with ``params.mask_object`` the window's
+        pixels off it are excluded too (if that leaves none, the mask is ignored).
 
     Returns
     -------
@@ -174,6 +187,14 @@ def warp_snapshot(image, center, covariance, params: GaborParams | None = None):
     valid = cv2.warpAffine(np.full(gray.shape, 255, np.uint8), m, (p.width, p.height), flags=flags,
                            borderMode=cv2.BORDER_CONSTANT)
     inside = (window_ellipse(p) <= 1.0) & (valid == 255)
+    if mask is not None and p.mask_object:
+        m_img = np.asarray(mask)
+        if m_img.shape != gray.shape:
+            raise ValueError(f"mask must be {gray.shape} like the image, got {m_img.shape}")
+        on = cv2.warpAffine((m_img > 0).astype(np.uint8) * 255, m, (p.width, p.height),
+                            flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT) > 0
+        if np.any(inside & on):
+            inside &= on
     return np.where(inside, warped.astype(np.float32), np.float32(0.0)), inside
 
 
@@ -250,6 +271,6 @@ class GaborJets:
         eps = np.float32(1e-3) * max(float(norms.max()), 1e-30)
         return (mag / (norms + eps)).astype(np.float32).ravel()
 
-    def snapshot_features(self, image, center, covariance) -> np.ndarray:
-        """Warp (:func:`warp_snapshot`) and describe one camera image."""
-        return self.features(*warp_snapshot(image, center, covariance, self.params))
+    def snapshot_features(self, image, center, covariance, mask=None) -> np.ndarray:
+        """Warp (:func:`warp_snapshot`, with the optional object ``mask``) and describe one camera image."""
+        return self.features(*warp_snapshot(image, center, covariance, self.params, mask))

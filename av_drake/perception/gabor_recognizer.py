@@ -144,9 +144,10 @@ class GaborJetClassifier:
         return RecognitionResult(probabilities=p, scores=s, best_class=best, f_g=float(s[best]),
                                  num_features=int(num_features))
 
-    def predict(self, image, center, covariance) -> RecognitionResult:
-        """Recognise the object whose enclosing ellipse is (center, covariance) in an image."""
-        return self.result(self.jets.snapshot_features(image, center, covariance), self.jets.num_points)
+    def predict(self, image, center, covariance, mask=None) -> RecognitionResult:
+        """Recognise the object whose enclosing ellipse is (center, covariance) in an image
+        (``mask``: the object mask, see :func:`~av_drake.perception.gabor_jets.warp_snapshot`)."""
+        return self.result(self.jets.snapshot_features(image, center, covariance, mask), self.jets.num_points)
 
     def no_object_result(self) -> RecognitionResult:
         """The result of an empty object region (all-zero features, ``num_features`` 0)."""
@@ -235,7 +236,8 @@ class GaborJetClassifier:
         doc, arrays = read_model_files(folder, format_name=FORMAT_NAME, format_version=FORMAT_VERSION,
                                        array_names=_ARRAY_NAMES, kind="Gabor-jet")
         try:
-            model = cls(gabor=GaborParams(**doc["gabor"]), svm=SvmParams(**doc["svm"]),
+            # A model saved before ``mask_object`` existed was trained on unmasked windows.
+            model = cls(gabor=GaborParams(**{"mask_object": False, **doc["gabor"]}), svm=SvmParams(**doc["svm"]),
                         class_names=doc["class_names"], gamma=doc["gamma"], metadata=doc.get("metadata", {}),
                         **arrays)
         except (KeyError, TypeError, ValueError) as err:
@@ -372,4 +374,4 @@ class GaborJetRecognizer(RecognizerBase):
         if mask.shape != image.shape[:2]:
             raise ValueError(f"object_mask is {mask.shape[::-1]}, color_image {image.shape[1::-1]} (width, height)")
         ellipse = ellipse_from_mask(mask)
-        return self._model.no_object_result() if ellipse is None else self._model.predict(image, *ellipse)
+        return self._model.no_object_result() if ellipse is None else self._model.predict(image, *ellipse, mask)

@@ -58,11 +58,11 @@ def view_features(renderer, X_WC, sampling: ViewSampling, jets: GaborJets):
     from pydrake.systems.sensors import CameraInfo
 
     info = CameraInfo(width=sampling.width, height=sampling.height, fov_y=np.deg2rad(sampling.fov_y_deg))
-    _, ellipse = object_region_from_depth(renderer.render_depth(X_WC), info, X_WC, **viewsphere_object_region(
+    mask, ellipse = object_region_from_depth(renderer.render_depth(X_WC), info, X_WC, **viewsphere_object_region(
         renderer.object_center, sampling.radius, PLATFORM_TOP_Z))
     if ellipse is None:
         return None
-    return jets.snapshot_features(renderer.render(X_WC), *ellipse)
+    return jets.snapshot_features(renderer.render(X_WC), *ellipse, mask)
 
 
 def train_gabor_recognizer(
