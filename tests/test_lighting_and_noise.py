@@ -1,8 +1,9 @@
 """Recognition under varied light and the f_g noise scale (issue #13, parts 3 and 4).
 
 Two small recognizers on the first three objects of the built-in set (by position, not by
-name), 160 x 120 views: one trained on nominal light only, one on nominal + the two training
-presets (low, grazing; not the protocol's dim light) with illumination normalisation.
+name), 160 x 120 views: one trained as the legacy recognizer (nominal light only, OpenCV's SIFT
+contrast threshold), one with the protocol's defaults (``TrainingOptions()``: nominal + the two
+training presets low, grazing -- not the protocol's dim light -- and the low contrast threshold).
 """
 
 import dataclasses as dc
@@ -19,7 +20,7 @@ from av_drake.recognition import RecognitionParams, build_recognition_loop
 from av_drake.recognition.fg_noise import (
     NOISE_MULTIPLE, fg_noise_of_view, fg_scale, fg_scale_from_noise, fg_std_of_frames, model_noise_std)
 from av_drake.recognition.model_cache import (
-    BOF_FORMAT_VERSION, TRAINING_ELEVATIONS_DEG, TrainingOptions, TrainingSize, recognizer_dir)
+    BOF_FORMAT_VERSION, LEGACY_OPTIONS, TRAINING_ELEVATIONS_DEG, TrainingOptions, TrainingSize, recognizer_dir)
 from av_drake.recognition.training import ViewSampling, object_set_digest, train_recognizer
 from av_drake.station import Scenario, load_object_set
 from av_drake.station.scenario import CameraParams
@@ -37,9 +38,11 @@ def models(tmp_path_factory):
     nominal = train_recognizer(builtin_object_set(), root / "nominal", objects=FIRST_THREE,
                                params=BagOfFeaturesParams(vocabulary_size=60), noise_frames=3, noise_views=1,
                                **SMALL)
+    d = TrainingOptions()
     augmented = train_recognizer(builtin_object_set(), root / "augmented", objects=FIRST_THREE,
-                                 params=BagOfFeaturesParams(vocabulary_size=60, normalize="stretch_clahe"),
-                                 lighting=("nominal", "low", "grazing"), **SMALL)
+                                 params=BagOfFeaturesParams(vocabulary_size=60, normalize=d.normalize,
+                                                            contrast_threshold=d.contrast_threshold),
+                                 lighting=d.lighting, **SMALL)
     return {"nominal": (nominal, BagOfFeatures.load(root / "nominal")),
             "augmented": (augmented, BagOfFeatures.load(root / "augmented"))}
 
@@ -72,12 +75,14 @@ def test_augmented_recognizer_recognises_dim_views_the_nominal_one_does_not(mode
 def test_training_records_lighting_and_normalisation(models, tmp_path):
     report, model = models["augmented"]
     assert model.metadata["training"]["lighting"] == ["nominal", "low", "grazing"]
-    assert model.params.normalize == "stretch_clahe"
-    assert json.loads((report.model_dir / "model.json").read_text())["params"]["normalize"] == "stretch_clahe"
+    assert model.params.contrast_threshold == TrainingOptions().contrast_threshold
+    assert json.loads((report.model_dir / "model.json").read_text())["params"]["contrast_threshold"] == \
+        TrainingOptions().contrast_threshold
     nominal_report, nominal = models["nominal"]
     assert nominal.metadata["training"]["lighting"] == "nominal"  # as in earlier versions
-    # A model without normalisation does not write the new parameter (files as before).
-    assert "normalize" not in json.loads((nominal_report.model_dir / "model.json").read_text())["params"]
+    # A model with the legacy parameters does not write the new ones (files as before).
+    legacy_params = json.loads((nominal_report.model_dir / "model.json").read_text())["params"]
+    assert "normalize" not in legacy_params and "contrast_threshold" not in legacy_params
     assert set(report.accuracy_by_lighting) == {"nominal", "dim"}
 
 
@@ -98,19 +103,25 @@ def test_normalize_illumination():
         normalize_illumination(dim.astype(float), "stretch")
 
 
-def test_cache_key_changes_only_with_non_default_options():
+def test_cache_key_is_the_old_one_only_for_the_legacy_options():
     camera = CameraParams()
     s = builtin_object_set()
     old_key = json.dumps(dict(set=object_set_digest(s), w=camera.width, h=camera.height, fov=camera.fov_y_deg,
                               r=0.35, el=TRAINING_ELEVATIONS_DEG, format=BOF_FORMAT_VERSION,
                               **dc.asdict(TrainingSize())), sort_keys=True)
-    default = recognizer_dir(s, camera, 0.35)
-    assert default.name == hashlib.sha256(old_key.encode()).hexdigest()[:16]
-    assert recognizer_dir(s, camera, 0.35, options=TrainingOptions()) == default
-    others = {recognizer_dir(s, camera, 0.35, options=o) for o in (
-        TrainingOptions(lighting=("nominal", "low")), TrainingOptions(normalize="clahe"),
-        TrainingOptions(noise_frames=5))}
-    assert default not in others and len(others) == 3
+    legacy = recognizer_dir(s, camera, 0.35, options=LEGACY_OPTIONS)
+    assert legacy.name == hashlib.sha256(old_key.encode()).hexdigest()[:16]
+    # Every option is in the key: the defaults and each change from them retrain.
+    others = {recognizer_dir(s, camera, 0.35, options=dc.replace(LEGACY_OPTIONS, **o)) for o in (
+        dict(lighting=("nominal", "low")), dict(normalize="clahe"), dict(noise_frames=5),
+        dict(contrast_threshold=0.01))}
+    others.add(recognizer_dir(s, camera, 0.35))
+    others.add(recognizer_dir(s, camera, 0.35, options=dc.replace(TrainingOptions(), noise_frames=3)))
+    assert legacy not in others and len(others) == 6
+    with pytest.raises(ValueError, match="contrast_threshold"):
+        TrainingOptions(contrast_threshold=0.0)
+    with pytest.raises(ValueError, match="contrast_threshold"):
+        BagOfFeaturesParams(contrast_threshold=-1.0)
     with pytest.raises(ValueError, match="lighting"):
         TrainingOptions(lighting=("nominal", "moonlight"))
 
@@ -175,3 +186,13 @@ def test_loop_scales_f_g_only_with_the_noise_option(models):
     assert gain.get_output_port().Eval(context)[0] == pytest.approx(2.0 * expected)
     with pytest.raises(ValueError, match="fg_scale"):
         RecognitionParams(fg_scale="probability")
+
+
+def test_low_contrast_threshold_keeps_keypoints_on_a_dim_view():
+    """The dim failure is few keypoints under OpenCV's absolute contrast threshold."""
+    from av_drake.perception.sift import SiftDescriber
+
+    (_, dim), = _dim_views(n_per_object=1)[:1]
+    legacy = SiftDescriber(BagOfFeaturesParams())
+    low = SiftDescriber(BagOfFeaturesParams(contrast_threshold=TrainingOptions().contrast_threshold))
+    assert len(low(dim)) > 2 * max(len(legacy(dim)), 1)

@@ -128,6 +128,14 @@ class BagOfFeaturesParams:
         (:func:`av_drake.perception.sift.normalize_illumination`); ``"none"`` (the default)
         leaves images as they come. A model file stores it only when it is not ``"none"``, so
         models trained without it are byte-identical to those of earlier versions.
+    contrast_threshold : float
+        OpenCV SIFT's ``contrastThreshold`` (> 0): a keypoint's DoG extremum must exceed
+        ``0.5 * contrast_threshold / 3`` of the grey range.  OpenCV's default 0.04 is an
+        absolute contrast: a dim image (grey levels 0..30 on the object) keeps few keypoints
+        (median 17 per held-out dim view against 83 nominal, README "Light").  A small value
+        (``LOW_CONTRAST_THRESHOLD``) makes detection depend on relative contrast: the
+        ``max_features`` strongest are kept whatever the exposure.  Stored in a model file
+        only when not 0.04.
     """
 
     vocabulary_size: int = 400
@@ -140,8 +148,11 @@ class BagOfFeaturesParams:
     max_kmeans_descriptors: int = 50_000
     seed: int = 0
     normalize: str = "none"
+    contrast_threshold: float = 0.04
 
     def __post_init__(self):
+        if not (isinstance(self.contrast_threshold, (int, float)) and 0.0 < float(self.contrast_threshold) < 1.0):
+            raise ValueError(f"contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
         if self.normalize not in NORMALIZATIONS:
             raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
         if not (isinstance(self.vocabulary_size, (int, np.integer)) and self.vocabulary_size >= 2):

@@ -17,7 +17,7 @@ from av_drake.perception.model_files import ModelFormatError, read_model_files, 
 
 #: Parameters added after format version 2, written only when they differ from their default
 #: (so a model trained without them is byte-identical to one of the earlier versions).
-_OPTIONAL_PARAMS = {"normalize": "none"}
+_OPTIONAL_PARAMS = {"normalize": "none", "contrast_threshold": 0.04}
 
 
 def _params_doc(params) -> dict:

@@ -12,6 +12,11 @@ NORMALIZATIONS = ("none", "stretch", "clahe", "stretch_clahe")
 STRETCH_PERCENTILES = (1.0, 99.0)
 CLAHE_CLIP_LIMIT = 2.0
 CLAHE_TILES = (8, 8)
+#: A contrast threshold well below the 8-bit quantisation step (0.5 * 0.002 / 3 * 255 = 0.085 grey
+#: level on the difference of Gaussians): keypoints are then ranked by their contrast and capped at
+#: ``max_features``, so a darker exposure of the same view keeps most of its keypoints. Measured on
+#: held-out views of the built-in set (README, "Light"); the recognition protocol's default.
+LOW_CONTRAST_THRESHOLD = 0.002
 
 
 def normalize_illumination(gray: np.ndarray, method: str) -> np.ndarray:
@@ -62,7 +67,8 @@ class SiftDescriber:
     Grey conversion, resizing to ``params.working_width`` (if set) times
     ``params.image_scale``, the illumination normalisation ``params.normalize`` (see
     :func:`normalize_illumination`; ``"none"`` by default), then OpenCV SIFT keeping the
-    ``params.max_features`` strongest keypoints (``params`` is a BagOfFeaturesParams).
+    ``params.max_features`` strongest keypoints above ``params.contrast_threshold``
+    (``params`` is a BagOfFeaturesParams).
     """
 
     def __init__(self, params):
@@ -71,7 +77,8 @@ class SiftDescriber:
         self.normalize = getattr(params, "normalize", "none")
         if self.normalize not in NORMALIZATIONS:
             raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
-        self._sift = cv2.SIFT_create(nfeatures=int(params.max_features))
+        self._sift = cv2.SIFT_create(nfeatures=int(params.max_features),
+                                     contrastThreshold=float(getattr(params, "contrast_threshold", 0.04)))
 
     def __call__(self, image) -> np.ndarray:
         image = _check_image(image)

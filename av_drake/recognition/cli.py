@@ -40,20 +40,27 @@ def add_run_arguments(parser) -> None:
 
 
 def add_option_arguments(parser) -> None:
-    """Options for the next protocol rerun (issue #13); every default is today's behaviour."""
+    """Options of the protocol runs (issue #13); the training defaults are TrainingOptions()'s."""
     parser.add_argument("--fg-scale", default="margin",
                         help="margin (default: f_g in SVM margin units) or noise (scaled by the model's own "
                              "f_g noise estimate so that delta_1 = 3 noise stds; needs --noise-frames)")
     parser.add_argument("--eq8", default="nested",
                         help="NN-ESC output (eq. 8): nested (default) or paper (u = (u1+u2, u2+u3))")
-    parser.add_argument("--train-lighting", nargs="+", default=["nominal"], metavar="PRESET",
-                        help="lighting presets of the cached bof recognizer's training views (default nominal)")
-    parser.add_argument("--normalize", default="none",
+    from av_drake.recognition.model_cache import TrainingOptions
+
+    d = TrainingOptions()
+    parser.add_argument("--train-lighting", nargs="+", default=list(d.lighting), metavar="PRESET",
+                        help="lighting presets of the cached bof recognizer's training views "
+                             f"(default {' '.join(d.lighting)}; never the test lights dim, side)")
+    parser.add_argument("--normalize", default=d.normalize,
                         help="illumination normalisation before SIFT of the cached bof recognizer: none "
-                             "(default), stretch, clahe, stretch_clahe")
-    parser.add_argument("--noise-frames", type=int, default=0,
+                             f"stretch, clahe, stretch_clahe (default {d.normalize})")
+    parser.add_argument("--contrast-threshold", type=float, default=d.contrast_threshold,
+                        help=f"SIFT contrast threshold of the cached bof recognizer (default {d.contrast_threshold}; "
+                             "OpenCV's is 0.04)")
+    parser.add_argument("--noise-frames", type=int, default=d.noise_frames,
                         help="jittered frames per held-out view for the cached recognizer's f_g noise "
-                             "estimate (default 0: none)")
+                             f"estimate (default {d.noise_frames}; 0: none)")
 
 
 def training_options(args):
@@ -61,13 +68,15 @@ def training_options(args):
     from av_drake.recognition.model_cache import TrainingOptions
 
     return TrainingOptions(lighting=tuple(args.train_lighting), normalize=args.normalize,
-                           noise_frames=args.noise_frames)
+                           contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames)
 
 
 def check_training_options_for(recognizer, model_dir, options) -> None:
     """Training options need the cached bof recognizer: refuse them with a given model or gabor."""
-    if options.non_default() and (recognizer != "bof" or model_dir is not None):
-        raise ValueError("--train-lighting, --normalize and --noise-frames train the cached bof recognizer; "
+    from av_drake.recognition.model_cache import TrainingOptions
+
+    if options != TrainingOptions() and (recognizer != "bof" or model_dir is not None):
+        raise ValueError("--train-lighting, --normalize, --contrast-threshold and --noise-frames train the cached bof recognizer; "
                          "they do not apply with --model or --recognizer gabor")
 
 

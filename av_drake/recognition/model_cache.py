@@ -15,6 +15,7 @@ from pathlib import Path
 from av_drake.experiment_common import cache_dir
 from av_drake.perception.bag_of_features import FORMAT_VERSION as BOF_FORMAT_VERSION
 from av_drake.perception.bag_of_features import BagOfFeatures
+from av_drake.perception.sift import LOW_CONTRAST_THRESHOLD
 
 # Training views cover (a little more than) the elevations the arm can reach.
 TRAINING_ELEVATIONS_DEG = (20.0, 80.0)
@@ -30,24 +31,42 @@ class TrainingSize:
     seed: int = 0
 
 
+#: The training lighting of the protocol's recognizer: nominal plus the two training-only presets
+#: (lighting.py), never the protocol's test lights (dim, side).
+TRAINING_LIGHTING = ("nominal", "low", "grazing")
+#: The held-out test views are rendered under these (the protocol's lights; training never sees
+#: them): ``training_report.json`` holds the accuracy under each (``accuracy`` is nominal's).
+TEST_LIGHTING = ("nominal", "dim", "side")
+#: Jittered frames per held-out view for the f_g noise estimate every cached model carries.
+NOISE_FRAMES = 5
+
+
 @dc.dataclass(frozen=True)
 class TrainingOptions:
-    """Options of the cached recognizer's training beyond its size (defaults: as before).
+    """Options of the cached recognizer's training beyond its size.
+
+    The defaults are the recognition protocol's lighting-robust recognizer (issue #13, README
+    "Light"): training under ``TRAINING_LIGHTING``, SIFT's ``LOW_CONTRAST_THRESHOLD``, and an
+    f_g noise estimate. ``LEGACY_OPTIONS`` are those of the recognizer before them.
 
     Attributes
     ----------
     lighting : tuple of str
-        Lighting presets of the training and calibration views (default nominal only).
+        Lighting presets of the training and calibration views.
     normalize : str
-        Illumination normalisation before SIFT (``BagOfFeaturesParams.normalize``).
+        Illumination normalisation before SIFT (``BagOfFeaturesParams.normalize``; default none:
+        it did not beat the low contrast threshold on held-out dim views, README "Light").
+    contrast_threshold : float
+        SIFT contrast threshold (``BagOfFeaturesParams.contrast_threshold``).
     noise_frames : int
         Jittered renders per held-out view for the model's f_g noise estimate (0: none; see
         :mod:`av_drake.recognition.fg_noise`), needed by ``RecognitionParams(fg_scale="noise")``.
     """
 
-    lighting: tuple = ("nominal",)
+    lighting: tuple = TRAINING_LIGHTING
     normalize: str = "none"
-    noise_frames: int = 0
+    contrast_threshold: float = LOW_CONTRAST_THRESHOLD
+    noise_frames: int = NOISE_FRAMES
 
     def __post_init__(self):
         from av_drake.perception.sift import NORMALIZATIONS
@@ -56,21 +75,29 @@ class TrainingOptions:
         object.__setattr__(self, "lighting", check_lighting(self.lighting, "TrainingOptions.lighting"))
         if self.normalize not in NORMALIZATIONS:
             raise ValueError(f"TrainingOptions.normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
+        if not (isinstance(self.contrast_threshold, (int, float)) and 0.0 < self.contrast_threshold < 1.0):
+            raise ValueError(f"TrainingOptions.contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
         if not (isinstance(self.noise_frames, int) and (self.noise_frames == 0 or self.noise_frames >= 2)):
             raise ValueError(f"TrainingOptions.noise_frames must be 0 or an int >= 2, got {self.noise_frames!r}")
 
     def non_default(self) -> dict:
-        """The options that differ from their defaults (the part of the cache key they add)."""
-        default = TrainingOptions()
+        """The options that differ from ``LEGACY_OPTIONS`` (the part of the cache key they add),
+        so the legacy recognizer keeps the folder of earlier versions and any other, the
+        defaults included, gets its own."""
         return {f.name: (list(v) if isinstance(v, tuple) else v)
-                for f in dc.fields(self) if (v := getattr(self, f.name)) != getattr(default, f.name)}
+                for f in dc.fields(self) if (v := getattr(self, f.name)) != getattr(LEGACY_OPTIONS, f.name)}
+
+
+#: The cached recognizer's options before the lighting-robust defaults (nominal light only,
+#: OpenCV's contrast threshold, no noise estimate).
+LEGACY_OPTIONS = TrainingOptions(lighting=("nominal",), normalize="none", contrast_threshold=0.04, noise_frames=0)
 
 
 def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = TrainingSize(),
                    options: TrainingOptions = TrainingOptions()) -> Path:
     """The cache folder of the recognizer for an object set (by content) and camera.
 
-    ``options`` enter the key only where they differ from the defaults, so the default
+    ``options`` enter the key only where they differ from ``LEGACY_OPTIONS``, so the legacy
     recognizer keeps the folder (and the trained model) of earlier versions.
     """
     from av_drake.recognition.training import object_set_digest
@@ -97,10 +124,12 @@ def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize
         sampling=ViewSampling(width=scenario_camera.width, height=scenario_camera.height,
                               fov_y_deg=scenario_camera.fov_y_deg, radius=radius,
                               elevation_range_deg=TRAINING_ELEVATIONS_DEG),
-        params=BagOfFeaturesParams(normalize=options.normalize), lighting=options.lighting,
+        params=BagOfFeaturesParams(normalize=options.normalize, contrast_threshold=options.contrast_threshold),
+        lighting=options.lighting, test_lighting=TEST_LIGHTING,
         noise_frames=options.noise_frames, progress=progress)
     (tmp / "COMPLETE").write_text(f"held-out accuracy {report.accuracy:.4f}\n")
-    print(f"held-out accuracy {report.accuracy:.3f} over {len(report.class_names)} classes", flush=True)
+    print(f"held-out accuracy {report.accuracy:.3f} over {len(report.class_names)} classes"
+          + "".join(f", {k} light {v:.3f}" for k, v in (report.accuracy_by_lighting or {}).items()), flush=True)
     folder.parent.mkdir(parents=True, exist_ok=True)
     try:
         os.replace(tmp, folder)

@@ -53,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--normalize", default=d.normalize,
                         help="illumination normalisation before SIFT: none (default), stretch, clahe, "
                              "stretch_clahe")
+    parser.add_argument("--contrast-threshold", type=float, default=d.contrast_threshold,
+                        help=f"SIFT contrast threshold (default OpenCV's {d.contrast_threshold}; the "
+                             "protocol's cached recognizer uses 0.002, README \"Light\")")
     parser.add_argument("--noise-frames", type=int, default=0,
                         help="estimate the f_g noise from this many jittered renders per held-out view "
                              "and store it in the model (>= 2; default 0: no estimate)")
@@ -95,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
             image_scale=args.image_scale,
             svm_c=args.svm_c if args.svm_c is not None else d.svm_c,
             normalize=args.normalize,
+            contrast_threshold=args.contrast_threshold,
         ),
         objects=args.only,
         plot_azimuths=args.plot_grid[0],
