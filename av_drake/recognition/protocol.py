@@ -178,6 +178,8 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     """
     object_set = Path(object_set) if object_set else builtin_object_set()
     model_dir = check_model_dir(recognizer, model_dir)
+    # Training options describe the cached bof recognizer only, not a model folder given by the user.
+    trained = training.non_default() if recognizer == "bof" and model_dir is None else None
     if model_dir is None:
         model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
                                       options=training, progress=progress)
@@ -185,10 +187,10 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     out = make_out_dir(out_dir)
     jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
                          base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
-                         run_options=run_options, training=training.non_default() if recognizer == "bof" else None)
+                         run_options=run_options, training=trained)
     path = out / "results.jsonl"
     before = load_results(path)
-    check_folder_options(before, run_options, training.non_default() if recognizer == "bof" else None, out_dir)
+    check_folder_options(before, run_options, trained, out_dir)
     others = sorted({r.get("recognizer", "bof") for r in before} - {recognizer})
     if others:
         raise ValueError(f"--out {out_dir} holds runs of the {others[0]} recognizer; its table would mix "
