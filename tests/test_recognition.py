@@ -8,6 +8,8 @@ import json
 import numpy as np
 import pytest
 
+from av_drake.recognition.model_cache import TrainingOptions
+
 from av_drake import cli
 from av_drake import recognition as rec
 from av_drake.batch.runner import load_results, run_batch
@@ -162,7 +164,8 @@ def test_closed_loop_improves_poor_view(object_set, model):
 
 def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, tmp_path):
     two = SUBSET[:2]
-    jobs = rec.protocol_jobs(object_set, model_dir, objects=two, methods=("passive",), angles=(0, 180))
+    jobs = rec.protocol_jobs(object_set, model_dir, objects=two, methods=("passive",), angles=(0, 180),
+                             training=TrainingOptions().non_default())
     # 2 objects x 2 angles x 2 occlusion + 2 lighting x 2 x 2 (passive is in the lighting table).
     assert len(jobs) == 16
     run_batch(rec.recognition_job_from_dict, jobs[:5], tmp_path / "results.jsonl", progress=False)
