@@ -149,18 +149,21 @@ def test_supervisor_restarts_on_class_change_and_flags_stop():
 
 
 def test_closed_loop_improves_poor_view(object_set, model):
-    # Start from the poorest of eight platform angles seen from low (by the passive
-    # baseline): a shared side panel of the box, typically.
+    # Start from the poorest initial view (a passive run of one step gives the initial
+    # view's probability) of three boxes x four platform angles, seen from low: a shared
+    # side panel of a box, typically.
     params = rec.RecognitionParams(duration_sec=20.0, stop_probability=0.999, initial_elevation_deg=32.0)
-    passive = dc.replace(params, optimizer="passive")
-    angle = min(np.arange(0.0, 360.0, 45.0), key=lambda a: rec.run_recognition(
-        _scenario(object_set, object="cereal_box", platform_angle_deg=a), passive, model)["initial_p_true"])
-    loop = rec.build_recognition_loop(_scenario(object_set, object="cereal_box", platform_angle_deg=angle),
-                                      params, model)
+    passive = dc.replace(params, optimizer="passive", duration_sec=0.1)
+    p0 = {(n, a): rec.run_recognition(_scenario(object_set, object=n, platform_angle_deg=a), passive,
+                                      model)["initial_p_true"] for n in SUBSET[:3] for a in (0.0, 90.0, 180.0, 270.0)}
+    name, angle = min(p0, key=p0.get)
+    loop = rec.build_recognition_loop(_scenario(object_set, object=name, platform_angle_deg=angle), params, model)
     summary, trajectory, _ = rec.simulate_recognition(loop, params)
+    assert summary["initial_p_true"] == pytest.approx(p0[name, angle], abs=1e-9)
     assert summary["initial_p_true"] < 0.8
     # The true class's probability rises well above where it started.
-    assert trajectory[:, 14].max() > summary["initial_p_true"] + 0.1
+    p_true = trajectory[:, rec.TRAJECTORY_COLUMNS.index("p_true")]
+    assert p_true.max() > summary["initial_p_true"] + 0.1, (name, angle, summary["initial_p_true"], p_true.max())
 
 
 def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, tmp_path):
