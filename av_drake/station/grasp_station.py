@@ -110,6 +110,14 @@ class GraspStationParams:
         Thickness (m) of the horizontal slabs whose convex hulls make the object's collision
         geometry (see :func:`sliced_collision_meshes`); 0 keeps the object set's single
         convex hull.
+    contact_stiffness : float
+        Point-contact stiffness (N/m) of the object's collision pieces (the gripper's pads
+        declare 2e5 in their SDF; the pair's stiffness is the series combination).  Stiff
+        enough that the grip sinks well under a millimetre into the object: with Drake's
+        default (from a 1 mm penetration under the plant's weights) the pads sank through
+        a glass stem and the SAP solve diverged.
+    contact_dissipation : float
+        Hunt-Crossley dissipation (s/m) of the object's collision pieces.
     """
 
     time_step: float = 1e-3
@@ -120,13 +128,16 @@ class GraspStationParams:
     finger_kd: float = 20.0
     integrator_period: float = 0.01
     collision_slab: float = 0.01
+    contact_stiffness: float = 2e5
+    contact_dissipation: float = 5.0
 
     def __post_init__(self):
         if not (isinstance(self.collision_slab, (int, float)) and np.isfinite(self.collision_slab)
                 and self.collision_slab >= 0):
             raise ValueError(f"GraspStationParams.collision_slab must be finite and >= 0, "
                              f"got {self.collision_slab!r}")
-        for name in ("time_step", "arm_kp", "arm_kd", "finger_kp", "finger_kd", "integrator_period"):
+        for name in ("time_step", "arm_kp", "arm_kd", "finger_kp", "finger_kd", "integrator_period",
+                     "contact_stiffness", "contact_dissipation"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
                 raise ValueError(f"GraspStationParams.{name} must be finite and > 0, got {v!r}")
@@ -228,12 +239,23 @@ def sliced_collision_meshes(spec: ObjectSpec, slab: float) -> list:
     return [folder / name for name in names]
 
 
-def physics_object_sdf(spec: ObjectSpec, slab: float) -> str:
+def physics_object_sdf(spec: ObjectSpec, slab: float, stiffness: float | None = None,
+                       dissipation: float | None = None) -> str:
     """``object_sdf(spec)`` with its collision replaced by :func:`sliced_collision_meshes`.
 
-    ``slab == 0`` returns ``object_sdf(spec)`` unchanged (one convex hull).
+    ``slab == 0`` keeps the object set's single convex hull.  ``stiffness`` (N/m) and
+    ``dissipation`` (s/m, Hunt-Crossley) are written into every collision piece's proximity
+    properties (None: Drake's default, which derives the stiffness from a 1 mm penetration
+    under the plant's weights and lets a 40 N grip sink a centimetre into a light object).
     """
     text = object_sdf(spec)
+    extra = ""
+    if stiffness is not None:
+        extra += f"\n          <drake:point_contact_stiffness>{stiffness:.9g}</drake:point_contact_stiffness>"
+    if dissipation is not None:
+        extra += f"\n          <drake:hunt_crossley_dissipation>{dissipation:.9g}</drake:hunt_crossley_dissipation>"
+    if extra:
+        text = text.replace("</drake:mu_static>", "</drake:mu_static>" + extra, 1)
     if slab == 0:
         return text
     match = re.search(r"<collision name=\"collision\">.*?</collision>", text, flags=re.S)
@@ -328,7 +350,8 @@ class GraspStation(Diagram):
         obj = load_object_set(scenario.object_set_path())
         obj = obj.get(scenario.object) if scenario.object else obj.objects[0]
         lo, hi = mesh_bounds(obj)
-        (obj_instance,) = parser.AddModelsFromString(physics_object_sdf(obj, params.collision_slab), "sdf")
+        (obj_instance,) = parser.AddModelsFromString(physics_object_sdf(
+            obj, params.collision_slab, params.contact_stiffness, params.contact_dissipation), "sdf")
         obj_body = plant.GetBodyByName(object_body_name(obj), obj_instance)
         # The object stands free on the turntable, turned by the platform angle (the
         # turntable's own yaw is invisible in physics: the disc is rotationally symmetric).
