@@ -112,7 +112,7 @@ def test_plan_grasp_goes_to_a_pregrasp_behind_the_grasp_point():
     # Pre-grasp: the grasp centre `standoff` back along the approach axis (up, camera looks down).
     X_pre_G = RigidTransform(x.X_goal) @ X_CG
     np.testing.assert_allclose(X_pre_G.translation(), [0.6, 0.0, 0.15 + GraspingParams().standoff], atol=1e-12)
-    assert x.width == GRIPPER_MAX_WIDTH
+    assert x.width == pytest.approx(0.04 + GraspingParams().pregrasp_margin)  # opened to the grasp plus a margin
 
 
 @pytest.mark.parametrize("grasp, contacts", [

@@ -13,11 +13,16 @@ force-closure pipeline as the scorer) and executes it:
 2. ``approach``: straight along that axis until the gripper's grasp centre is at the grasp
    point: the middle of the two contacts back-projected with their depth (the grasp distance
    is read from the depth image; no object model);
+   (the fingers open to the contacts' distance plus a pre-grasp margin, not wider);
 3. ``close``: command the minimum opening (the grip force saturates at the finger effort limit);
 4. ``lift`` 10 cm straight up, 5. ``hold`` 2 s, then ``done``.
 
 The decisions are pure functions (:func:`executor_step`, :func:`plan_grasp`) of the state
 and the inputs' values, tested without a Context; the LeafSystem reads its ports and calls them.
+
+A grasp whose finger tips would come below the support plane plus the clearance
+(:class:`~av_drake.perception.efd_grasp_system.FingerClearance`) is never executed: the scorer
+does not choose it, and :func:`plan_grasp` turns one that reaches it into ``failed``.
 """
 
 import dataclasses as dc
@@ -210,6 +215,15 @@ def plan_grasp(x: ExecutorState, t: float, *, grasp, contacts, X_WC: RigidTransf
     if not grasp.valid or contacts is None:
         return ExecutorState(phase=FAILED, grasp=dict(grasp.to_dict()), **base)
     p_W, closing_W = contacts
+    fingers = params.finger_clearance()
+    width = float(np.linalg.norm(p_W[1] - p_W[0]))
+    R_WG = X_WC.rotation() @ RotationMatrix.MakeZRotation(alignment_angle(grasp.direction))
+    lowest = float(fingers.lowest_tip_z(np.mean(p_W, axis=0), R_WG.col(0), R_WG.col(2), [width])[0])
+    if lowest < support_z + fingers.clearance:
+        # The scorer never chooses such a grasp; a grasp that reaches here anyway (another
+        # depth image, a scorer without the check) is rejected, never executed.
+        return ExecutorState(phase=FAILED, grasp=dict(grasp.to_dict(), status="no_clearance",
+                                                      lowest_tip_z=lowest), **base)
     X_WG = grasp_target(p_W, X_WC.rotation(), grasp.direction, support_z=support_z,
                         tip_offset=tip_offset, tip_clearance=params.tip_clearance)
     X_pre_G = RigidTransform(X_WG.rotation(), X_WG.translation() - params.standoff * X_WG.rotation().col(2))
@@ -218,7 +232,8 @@ def plan_grasp(x: ExecutorState, t: float, *, grasp, contacts, X_WC: RigidTransf
                 width_m=float(np.linalg.norm(p_W[1] - p_W[0])),
                 alignment_angle=alignment_angle(grasp.direction))
     return ExecutorState(phase=ALIGN, duration=segment_duration(X_WC, X_pre, params.move_speed, params.turn_speed),
-                         grasp=info, X_WG_grasp=X_WG.GetAsMatrix4(), **dict(base, X_goal=X_pre.GetAsMatrix4()))
+                         grasp=info, X_WG_grasp=X_WG.GetAsMatrix4(), width=float(fingers.opening(width)),
+                         **dict(base, X_goal=X_pre.GetAsMatrix4()))
 
 
 class GraspExecutor(LeafSystem):
@@ -252,14 +267,14 @@ class GraspExecutor(LeafSystem):
     """
 
     def __init__(self, *, camera_info, scorer_params: EfdGraspScorerParams, X_CG: RigidTransform,
-                 support_z: float, params: GraspingParams, period_sec: float, tip_offset: float = 0.02):
+                 support_z: float, params: GraspingParams, period_sec: float, tip_offset: float | None = None):
         super().__init__()
         self._info = camera_info
         self._scorer = scorer_params
         self._X_CG = RigidTransform(X_CG)
         self._support_z = float(support_z)
         self._p = params
-        self._tip_offset = float(tip_offset)
+        self._tip_offset = float(params.finger_clearance().reach if tip_offset is None else tip_offset)
         self._X_vs = self.DeclareAbstractInputPort("X_WC_viewsphere", AbstractValue.Make(RigidTransform()))
         self._V_vs = self.DeclareVectorInputPort("V_WC_viewsphere", 6)
         self._cycles = self.DeclareVectorInputPort("cycles", 1)

@@ -141,6 +141,7 @@ def scorer_params_for(station, params: GraspingParams) -> EfdGraspScorerParams:
     """The EfdGraspScorer parameters of a run: the support plane is the turntable top."""
     return EfdGraspScorerParams(
         rate_hz=params.loop_hz, grasp=params.grasp, max_opening_m=params.max_opening,
+        min_opening_m=params.min_opening, fingers=params.finger_clearance(),
         silhouette=SilhouetteParams(table_height=float(station.X_W_platform_top.translation()[2])))
 
 

@@ -6,6 +6,7 @@ import math
 from av_drake.control.nn_esc import NnEscParams
 from av_drake.control.objective import ObjectiveParams
 from av_drake.perception.efd_grasp import EfdGraspParams
+from av_drake.perception.efd_grasp_system import FingerClearance
 from av_drake.station.grasp_station import GRIPPER_MAX_WIDTH, GraspStationParams
 
 #: The optimizers of a grasping run: NN-ESC, or the passive baseline (the initial view).
@@ -47,9 +48,12 @@ class GraspingParams:
     azimuth_half_range_deg: float = 60.0
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams.grasping)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
-    grasp: EfdGraspParams = dc.field(default_factory=lambda: EfdGraspParams(normalize_curvature=True))
+    grasp: EfdGraspParams = dc.field(default_factory=lambda: EfdGraspParams(
+        normalize_curvature=True, max_concavity=4.0, margin_weight=2.0, offset_weight=2.0))
     quality_time_constant: float = 1.0  # low-pass filter of the compressed f_g (s)
     max_opening: float = 0.10  # the widest grasp accepted (m), below the gripper's full opening
+    min_opening: float = 0.012  # the narrowest grasp accepted (m): thinner parts slip between the fingers
+    pregrasp_margin: float = 0.03  # the fingers approach open to the grasp width plus this (m)
     standoff: float = 0.10
     approach_speed: float = 0.05
     move_speed: float = 0.10
@@ -59,9 +63,10 @@ class GraspingParams:
     close_sec: float = 1.0
     hold_sec: float = 2.0
     settle_sec: float = 0.3
-    tip_clearance: float = 0.008  # finger tips stay this far above the support plane
+    tip_clearance: float = 0.008  # finger tips stay this far above the support plane (else rejected)
     success_height: float = 0.05
     success_slip: float = 0.02
+    drop_depth: float = 0.05  # the run ends (failed) once the object is this far below the turntable top
     station: GraspStationParams = dc.field(default_factory=GraspStationParams)
 
     def __post_init__(self):
@@ -72,11 +77,12 @@ class GraspingParams:
             raise ValueError(f"unknown grasp_view {self.grasp_view!r}; use one of {GRASP_VIEWS}")
         for name in ("loop_hz", "motion_hz", "radius", "max_opening", "standoff", "approach_speed",
                      "move_speed", "turn_speed", "lift_height", "lift_speed", "close_sec", "hold_sec",
-                     "success_height", "success_slip"):
+                     "success_height", "success_slip", "drop_depth"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"GraspingParams.{name} must be finite and > 0, got {v!r}")
-        for name in ("optimize_budget_sec", "settle_sec", "tip_clearance", "quality_time_constant"):
+        for name in ("optimize_budget_sec", "settle_sec", "tip_clearance", "quality_time_constant", "min_opening",
+                     "pregrasp_margin"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"GraspingParams.{name} must be finite and >= 0, got {v!r}")
@@ -85,6 +91,9 @@ class GraspingParams:
         if self.initial_pose not in range(len(INITIAL_POSES_DEG)):
             raise ValueError(f"GraspingParams.initial_pose must be one of "
                              f"{list(range(len(INITIAL_POSES_DEG)))}, got {self.initial_pose!r}")
+        if not self.min_opening < self.max_opening:
+            raise ValueError(f"GraspingParams.min_opening must be below max_opening {self.max_opening!r}, "
+                             f"got {self.min_opening!r}")
         if not self.max_opening < GRIPPER_MAX_WIDTH:
             raise ValueError(f"GraspingParams.max_opening must be below the gripper's opening "
                              f"{GRIPPER_MAX_WIDTH}, got {self.max_opening!r}")
@@ -93,6 +102,12 @@ class GraspingParams:
         if not -89 < lo < el0 < hi < 89:
             raise ValueError("need -89 < elevation_limits_deg[0] < initial elevation < elevation_limits_deg[1] "
                              f"< 89, got {self.elevation_limits_deg!r} and {el0!r}")
+
+    def finger_clearance(self) -> FingerClearance:
+        """The approach-clearance check of the scorer and the executor (the gripper model's
+        finger geometry: tips 2 cm beyond the grasp centre, 1 cm thick, 2.2 cm wide)."""
+        return FingerClearance(clearance=self.tip_clearance, reach=0.02, half_width=0.011, thickness=0.01,
+                               pregrasp_margin=self.pregrasp_margin, max_opening=GRIPPER_MAX_WIDTH)
 
     def search_budget_sec(self) -> float:
         """How long the viewpoint search may run: 0 for the passive baseline."""

@@ -46,10 +46,19 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
     loop.quality_filter.GetMyMutableContextFromRoot(context).SetDiscreteState(
         [compress_quality(initial_grasp.quality)])
 
+    support_z = float(loop.station.X_W_platform_top.translation()[2])
+    dropped = []
+
     def monitor(root_context):
         phase = loop.executor.executor_state(loop.executor.GetMyContextFromRoot(root_context)).phase
-        return EventStatus.ReachedTermination(loop.executor, PHASE_NAMES[phase]) if phase in (DONE, FAILED) \
-            else EventStatus.Succeeded()
+        if phase in (DONE, FAILED):
+            return EventStatus.ReachedTermination(loop.executor, PHASE_NAMES[phase])
+        # An object that left the turntable (fell off it) is a failed grasp: stop there
+        # rather than simulate its fall (the success check reads the object pose anyway).
+        if loop.station.object_pose(root_context).translation()[2] < support_z - params.drop_depth:
+            dropped.append(root_context.get_time())
+            return EventStatus.ReachedTermination(loop.executor, "object dropped off the turntable")
+        return EventStatus.Succeeded()
 
     simulator.set_monitor(monitor)
     budget = params.search_budget_sec()
@@ -67,7 +76,6 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
     wall = time.perf_counter() - wall
     x = loop.executor.executor_state(ex_ctx)
     trajectory = logged_trajectory(loop.log, context, len(TRAJECTORY_COLUMNS))
-    support_z = float(loop.station.X_W_platform_top.translation()[2])
     col = {c: i for i, c in enumerate(TRAJECTORY_COLUMNS)}
     hold = trajectory[trajectory[:, col["phase"]] >= HOLD, 0] if len(trajectory) else np.zeros(0)
     hold_start = float(hold[0]) if len(hold) else math.inf
@@ -85,6 +93,7 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
         object_lift=check["object_lift"],
         hold_slip=check["hold_slip"],
         final_phase=PHASE_NAMES[x.phase],
+        dropped_time=dropped[0] if dropped else None,
         physics_error=physics_error,
         initial_quality=float(initial_grasp.quality),
         initial_valid=bool(initial_grasp.valid),

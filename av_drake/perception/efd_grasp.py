@@ -57,6 +57,7 @@ class GraspStatus:
     DEGENERATE = "degenerate"
     NO_FORCE_CLOSURE = "no_force_closure"
     NO_ACCESS = "no_accessible_grasp"
+    NO_CLEARANCE = "no_clearance"
     NOT_COMPUTED = "not_computed"
 
 
@@ -97,6 +98,21 @@ class EfdGraspParams:
     invalid_quality : float
         Quality reported for an invalid grasp; choose it below the qualities expected of valid
         grasps (the default, -1 / pixel, is below a disc of radius 2 px).
+    concavity_weight, max_concavity : float, float or None
+        The paper's term is ``concavity_weight * min(-(kappa_1 + kappa_2), max_concavity)``;
+        the cap (None: none) stops a sharp concave corner of the contour (a spike of the
+        curvature, e.g. where a thin stem meets a foot) from outweighing everything else.
+    margin_weight : float
+        Weight of the force-closure margin ``m = (min(cos a_1, cos a_2) - cos(atan mu)) /
+        (1 - cos(atan mu))`` in [0, 1], a_i the angle between the closing line and the inward
+        normal at contact i: 1 for an antipodal pair, 0 at the edge of a friction cone
+        (a grasp near the edge slips under any disturbance).
+    offset_weight : float
+        Weight of the penalty ``-e``, e the distance of the contour's centroid (the EFD DC
+        term) from the closing line in equivalent radii ``sqrt(|area| / pi)``: gravity's
+        torque about the line through two contacts grows with it (no object model: the
+        silhouette's centroid stands for the centre of mass).
+    The default weights (1, None, 0, 0) are the paper's quality, the sum of concavities.
     """
 
     order: int = 12
@@ -110,6 +126,10 @@ class EfdGraspParams:
     reject_border: bool = True
     border_margin_px: int = 0
     invalid_quality: float = -1.0
+    concavity_weight: float = 1.0
+    max_concavity: float | None = None
+    margin_weight: float = 0.0
+    offset_weight: float = 0.0
 
     def __post_init__(self):
         def is_int(x):
@@ -140,6 +160,12 @@ class EfdGraspParams:
             )
         if not np.isfinite(self.invalid_quality):
             raise ValueError(f"invalid_quality must be finite, got {self.invalid_quality!r}")
+        for name in ("concavity_weight", "margin_weight", "offset_weight"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        if self.max_concavity is not None and not np.isfinite(self.max_concavity):
+            raise ValueError(f"max_concavity must be None or finite, got {self.max_concavity!r}")
 
 
 def _frozen(a, shape) -> np.ndarray:
@@ -172,6 +198,9 @@ class Grasp:
         Distance between the contacts (pixels).
     status : str
         One of :class:`GraspStatus`.
+    terms : (3,) float ndarray
+        The quality's terms before weighting: concavity ``-(kappa_1 + kappa_2)`` (uncapped),
+        force-closure margin m and centroid offset e (see :class:`EfdGraspParams`).
     """
 
     points: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
@@ -182,16 +211,18 @@ class Grasp:
     curvatures: np.ndarray = field(default_factory=lambda: np.zeros(2))
     width_px: float = 0.0
     status: str = GraspStatus.NOT_COMPUTED
+    terms: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self):
         object.__setattr__(self, "points", _frozen(self.points, (2, 2)))
+        object.__setattr__(self, "terms", _frozen(self.terms, (3,)))
         object.__setattr__(self, "direction", _frozen(self.direction, (2,)))
         object.__setattr__(self, "t", _frozen(self.t, (2,)))
         object.__setattr__(self, "curvatures", _frozen(self.curvatures, (2,)))
         object.__setattr__(self, "quality", float(self.quality))
         object.__setattr__(self, "valid", bool(self.valid))
         object.__setattr__(self, "width_px", float(self.width_px))
-        for name in ("points", "direction", "t", "curvatures", "quality", "width_px"):
+        for name in ("points", "direction", "t", "curvatures", "quality", "width_px", "terms"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"Grasp.{name} must be finite, got {getattr(self, name)!r}")
 
@@ -297,7 +328,7 @@ def _rays_cross_polygon(origins, dirs, skip_index, polygon) -> np.ndarray:
     return hit.any(axis=1)
 
 
-def best_grasp(coeffs, locus, params: EfdGraspParams | None = None) -> Grasp:
+def best_grasp(coeffs, locus, params: EfdGraspParams | None = None, pair_filter=None) -> Grasp:
     """Exhaustive vectorised search over sampled contact pairs on an EFD contour.
 
     Parameters
@@ -305,6 +336,11 @@ def best_grasp(coeffs, locus, params: EfdGraspParams | None = None) -> Grasp:
     coeffs : (order, 4) array_like, EFD coefficients (:func:`efd.efd_coefficients`).
     locus : (2,) array_like, their DC offset.
     params : EfdGraspParams, optional (``order`` is ignored: the coefficients set it).
+    pair_filter : callable, optional
+        ``pair_filter(points (n, 2), normals (n, 2), i (K,), j (K,)) -> (K,) bool``: which
+        force-closure pairs ``(points[i], points[j])`` may be executed (e.g. the finger tips
+        stay above the support plane); the rest are never chosen (status ``no_clearance`` if
+        none is left).
 
     Returns
     -------
@@ -333,9 +369,24 @@ def best_grasp(coeffs, locus, params: EfdGraspParams | None = None) -> Grasp:
     pairs = np.flatnonzero(ok)
     if pairs.size == 0:
         return invalid_grasp(GraspStatus.NO_FORCE_CLOSURE, p.invalid_quality)
+    if pair_filter is not None:
+        keep = np.asarray(pair_filter(pts, nrm, ii[pairs], jj[pairs]), bool)
+        if keep.shape != pairs.shape:
+            raise ValueError(f"pair_filter must return {pairs.shape} bools, got shape {keep.shape}")
+        pairs = pairs[keep]
+        if pairs.size == 0:
+            return invalid_grasp(GraspStatus.NO_CLEARANCE, p.invalid_quality)
 
-    # Quality = sum of concavities of the two stable grasp points (module docstring).
-    q = -(kappa[ii[pairs]] + kappa[jj[pairs]])
+    # Quality: the sum of concavities of the two stable grasp points (module docstring),
+    # optionally capped, plus the force-closure margin, minus the centroid offset.
+    concavity = -(kappa[ii[pairs]] + kappa[jj[pairs]])
+    dist_p = dist[pairs]
+    margin = (np.minimum(c1[pairs], c2[pairs]) / dist_p - cos_cone) / max(1.0 - cos_cone, 1e-12)
+    radius = np.sqrt(abs(efd.signed_area(coeffs)) / np.pi)
+    rel = np.asarray(locus, float)[None, :] - pts[ii[pairs]]
+    offset = np.abs(d[pairs, 0] * rel[:, 1] - d[pairs, 1] * rel[:, 0]) / dist_p / max(radius, 1e-12)
+    capped = concavity if p.max_concavity is None else np.minimum(concavity, p.max_concavity)
+    q = p.concavity_weight * capped + p.margin_weight * margin - p.offset_weight * offset
     chosen = -1
     for idx in _best_first(q, batch=64 if p.check_access else 1):
         if not p.check_access:
@@ -364,6 +415,7 @@ def best_grasp(coeffs, locus, params: EfdGraspParams | None = None) -> Grasp:
         curvatures=np.array([kappa[i], kappa[j]]),
         width_px=float(dist[k]),
         status=GraspStatus.OK,
+        terms=np.array([concavity[chosen], margin[chosen], offset[chosen]]),
     )
 
 
@@ -398,7 +450,7 @@ def _is_mask(source: np.ndarray) -> bool:
     return source.ndim == 2 and (source.dtype == bool or source.shape[1] != 2)
 
 
-def synthesize_grasp(source, params: EfdGraspParams | None = None, **overrides) -> Grasp:
+def synthesize_grasp(source, params: EfdGraspParams | None = None, pair_filter=None, **overrides) -> Grasp:
     """Best force-closure grasp on the EFD contour of a silhouette.
 
     Parameters
@@ -407,6 +459,8 @@ def synthesize_grasp(source, params: EfdGraspParams | None = None, **overrides) 
         A boolean (or H x W with W != 2 numeric) mask, non-zero = object; or contour points
         ``(u, v)`` in traversal order (e.g. :func:`silhouette.outer_contour`).
     params : EfdGraspParams, optional
+    pair_filter : callable, optional
+        Passed to :func:`best_grasp` (which pairs may be executed).
     **overrides
         Fields of :class:`EfdGraspParams` to replace for this call (e.g. ``max_width_px``).
 
@@ -445,4 +499,4 @@ def synthesize_grasp(source, params: EfdGraspParams | None = None, **overrides) 
         efd.orientation(coeffs)
     except ValueError:
         return invalid_grasp(GraspStatus.DEGENERATE, p.invalid_quality)
-    return best_grasp(coeffs, locus, p)
+    return best_grasp(coeffs, locus, p, pair_filter)

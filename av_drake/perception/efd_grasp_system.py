@@ -18,7 +18,81 @@ from av_drake.perception.efd_grasp import (
 )
 from av_drake.perception.silhouette import SilhouetteParams, depth_silhouette, intrinsic_matrix
 
-__all__ = ["EfdGraspScorerParams", "EfdGraspScorer", "score_depth_image", "grasp_in_world"]
+__all__ = ["EfdGraspScorerParams", "EfdGraspScorer", "FingerClearance", "clearance_filter", "score_depth_image",
+           "grasp_in_world"]
+
+
+@dataclass(frozen=True)
+class FingerClearance:
+    """The gripper's finger geometry for the approach-clearance check (m).
+
+    A grasp puts the gripper's grasp centre G at the middle of the two back-projected
+    contacts, its z axis along the camera's optical axis (the approach), x along the closing
+    direction.  The finger tips are ``reach`` beyond G along z, each finger ``thickness``
+    thick (along x) and ``2 half_width`` wide (along y); during the approach the fingers are
+    open to the contacts' distance plus ``pregrasp_margin`` (at most ``max_opening``).  The
+    lowest point of the two tips must stay ``clearance`` above the support plane.
+    """
+
+    clearance: float = 0.008
+    reach: float = 0.02
+    half_width: float = 0.011
+    thickness: float = 0.01
+    pregrasp_margin: float = 0.03
+    max_opening: float = 0.116
+
+    def __post_init__(self):
+        for name in ("clearance", "reach", "half_width", "thickness", "pregrasp_margin", "max_opening"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0.0):
+                raise ValueError(f"FingerClearance.{name} must be finite and >= 0, got {v!r}")
+
+    def opening(self, width):
+        """Approach opening (m) for contacts ``width`` apart (array_like)."""
+        return np.minimum(np.asarray(width, float) + self.pregrasp_margin, self.max_opening)
+
+    def lowest_tip_z(self, center_W, x_W, z_W, width):
+        """World z of the lowest finger-tip corner for grasp centres ``center_W`` (K, 3),
+        unit closing directions ``x_W`` (K, 3), approach axis ``z_W`` (3,), widths (K,)."""
+        center_W, x_W = np.atleast_2d(center_W), np.atleast_2d(x_W)
+        z_W = np.asarray(z_W, float)
+        y_W = np.cross(z_W[None, :], x_W)
+        half_open = 0.5 * self.opening(width) + self.thickness
+        return (center_W[:, 2] + self.reach * z_W[2] - np.abs(x_W[:, 2]) * half_open
+                - np.abs(y_W[:, 2]) * self.half_width)
+
+
+def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: FingerClearance,
+                     inset_px: float = 3.0):
+    """A ``pair_filter`` for :func:`~av_drake.perception.efd_grasp.best_grasp`: contact pairs
+    whose finger tips stay above the support plane (see :class:`FingerClearance`).
+
+    Each contour sample is moved ``inset_px`` inwards along its normal and back-projected
+    with the depth image; a pair with a sample without valid depth is rejected.
+    """
+    d = np.asarray(depth, dtype=float).reshape(np.shape(depth)[:2])
+    K = intrinsic_matrix(camera_info)
+    T = X_WC.GetAsMatrix4() if hasattr(X_WC, "GetAsMatrix4") else np.asarray(X_WC, float)
+    R, t = T[:3, :3], T[:3, 3]
+    h, w = d.shape
+
+    def keep(points, normals, i, j):
+        uv = points - inset_px * normals
+        cols = np.clip(np.round(uv[:, 0]).astype(int), 0, w - 1)
+        rows = np.clip(np.round(uv[:, 1]).astype(int), 0, h - 1)
+        z = d[rows, cols]
+        ok = np.isfinite(z) & (z > 0.0)
+        z = np.where(ok, z, 0.0)
+        p_C = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z, z])
+        p_W = p_C @ R.T + t
+        du = points[j] - points[i]
+        x_W = np.column_stack([du, np.zeros(len(du))]) @ R.T
+        x_W /= np.maximum(np.linalg.norm(x_W, axis=1, keepdims=True), 1e-12)
+        width = np.linalg.norm(p_W[j] - p_W[i], axis=1)
+        low = fingers.lowest_tip_z(0.5 * (p_W[i] + p_W[j]), x_W, R[:, 2], width)
+        return ok[i] & ok[j] & (low >= support_z + fingers.clearance)
+
+    return keep
 
 
 @dataclass(frozen=True)
@@ -36,12 +110,21 @@ class EfdGraspScorerParams:
     max_opening_m : float or None
         Gripper maximum opening in metres; converted every frame to pixels at the median depth
         of the silhouette, replacing ``grasp.max_width_px``.  None keeps ``grasp.max_width_px``.
+    min_opening_m : float or None
+        The narrowest grasp (m) the fingers hold steadily, converted like ``max_opening_m``
+        (replacing ``grasp.min_width_px`` when larger).  None keeps ``grasp.min_width_px``.
+    fingers : FingerClearance or None
+        With a FingerClearance, a grasp whose finger tips would come below the support plane
+        (``silhouette.table_height``) plus its clearance is never chosen (status
+        ``no_clearance`` if no pair is left).  None: no check.
     """
 
     rate_hz: float = 7.0
     grasp: EfdGraspParams = field(default_factory=EfdGraspParams)
     silhouette: SilhouetteParams = field(default_factory=SilhouetteParams)
     max_opening_m: float | None = None
+    min_opening_m: float | None = None
+    fingers: FingerClearance | None = None
 
     def __post_init__(self):
         if not isinstance(self.grasp, EfdGraspParams):
@@ -54,6 +137,13 @@ class EfdGraspScorerParams:
             np.isfinite(self.max_opening_m) and self.max_opening_m > 0.0
         ):
             raise ValueError(f"max_opening_m must be None or > 0, got {self.max_opening_m!r}")
+        if self.min_opening_m is not None and not (
+            np.isfinite(self.min_opening_m) and self.min_opening_m >= 0.0
+            and (self.max_opening_m is None or self.min_opening_m < self.max_opening_m)
+        ):
+            raise ValueError(f"min_opening_m must be None or in [0, max_opening_m), got {self.min_opening_m!r}")
+        if self.fingers is not None and not isinstance(self.fingers, FingerClearance):
+            raise ValueError(f"fingers must be None or a FingerClearance, got {self.fingers!r}")
 
 
 def score_depth_image(depth, camera_info, X_WC, params: EfdGraspScorerParams) -> Grasp:
@@ -78,7 +168,18 @@ def score_depth_image(depth, camera_info, X_WC, params: EfdGraspScorerParams) ->
         focal = 0.5 * (K[0, 0] + K[1, 1])
         width_px = metres_to_pixels(params.max_opening_m, float(np.median(d[mask])), focal)
         overrides["max_width_px"] = max(width_px, params.grasp.min_width_px + 1e-6)
-    return synthesize_grasp(mask, params.grasp, **overrides)
+    if params.min_opening_m is not None and mask.any():
+        K = intrinsic_matrix(camera_info)
+        focal = 0.5 * (K[0, 0] + K[1, 1])
+        min_px = params.min_opening_m * focal / float(np.median(d[mask]))
+        min_px = max(min_px, params.grasp.min_width_px)
+        if "max_width_px" in overrides:
+            min_px = min(min_px, overrides["max_width_px"] - 1e-6)
+        overrides["min_width_px"] = min_px
+    pair_filter = None
+    if params.fingers is not None:
+        pair_filter = clearance_filter(d, camera_info, X_WC, params.silhouette.table_height, params.fingers)
+    return synthesize_grasp(mask, params.grasp, pair_filter=pair_filter, **overrides)
 
 
 def grasp_in_world(grasp: Grasp, depth, camera_info, X_WC, inset_px: float = 3.0):
