@@ -6,6 +6,7 @@
     av-drake experiments recognition --out DIR [--workers N]   the Table I protocol
     av-drake grasp [...]                  one active-grasping run with physics
     av-drake experiments grasping --out DIR [--workers N]      the Table II protocol
+    av-drake experiments grasp-quality --out DIR --grasps N     does the grasp quality predict a hold?
     av-drake calibrate-hand-eye --out DIR [--seed N]            hand-eye transformation (iiwa)
     av-drake experiments scanning --out DIR [--seed N]          Sec. 5.1: three scanning strategies
     av-drake experiments learning --out DIR [--workers N]      Sec. 5.2: Table 1, learning by manipulation
@@ -97,6 +98,9 @@ def _build_parser() -> argparse.ArgumentParser:
     q = exp.add_parser("grasping", help="Table II: objects x orientations x initial poses, NN-ESC vs initial view")
     grasping.add_protocol_arguments(q)
     q.set_defaults(func=_protocol_grasping)
+    q = exp.add_parser("grasp-quality", help="grasps from random views: held rate per quality decile, ROC AUC")
+    grasping.add_quality_arguments(q)
+    q.set_defaults(func=grasping.quality_from_args)
     q = exp.add_parser("scanning", help="Sec. 5.1: view directions of the three scanning strategies")
     object_learning_cli.add_scanning_arguments(q)
     q.set_defaults(func=object_learning_cli.scanning_from_args)

@@ -485,3 +485,103 @@ def test_grasp_in_world_back_projects_the_contacts():
     np.testing.assert_allclose(closing_W, expected_W, atol=1e-12)
     with pytest.raises(ValueError, match="valid grasp"):
         grasp_in_world(synthesize_grasp(blank().astype(bool)), img.data, INFO, X_WC)
+
+
+# --- quality terms, minimum opening and approach clearance --------------------------------
+
+
+def test_quality_terms_margin_offset_and_cap():
+    """The terms of a disc's grasp; the weights combine them; the cap bounds the concavity."""
+    g = synthesize_grasp(disc(40), EfdGraspParams(normalize_curvature=True))
+    concavity, margin, offset = g.terms
+    assert -2.3 < concavity < -1.5 and g.quality == pytest.approx(concavity)  # -2 for an ideal disc
+    assert 0.0 < margin <= 1.0 and offset >= 0.0
+    # A large margin weight picks an antipodal pair: margin 1, through the centre.
+    w = synthesize_grasp(disc(40), EfdGraspParams(normalize_curvature=True, margin_weight=10.0, offset_weight=1.0))
+    c, m, e = w.terms
+    assert m > 0.99 and e < 0.05
+    assert w.quality == pytest.approx(c + 10.0 * m - 1.0 * e)
+    neck = synthesize_grasp(dumbbell(), EfdGraspParams(normalize_curvature=True))
+    capped = synthesize_grasp(dumbbell(), EfdGraspParams(normalize_curvature=True, max_concavity=0.5))
+    assert neck.quality > 0.5 and capped.quality == pytest.approx(0.5)
+
+
+def test_offset_penalty_moves_the_grasp_to_the_centroid():
+    """A disc with a thin tail and a knob: the concave root of the tail wins on concavity;
+    with the cap and the offset penalty the chosen closing line passes nearer the centroid."""
+    m = blank()
+    cv2.circle(m, (120, 120), 50, 1, -1)
+    cv2.rectangle(m, (160, 112), (260, 128), 1, -1)
+    cv2.circle(m, (262, 120), 18, 1, -1)
+    m = m.astype(bool)
+    plain = synthesize_grasp(m, EfdGraspParams(normalize_curvature=True))
+    weighted = synthesize_grasp(m, EfdGraspParams(normalize_curvature=True, max_concavity=1.0, offset_weight=5.0))
+    assert plain.valid and weighted.valid
+    assert np.all(plain.points[:, 0] > 160)  # at the tail
+    assert weighted.terms[2] < plain.terms[2]
+
+
+def test_pair_filter_removes_pairs_and_reports_no_clearance():
+    everything = synthesize_grasp(dumbbell(), pair_filter=lambda p, n, i, j: np.zeros(len(i), bool))
+    assert not everything.valid and everything.status == GraspStatus.NO_CLEARANCE
+    # Only pairs on the right disc (u > 170) are allowed: the neck is never chosen.
+    right = synthesize_grasp(dumbbell(), pair_filter=lambda p, n, i, j: (p[i, 0] > 170) & (p[j, 0] > 170))
+    assert right.valid and np.all(right.points[:, 0] > 170)
+    with pytest.raises(ValueError, match="pair_filter"):
+        synthesize_grasp(dumbbell(), pair_filter=lambda p, n, i, j: np.ones(3, bool))
+
+
+def test_finger_clearance_lowest_tip():
+    from av_drake.perception.efd_grasp_system import FingerClearance
+
+    f = FingerClearance(clearance=0.0, reach=0.02, half_width=0.011, thickness=0.01, pregrasp_margin=0.03,
+                        max_opening=0.116)
+    down = np.array([0.0, 0.0, -1.0])
+    # Approach straight down, closing horizontal: the tips are `reach` below the centre.
+    assert f.lowest_tip_z([[0, 0, 0.1]], [[1, 0, 0]], down, [0.04])[0] == pytest.approx(0.08)
+    # Closing along z (vertical): half the opening plus the thickness lower still.
+    side = np.array([1.0, 0.0, 0.0])
+    low = f.lowest_tip_z([[0, 0, 0.1]], [[0, 0, 1]], side, [0.04])[0]
+    assert low == pytest.approx(0.1 - (0.5 * 0.07 + 0.01))
+    assert f.opening(0.2) == pytest.approx(0.116)
+    with pytest.raises(ValueError, match="reach"):
+        FingerClearance(reach=-1.0)
+
+
+def test_scorer_never_chooses_a_grasp_below_the_support_plane():
+    """A camera looking down at a low box: every grasp would put the finger tips below the
+    plane, so with the clearance check none is chosen (without it one is)."""
+    from av_drake.perception.efd_grasp_system import FingerClearance, score_depth_image
+    from av_drake.perception.silhouette import SilhouetteParams
+
+    info = CameraInfo(W, H, np.pi / 4)
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.5])
+    depth = np.full((H, W), 0.5, np.float32)  # the support plane z = 0
+    depth[100:140, 130:190] = 0.49  # a box 1 cm tall
+    sil = SilhouetteParams(table_height=0.0, margin=0.005)
+    free = score_depth_image(depth, info, X_WC, EfdGraspScorerParams(silhouette=sil))
+    checked = score_depth_image(depth, info, X_WC, EfdGraspScorerParams(
+        silhouette=sil, fingers=FingerClearance(clearance=0.005)))
+    assert free.valid
+    assert not checked.valid and checked.status == GraspStatus.NO_CLEARANCE
+    tall = depth.copy()
+    tall[100:140, 130:190] = 0.42  # 8 cm tall: the tips stay above the plane
+    assert score_depth_image(tall, info, X_WC, EfdGraspScorerParams(
+        silhouette=sil, fingers=FingerClearance(clearance=0.005))).valid
+
+
+def test_min_opening_in_metres_rejects_thin_parts():
+    from av_drake.perception.efd_grasp_system import score_depth_image
+    from av_drake.perception.silhouette import SilhouetteParams
+
+    info = CameraInfo(W, H, np.pi / 4)
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.5])
+    depth = np.full((H, W), 0.5, np.float32)
+    depth[60:180, 155:165] = 0.4  # a bar 10 px (about 1.2 cm at 0.4 m) wide, 120 px long
+    sil = SilhouetteParams(table_height=0.0)
+    assert score_depth_image(depth, info, X_WC, EfdGraspScorerParams(silhouette=sil)).width_px < 15
+    wide = score_depth_image(depth, info, X_WC, EfdGraspScorerParams(silhouette=sil, min_opening_m=0.03,
+                                                                     max_opening_m=0.2))
+    assert not wide.valid or wide.width_px * 0.4 / (0.5 * H / np.tan(np.pi / 8)) >= 0.03 - 1e-3
+    with pytest.raises(ValueError, match="min_opening_m"):
+        EfdGraspScorerParams(min_opening_m=0.2, max_opening_m=0.1)

@@ -122,3 +122,19 @@ def test_plan_grasp_goes_to_a_pregrasp_behind_the_grasp_point():
 def test_plan_grasp_fails_without_a_usable_grasp(grasp, contacts):
     x = _plan(grasp, contacts, x=ExecutorState(phase=RETURN, decision_cycles=2.0))
     assert x.phase == FAILED and x.decision_cycles == 2.0 and x.grasp["valid"] == grasp.valid
+
+
+def test_a_grasp_whose_tips_would_pass_below_the_support_is_never_executed():
+    """Contacts 1 cm above the turntable top, approached from straight above: the finger tips
+    (2 cm beyond the grasp centre) would go below it, so the executor fails the grasp instead
+    of moving or closing; the same grasp 5 cm up is executed."""
+    low = np.array([[0.58, 0.0, 0.04], [0.62, 0.0, 0.04]])
+    x = _plan(_grasp(), (low, np.array([1.0, 0.0, 0.0])))
+    assert x.phase == FAILED and x.grasp["status"] == "no_clearance"
+    assert x.grasp["lowest_tip_z"] < 0.03 + GraspingParams().tip_clearance
+    assert np.array_equal(x.X_goal, x.X_start)  # the camera holds still
+    # Stepping the failed state never starts a motion or closes the gripper.
+    later, _ = _step(x, 50.0)
+    assert later.phase == FAILED and later.width == GRIPPER_MAX_WIDTH
+    high = low + [0.0, 0.0, 0.05]
+    assert _plan(_grasp(), (high, np.array([1.0, 0.0, 0.0]))).phase == ALIGN

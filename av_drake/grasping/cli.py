@@ -11,7 +11,8 @@ from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, finish_batch, make_out_dir, resolve_object_set)
 from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
-from av_drake.grasping.protocol import METHODS, ORIENTATIONS_DEG, run_grasp_protocol, write_report
+from av_drake.grasping.protocol import (
+    INITIAL_VIEW_RULES, METHODS, ORIENTATIONS_DEG, run_grasp_protocol, write_report)
 from av_drake.grasping.run import run_grasping
 from av_drake.paths import default_grasp_object_set
 from av_drake.station import Scenario, validate_scenario
@@ -87,9 +88,45 @@ def add_protocol_arguments(parser) -> None:
                         help=f"initial camera pose indices (of {list(range(len(INITIAL_POSES_DEG)))})")
     parser.add_argument("--budget", type=float, default=40.0, help="viewpoint-search budget per run (simulated s)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
+    parser.add_argument("--initial-views", default="hard", choices=INITIAL_VIEW_RULES,
+                        help="hard (default): the lowest-quality reachable views of a grid (README); "
+                             "fixed: the poses of INITIAL_POSES_DEG")
     parser.add_argument("--report-only", action="store_true",
                         help="only rewrite table.md from the runs already in results.jsonl")
     add_batch_arguments(parser)
+
+
+def add_quality_arguments(parser) -> None:
+    """Options of ``av-drake experiments grasp-quality``."""
+    parser.add_argument("--out", type=Path, required=True, help="batch folder (results.jsonl, quality.md)")
+    add_objects_argument(parser, "the household grasping set")
+    parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
+    parser.add_argument("--grasps", type=int, default=60, help="number of grasps (random views and orientations)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the views and orientations")
+    parser.add_argument("--bins", type=int, default=10, help="equal-count quality bins of the table (10: deciles)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="only rewrite quality.md from the runs already in results.jsonl")
+    add_batch_arguments(parser)
+
+
+def quality_from_args(args) -> int:
+    """Validate the options, run (or resume) the quality study, print quality.md."""
+    from av_drake.grasping.quality_study import run_quality_study, write_quality_report
+
+    if args.bins < 1:
+        raise ValueError(f"--bins must be >= 1, got {args.bins}")
+    if args.report_only:
+        print(write_quality_report(args.out, args.bins))
+        return 0
+    if args.grasps < 1:
+        raise ValueError(f"--grasps must be >= 1, got {args.grasps}")
+    object_set = resolve_object_set(args.objects, default_grasp_object_set())
+    check_object_names(object_set, args.only)
+    options = batch_options(args)
+    make_out_dir(args.out)
+    print(run_quality_study(args.out, grasps=args.grasps, seed=args.seed, object_set=object_set,
+                            objects=args.only, bins=args.bins, **options))
+    return 0
 
 
 def protocol_from_args(args) -> int:
@@ -111,5 +148,6 @@ def protocol_from_args(args) -> int:
     make_out_dir(args.out)
     results = run_grasp_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
                                  orientations=args.orientations, initial_poses=args.initial_poses,
-                                 optimize_budget_sec=args.budget, base_seed=args.seed, **options)
+                                 optimize_budget_sec=args.budget, base_seed=args.seed,
+                                 initial_views=args.initial_views, **options)
     return finish_batch(args.out, results)

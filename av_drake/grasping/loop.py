@@ -16,7 +16,9 @@ Success (read from the object's true pose, used for nothing else): after the hol
 is more than 5 cm above the turntable top and has moved with the hand (its distance from the
 gripper's grasp centre changed by less than 2 cm during the hold).
 
-The baseline (``optimizer="passive"``, formerly ``"none"``) grasps from the initial view.
+The baselines: ``optimizer="passive"`` (formerly ``"none"``) grasps from the initial view;
+``"random_walk"`` moves at NN-ESC's speed in random headings for the whole budget, then
+returns to the best view it saw and grasps there.
 """
 
 import dataclasses as dc
@@ -28,7 +30,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LinearSystem
 
-from av_drake.control.baselines import Passive
+from av_drake.control.baselines import Passive, RandomWalk
 from av_drake.control.nn_esc import NnEsc
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.grasping.executor import GraspExecutor
@@ -173,7 +175,15 @@ def build_grasping_loop(scenario: Scenario, params: GraspingParams, *, meshcat=N
     quality_filter.set_name("quality_filter")
     builder.Connect(clip.get_output_port(), quality_filter.get_input_port())
 
-    optimizer = NnEsc(params.nn_esc, period_sec=period) if params.optimizer == "nn_esc" else Passive()
+    if params.optimizer == "nn_esc":
+        optimizer = NnEsc(params.nn_esc, period_sec=period)
+    elif params.optimizer == "random_walk":
+        # The same speed as NN-ESC; it never completes a cycle, so it runs for the whole
+        # budget, then the executor returns to the best view it saw (as for NN-ESC).
+        # (Heading 0: the search chain turns every optimizer's velocity by the seeded heading.)
+        optimizer = RandomWalk(speed=params.nn_esc.U, period_sec=period, seed=scenario.seed, initial_heading=0.0)
+    else:
+        optimizer = Passive()
     optimizer.set_name(params.optimizer)
     X_CG = station.X_CG()
     executor = GraspExecutor(

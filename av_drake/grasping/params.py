@@ -9,8 +9,9 @@ from av_drake.perception.efd_grasp import EfdGraspParams
 from av_drake.perception.efd_grasp_system import FingerClearance
 from av_drake.station.grasp_station import GRIPPER_MAX_WIDTH, GraspStationParams
 
-#: The optimizers of a grasping run: NN-ESC, or the passive baseline (the initial view).
-OPTIMIZERS = ("nn_esc", "passive")
+#: The optimizers of a grasping run: NN-ESC, the passive baseline (the initial view), or a
+#: random walk at NN-ESC's speed for the same budget (then back to its best view).
+OPTIMIZERS = ("nn_esc", "passive", "random_walk")
 #: Older names still accepted (the passive baseline was called "none").
 OPTIMIZER_ALIASES = {"none": "passive"}
 GRASP_VIEWS = ("best", "final")
@@ -35,7 +36,7 @@ class GraspingParams:
     view is by construction worse than the best one).
     """
 
-    optimizer: str = "nn_esc"  # or "passive" (alias "none"): grasp from the initial view
+    optimizer: str = "nn_esc"  # or "passive" (alias "none"): grasp from the initial view, or "random_walk"
     optimize_budget_sec: float = 40.0
     min_cycles: int = 1
     grasp_view: str = "best"
@@ -44,6 +45,7 @@ class GraspingParams:
     radius: float = 0.35
     initial_azimuth_deg: float = 180.0
     initial_pose: int = 0
+    initial_view: tuple | None = None  # (azimuth, elevation) deg: replaces initial_pose's view
     elevation_limits_deg: tuple = (30.0, 75.0)
     azimuth_half_range_deg: float = 60.0
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams.grasping)
@@ -97,6 +99,10 @@ class GraspingParams:
         if not self.max_opening < GRIPPER_MAX_WIDTH:
             raise ValueError(f"GraspingParams.max_opening must be below the gripper's opening "
                              f"{GRIPPER_MAX_WIDTH}, got {self.max_opening!r}")
+        if self.initial_view is not None and not (
+                len(self.initial_view) == 2 and all(math.isfinite(float(v)) for v in self.initial_view)):
+            raise ValueError(f"GraspingParams.initial_view must be None or finite (azimuth, elevation) deg, "
+                             f"got {self.initial_view!r}")
         lo, hi = self.elevation_limits_deg
         el0 = self.initial_view_deg()[1]
         if not -89 < lo < el0 < hi < 89:
@@ -115,5 +121,7 @@ class GraspingParams:
 
     def initial_view_deg(self) -> tuple:
         """(azimuth, elevation) of the initial camera view, degrees."""
+        if self.initial_view is not None:
+            return float(self.initial_view[0]), float(self.initial_view[1])
         d_az, el = INITIAL_POSES_DEG[self.initial_pose]
         return self.initial_azimuth_deg + d_az, el

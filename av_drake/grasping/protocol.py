@@ -1,7 +1,8 @@
 """The Table II protocol of active grasping, through the resumable batch runner.
 
-The grid: object x 3 orientations 120 deg apart x 2 initial poses, NN-ESC stopped after one
-cycle against grasping from the initial view. ``run_grasp_protocol`` writes
+The grid: object x 3 orientations 120 deg apart x 2 initial views (by default the hard views of
+:mod:`av_drake.grasping.views`), NN-ESC stopped after one cycle against grasping from the
+initial view and against a random walk at NN-ESC's speed for the same budget. ``run_grasp_protocol`` writes
 ``results.jsonl`` (one line per run) and ``table.md``.
 """
 
@@ -20,7 +21,14 @@ from av_drake.station import Scenario, load_object_set
 
 ORIENTATIONS_DEG = (0.0, 120.0, 240.0)
 METHODS = OPTIMIZERS
-METHOD_LABELS = {"nn_esc": "NN-ESC (active)", "passive": "initial view (baseline)"}
+METHOD_LABELS = {"nn_esc": "NN-ESC (active)", "passive": "initial view (baseline)",
+                 "random_walk": "random walk (baseline)"}
+#: Table II of Calli et al. (2018), successful / total experiments of NN-ESC, for the report
+#: only (beside objects of the same name; nothing else reads it).
+PAPER_TABLE_II = {"box": "6/6", "spray_bottle": "5/6", "wine_glass": "2/2", "table_tennis_racket": "2/6",
+                  "beer_bottle": "2/2", "water_bottle": "2/2", "overall": "19/24"}
+#: How the protocol chooses its initial views (see grasping_job).
+INITIAL_VIEW_RULES = ("fixed", "hard")
 TABLE_TITLE = "# Active grasping protocol (Table II)\n\n"
 #: What makes a run's condition: its seed, and the pairing of the methods in the table's test.
 CONDITION_KEYS = ("object", "orientation_deg", "initial_pose")
@@ -30,13 +38,31 @@ def grasping_job(params: dict) -> dict:
     """One protocol run from its job dict (top-level, so worker processes import it).
 
     Keys: ``object_set, object, orientation_deg, initial_pose, optimizer, seed`` and
-    optionally ``optimize_budget_sec``. Returns the run's summary.
+    optionally ``optimize_budget_sec``, ``initial_views`` (``"fixed"``: the poses of
+    ``INITIAL_POSES_DEG``, the default; ``"hard"``: :mod:`av_drake.grasping.views`'s rule,
+    ``initial_pose`` indexing its views) or ``initial_view`` ((azimuth, elevation) deg).
+    Returns the run's summary.
     """
     scenario = Scenario(object_set=params["object_set"], object=params["object"],
                         platform_angle_deg=float(params["orientation_deg"]), seed=int(params["seed"]))
-    run_params = GraspingParams(optimizer=params["optimizer"], initial_pose=int(params["initial_pose"]),
-                                optimize_budget_sec=float(params.get("optimize_budget_sec", 40.0)))
-    return run_grasping(scenario, run_params)
+    kw = dict(optimizer=params["optimizer"], initial_pose=int(params["initial_pose"]),
+              optimize_budget_sec=float(params.get("optimize_budget_sec", 40.0)))
+    view = params.get("initial_view")
+    mode = params.get("initial_views", "fixed")
+    if mode not in INITIAL_VIEW_RULES:
+        raise ValueError(f"initial_views must be one of {INITIAL_VIEW_RULES}, got {mode!r}")
+    if view is None and mode == "hard":
+        from av_drake.grasping.loop import scorer_params_for
+        from av_drake.grasping.views import hard_initial_views
+        from av_drake.station import MakeStation
+
+        base = GraspingParams(**kw)
+        station = MakeStation(scenario, physics=base.station)
+        view = hard_initial_views(station, base, scorer_params_for(station, base),
+                                  count=len(INITIAL_POSES_DEG))[int(params["initial_pose"])]
+    if view is not None:
+        kw["initial_view"] = (float(view[0]), float(view[1]))
+    return run_grasping(scenario, GraspingParams(**kw))
 
 
 #: The name the batch runner called before the job took its dict directly.
@@ -44,14 +70,16 @@ grasping_job_from_dict = grasping_job
 
 
 def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
-                        initial_poses=(0, 1), base_seed=0, optimize_budget_sec=40.0) -> list:
+                        initial_poses=(0, 1), base_seed=0, optimize_budget_sec=40.0, initial_views="hard") -> list:
     """The run grid of Table II: object x orientation x initial pose, for each method.
 
     A run's seed is :func:`~av_drake.batch.runner.run_seed` of ``base_seed`` and its
     condition (object, orientation, initial pose): the same in any subset (``--only``), job
-    order or number of workers, and the same for both methods of a condition (the baseline
-    does not use it).
+    order or number of workers, and the same for all methods of a condition (the passive
+    baseline does not use it).  ``initial_views``: see :func:`grasping_job`.
     """
+    if initial_views not in INITIAL_VIEW_RULES:
+        raise ValueError(f"initial_views must be one of {INITIAL_VIEW_RULES}, got {initial_views!r}")
     methods = [OPTIMIZER_ALIASES.get(m, m) for m in methods]
     names = list(objects) if objects else list(load_object_set(object_set).names)
     conditions = [(o, a, p) for o in names for a in orientations for p in initial_poses]
@@ -61,7 +89,7 @@ def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientatio
         for method in methods:
             jobs.append(dict(object_set=str(object_set), object=obj, orientation_deg=float(angle),
                              initial_pose=int(pose), optimizer=method, seed=seed,
-                             optimize_budget_sec=float(optimize_budget_sec)))
+                             optimize_budget_sec=float(optimize_budget_sec), initial_views=initial_views))
     return jobs
 
 
@@ -86,41 +114,54 @@ def grasp_protocol_table(results) -> str:
                 row[m] = "-"
             q = [r["final_quality"] for r in runs if r.get("final_valid")]
             row[f"{m}_q"] = float(np.mean(q)) if q else None
+        row["paper"] = PAPER_TABLE_II.get(name, "–")
         rows.append(row)
-    columns = ["object"] + [c for m in methods for c in (m, f"{m}_q")]
+    columns = ["object"] + [c for m in methods for c in (m, f"{m}_q")] + ["paper"]
     headers = ["object"] + [h for m in methods for h in (f"{METHOD_LABELS[m]}: grasped [95% CI]",
-                                                          f"{METHOD_LABELS[m]}: mean grasp quality")]
+                                                          f"{METHOD_LABELS[m]}: mean grasp quality")] + [
+        "paper, Table II (NN-ESC)"]
     table = markdown_table(rows, columns, headers=headers)
     pairs = paired_comparisons(ok, method_key="optimizer", pair_keys=CONDITION_KEYS,
                                outcome=lambda r: bool(r["success"]), reference="nn_esc",
                                others=[m for m in methods if m != "nn_esc"], group=lambda r: "all objects")
     if not pairs:
         return table
-    return (table + "\nCI: Wilson score interval. NN-ESC against the baseline on the same runs (same object, "
+    return (table + "\nCI: Wilson score interval. NN-ESC against each baseline on the same runs (same object, "
             "orientation and initial pose), McNemar's exact test (two-sided binomial test on the runs "
             "where exactly one of the two grasped):\n\n"
             + paired_comparison_table(pairs, reference="nn_esc", outcome="grasped", group_header="objects"))
 
 
-def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget, methods) -> str:
-    """Write ``table.md`` (header, tables, notes on diverged contact solves); return it."""
+def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget, methods, initial_views) -> str:
+    """Write ``table.md`` (header, tables, diverged contact solves, wall time); return it."""
     table = grasp_protocol_table([dict(r) for r in results])
     ok = [dict(r, optimizer=OPTIMIZER_ALIASES.get(r.get("optimizer"), r.get("optimizer"))) for r in results]
     diverged = {m: sum(1 for r in ok if r.get("optimizer") == m and r.get("physics_error")) for m in methods}
-    notes = "".join(f"\n{METHOD_LABELS[m]}: {n} run(s) ended by a diverged contact solve (counted as failures)."
-                    for m, n in diverged.items() if n)
-    poses = ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg" for i, (a, e) in enumerate(INITIAL_POSES_DEG))
+    notes = "Runs ended by a diverged contact solve (counted as failures): " + ", ".join(
+        f"{METHOD_LABELS[m]} {n}" for m, n in diverged.items()) + f"; {sum(diverged.values())} in all.\n"
+    dropped = sum(1 for r in ok if r.get("dropped_time") is not None)
+    notes += f"Runs stopped because the object fell off the turntable (failures): {dropped}.\n"
+    wall = sum(float(r.get("wall_time_s") or r.get("wall_time") or 0.0) for r in ok)
+    notes += f"Wall time of the runs: {wall:.0f} s in all (summed over workers).\n"
+    if initial_views == "hard":
+        views = ("hard initial views: per object and orientation, the two lowest-quality reachable views "
+                 "with a valid grasp on a 5 x 4 grid of the search's workspace, 60 deg apart in azimuth "
+                 "(av_drake/grasping/views.py)")
+    else:
+        views = "initial poses (" + ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg"
+                                              for i, (a, e) in enumerate(INITIAL_POSES_DEG)) + ")"
     text = (TABLE_TITLE
             + f"Object set: `{object_set}`; {n_runs} runs; orientations {list(orientations)} deg; "
-            f"initial poses ({poses}); NN-ESC stopped after one cycle or {budget:g} s.\n"
+            f"{views}; NN-ESC stopped after one cycle or {budget:g} s, the random walk after {budget:g} s.\n"
             "Success: the object is held more than 5 cm above the turntable 2 s after a 10 cm lift.\n\n"
-            + table + "\n" + notes + ("\n" if notes else ""))
+            + table + "\n" + notes)
     (out / "table.md").write_text(text)
     return text
 
 
 def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
-                       initial_poses=(0, 1), optimize_budget_sec=40.0, base_seed=0, progress=True, **batch) -> list:
+                       initial_poses=(0, 1), optimize_budget_sec=40.0, base_seed=0, initial_views="hard",
+                       progress=True, **batch) -> list:
     """Run (or resume) the grasping protocol into ``out_dir``; write results.jsonl and table.md.
 
     Returns the results lines of every job (see :func:`av_drake.batch.runner.run_batch`).
@@ -129,10 +170,11 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
     out = make_out_dir(out_dir)
     jobs = grasp_protocol_jobs(object_set, objects=objects, methods=methods, orientations=orientations,
                                initial_poses=initial_poses, base_seed=base_seed,
-                               optimize_budget_sec=optimize_budget_sec)
+                               optimize_budget_sec=optimize_budget_sec, initial_views=initial_views)
     results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, **batch)
     _write_table(out, results, object_set=object_set, n_runs=len(jobs), orientations=orientations,
-                 budget=optimize_budget_sec, methods=[OPTIMIZER_ALIASES.get(m, m) for m in methods])
+                 budget=optimize_budget_sec, methods=[OPTIMIZER_ALIASES.get(m, m) for m in methods],
+                 initial_views=initial_views)
     return results
 
 
@@ -148,4 +190,7 @@ def write_report(out_dir) -> str:
     results = list(latest.values())
     return _write_table(Path(out_dir), results, object_set=results[0]["object_set"], n_runs=len(results),
                         orientations=sorted({r["orientation_deg"] for r in results}),
-                        budget=results[0].get("optimize_budget_sec", 40.0), methods=METHODS)
+                        budget=results[0].get("optimize_budget_sec", 40.0),
+                        methods=[m for m in METHODS if any(OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]) == m
+                                                           for r in results)],
+                        initial_views=results[0].get("initial_views", "fixed"))

@@ -120,7 +120,7 @@ class GraspStationParams:
         Hunt-Crossley dissipation (s/m) of the object's collision pieces.
     """
 
-    time_step: float = 1e-3
+    time_step: float = 2e-3
     contact_approximation: str = "lagged"
     arm_kp: float = 4000.0
     arm_kd: float = 120.0

@@ -1,0 +1,118 @@
+"""Does the grasp quality predict a hold?  Many grasps from random views, executed in physics.
+
+``av-drake experiments grasp-quality --out DIR --grasps N --seed S`` runs ``N`` grasps of the
+passive baseline (the grasp synthesised on the first view, executed at once), each from a
+random object of the set (in turn), a random orientation on the turntable (uniform in
+[0, 360) deg) and a random view of the search's workspace (azimuth within the search range,
+elevation within its limits, 3 deg in from the edges), all drawn from ``S`` and the grasp's
+index.  ``quality.md`` then lists the held rate per quality bin (equal-count bins of the
+executed grasps, lowest quality first), the ROC AUC of the quality against the physical hold
+over the executed grasps (the probability that a held grasp has a higher quality than a
+dropped one; 0.5 is chance), the AUC of each of the quality's terms, and how many grasps the
+quality rejected (never executed) and how many runs ended in a diverged contact solve.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from av_drake.batch.report import markdown_table
+from av_drake.batch.runner import load_results, run_batch, run_seed
+from av_drake.experiment_common import make_out_dir
+from av_drake.grasping.params import GraspingParams
+from av_drake.grasping.protocol import grasping_job
+from av_drake.paths import default_grasp_object_set
+from av_drake.station import load_object_set
+
+TERM_NAMES = ("concavity", "force-closure margin", "centroid offset (negated)")
+
+
+def quality_study_jobs(object_set, grasps: int, seed: int, *, objects=None) -> list:
+    """The ``grasps`` passive-grasp jobs of the study (module docstring), deterministic in seed."""
+    if isinstance(grasps, bool) or not isinstance(grasps, int) or grasps < 1:
+        raise ValueError(f"--grasps must be an integer >= 1, got {grasps!r}")
+    names = list(objects) if objects else list(load_object_set(object_set).names)
+    p = GraspingParams()
+    half = p.azimuth_half_range_deg - 3.0
+    lo, hi = p.elevation_limits_deg
+    jobs = []
+    for k in range(grasps):
+        rng = np.random.default_rng([int(seed), k, 14])
+        orientation = float(rng.uniform(0.0, 360.0))
+        view = [float(p.initial_azimuth_deg + rng.uniform(-half, half)), float(rng.uniform(lo + 3.0, hi - 3.0))]
+        condition = dict(object=names[k % len(names)], orientation_deg=orientation, initial_view=view)
+        jobs.append(dict(object_set=str(object_set), initial_pose=0, optimizer="passive",
+                         seed=run_seed(int(seed), condition), **condition))
+    return jobs
+
+
+def roc_auc(labels, scores) -> float | None:
+    """ROC AUC of ``scores`` for the boolean ``labels`` (None without both classes)."""
+    from sklearn.metrics import roc_auc_score
+
+    labels = np.asarray(labels, bool)
+    if labels.all() or not labels.any():
+        return None
+    return float(roc_auc_score(labels, np.asarray(scores, float)))
+
+
+def quality_report(results, bins: int = 10) -> str:
+    """Markdown: held rate per quality bin, ROC AUC (quality and terms), rejected and diverged counts."""
+    runs = [r for r in results if r.get("error") is None]
+    executed = [r for r in runs if r.get("final_valid") and r.get("final_phase") != "failed"]
+    rejected = len(runs) - len(executed)
+    diverged = sum(1 for r in runs if r.get("physics_error"))
+    lines = [f"{len(runs)} grasps from random views; {len(executed)} executed, {rejected} rejected by the quality "
+             f"(no valid grasp: never executed); {diverged} ended in a diverged contact solve.\n"]
+    if not executed:
+        return "\n".join(lines)
+    q = np.array([r["final_quality"] for r in executed])
+    held = np.array([bool(r["success"]) for r in executed])
+    order = np.argsort(q, kind="stable")
+    rows = []
+    for i, idx in enumerate(np.array_split(order, min(bins, len(order)))):
+        rows.append(dict(bin=i + 1, quality=f"{q[idx].min():.2f} ... {q[idx].max():.2f}", grasps=len(idx),
+                         held=f"{int(held[idx].sum())}/{len(idx)} ({100 * held[idx].mean():.0f}%)"))
+    lines.append(markdown_table(rows, ["bin", "quality", "grasps", "held"],
+                                headers=["bin (low to high quality)", "quality range", "grasps", "held"]))
+    auc = roc_auc(held, q)
+    lines.append(f"\nHeld overall: {int(held.sum())}/{len(held)}. ROC AUC of the quality vs the hold "
+                 f"(executed grasps): {'n/a (one class only)' if auc is None else f'{auc:.3f}'}.")
+    terms = [r.get("grasp_terms") for r in executed]
+    if all(t is not None for t in terms):
+        t = np.asarray(terms, float)
+        t[:, 2] = -t[:, 2]
+        parts = []
+        for name, column in zip(TERM_NAMES, t.T):
+            a = roc_auc(held, column)
+            parts.append(f"{name} {'n/a' if a is None else f'{a:.3f}'}")
+        lines.append("AUC of each term alone: " + ", ".join(parts) + ".")
+    per_object = {}
+    for r in executed:
+        per_object.setdefault(r["object"], []).append(bool(r["success"]))
+    lines.append("Held per object: " + ", ".join(f"{k} {sum(v)}/{len(v)}" for k, v in per_object.items()) + ".")
+    return "\n".join(lines) + "\n"
+
+
+def run_quality_study(out_dir, *, grasps: int, seed: int = 0, object_set=None, objects=None, bins: int = 10,
+                      progress=True, **batch) -> str:
+    """Run (or resume) the study into ``out_dir``; write results.jsonl and quality.md; return it."""
+    object_set = Path(object_set) if object_set else default_grasp_object_set()
+    out = make_out_dir(out_dir)
+    jobs = quality_study_jobs(object_set, grasps, seed, objects=objects)
+    results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, **batch)
+    text = (f"# Grasp quality vs physical hold\n\nObject set: `{object_set}`; `--grasps {grasps} --seed {seed}`.\n\n"
+            + quality_report(results, bins))
+    (out / "quality.md").write_text(text)
+    return text
+
+
+def write_quality_report(out_dir, bins: int = 10) -> str:
+    """Rewrite ``quality.md`` from the runs already in ``results.jsonl``."""
+    path = Path(out_dir) / "results.jsonl"
+    if not path.is_file():
+        raise ValueError(f"--report-only: {path} does not exist")
+    results = list({r["run_id"]: r for r in load_results(path)}.values())
+    text = "# Grasp quality vs physical hold\n\n" + quality_report(results, bins)
+    (Path(out_dir) / "quality.md").write_text(text)
+    return text
