@@ -150,10 +150,12 @@ def test_example_writes_consistent_run_folder(tmp_path):
 
 def test_protocol_grid_and_table():
     jobs = gr.grasp_protocol_jobs(gr.default_grasp_object_set())
-    assert len(jobs) == 6 * 3 * 2 * 2
+    assert len(jobs) == 6 * 3 * 2 * 3  # objects x orientations x initial views x methods
+    assert {j["optimizer"] for j in jobs} == {"nn_esc", "passive", "random_walk"}
+    assert {j["initial_views"] for j in jobs} == {"hard"}
     conditions = {(j["object"], j["orientation_deg"], j["initial_pose"]) for j in jobs}
     assert len(conditions) == 36
-    for c in conditions:  # both methods of a condition share its seed
+    for c in conditions:  # all methods of a condition share its seed
         seeds = {j["seed"] for j in jobs if (j["object"], j["orientation_deg"], j["initial_pose"]) == c}
         assert len(seeds) == 1
     results = [dict(object="box", optimizer="nn_esc", success=True, final_valid=True, final_quality=2.0),
@@ -219,7 +221,8 @@ def test_compress_quality_is_odd_monotonic_and_relative():
 
 
 def test_protocol_runs_and_resumes(tmp_path):
-    kw = dict(objects=["box"], methods=["none"], orientations=[0.0], initial_poses=[0], progress=False)
+    kw = dict(objects=["box"], methods=["none"], orientations=[0.0], initial_poses=[0], progress=False,
+              initial_views="fixed")
     first = gr.run_grasp_protocol(tmp_path, **kw)
     assert len(first) == 1 and first[0].get("error") is None and first[0]["success"]
     table = (tmp_path / "table.md").read_text()
@@ -238,7 +241,7 @@ def test_a_runs_seed_does_not_depend_on_the_subset_or_the_order():
     subset = gr.grasp_protocol_jobs(gr.default_grasp_object_set(), objects=["wine_glass", "beer_bottle"],
                                     orientations=[240.0, 0.0, 120.0])
     seed = {(j["object"], j["orientation_deg"], j["initial_pose"], j["optimizer"]): j["seed"] for j in full}
-    assert len(subset) == 24
+    assert len(subset) == 36
     for j in subset:
         assert j["seed"] == seed[(j["object"], j["orientation_deg"], j["initial_pose"], j["optimizer"])]
     assert len({j["seed"] for j in full}) == 36  # one per condition

@@ -1,0 +1,83 @@
+"""The grasp-quality study (bins, ROC AUC) and the rule for hard initial views (pure parts)."""
+
+import argparse
+
+import numpy as np
+import pytest
+
+from av_drake.grasping import cli as gr_cli
+from av_drake.grasping.params import GraspingParams
+from av_drake.grasping.quality_study import quality_report, quality_study_jobs, roc_auc
+from av_drake.grasping.views import pick_hard_views, view_grid
+from av_drake.paths import default_grasp_object_set
+
+
+def test_view_grid_lies_inside_the_search_workspace():
+    p = GraspingParams()
+    views = view_grid(p)
+    assert len(views) == 20
+    az = np.array([v[0] for v in views])
+    el = np.array([v[1] for v in views])
+    assert np.all(np.abs(az - p.initial_azimuth_deg) <= p.azimuth_half_range_deg - 10 + 1e-9)
+    assert el.min() == pytest.approx(p.elevation_limits_deg[0] + 5) and el.max() == pytest.approx(
+        p.elevation_limits_deg[1] - 5)
+
+
+def _score(az, el, q, valid=True, reachable=True):
+    return dict(azimuth=az, elevation=el, quality=q if reachable else None, valid=valid, reachable=reachable)
+
+
+def test_hard_views_are_the_lowest_valid_reachable_views_apart_in_azimuth():
+    scores = [_score(130, 40, 0.1, reachable=False),  # lowest, but the arm cannot get there
+              _score(150, 40, -1.0, valid=False),  # no grasp at all: only if nothing else is left
+              _score(155, 40, 0.5), _score(160, 50, 0.6),  # too close to the first pick
+              _score(230, 60, 2.0), _score(205, 40, 3.0)]
+    assert pick_hard_views(scores, 2, 60.0) == [(155, 40), (230, 60)]
+    # With fewer valid views than asked for, a view without a grasp is taken.
+    assert pick_hard_views([_score(150, 40, -1.0, valid=False), _score(230, 40, 1.0)], 2) == [(230, 40), (150, 40)]
+    with pytest.raises(ValueError, match="reachable views"):
+        pick_hard_views([_score(150, 40, 1.0), _score(170, 40, 2.0)], 2, 60.0)
+
+
+def test_quality_report_bins_auc_and_counts():
+    runs = []
+    for k in range(20):  # quality k: the upper half held, plus one low exception
+        runs.append(dict(object="a" if k % 2 else "b", final_valid=True, final_phase="done", final_quality=float(k),
+                         success=k >= 10 or k == 3, physics_error=None, grasp_terms=[k, 1.0, 0.0], error=None))
+    runs.append(dict(object="a", final_valid=False, final_phase="failed", final_quality=-1.0, success=False,
+                     physics_error=None, error=None))
+    text = quality_report(runs, bins=4)
+    assert "21 grasps" in text and "20 executed, 1 rejected" in text and "0 ended in a diverged" in text
+    rows = [[c.strip() for c in line.split("|")[1:-1]] for line in text.splitlines() if line.startswith("|")][2:]
+    assert rows == [["1", "0.00 ... 4.00", "5", "1/5 (20%)"], ["2", "5.00 ... 9.00", "5", "0/5 (0%)"],
+                    ["3", "10.00 ... 14.00", "5", "5/5 (100%)"], ["4", "15.00 ... 19.00", "5", "5/5 (100%)"]]
+    expected = roc_auc([k >= 10 or k == 3 for k in range(20)], list(range(20)))
+    assert f"ROC AUC of the quality vs the hold (executed grasps): {expected:.3f}" in text
+    assert 0.9 < expected < 1.0
+    assert roc_auc([True, True], [1.0, 2.0]) is None
+
+
+def test_quality_study_jobs_are_seeded_and_cover_the_set():
+    a = quality_study_jobs(default_grasp_object_set(), 12, 3)
+    b = quality_study_jobs(default_grasp_object_set(), 12, 3)
+    c = quality_study_jobs(default_grasp_object_set(), 12, 4)
+    assert a == b and a != c
+    assert len({j["object"] for j in a}) == 6 and {j["optimizer"] for j in a} == {"passive"}
+    p = GraspingParams()
+    for j in a:
+        az, el = j["initial_view"]
+        assert abs(az - p.initial_azimuth_deg) < p.azimuth_half_range_deg
+        assert p.elevation_limits_deg[0] < el < p.elevation_limits_deg[1]
+    with pytest.raises(ValueError, match="--grasps"):
+        quality_study_jobs(default_grasp_object_set(), 0, 3)
+
+
+@pytest.mark.parametrize("argv, match", [(["--grasps", "0"], "--grasps"), (["--bins", "0"], "--bins"),
+                                         (["--only", "teapot"], "teapot")])
+def test_quality_command_rejects_bad_input(argv, match, tmp_path):
+    parser = argparse.ArgumentParser()
+    gr_cli.add_quality_arguments(parser)
+    args = parser.parse_args(["--out", str(tmp_path / "q")] + argv)
+    with pytest.raises(ValueError, match=match):
+        gr_cli.quality_from_args(args)
+    assert not (tmp_path / "q" / "results.jsonl").exists()
