@@ -561,13 +561,16 @@ def test_scorer_never_chooses_a_grasp_below_the_support_plane():
     sil = SilhouetteParams(table_height=0.0, margin=0.005)
     free = score_depth_image(depth, info, X_WC, EfdGraspScorerParams(silhouette=sil))
     checked = score_depth_image(depth, info, X_WC, EfdGraspScorerParams(
-        silhouette=sil, fingers=FingerClearance(clearance=0.005)))
+        silhouette=sil, fingers=FingerClearance(clearance=0.005, max_backoff=0.0)))
     assert free.valid
     assert not checked.valid and checked.status == GraspStatus.NO_CLEARANCE
     tall = depth.copy()
     tall[100:140, 130:190] = 0.42  # 8 cm tall: the tips stay above the plane
     assert score_depth_image(tall, info, X_WC, EfdGraspScorerParams(
-        silhouette=sil, fingers=FingerClearance(clearance=0.005))).valid
+        silhouette=sil, fingers=FingerClearance(clearance=0.005, max_backoff=0.0))).valid
+    # Backing off 2.5 cm would clear the plane; allowed up to 3 cm it is chosen.
+    assert score_depth_image(depth, info, X_WC, EfdGraspScorerParams(
+        silhouette=sil, fingers=FingerClearance(clearance=0.005, max_backoff=0.03))).valid
 
 
 def test_min_opening_in_metres_rejects_thin_parts():

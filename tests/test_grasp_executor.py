@@ -138,3 +138,8 @@ def test_a_grasp_whose_tips_would_pass_below_the_support_is_never_executed():
     assert later.phase == FAILED and later.width == GRIPPER_MAX_WIDTH
     high = low + [0.0, 0.0, 0.05]
     assert _plan(_grasp(), (high, np.array([1.0, 0.0, 0.0]))).phase == ALIGN
+    # 1 cm higher, the grasp centre backs off 8 mm up (within max_backoff) so the tips clear.
+    near = low + [0.0, 0.0, 0.01]
+    x = _plan(_grasp(), (near, np.array([1.0, 0.0, 0.0])))
+    assert x.phase == ALIGN and x.grasp["backoff_m"] == pytest.approx(0.008)
+    assert RigidTransform(x.X_WG_grasp).translation()[2] == pytest.approx(0.058)

@@ -27,14 +27,19 @@ def _score(az, el, q, valid=True, reachable=True):
     return dict(azimuth=az, elevation=el, quality=q if reachable else None, valid=valid, reachable=reachable)
 
 
-def test_hard_views_are_the_lowest_valid_reachable_views_apart_in_azimuth():
-    scores = [_score(130, 40, 0.1, reachable=False),  # lowest, but the arm cannot get there
-              _score(150, 40, -1.0, valid=False),  # no grasp at all: only if nothing else is left
-              _score(155, 40, 0.5), _score(160, 50, 0.6),  # too close to the first pick
-              _score(230, 60, 2.0), _score(205, 40, 3.0)]
-    assert pick_hard_views(scores, 2, 60.0) == [(155, 40), (230, 60)]
-    # With fewer valid views than asked for, a view without a grasp is taken.
-    assert pick_hard_views([_score(150, 40, -1.0, valid=False), _score(230, 40, 1.0)], 2) == [(230, 40), (150, 40)]
+def test_hard_views_are_the_lowest_quality_reachable_views_apart_in_azimuth():
+    scores = [_score(130, 40, -50.0, reachable=False),  # lowest, but the arm cannot get there
+              _score(180, 40, -10.0, valid=False),  # no grasp at all (the invalid quality): the lowest
+              _score(155, 40, 0.5), _score(160, 50, 0.6),  # too close to each other
+              _score(230, 60, 2.0), _score(100, 40, 3.0)]
+    # (180, 230) are only 50 deg apart; of the pairs 60 deg apart (180, 100) has the lowest sum.
+    assert pick_hard_views(scores, 2, 60.0) == [(180, 40), (100, 40)]
+    # 100 deg apart only (230, 100) is left.
+    assert pick_hard_views(scores, 2, 100.0) == [(230, 60), (100, 40)]
+    assert pick_hard_views(scores, 1, 60.0) == [(180, 40)]
+    # Equal qualities: the first pair in grid order.
+    assert pick_hard_views([_score(150, 40, -1.0, False), _score(230, 40, -1.0, False),
+                            _score(240, 40, -1.0, False)], 2) == [(150, 40), (230, 40)]
     with pytest.raises(ValueError, match="reachable views"):
         pick_hard_views([_score(150, 40, 1.0), _score(170, 40, 2.0)], 2, 60.0)
 

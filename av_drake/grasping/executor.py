@@ -218,18 +218,19 @@ def plan_grasp(x: ExecutorState, t: float, *, grasp, contacts, X_WC: RigidTransf
     fingers = params.finger_clearance()
     width = float(np.linalg.norm(p_W[1] - p_W[0]))
     R_WG = X_WC.rotation() @ RotationMatrix.MakeZRotation(alignment_angle(grasp.direction))
-    lowest = float(fingers.lowest_tip_z(np.mean(p_W, axis=0), R_WG.col(0), R_WG.col(2), [width])[0])
-    if lowest < support_z + fingers.clearance:
+    center = np.mean(p_W, axis=0)
+    lowest = float(fingers.lowest_tip_z(center, R_WG.col(0), R_WG.col(2), [width])[0])
+    backoff = float(fingers.backoff(lowest, R_WG.col(2), support_z))
+    if backoff > fingers.max_backoff:
         # The scorer never chooses such a grasp; a grasp that reaches here anyway (another
         # depth image, a scorer without the check) is rejected, never executed.
         return ExecutorState(phase=FAILED, grasp=dict(grasp.to_dict(), status="no_clearance",
                                                       lowest_tip_z=lowest), **base)
-    X_WG = grasp_target(p_W, X_WC.rotation(), grasp.direction, support_z=support_z,
-                        tip_offset=tip_offset, tip_clearance=params.tip_clearance)
+    X_WG = RigidTransform(R_WG, center - backoff * R_WG.col(2))
     X_pre_G = RigidTransform(X_WG.rotation(), X_WG.translation() - params.standoff * X_WG.rotation().col(2))
     X_pre = X_pre_G @ X_CG.inverse()
     info = dict(grasp.to_dict(), contacts_W=np.asarray(p_W).tolist(), closing_W=np.asarray(closing_W).tolist(),
-                width_m=float(np.linalg.norm(p_W[1] - p_W[0])),
+                width_m=width, backoff_m=backoff,
                 alignment_angle=alignment_angle(grasp.direction))
     return ExecutorState(phase=ALIGN, duration=segment_duration(X_WC, X_pre, params.move_speed, params.turn_speed),
                          grasp=info, X_WG_grasp=X_WG.GetAsMatrix4(), width=float(fingers.opening(width)),

@@ -51,11 +51,12 @@ class GraspingParams:
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams.grasping)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
     grasp: EfdGraspParams = dc.field(default_factory=lambda: EfdGraspParams(
-        normalize_curvature=True, max_concavity=4.0, margin_weight=2.0, offset_weight=2.0))
+        normalize_curvature=True, max_concavity=4.0, margin_weight=2.0, offset_weight=2.0, invalid_quality=-10.0))
     quality_time_constant: float = 1.0  # low-pass filter of the compressed f_g (s)
-    max_opening: float = 0.10  # the widest grasp accepted (m), below the gripper's full opening
+    max_opening: float = 0.085  # the widest grasp (m): plus pregrasp_margin, within the gripper's opening
     min_opening: float = 0.012  # the narrowest grasp accepted (m): thinner parts slip between the fingers
     pregrasp_margin: float = 0.03  # the fingers approach open to the grasp width plus this (m)
+    max_backoff: float = 0.015  # the grasp centre may move back this far (m) for the tips to clear the turntable
     standoff: float = 0.10
     approach_speed: float = 0.05
     move_speed: float = 0.10
@@ -84,7 +85,7 @@ class GraspingParams:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"GraspingParams.{name} must be finite and > 0, got {v!r}")
         for name in ("optimize_budget_sec", "settle_sec", "tip_clearance", "quality_time_constant", "min_opening",
-                     "pregrasp_margin"):
+                     "pregrasp_margin", "max_backoff"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"GraspingParams.{name} must be finite and >= 0, got {v!r}")
@@ -96,9 +97,9 @@ class GraspingParams:
         if not self.min_opening < self.max_opening:
             raise ValueError(f"GraspingParams.min_opening must be below max_opening {self.max_opening!r}, "
                              f"got {self.min_opening!r}")
-        if not self.max_opening < GRIPPER_MAX_WIDTH:
-            raise ValueError(f"GraspingParams.max_opening must be below the gripper's opening "
-                             f"{GRIPPER_MAX_WIDTH}, got {self.max_opening!r}")
+        if not self.max_opening + self.pregrasp_margin <= GRIPPER_MAX_WIDTH + 1e-12:
+            raise ValueError(f"GraspingParams.max_opening + pregrasp_margin must fit the gripper's opening "
+                             f"{GRIPPER_MAX_WIDTH}, got {self.max_opening!r} + {self.pregrasp_margin!r}")
         if self.initial_view is not None and not (
                 len(self.initial_view) == 2 and all(math.isfinite(float(v)) for v in self.initial_view)):
             raise ValueError(f"GraspingParams.initial_view must be None or finite (azimuth, elevation) deg, "
@@ -113,7 +114,8 @@ class GraspingParams:
         """The approach-clearance check of the scorer and the executor (the gripper model's
         finger geometry: tips 2 cm beyond the grasp centre, 1 cm thick, 2.2 cm wide)."""
         return FingerClearance(clearance=self.tip_clearance, reach=0.02, half_width=0.011, thickness=0.01,
-                               pregrasp_margin=self.pregrasp_margin, max_opening=GRIPPER_MAX_WIDTH)
+                               pregrasp_margin=self.pregrasp_margin, max_opening=GRIPPER_MAX_WIDTH,
+                               max_backoff=self.max_backoff)
 
     def search_budget_sec(self) -> float:
         """How long the viewpoint search may run: 0 for the passive baseline."""

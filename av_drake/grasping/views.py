@@ -4,10 +4,11 @@ The rule (the same for every object and object set, no object names): score the 
 of every view of a grid on the viewsphere the search may use (:func:`view_grid`: azimuths
 within the search range, 10 deg in from its ends, and elevations 5 deg in from the limits),
 from the object's rest pose, with the scorer of the run; the hard initial views are the
-``count`` views of the *lowest* quality among those the arm reaches and where a grasp is
-found (views without any valid grasp only if fewer remain), taken in increasing quality and
-at least ``min_separation_deg`` apart in azimuth.  With a quality that predicts a hold, the
-grasp from such a view tends to fail; the viewpoint search has to find a better one.
+``count`` views the arm reaches, pairwise at least ``min_separation_deg`` apart in azimuth,
+of the *lowest* sum of qualities (a view where the quality rejects every grasp has the
+invalid quality, the lowest; ties: the first in grid order), listed by increasing quality.
+With a quality that predicts a hold, the grasp from such a view fails or tends to; the
+viewpoint search has to find a better one.
 """
 
 import numpy as np
@@ -62,16 +63,20 @@ def pick_hard_views(scores, count: int = 2, min_separation_deg: float = 60.0) ->
 
     Raises ValueError when fewer than ``count`` reachable views satisfy the separation.
     """
+    import itertools
+
     reachable = [s for s in scores if s["reachable"]]
-    order = sorted(reachable, key=lambda s: (not s["valid"], s["quality"], s["azimuth"], s["elevation"]))
-    chosen = []
-    for s in order:
-        if all(abs(s["azimuth"] - c["azimuth"]) >= min_separation_deg - 1e-9 for c in chosen):
-            chosen.append(s)
-        if len(chosen) == count:
-            return [(c["azimuth"], c["elevation"]) for c in chosen]
-    raise ValueError(f"only {len(chosen)} reachable views {min_separation_deg:g} deg apart in azimuth, "
-                     f"need {count}")
+    best = None
+    for combo in itertools.combinations(reachable, count):
+        if all(abs(a["azimuth"] - b["azimuth"]) >= min_separation_deg - 1e-9
+               for a, b in itertools.combinations(combo, 2)):
+            total = sum(c["quality"] for c in combo)
+            if best is None or total < best[0] - 1e-12:
+                best = (total, combo)
+    if best is None:
+        raise ValueError(f"no {count} reachable views {min_separation_deg:g} deg apart in azimuth")
+    chosen = sorted(best[1], key=lambda c: (c["quality"], c["azimuth"], c["elevation"]))
+    return [(c["azimuth"], c["elevation"]) for c in chosen]
 
 
 def hard_initial_views(station, params: GraspingParams, scorer_params, count: int = 2,

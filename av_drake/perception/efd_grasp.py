@@ -99,9 +99,12 @@ class EfdGraspParams:
         Quality reported for an invalid grasp; choose it below the qualities expected of valid
         grasps (the default, -1 / pixel, is below a disc of radius 2 px).
     concavity_weight, max_concavity : float, float or None
-        The paper's term is ``concavity_weight * min(-(kappa_1 + kappa_2), max_concavity)``;
-        the cap (None: none) stops a sharp concave corner of the contour (a spike of the
-        curvature, e.g. where a thin stem meets a foot) from outweighing everything else.
+        The paper's term is ``concavity_weight * -(kappa_1 + kappa_2)``, clipped to
+        ``[-max_concavity, max_concavity]`` (None: not clipped): the cap stops a sharp corner
+        of the contour (a spike of the curvature, e.g. where a thin stem meets a foot) from
+        outweighing everything else, and bounds the quality of valid grasps from below so an
+        ``invalid_quality`` below ``-max_concavity * concavity_weight - offset_weight * 3`` is
+        below every valid grasp.
     margin_weight : float
         Weight of the force-closure margin ``m = (min(cos a_1, cos a_2) - cos(atan mu)) /
         (1 - cos(atan mu))`` in [0, 1], a_i the angle between the closing line and the inward
@@ -113,6 +116,8 @@ class EfdGraspParams:
         torque about the line through two contacts grows with it (no object model: the
         silhouette's centroid stands for the centre of mass).
     The default weights (1, None, 0, 0) are the paper's quality, the sum of concavities.
+    The grasping runs use ``max_concavity=4, margin_weight=2, offset_weight=2`` and
+    ``invalid_quality=-10`` (:class:`~av_drake.grasping.params.GraspingParams`).
     """
 
     order: int = 12
@@ -385,7 +390,7 @@ def best_grasp(coeffs, locus, params: EfdGraspParams | None = None, pair_filter=
     radius = np.sqrt(abs(efd.signed_area(coeffs)) / np.pi)
     rel = np.asarray(locus, float)[None, :] - pts[ii[pairs]]
     offset = np.abs(d[pairs, 0] * rel[:, 1] - d[pairs, 1] * rel[:, 0]) / dist_p / max(radius, 1e-12)
-    capped = concavity if p.max_concavity is None else np.minimum(concavity, p.max_concavity)
+    capped = concavity if p.max_concavity is None else np.clip(concavity, -p.max_concavity, p.max_concavity)
     q = p.concavity_weight * capped + p.margin_weight * margin - p.offset_weight * offset
     chosen = -1
     for idx in _best_first(q, batch=64 if p.check_access else 1):

@@ -31,7 +31,9 @@ class FingerClearance:
     direction.  The finger tips are ``reach`` beyond G along z, each finger ``thickness``
     thick (along x) and ``2 half_width`` wide (along y); during the approach the fingers are
     open to the contacts' distance plus ``pregrasp_margin`` (at most ``max_opening``).  The
-    lowest point of the two tips must stay ``clearance`` above the support plane.
+    lowest point of the two tips must stay ``clearance`` above the support plane; G may be
+    backed off along the approach axis by at most ``max_backoff`` to get there (the fingers
+    then hold the contacts' sides that much nearer their tips), otherwise the grasp is rejected.
     """
 
     clearance: float = 0.008
@@ -40,9 +42,11 @@ class FingerClearance:
     thickness: float = 0.01
     pregrasp_margin: float = 0.03
     max_opening: float = 0.116
+    max_backoff: float = 0.015
 
     def __post_init__(self):
-        for name in ("clearance", "reach", "half_width", "thickness", "pregrasp_margin", "max_opening"):
+        for name in ("clearance", "reach", "half_width", "thickness", "pregrasp_margin", "max_opening",
+                     "max_backoff"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0.0):
                 raise ValueError(f"FingerClearance.{name} must be finite and >= 0, got {v!r}")
@@ -60,6 +64,15 @@ class FingerClearance:
         half_open = 0.5 * self.opening(width) + self.thickness
         return (center_W[:, 2] + self.reach * z_W[2] - np.abs(x_W[:, 2]) * half_open
                 - np.abs(y_W[:, 2]) * self.half_width)
+
+    def backoff(self, lowest_z, z_W, support_z: float):
+        """Distance (m, >= 0) to back G off along the approach ``z_W`` so the lowest tip at
+        ``lowest_z`` (array_like) clears the support plane; inf if backing off cannot."""
+        need = support_z + self.clearance - np.asarray(lowest_z, float)
+        up = -float(np.asarray(z_W, float)[2])  # height gained per metre backed off
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(need <= 0.0, 0.0, need / up if up > 1e-9 else np.inf)
+        return s
 
 
 def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: FingerClearance,
@@ -90,7 +103,7 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
         x_W /= np.maximum(np.linalg.norm(x_W, axis=1, keepdims=True), 1e-12)
         width = np.linalg.norm(p_W[j] - p_W[i], axis=1)
         low = fingers.lowest_tip_z(0.5 * (p_W[i] + p_W[j]), x_W, R[:, 2], width)
-        return ok[i] & ok[j] & (low >= support_z + fingers.clearance)
+        return ok[i] & ok[j] & (fingers.backoff(low, R[:, 2], support_z) <= fingers.max_backoff)
 
     return keep
 
