@@ -143,3 +143,14 @@ def test_a_grasp_whose_tips_would_pass_below_the_support_is_never_executed():
     x = _plan(_grasp(), (near, np.array([1.0, 0.0, 0.0])))
     assert x.phase == ALIGN and x.grasp["backoff_m"] == pytest.approx(0.008)
     assert RigidTransform(x.X_WG_grasp).translation()[2] == pytest.approx(0.058)
+
+
+def test_a_cycle_without_any_valid_grasp_does_not_end_the_search():
+    p = GraspingParams()
+    invalid = p.grasp.invalid_quality
+    x, calls = _step(ExecutorState(), 1.0, quality=invalid, cycles=1.0)
+    assert x.phase == OPTIMIZE and not calls  # a cycle, but nothing graspable seen yet
+    x, calls = _step(x, 2.0, quality=invalid + 5.0, cycles=1.0)
+    assert x.phase == RETURN  # a valid grasp seen: the cycle ends the search
+    x, calls = _step(ExecutorState(), p.optimize_budget_sec, quality=invalid, cycles=3.0)
+    assert calls or x.phase != OPTIMIZE  # the budget ends it anyway

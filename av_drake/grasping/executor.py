@@ -1,8 +1,9 @@
 """The grasp executor: hand-over from the viewpoint search to the grasp, and its execution.
 
 While optimising, the :class:`GraspExecutor` passes the viewsphere's pose through and keeps
-the camera pose of the best (filtered) grasp quality seen.  After one full NN-ESC cycle
-(``cycles >= 1``: the W switch has started its first reset) or the time budget, it returns to
+the camera pose of the best grasp quality seen (the scorer's f_g, so the view where that
+grasp was actually found).  After one full NN-ESC cycle (``cycles >= 1``: the W switch has
+started its first reset) once a valid grasp has been seen, or the time budget, it returns to
 that best view (``grasp_view="best"``, the default; ``"final"`` stays where the search stopped),
 synthesises the grasp from the depth image of that instant (the same silhouette -> EFD ->
 force-closure pipeline as the scorer) and executes it:
@@ -153,8 +154,9 @@ def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, 
     Parameters
     ----------
     x : the current state; t : the update time (s).
-    quality : the filtered grasp quality of the current view; cycles : the optimizer's
-        completed cycles; X_WC : the measured camera pose.
+    quality : the grasp quality f_g of the current view (the scorer's latest; the invalid
+        quality when no grasp is found); cycles : the optimizer's completed cycles;
+        X_WC : the measured camera pose.
     X_CG : pose of the gripper's grasp centre in the camera frame (constant).
     decide : ``decide(x, t) -> ExecutorState``: synthesise the grasp on the current view
         (:func:`plan_grasp` on the current depth image); called when the search ends.
@@ -167,7 +169,10 @@ def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, 
     if x.phase == OPTIMIZE:
         if quality > x.best_quality:
             x = dc.replace(x, best_quality=quality, X_best=X_WC.GetAsMatrix4())
-        if cycles >= p.min_cycles or t >= budget:
+        # A completed cycle ends the search only once some view had a valid grasp; the
+        # budget always ends it.
+        seen_valid = x.best_quality > p.grasp.invalid_quality
+        if (cycles >= p.min_cycles and seen_valid) or t >= budget:
             if p.grasp_view == "best" and budget > 0:
                 return dc.replace(
                     x, phase=RETURN, t0=t, X_start=X_WC.GetAsMatrix4(), X_goal=x.X_best,

@@ -215,7 +215,7 @@ def build_grasping_loop(scenario: Scenario, params: GraspingParams, *, meshcat=N
     builder.Connect(station.GetOutputPort("camera.depth_image"), executor.GetInputPort("depth_image"))
     builder.Connect(station.GetOutputPort("camera.body_pose_in_world"), executor.GetInputPort("X_WC"))
     builder.Connect(station.GetOutputPort(f"{robot}.position"), executor.GetInputPort("robot_position"))
-    builder.Connect(quality_filter.get_output_port(), executor.GetInputPort("quality"))
+    builder.Connect(scorer.GetOutputPort("f_g"), executor.GetInputPort("quality"))
     builder.Connect(executor.GetOutputPort("gripper_width_command"), station.GetInputPort("gripper.width_command"))
 
     signals = builder.AddSystem(GraspRunSignals(X_CG=X_CG))
