@@ -1,5 +1,7 @@
 """The grasp executor's decisions as pure functions (no Context, no simulation)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
@@ -154,3 +156,13 @@ def test_a_cycle_without_any_valid_grasp_does_not_end_the_search():
     assert x.phase == RETURN  # a valid grasp seen: the cycle ends the search
     x, calls = _step(ExecutorState(), p.optimize_budget_sec, quality=invalid, cycles=3.0)
     assert calls or x.phase != OPTIMIZE  # the budget ends it anyway
+
+
+def test_no_grasp_at_the_returned_view_resumes_the_search_within_the_budget():
+    p = GraspingParams()
+    x = ExecutorState(phase=RETURN, t0=1.0, duration=0.5, best_quality=3.0)
+    failed = ExecutorState(phase=FAILED)
+    again, calls = _step(x, 5.0, decided=failed)
+    assert calls == [5.0] and again.phase == OPTIMIZE and again.retries == 1 and again.best_quality == -np.inf
+    late, _ = _step(dataclasses.replace(x, t0=p.optimize_budget_sec), p.optimize_budget_sec + 5.0, decided=failed)
+    assert late.phase == FAILED  # the budget is spent: the run fails

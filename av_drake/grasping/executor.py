@@ -6,7 +6,8 @@ grasp was actually found).  After one full NN-ESC cycle (``cycles >= 1``: the W 
 started its first reset) once a valid grasp has been seen, or the time budget, it returns to
 that best view (``grasp_view="best"``, the default; ``"final"`` stays where the search stopped),
 synthesises the grasp from the depth image of that instant (the same silhouette -> EFD ->
-force-closure pipeline as the scorer) and executes it:
+force-closure pipeline as the scorer) and executes it (if no grasp is found there and the
+budget lasts, the search goes on for a new best view):
 
 1. ``align``: rotate the camera about its optical axis so the gripper's closing direction (the
    camera's x axis) lies along the synthesised closing direction, moving to a pre-grasp pose
@@ -145,6 +146,7 @@ class ExecutorState:
     X_WG_grasp: np.ndarray = dc.field(default_factory=lambda: np.eye(4))
     best_quality: float = -math.inf
     X_best: np.ndarray = dc.field(default_factory=lambda: np.eye(4))
+    retries: int = 0
 
 
 def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, X_WC: RigidTransform,
@@ -184,7 +186,12 @@ def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, 
     if x.phase in (DONE, FAILED) or elapsed < x.duration + settle:
         return x
     if x.phase == RETURN:
-        return decide(x, t)
+        decided = decide(x, t)
+        if decided.phase == FAILED and t < budget:
+            # No grasp at the returned view (the best one was a single frame's): search on,
+            # a new best view, while the budget lasts.
+            return dc.replace(x, phase=OPTIMIZE, t0=t, best_quality=-math.inf, retries=x.retries + 1)
+        return decided
     X_goal = RigidTransform(x.X_goal)
     if x.phase == ALIGN:
         X_grasp = RigidTransform(x.X_WG_grasp) @ X_CG.inverse()
@@ -216,7 +223,8 @@ def plan_grasp(x: ExecutorState, t: float, *, grasp, contacts, X_WC: RigidTransf
     here = X_WC.GetAsMatrix4()
     cycles = x.decision_cycles if x.phase == RETURN else float(cycles)
     base = dict(t0=t, X_start=here, X_goal=here, decision_time=t, decision_cycles=cycles,
-                decision_q=tuple(float(v) for v in q), best_quality=x.best_quality, X_best=x.X_best)
+                decision_q=tuple(float(v) for v in q), best_quality=x.best_quality, X_best=x.X_best,
+                retries=x.retries)
     if not grasp.valid or contacts is None:
         return ExecutorState(phase=FAILED, grasp=dict(grasp.to_dict()), **base)
     p_W, closing_W = contacts

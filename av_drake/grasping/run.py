@@ -109,6 +109,7 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
         grasp_contacts_W=decision.get("contacts_W"),
         alignment_angle=decision.get("alignment_angle"),
         decision_time=float(x.decision_time),
+        search_retries=int(x.retries),
         cycles=int(cycles if x.decision_time < 0 else x.decision_cycles),
         **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
                                     seed=loop.station.scenario.seed),
