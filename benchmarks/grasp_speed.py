@@ -45,7 +45,8 @@ def main():
             rtf = station_rtf(scenario, GraspStationParams(time_step=step, contact_approximation=approximation),
                               args.seconds)
             print(f"  {approximation:7s} time step {step * 1e3:.0f} ms: {rtf:5.2f}x real time")
-    print("whole runs (camera 320x240 and grasp scorer at 7 Hz, physics 1 ms lagged):")
+    step_ms = GraspStationParams().time_step * 1e3
+    print(f"whole runs (camera 320x240 and grasp scorer at 7 Hz, physics {step_ms:g} ms lagged):")
     for optimizer in ("passive", "nn_esc"):
         s = run_grasping(scenario, GraspingParams(optimizer=optimizer))
         print(f"  {optimizer:6s}: {s['sim_time']:5.1f} s simulated in {s['wall_time']:5.1f} s "

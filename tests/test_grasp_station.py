@@ -103,3 +103,7 @@ def test_sliced_collision_keeps_concavities(tmp_path, monkeypatch):
     sdf = physics_object_sdf(glass, 0.01)
     assert sdf.count("<collision ") == 20 and "mu_static" in sdf
     assert physics_object_sdf(glass, 0.0).count("<collision ") == 1
+    stiff = physics_object_sdf(glass, 0.01, 2e5, 5.0)
+    assert stiff.count("<drake:point_contact_stiffness>200000</drake:point_contact_stiffness>") == 20
+    assert stiff.count("<drake:hunt_crossley_dissipation>5</drake:hunt_crossley_dissipation>") == 20
+    assert "point_contact_stiffness" not in sdf

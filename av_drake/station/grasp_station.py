@@ -30,7 +30,7 @@ Arm: the same joint-velocity interface as the kinematic station.  A
 :class:`~av_drake.station.station.JointVelocityIntegrator` turns ``ur5.velocity_command``
 into a desired joint state ``[q_d, v_d]`` that the plant tracks with *implicit* PD control
 (``PdControllerGains`` on the arm actuators, solved inside the SAP step, so stiff gains stay
-stable at a 1 ms step).  Gravity is switched off for the arm and the gripper (as a real
+stable at the 2 ms step).  Gravity is switched off for the arm and the gripper (as a real
 arm's controller compensates it), so the PD gains only fight inertia and contact.  So
 :class:`~av_drake.motion.camera_diff_ik.CameraDiffIK` drives this station exactly as the
 kinematic one; it needs an arm-only plant, given as ``control_plant`` with its
