@@ -144,9 +144,9 @@ def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget
     wall = sum(float(r.get("wall_time_s") or r.get("wall_time") or 0.0) for r in ok)
     notes += f"Wall time of the runs: {wall:.0f} s in all (summed over workers).\n"
     if initial_views == "hard":
-        views = ("hard initial views: per object and orientation, the two lowest-quality reachable views "
-                 "with a valid grasp on a 5 x 4 grid of the search's workspace, 60 deg apart in azimuth "
-                 "(av_drake/grasping/views.py)")
+        views = ("hard initial views: per object and orientation, the two reachable views 60 deg apart in "
+                 "azimuth of the lowest sum of grasp qualities on a 5 x 4 grid of the search's workspace "
+                 "(av_drake/grasping/views.py; initial pose i = the i-th of the two, by increasing quality)")
     else:
         views = "initial poses (" + ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg"
                                               for i, (a, e) in enumerate(INITIAL_POSES_DEG)) + ")"
