@@ -588,3 +588,22 @@ def test_min_opening_in_metres_rejects_thin_parts():
     assert not wide.valid or wide.width_px * 0.4 / (0.5 * H / np.tan(np.pi / 8)) >= 0.03 - 1e-3
     with pytest.raises(ValueError, match="min_opening_m"):
         EfdGraspScorerParams(min_opening_m=0.2, max_opening_m=0.1)
+
+
+def test_clearance_filter_rejects_pairs_that_cannot_be_lifted_to_the_world():
+    """Contacts moved inwards along the closing line, as grasp_in_world moves them: a pair
+    whose moved contacts leave the silhouette (or have no depth) is rejected."""
+    from av_drake.perception.efd_grasp_system import FingerClearance, clearance_filter
+
+    info = CameraInfo(W, H, np.pi / 4)
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.5])
+    depth = np.full((H, W), np.inf, np.float32)
+    depth[100:140, 130:190] = 0.4
+    mask = np.isfinite(depth)
+    keep = clearance_filter(depth, info, X_WC, 0.0, FingerClearance(clearance=0.0, max_backoff=0.0), mask=mask)
+    points = np.array([[130.0, 120.0], [189.0, 120.0], [125.0, 120.0], [120.0, 120.0]])
+    normals = np.zeros_like(points)
+    # (0, 1) across the box; (2, 3): both outside, their inset points too.
+    assert keep(points, normals, np.array([0, 2]), np.array([1, 3])).tolist() == [True, False]
+    no_mask = clearance_filter(depth, info, X_WC, 0.0, FingerClearance(clearance=0.0, max_backoff=0.0))
+    assert no_mask(points, normals, np.array([0, 2]), np.array([1, 3])).tolist() == [True, False]  # no depth

@@ -76,34 +76,42 @@ class FingerClearance:
 
 
 def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: FingerClearance,
-                     inset_px: float = 3.0):
+                     inset_px: float = 3.0, mask=None):
     """A ``pair_filter`` for :func:`~av_drake.perception.efd_grasp.best_grasp`: contact pairs
     whose finger tips stay above the support plane (see :class:`FingerClearance`).
 
-    Each contour sample is moved ``inset_px`` inwards along its normal and back-projected
-    with the depth image; a pair with a sample without valid depth is rejected.
+    Each contact is moved ``inset_px`` inwards along the closing line and back-projected with
+    the depth image, exactly as :func:`grasp_in_world` does for the chosen grasp; a pair whose
+    moved contacts have no valid depth (or, with ``mask``, fall outside the silhouette) is
+    rejected, so every grasp the filter passes can be lifted to the world.
     """
     d = np.asarray(depth, dtype=float).reshape(np.shape(depth)[:2])
     K = intrinsic_matrix(camera_info)
     T = X_WC.GetAsMatrix4() if hasattr(X_WC, "GetAsMatrix4") else np.asarray(X_WC, float)
     R, t = T[:3, :3], T[:3, 3]
     h, w = d.shape
+    inside = None if mask is None else np.asarray(mask, bool)
 
-    def keep(points, normals, i, j):
-        uv = points - inset_px * normals
+    def lift(uv):
         cols = np.clip(np.round(uv[:, 0]).astype(int), 0, w - 1)
         rows = np.clip(np.round(uv[:, 1]).astype(int), 0, h - 1)
         z = d[rows, cols]
         ok = np.isfinite(z) & (z > 0.0)
+        if inside is not None:
+            ok &= inside[rows, cols]
         z = np.where(ok, z, 0.0)
         p_C = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z, z])
-        p_W = p_C @ R.T + t
+        return p_C @ R.T + t, ok
+
+    def keep(points, normals, i, j):
         du = points[j] - points[i]
-        x_W = np.column_stack([du, np.zeros(len(du))]) @ R.T
-        x_W /= np.maximum(np.linalg.norm(x_W, axis=1, keepdims=True), 1e-12)
-        width = np.linalg.norm(p_W[j] - p_W[i], axis=1)
-        low = fingers.lowest_tip_z(0.5 * (p_W[i] + p_W[j]), x_W, R[:, 2], width)
-        return ok[i] & ok[j] & (fingers.backoff(low, R[:, 2], support_z) <= fingers.max_backoff)
+        u = du / np.maximum(np.linalg.norm(du, axis=1, keepdims=True), 1e-12)
+        p_i, ok_i = lift(points[i] + inset_px * u)
+        p_j, ok_j = lift(points[j] - inset_px * u)
+        x_W = np.column_stack([u, np.zeros(len(u))]) @ R.T
+        width = np.linalg.norm(p_j - p_i, axis=1)
+        low = fingers.lowest_tip_z(0.5 * (p_i + p_j), x_W, R[:, 2], width)
+        return ok_i & ok_j & (fingers.backoff(low, R[:, 2], support_z) <= fingers.max_backoff)
 
     return keep
 
@@ -191,7 +199,8 @@ def score_depth_image(depth, camera_info, X_WC, params: EfdGraspScorerParams) ->
         overrides["min_width_px"] = min_px
     pair_filter = None
     if params.fingers is not None:
-        pair_filter = clearance_filter(d, camera_info, X_WC, params.silhouette.table_height, params.fingers)
+        pair_filter = clearance_filter(d, camera_info, X_WC, params.silhouette.table_height, params.fingers,
+                                       mask=mask)
     return synthesize_grasp(mask, params.grasp, pair_filter=pair_filter, **overrides)
 
 
