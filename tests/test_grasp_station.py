@@ -37,7 +37,8 @@ def test_ports_and_free_object(rested):
     for name in PORTS_OUT:
         assert station.HasOutputPort(name), name
     assert station.HasInputPort("ur5.velocity_command") and station.HasInputPort("gripper.width_command")
-    assert station.plant.time_step() == pytest.approx(1e-3) and station.object_body.is_floating_base_body()
+    assert station.plant.time_step() == pytest.approx(GraspStationParams().time_step) == pytest.approx(2e-3)
+    assert station.object_body.is_floating_base_body()
     # 6 arm joints, 2 fingers, 7 free-body coordinates of the object.
     assert station.plant.num_positions() == 15
     assert station.control_plant.num_positions() == 6
