@@ -1,5 +1,7 @@
 """The grasp executor's decisions as pure functions (no Context, no simulation)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
@@ -112,7 +114,7 @@ def test_plan_grasp_goes_to_a_pregrasp_behind_the_grasp_point():
     # Pre-grasp: the grasp centre `standoff` back along the approach axis (up, camera looks down).
     X_pre_G = RigidTransform(x.X_goal) @ X_CG
     np.testing.assert_allclose(X_pre_G.translation(), [0.6, 0.0, 0.15 + GraspingParams().standoff], atol=1e-12)
-    assert x.width == GRIPPER_MAX_WIDTH
+    assert x.width == pytest.approx(0.04 + GraspingParams().pregrasp_margin)  # opened to the grasp plus a margin
 
 
 @pytest.mark.parametrize("grasp, contacts", [
@@ -122,3 +124,45 @@ def test_plan_grasp_goes_to_a_pregrasp_behind_the_grasp_point():
 def test_plan_grasp_fails_without_a_usable_grasp(grasp, contacts):
     x = _plan(grasp, contacts, x=ExecutorState(phase=RETURN, decision_cycles=2.0))
     assert x.phase == FAILED and x.decision_cycles == 2.0 and x.grasp["valid"] == grasp.valid
+
+
+def test_a_grasp_whose_tips_would_pass_below_the_support_is_never_executed():
+    """Contacts 1 cm above the turntable top, approached from straight above: the finger tips
+    (2 cm beyond the grasp centre) would go below it, so the executor fails the grasp instead
+    of moving or closing; the same grasp 5 cm up is executed."""
+    low = np.array([[0.58, 0.0, 0.04], [0.62, 0.0, 0.04]])
+    x = _plan(_grasp(), (low, np.array([1.0, 0.0, 0.0])))
+    assert x.phase == FAILED and x.grasp["status"] == "no_clearance"
+    assert x.grasp["lowest_tip_z"] < 0.03 + GraspingParams().tip_clearance
+    assert np.array_equal(x.X_goal, x.X_start)  # the camera holds still
+    # Stepping the failed state never starts a motion or closes the gripper.
+    later, _ = _step(x, 50.0)
+    assert later.phase == FAILED and later.width == GRIPPER_MAX_WIDTH
+    high = low + [0.0, 0.0, 0.05]
+    assert _plan(_grasp(), (high, np.array([1.0, 0.0, 0.0]))).phase == ALIGN
+    # 1 cm higher, the grasp centre backs off 8 mm up (within max_backoff) so the tips clear.
+    near = low + [0.0, 0.0, 0.01]
+    x = _plan(_grasp(), (near, np.array([1.0, 0.0, 0.0])))
+    assert x.phase == ALIGN and x.grasp["backoff_m"] == pytest.approx(0.008)
+    assert RigidTransform(x.X_WG_grasp).translation()[2] == pytest.approx(0.058)
+
+
+def test_a_cycle_without_any_valid_grasp_does_not_end_the_search():
+    p = GraspingParams()
+    invalid = p.grasp.invalid_quality
+    x, calls = _step(ExecutorState(), 1.0, quality=invalid, cycles=1.0)
+    assert x.phase == OPTIMIZE and not calls  # a cycle, but nothing graspable seen yet
+    x, calls = _step(x, 2.0, quality=invalid + 5.0, cycles=1.0)
+    assert x.phase == RETURN  # a valid grasp seen: the cycle ends the search
+    x, calls = _step(ExecutorState(), p.optimize_budget_sec, quality=invalid, cycles=3.0)
+    assert calls or x.phase != OPTIMIZE  # the budget ends it anyway
+
+
+def test_no_grasp_at_the_returned_view_resumes_the_search_within_the_budget():
+    p = GraspingParams()
+    x = ExecutorState(phase=RETURN, t0=1.0, duration=0.5, best_quality=3.0)
+    failed = ExecutorState(phase=FAILED)
+    again, calls = _step(x, 5.0, decided=failed)
+    assert calls == [5.0] and again.phase == OPTIMIZE and again.retries == 1 and again.best_quality == -np.inf
+    late, _ = _step(dataclasses.replace(x, t0=p.optimize_budget_sec), p.optimize_budget_sec + 5.0, decided=failed)
+    assert late.phase == FAILED  # the budget is spent: the run fails

@@ -37,7 +37,8 @@ def test_ports_and_free_object(rested):
     for name in PORTS_OUT:
         assert station.HasOutputPort(name), name
     assert station.HasInputPort("ur5.velocity_command") and station.HasInputPort("gripper.width_command")
-    assert station.plant.time_step() == pytest.approx(1e-3) and station.object_body.is_floating_base_body()
+    assert station.plant.time_step() == pytest.approx(GraspStationParams().time_step) == pytest.approx(2e-3)
+    assert station.object_body.is_floating_base_body()
     # 6 arm joints, 2 fingers, 7 free-body coordinates of the object.
     assert station.plant.num_positions() == 15
     assert station.control_plant.num_positions() == 6
@@ -103,3 +104,7 @@ def test_sliced_collision_keeps_concavities(tmp_path, monkeypatch):
     sdf = physics_object_sdf(glass, 0.01)
     assert sdf.count("<collision ") == 20 and "mu_static" in sdf
     assert physics_object_sdf(glass, 0.0).count("<collision ") == 1
+    stiff = physics_object_sdf(glass, 0.01, 2e5, 5.0)
+    assert stiff.count("<drake:point_contact_stiffness>200000</drake:point_contact_stiffness>") == 20
+    assert stiff.count("<drake:hunt_crossley_dissipation>5</drake:hunt_crossley_dissipation>") == 20
+    assert "point_contact_stiffness" not in sdf

@@ -1,11 +1,13 @@
 """The grasp executor: hand-over from the viewpoint search to the grasp, and its execution.
 
 While optimising, the :class:`GraspExecutor` passes the viewsphere's pose through and keeps
-the camera pose of the best (filtered) grasp quality seen.  After one full NN-ESC cycle
-(``cycles >= 1``: the W switch has started its first reset) or the time budget, it returns to
+the camera pose of the best grasp quality seen (the scorer's f_g, so the view where that
+grasp was actually found).  After one full NN-ESC cycle (``cycles >= 1``: the W switch has
+started its first reset) once a valid grasp has been seen, or the time budget, it returns to
 that best view (``grasp_view="best"``, the default; ``"final"`` stays where the search stopped),
 synthesises the grasp from the depth image of that instant (the same silhouette -> EFD ->
-force-closure pipeline as the scorer) and executes it:
+force-closure pipeline as the scorer) and executes it (if no grasp is found there and the
+budget lasts, the search goes on for a new best view):
 
 1. ``align``: rotate the camera about its optical axis so the gripper's closing direction (the
    camera's x axis) lies along the synthesised closing direction, moving to a pre-grasp pose
@@ -13,11 +15,16 @@ force-closure pipeline as the scorer) and executes it:
 2. ``approach``: straight along that axis until the gripper's grasp centre is at the grasp
    point: the middle of the two contacts back-projected with their depth (the grasp distance
    is read from the depth image; no object model);
+   (the fingers open to the contacts' distance plus a pre-grasp margin, not wider);
 3. ``close``: command the minimum opening (the grip force saturates at the finger effort limit);
 4. ``lift`` 10 cm straight up, 5. ``hold`` 2 s, then ``done``.
 
 The decisions are pure functions (:func:`executor_step`, :func:`plan_grasp`) of the state
 and the inputs' values, tested without a Context; the LeafSystem reads its ports and calls them.
+
+A grasp whose finger tips would come below the support plane plus the clearance
+(:class:`~av_drake.perception.efd_grasp_system.FingerClearance`) is never executed: the scorer
+does not choose it, and :func:`plan_grasp` turns one that reaches it into ``failed``.
 """
 
 import dataclasses as dc
@@ -139,6 +146,7 @@ class ExecutorState:
     X_WG_grasp: np.ndarray = dc.field(default_factory=lambda: np.eye(4))
     best_quality: float = -math.inf
     X_best: np.ndarray = dc.field(default_factory=lambda: np.eye(4))
+    retries: int = 0
 
 
 def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, X_WC: RigidTransform,
@@ -148,8 +156,9 @@ def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, 
     Parameters
     ----------
     x : the current state; t : the update time (s).
-    quality : the filtered grasp quality of the current view; cycles : the optimizer's
-        completed cycles; X_WC : the measured camera pose.
+    quality : the grasp quality f_g of the current view (the scorer's latest; the invalid
+        quality when no grasp is found); cycles : the optimizer's completed cycles;
+        X_WC : the measured camera pose.
     X_CG : pose of the gripper's grasp centre in the camera frame (constant).
     decide : ``decide(x, t) -> ExecutorState``: synthesise the grasp on the current view
         (:func:`plan_grasp` on the current depth image); called when the search ends.
@@ -162,7 +171,10 @@ def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, 
     if x.phase == OPTIMIZE:
         if quality > x.best_quality:
             x = dc.replace(x, best_quality=quality, X_best=X_WC.GetAsMatrix4())
-        if cycles >= p.min_cycles or t >= budget:
+        # A completed cycle ends the search only once some view had a valid grasp; the
+        # budget always ends it.
+        seen_valid = x.best_quality > p.grasp.invalid_quality
+        if (cycles >= p.min_cycles and seen_valid) or t >= budget:
             if p.grasp_view == "best" and budget > 0:
                 return dc.replace(
                     x, phase=RETURN, t0=t, X_start=X_WC.GetAsMatrix4(), X_goal=x.X_best,
@@ -174,7 +186,12 @@ def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, 
     if x.phase in (DONE, FAILED) or elapsed < x.duration + settle:
         return x
     if x.phase == RETURN:
-        return decide(x, t)
+        decided = decide(x, t)
+        if decided.phase == FAILED and t < budget:
+            # No grasp at the returned view (the best one was a single frame's): search on,
+            # a new best view, while the budget lasts.
+            return dc.replace(x, phase=OPTIMIZE, t0=t, best_quality=-math.inf, retries=x.retries + 1)
+        return decided
     X_goal = RigidTransform(x.X_goal)
     if x.phase == ALIGN:
         X_grasp = RigidTransform(x.X_WG_grasp) @ X_CG.inverse()
@@ -206,19 +223,31 @@ def plan_grasp(x: ExecutorState, t: float, *, grasp, contacts, X_WC: RigidTransf
     here = X_WC.GetAsMatrix4()
     cycles = x.decision_cycles if x.phase == RETURN else float(cycles)
     base = dict(t0=t, X_start=here, X_goal=here, decision_time=t, decision_cycles=cycles,
-                decision_q=tuple(float(v) for v in q), best_quality=x.best_quality, X_best=x.X_best)
+                decision_q=tuple(float(v) for v in q), best_quality=x.best_quality, X_best=x.X_best,
+                retries=x.retries)
     if not grasp.valid or contacts is None:
         return ExecutorState(phase=FAILED, grasp=dict(grasp.to_dict()), **base)
     p_W, closing_W = contacts
-    X_WG = grasp_target(p_W, X_WC.rotation(), grasp.direction, support_z=support_z,
-                        tip_offset=tip_offset, tip_clearance=params.tip_clearance)
+    fingers = params.finger_clearance()
+    width = float(np.linalg.norm(p_W[1] - p_W[0]))
+    R_WG = X_WC.rotation() @ RotationMatrix.MakeZRotation(alignment_angle(grasp.direction))
+    center = np.mean(p_W, axis=0)
+    lowest = float(fingers.lowest_tip_z(center, R_WG.col(0), R_WG.col(2), [width])[0])
+    backoff = float(fingers.backoff(lowest, R_WG.col(2), support_z))
+    if backoff > fingers.max_backoff:
+        # The scorer never chooses such a grasp; a grasp that reaches here anyway (another
+        # depth image, a scorer without the check) is rejected, never executed.
+        return ExecutorState(phase=FAILED, grasp=dict(grasp.to_dict(), status="no_clearance",
+                                                      lowest_tip_z=lowest), **base)
+    X_WG = RigidTransform(R_WG, center - backoff * R_WG.col(2))
     X_pre_G = RigidTransform(X_WG.rotation(), X_WG.translation() - params.standoff * X_WG.rotation().col(2))
     X_pre = X_pre_G @ X_CG.inverse()
     info = dict(grasp.to_dict(), contacts_W=np.asarray(p_W).tolist(), closing_W=np.asarray(closing_W).tolist(),
-                width_m=float(np.linalg.norm(p_W[1] - p_W[0])),
+                width_m=width, backoff_m=backoff,
                 alignment_angle=alignment_angle(grasp.direction))
     return ExecutorState(phase=ALIGN, duration=segment_duration(X_WC, X_pre, params.move_speed, params.turn_speed),
-                         grasp=info, X_WG_grasp=X_WG.GetAsMatrix4(), **dict(base, X_goal=X_pre.GetAsMatrix4()))
+                         grasp=info, X_WG_grasp=X_WG.GetAsMatrix4(), width=float(fingers.opening(width)),
+                         **dict(base, X_goal=X_pre.GetAsMatrix4()))
 
 
 class GraspExecutor(LeafSystem):
@@ -252,14 +281,14 @@ class GraspExecutor(LeafSystem):
     """
 
     def __init__(self, *, camera_info, scorer_params: EfdGraspScorerParams, X_CG: RigidTransform,
-                 support_z: float, params: GraspingParams, period_sec: float, tip_offset: float = 0.02):
+                 support_z: float, params: GraspingParams, period_sec: float, tip_offset: float | None = None):
         super().__init__()
         self._info = camera_info
         self._scorer = scorer_params
         self._X_CG = RigidTransform(X_CG)
         self._support_z = float(support_z)
         self._p = params
-        self._tip_offset = float(tip_offset)
+        self._tip_offset = float(params.finger_clearance().reach if tip_offset is None else tip_offset)
         self._X_vs = self.DeclareAbstractInputPort("X_WC_viewsphere", AbstractValue.Make(RigidTransform()))
         self._V_vs = self.DeclareVectorInputPort("V_WC_viewsphere", 6)
         self._cycles = self.DeclareVectorInputPort("cycles", 1)
