@@ -181,6 +181,11 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
     assert len(results) == 16
     table = (tmp_path / "table.md").read_text()
     assert "no occlusion" in table and "dim light" in table and "passive" in table
+    # The per-angle breakdown: each condition's runs split over the two angles (2 objects each).
+    per_angle = table[table.index("per platform angle"):]
+    assert "| condition | method | 0 deg | 180 deg |" in per_angle
+    row = next(ln for ln in per_angle.splitlines() if ln.startswith("| occlusion | passive |"))
+    assert [c.strip().split("/")[1] for c in row.strip("|").split("|")[2:]] == ["2", "2"]
 
 
 @pytest.mark.parametrize(

@@ -199,7 +199,26 @@ def protocol_table(results) -> str:
                   + paired_comparison_table(pairs, reference="nn_esc", outcome="reached 95%"))
     if by:
         table += "\n" + recognizer_comparison(ok, recognizers, cond_order)
-    return table
+    return table + "\n" + per_angle_table(ok, by, cond_order, rec_order, order)
+
+
+def per_angle_table(ok, by, cond_order, rec_order, order) -> str:
+    """Reached 95% & correct per platform angle: "k/n" per condition, method (and recognizer)."""
+    angles = sorted({float(r["platform_angle_deg"]) for r in ok})
+    cells = {}
+    for r in ok:
+        key = (r["condition"], *([r["recognizer"]] if by else []), r["optimizer"])
+        cell = cells.setdefault(key, {}).setdefault(float(r["platform_angle_deg"]), [0, 0])
+        cell[0] += bool(r["success"])
+        cell[1] += 1
+    keys = sorted(cells, key=lambda k: (cond_order.get(k[0], 9), rec_order.get(k[1], 0) if by else 0,
+                                        order.get(k[-1], 9)))
+    head = ["condition", *(["recognizer"] if by else []), "method", *[f"{a:g} deg" for a in angles]]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for k in keys:
+        row = [f"{cells[k][a][0]}/{cells[k][a][1]}" if a in cells[k] else "–" for a in angles]
+        lines.append("| " + " | ".join([*k, *row]) + " |")
+    return "Reached 95% & correct per platform angle (runs that succeeded / runs):\n\n" + "\n".join(lines) + "\n"
 
 
 def recognizer_comparison(ok, recognizers, cond_order) -> str:
