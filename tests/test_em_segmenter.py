@@ -238,3 +238,15 @@ def test_em_on_rendered_views_matches_the_label_image(tmp_path):
         ious.append((mask & truth).sum() / (mask | truth).sum())
     print("EM vs label image IoU on rendered views:", np.round(ious, 3))
     assert min(ious) > 0.8 and np.mean(ious) > 0.85
+
+
+def test_fill_holes_closes_what_the_arm_mask_cut_out_of_the_object(scene):
+    from av_drake.perception.em_segmenter import object_mask
+
+    post = np.zeros((60, 80), np.float32)
+    post[10:50, 10:70] = 1.0
+    post[20:40, 30:50] = 0.0  # e.g. pixels left out under the arm mask, inside the object
+    plain = object_mask(post, EmParams(close_kernel_px=0))
+    filled = object_mask(post, EmParams(close_kernel_px=0, fill_holes=True))
+    assert not plain[30, 40] and filled[30, 40]
+    assert filled.sum() == 40 * 60 and not filled[5, 5]

@@ -104,3 +104,18 @@ def test_bad_snapshot_inputs(jets):
         jets.features(np.zeros((120, 160), np.float32), np.zeros((120, 160), bool))
     with pytest.raises(ValueError, match="grid_radius"):
         GaborParams(grid_radius=0.0)
+
+
+def test_rotated_warp_turns_the_window():
+    # rotate_deg = 180: the other sign of the major axis, i.e. the window turned by 180 deg
+    image = _textured(3)
+    c, cov = np.array([160.0, 118.0]), np.array([[900.0, 300.0], [300.0, 500.0]])
+    g0, in0 = warp_snapshot(image, c, cov)
+    g180, in180 = warp_snapshot(image, c, cov, rotate_deg=180.0)
+    np.testing.assert_array_equal(in180, in0[::-1, ::-1])
+    both = in0 & in180
+    assert np.mean(np.abs(g180 - g0[::-1, ::-1])[both]) < 1.0  # up to the half-pixel centre of 160 x 120
+    # a small turn moves the window's content: the axes of the map turn by that angle
+    m0, m30 = ellipse_affine(c, cov), ellipse_affine(c, cov, rotate_deg=30.0)
+    a0, a30 = m0[:, 0] / np.linalg.norm(m0[:, 0]), m30[:, 0] / np.linalg.norm(m30[:, 0])
+    assert np.degrees(np.arccos(np.clip(a0 @ a30, -1, 1))) == pytest.approx(30.0, abs=1e-6)

@@ -216,3 +216,16 @@ def test_learning_command_rejects_bad_options(tmp_path, capsys):
             main(["experiments", "learning", "--out", str(tmp_path / "o"), *argv])
         assert exc.value.code == 2
         assert needle in capsys.readouterr().err
+
+
+def test_training_scans_keep_turned_views_test_scans_do_not(protocol):
+    out, names, _ = protocol
+    with np.load(out / "scans" / f"{names[0]}_train.npz") as tr, np.load(out / "scans" / f"{names[0]}_test.npz") as te:
+        n, a, d = tr["em_features_aug"].shape
+        assert (n, a, d) == (len(tr["em_valid"]), len(LearningParams().augment_rotations_deg), tr["em_features"].shape[1])
+        assert te["em_features_aug"].shape[1] == 0 and te["label_features_aug"].shape[1] == 0
+        ok = tr["label_valid"]
+        # the turned copy is another view of the same frame, not the same features
+        assert not np.array_equal(tr["label_features_aug"][ok, 0], tr["label_features"][ok])
+        rows = learning_protocol._training_rows(dict(tr), "label", np.flatnonzero(ok))
+        assert rows.shape == ((1 + a) * int(ok.sum()), d)

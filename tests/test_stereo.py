@@ -1,5 +1,7 @@
 """Disparity from a rectified pair (cv2.StereoSGBM) on the Middlebury motorcycle pair, and the depth shortcut."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 from skimage import data as skimage_data  # the "test" extra
@@ -48,3 +50,49 @@ def test_bad_stereo_inputs():
         compute_disparity(np.zeros((10, 20), np.uint8), np.zeros((10, 21), np.uint8))
     with pytest.raises(ValueError, match="uint8"):
         compute_disparity(np.zeros((10, 20)), np.zeros((10, 20)))
+
+
+def _occlusion_pair(seed=0, h=60, w=160, d_back=4, d_front=20, x0=80, x1=130):
+    """A textured wall at disparity d_back and a textured box in front (columns x0..x1 of the left image)."""
+    rng = np.random.default_rng(seed)
+    wall = (rng.random((h, w + 64)) * 255).astype(np.uint8)
+    box = (rng.random((h, x1 - x0)) * 255).astype(np.uint8)
+    left = wall[:, 32:32 + w].copy()  # right(x - d) = left(x): disparity d
+    right = wall[:, 32 + d_back:32 + d_back + w].copy()
+    left[:, x0:x1] = box
+    right[:, x0 - d_front:x1 - d_front] = box
+    # the band of wall the box hides from the right camera: in the left image it shows what the
+    # right image has d_front to its left (as a rendered wall's smooth texture can), so the
+    # left pass matches it at the box's disparity
+    b = x0 - (d_front - d_back)
+    left[:, b:x0] = right[:, b - d_front:x0 - d_front]
+    return left, right
+
+
+def test_cross_check_drops_the_band_only_the_left_camera_sees():
+    left, right = _occlusion_pair()
+    band = np.s_[:, 80 - 16 + 3:80 - 3]  # the wall the box hides from the right camera
+    p = SgbmParams(num_disparities=32, block_size=5, pad_search_range=True)
+    plain = compute_disparity(left, right, p)
+    checked = compute_disparity(left, right, dc.replace(p, cross_check_px=1.0))
+    wrong_plain = float(np.mean(plain[band] > 8))
+    kept = float(np.mean(checked[band] > 0))
+    print(f"occluded band: plain SGBM gives a near disparity to {wrong_plain:.0%}, the cross check keeps {kept:.0%}")
+    assert kept < 0.2 and kept < wrong_plain
+    # the box and the visible wall keep their disparities
+    assert np.mean(np.abs(checked[:, 90:120] - 20) <= 1) > 0.8
+    assert np.mean(np.abs(checked[:, 135:150] - 4) <= 1) > 0.8
+
+
+def test_padded_search_range_answers_in_the_first_columns():
+    left, right = _occlusion_pair()
+    p = SgbmParams(num_disparities=32, block_size=5)
+    plain = compute_disparity(left, right, p)
+    padded = compute_disparity(left, right, SgbmParams(num_disparities=32, block_size=5, pad_search_range=True))
+    first = np.s_[:, 8:30]  # wall at disparity 4 within the first num_disparities columns
+    assert np.mean(plain[first] > 0) < 0.05
+    assert np.mean(np.abs(padded[first] - 4) <= 1) > 0.8
+    # no match left of the right image's first column
+    assert np.all((padded <= np.arange(padded.shape[1])[None, :]) | (padded < 0))
+    with pytest.raises(ValueError, match="cross_check_px"):
+        SgbmParams(cross_check_px=-1.0)

@@ -47,7 +47,7 @@ from av_drake.perception.em_segmenter import EmParams, segment
 from av_drake.perception.gabor_jets import GaborJets, GaborParams, warp_snapshot
 from av_drake.perception.gabor_recognizer import ellipse_from_mask
 from av_drake.perception.hand_model import HandColourModel, HandModelParams, learn_hand_model
-from av_drake.perception.stereo import SgbmParams, compute_disparity, disparity_from_depth
+from av_drake.perception.stereo import SgbmParams, disparity_from_depth, disparity_pair
 from av_drake.station.objects import load_object_set
 from av_drake.station.station import MakeStation
 
@@ -64,31 +64,40 @@ class LearningParams:
     background_frames, hand_frames : frames gathered for each model (per away posture).
     disparity : "sgbm" (the stereo pair, default) or "depth" (``f B / Z`` shortcut).
     sgbm : matcher settings; ``num_disparities`` is raised to cover objects ``nearest_m`` from
-        the camera (``f B / nearest_m``, a multiple of 16) for the station's camera.
-    background, hand, em : the perception models' parameters.
+        the camera (``f B / nearest_m``, a multiple of 16) for the station's camera.  By
+        default cross-checked (left-right consistency, 1 px) and with the search range padded
+        (:class:`~av_drake.perception.stereo.SgbmParams`): the background model and the
+        segmenter get the checked disparity, the arm mask's depth test the left pass.
+    background, hand, em : the perception models' parameters (the mask's holes filled: pixels
+        under the arm mask or taken by the hand process inside the object's outline).
     arm_dilate_px, arm_disparity_margin_px : ``ArmMaskProjector`` settings.
     hand_region_dilate_px : dilation of the hand's projection, the hand process's region.
     hand_out_of_view_fraction : an away posture must keep the hand's projection this far
         outside the image (a fraction of the image height).
     min_label_pixels : frames whose label-image object has fewer pixels are not scored.
     gabor : window and jets (Sec. 4).
+    augment_rotations_deg : a training scan (``learn_scan(augment=True)``) also keeps each
+        snapshot warped with its ellipse's axes turned by these angles (the sign of the
+        major axis is arbitrary, 180; small errors of its direction): more training views of
+        the same frames, so that the classifier does not rely on the ellipse's orientation.
     """
 
     away_poses: tuple = ((0.7, -0.9, 0.0, -0.9, 0.0, -0.8, 0.0), (-0.7, -0.9, 0.0, -0.9, 0.0, -0.8, 0.0))
     background_frames: int = 4
     hand_frames: int = 3
     disparity: str = "sgbm"
-    sgbm: SgbmParams = field(default_factory=SgbmParams)
+    sgbm: SgbmParams = field(default_factory=lambda: SgbmParams(cross_check_px=1.0, pad_search_range=True))
     nearest_m: float = 0.25
     background: BackgroundParams = field(default_factory=BackgroundParams)
     hand: HandModelParams = field(default_factory=HandModelParams)
-    em: EmParams = field(default_factory=EmParams)
+    em: EmParams = field(default_factory=lambda: EmParams(fill_holes=True))
     arm_dilate_px: int = 3
     hand_region_dilate_px: int = 5
     arm_disparity_margin_px: float = 2.0
     hand_out_of_view_fraction: float = 0.1
     min_label_pixels: int = 30
     gabor: GaborParams = field(default_factory=GaborParams)
+    augment_rotations_deg: tuple = (180.0,)
 
     def __post_init__(self):
         if self.disparity not in DISPARITY_SOURCES:
@@ -112,14 +121,17 @@ def sgbm_for(station, params: LearningParams) -> SgbmParams:
     return dc.replace(params.sgbm, num_disparities=max(params.sgbm.num_disparities if need <= 0 else need, 16))
 
 
-def render_frame(station, context, params: LearningParams):
-    """(colour (H, W, 3) uint8, disparity (H, W) float32) of the station's current state."""
+def render_frame(station, context, params: LearningParams, with_raw: bool = False):
+    """(colour (H, W, 3) uint8, disparity (H, W) float32) of the station's current state;
+    ``with_raw``: also the disparity before the cross check (see ``LearningParams.sgbm``)."""
     color = station.GetOutputPort("camera.color_image").Eval(context).data[..., :3].copy()
     if params.disparity == "depth":
         depth = station.GetOutputPort("camera.depth_image").Eval(context).data[..., 0]
-        return color, disparity_from_depth(depth, station.camera_info.focal_x(), station.scenario.stereo_baseline_m)
-    right = station.GetOutputPort("camera_right.color_image").Eval(context).data[..., :3]
-    return color, compute_disparity(color, right, sgbm_for(station, params))
+        disp = raw = disparity_from_depth(depth, station.camera_info.focal_x(), station.scenario.stereo_baseline_m)
+    else:
+        right = station.GetOutputPort("camera_right.color_image").Eval(context).data[..., :3]
+        raw, disp = disparity_pair(color, right, sgbm_for(station, params))
+    return (color, disp, raw) if with_raw else (color, disp)
 
 
 def hand_out_of_view(station, q, X_WC, margin_px: float) -> bool:
@@ -227,7 +239,9 @@ class ScanSnapshots:
     """What one scan produced.
 
     ``em_features`` (N, D) float16 with ``em_valid`` (N,) bool (the EM found the object),
-    ``label_features`` (N, D) float16 with ``label_valid``; ``iou`` (F,) per scanned frame
+    ``label_features`` (N, D) float16 with ``label_valid``; ``em_features_aug``,
+    ``label_features_aug`` (N, A, D) float16 the same views turned by the A angles of
+    ``LearningParams.augment_rotations_deg`` (A = 0 without augmentation); ``iou`` (F,) per scanned frame
     with a visible object; ``present`` (F,) bool; ``view_dirs`` (N, 3) the camera's direction
     in the object's frame at each view (true kinematics, for scoring only); ``warped`` (k, 120, 160) uint8 EM windows
     for Fig. 6; ``stages`` the images of Fig. 4; ``summary`` numbers for the results line.
@@ -237,6 +251,8 @@ class ScanSnapshots:
     em_valid: np.ndarray
     label_features: np.ndarray
     label_valid: np.ndarray
+    em_features_aug: np.ndarray
+    label_features_aug: np.ndarray
     iou: np.ndarray
     present: np.ndarray
     view_dirs: np.ndarray
@@ -248,7 +264,8 @@ class ScanSnapshots:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         np.savez(path, em_features=self.em_features, em_valid=self.em_valid, label_features=self.label_features,
-                 label_valid=self.label_valid, iou=self.iou, present=self.present, view_dirs=self.view_dirs,
+                 label_valid=self.label_valid, em_features_aug=self.em_features_aug,
+                 label_features_aug=self.label_features_aug, iou=self.iou, present=self.present, view_dirs=self.view_dirs,
                  warped=self.warped,
                  **{f"stage_{k}": v for k, v in self.stages.items()})
         return path
@@ -280,10 +297,11 @@ def _iou(a, b) -> float:
 
 
 def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params: LearningParams = LearningParams(),
-               scan: ScanParams | None = None, work_dir, num_warped: int = 4) -> ScanSnapshots:
+               scan: ScanParams | None = None, work_dir, num_warped: int = 4, augment: bool = False) -> ScanSnapshots:
     """Steps 1-5 of the module notes for ``scenario``'s object; ``num_views`` snapshots evenly
     spread over a scan of ``scan_sec`` (strategy 3, after the centring phase; every camera
-    frame is segmented, the EM tracks from frame to frame).
+    frame is segmented, the EM tracks from frame to frame).  ``augment``: also the turned
+    views of ``params.augment_rotations_deg`` (for a training scan).
     """
     rate = scenario.camera.rate_hz
     if num_views < 1 or num_views > int(round(scan_sec * rate)):
@@ -295,8 +313,8 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
     background, background_frame = learn_background_away(station0, X_WC, params)
     hand = learn_hand(scenario, X_WC, params, work_dir)
     ctx0 = station0.CreateDefaultContext()
-    color0, disp0 = render_frame(station0, ctx0, params)
-    arm0, region0 = (_projector(station0, X_WC, K, params, part).mask(station0.home_q, disp0)
+    color0, disp0, raw0 = render_frame(station0, ctx0, params, with_raw=True)
+    arm0, region0 = (_projector(station0, X_WC, K, params, part).mask(station0.home_q, raw0)
                      for part in ("arm", "hand"))
     check_object_found(color0, disp0, background, RegionHandModel(hand, region0), params.em, arm0)
     t_models = time.perf_counter() - t0
@@ -305,6 +323,8 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
     chosen = set(np.unique(np.round(np.linspace(0, max(n_frames - 1, 0), num_views)).astype(int)).tolist())
     jets = GaborJets(params.gabor)
     d = jets.num_features
+    angles = tuple(float(a) for a in params.augment_rotations_deg) if augment else ()
+    em_aug, lab_aug = [], []
     em_f, em_ok, lab_f, lab_ok, ious, present, warped, views = [], [], [], [], [], [], [], []
     stages = {"background": background_frame, "smoothed": smooth(background_frame, params.background.blur_sigma)}
     state = {"k": 0, "label": None}
@@ -327,19 +347,24 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
             f = jets.snapshot_features(frame["color"], frame["center"], cov)
             em_f.append(f.astype(np.float16))
             em_ok.append(True)
+            em_aug.append([jets.snapshot_features(frame["color"], frame["center"], cov, a).astype(np.float16)
+                           for a in angles])
             if len(warped) < num_warped:
                 warped.append(np.clip(warp_snapshot(frame["color"], frame["center"], cov, params.gabor)[0], 0, 255)
                               .astype(np.uint8))
         else:
             em_f.append(np.zeros(d, np.float16))
             em_ok.append(False)
+            em_aug.append([np.zeros(d, np.float16) for _ in angles])
         ell = ellipse_from_mask(truth) if visible else None
         if ell is not None:
             lab_f.append(jets.snapshot_features(frame["color"], *ell).astype(np.float16))
             lab_ok.append(True)
+            lab_aug.append([jets.snapshot_features(frame["color"], *ell, a).astype(np.float16) for a in angles])
         else:
             lab_f.append(np.zeros(d, np.float16))
             lab_ok.append(False)
+            lab_aug.append([np.zeros(d, np.float16) for _ in angles])
         if len(em_ok) == max(1, len(chosen) // 2) and frame["present"]:
             stages.update(frame=frame["color"], center=frame["center"], covariance=cov, mask=frame["mask"],
                           label=truth)
@@ -358,6 +383,7 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
                                                     station.scenario.stereo_baseline_m))
             builder.Connect(station.GetOutputPort("camera.depth_image"), disp.get_input_port())
         disp.set_name("disparity")
+        raw = disp.GetOutputPort("disparity_raw" if params.disparity == "sgbm" else "disparity")
         arm = builder.AddSystem(_projector(station, X_WC, K, params, "arm"))
         arm.set_name("arm_mask_projector")
         region = builder.AddSystem(_projector(station, X_WC, K, params, "hand"))
@@ -370,12 +396,12 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
         rec.set_name("snapshot_recorder")
         q = station.GetOutputPort("iiwa.position")
         builder.Connect(q, arm.GetInputPort("robot_position"))
-        builder.Connect(disp.GetOutputPort("disparity"), arm.GetInputPort("disparity"))
+        builder.Connect(raw, arm.GetInputPort("disparity"))
         builder.Connect(station.GetOutputPort("camera.color_image"), em.GetInputPort("color_image"))
         builder.Connect(disp.GetOutputPort("disparity"), em.GetInputPort("disparity"))
         builder.Connect(arm.GetOutputPort("arm_mask"), em.GetInputPort("arm_mask"))
         builder.Connect(q, region.GetInputPort("robot_position"))
-        builder.Connect(disp.GetOutputPort("disparity"), region.GetInputPort("disparity"))
+        builder.Connect(raw, region.GetInputPort("disparity"))
         builder.Connect(region.GetOutputPort("arm_mask"), em.GetInputPort("hand_region"))
         for name in ("center", "size", "object_present"):
             builder.Connect(em.GetOutputPort(name), feature.GetInputPort(name))
@@ -412,6 +438,8 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
     return ScanSnapshots(
         em_features=np.stack(em_f) if em_f else empty, em_valid=np.asarray(em_ok, bool),
         label_features=np.stack(lab_f) if lab_f else empty, label_valid=np.asarray(lab_ok, bool),
+        em_features_aug=np.asarray(em_aug, np.float16).reshape(len(em_aug), len(angles), d),
+        label_features_aug=np.asarray(lab_aug, np.float16).reshape(len(lab_aug), len(angles), d),
         iou=iou, present=np.asarray(present, bool), view_dirs=np.asarray(views, float).reshape(-1, 3),
         warped=np.stack(warped) if warped else np.zeros((0, params.gabor.height, params.gabor.width), np.uint8),
         stages={k: np.asarray(v) for k, v in stages.items()}, summary=summary)

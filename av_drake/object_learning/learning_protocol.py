@@ -63,7 +63,8 @@ def learning_job(params: dict, scans_dir) -> dict:
     X_WC = RigidTransform(np.asarray(p["X_WC"], float))
     scans = Path(scans_dir)
     lp = LearningParams(disparity=p["disparity"])
-    snaps = learn_scan(scenario, X_WC, num_views=p["views"], scan_sec=p["scan_sec"], params=lp, work_dir=scans / f"{p['object']}_{p['split']}")
+    snaps = learn_scan(scenario, X_WC, num_views=p["views"], scan_sec=p["scan_sec"], params=lp,
+                       work_dir=scans / f"{p['object']}_{p['split']}", augment=p["split"] == "train")
     path = snaps.save(scans / f"{p['object']}_{p['split']}.npz")
     return dict(snaps.summary, features_file=str(path.name))
 
@@ -163,7 +164,7 @@ def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
         x, y = [], []
         for i, n in enumerate(names):
             d = data[(n, "train")]
-            x.append(d[f"{key}_features"][d[f"{key}_valid"]].astype(np.float32))
+            x.append(_training_rows(d, key, np.flatnonzero(d[f"{key}_valid"])))
             y.append(np.full(len(x[-1]), i))
         model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed))
         model.save(out / f"classifier_{row}")
@@ -197,6 +198,15 @@ def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
             "views": {s: {n: int(len(data[(n, s)]["em_valid"])) for n in names} for s in SPLITS}}
 
 
+def _training_rows(d: dict, key: str, idx) -> np.ndarray:
+    """(M, D) float32: the views ``idx`` of a training scan and their turned copies (if saved)."""
+    rows = [d[f"{key}_features"][idx].astype(np.float32)]
+    aug = d.get(f"{key}_features_aug")
+    if aug is not None and aug.ndim == 3 and aug.shape[1] > 0:
+        rows.append(aug[idx].reshape(-1, aug.shape[2]).astype(np.float32))
+    return np.concatenate(rows)
+
+
 def _within_scan_rate(data, names, key: str, seed: int) -> float | None:
     """Diagnostic: the rate (%) on the odd views of the *training* scans of a classifier trained
     on their even views (same grasp and lighting, neighbouring frames)."""
@@ -207,7 +217,7 @@ def _within_scan_rate(data, names, key: str, seed: int) -> float | None:
         d = data[(n, "train")]
         idx = np.flatnonzero(d[f"{key}_valid"])
         f = d[f"{key}_features"]
-        x.append(f[idx[::2]].astype(np.float32))
+        x.append(_training_rows(d, key, idx[::2]))
         xt.append(f[idx[1::2]].astype(np.float32))
         y.append(np.full(len(x[-1]), i))
         yt.append(np.full(len(xt[-1]), i))

@@ -23,15 +23,15 @@ hand colour model (eq. 11) explains it.  :func:`hand_mask` projects it for learn
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.value import Value
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue, Value
+from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.object_learning.plant_scratch import declare_scratch_plant_context
 from av_drake.object_learning.robot_geometry import (
     depth_arm_mask, depth_image, posed_shapes, project_shapes, robot_shapes)
 from av_drake.perception.em_segmenter import EmSegmenter
-from av_drake.perception.stereo import SgbmParams, compute_disparity, disparity_from_depth
+from av_drake.perception.stereo import SgbmParams, disparity_from_depth, disparity_pair
 
 
 class ArmMaskProjector(LeafSystem):
@@ -108,10 +108,15 @@ class StereoDisparity(LeafSystem):
         - right_image
         output_ports:
         - disparity
+        - disparity_raw
 
     ``left_image``, ``right_image``: ImageRgba8U of the same size (the right camera is the
     left moved along its +x axis); ``disparity``: ImageDepth32F in px, ``-1`` where invalid
-    (:func:`~av_drake.perception.stereo.compute_disparity`, left image the reference).
+    (:func:`~av_drake.perception.stereo.compute_disparity`, left image the reference,
+    cross-checked if ``params.cross_check_px`` is set); ``disparity_raw``: the left pass
+    before the cross check (the arm mask's depth test: the check also drops object pixels
+    on little texture, which would then stay under the arm mask).  One match per frame
+    serves both ports (a cache entry).
     """
 
     def __init__(self, width: int, height: int, params: SgbmParams | None = None):
@@ -120,13 +125,24 @@ class StereoDisparity(LeafSystem):
         self._size = (int(width), int(height))
         self._left = self.DeclareAbstractInputPort("left_image", Value(ImageRgba8U(*self._size)))
         self._right = self.DeclareAbstractInputPort("right_image", Value(ImageRgba8U(*self._size)))
-        self.DeclareAbstractOutputPort("disparity", lambda: Value(ImageDepth32F(*self._size)), self._calc)
+        self._pair = self.DeclareCacheEntry(
+            description="disparity pair",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make((None, None)), calc=self._calc_pair),
+            prerequisites_of_calc={self.input_port_ticket(self._left.get_index()),
+                                   self.input_port_ticket(self._right.get_index())})
+        self.DeclareAbstractOutputPort("disparity", lambda: Value(ImageDepth32F(*self._size)), self._output(1))
+        self.DeclareAbstractOutputPort("disparity_raw", lambda: Value(ImageDepth32F(*self._size)), self._output(0))
 
-    def _calc(self, context, output):
-        d = compute_disparity(self._left.Eval(context).data, self._right.Eval(context).data, self.params)
-        image = ImageDepth32F(*self._size)
-        image.mutable_data[..., 0] = d
-        output.set_value(image)
+    def _calc_pair(self, context, value):
+        value.set_value(disparity_pair(self._left.Eval(context).data, self._right.Eval(context).data, self.params))
+
+    def _output(self, which: int):
+        def calc(context, output):
+            image = ImageDepth32F(*self._size)
+            image.mutable_data[..., 0] = self._pair.Eval(context)[which]
+            output.set_value(image)
+
+        return calc
 
 
 class EmObjectFeature(LeafSystem):

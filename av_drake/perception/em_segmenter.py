@@ -78,6 +78,8 @@ class EmParams:
         Threshold on ``P(u | Theta_o)`` for the mask.
     close_kernel_px : int
         Size of the elliptical structuring element of the morphological close (0: none).
+    fill_holes : bool
+        Fill the mask's holes (see the module notes).
     min_object_pixels : int
         Fewer object pixels than this: no object (see the module notes).
     hand_spread_px : int or None
@@ -94,6 +96,7 @@ class EmParams:
     min_object_std_px: float = 1.0
     mask_threshold: float = 0.5
     close_kernel_px: int = 7
+    fill_holes: bool = False
     min_object_pixels: int = 30
     hand_spread_px: int | None = None
 
@@ -314,7 +317,13 @@ def object_mask(posterior: np.ndarray, params: EmParams) -> np.ndarray:
     if n <= 1:
         return np.zeros(posterior.shape, bool)
     largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return labels == largest
+    mask = labels == largest
+    if params.fill_holes:
+        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        filled = np.zeros(mask.shape, np.uint8)
+        cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+        mask = filled.astype(bool)
+    return mask
 
 
 def run_em(frame: FrameLikelihoods, start: ObjectEstimate, params: EmParams):

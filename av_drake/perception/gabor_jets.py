@@ -125,11 +125,18 @@ def ellipse_of(covariance, scale: float = 2.0):
     return scale * np.sqrt(evals[::-1]), np.stack([major, minor], axis=1)
 
 
-def ellipse_affine(center, covariance, params: GaborParams | None = None) -> np.ndarray:
+def ellipse_affine(center, covariance, params: GaborParams | None = None, rotate_deg: float = 0.0) -> np.ndarray:
     """(2, 3) affine map window (col, row) -> image (col, row) taking the window's inscribed
-    ellipse onto the object's enclosing ellipse (for ``cv2.WARP_INVERSE_MAP``)."""
+    ellipse onto the object's enclosing ellipse (for ``cv2.WARP_INVERSE_MAP``).
+
+    ``rotate_deg``: the ellipse's axes turned by this angle in the image before the map (the
+    window then shows the object turned by ``-rotate_deg``; 180 is the other choice of the
+    major axis's sign, see the module notes)."""
     p = params or GaborParams()
     axes, dirs = ellipse_of(covariance, p.ellipse_scale)
+    if rotate_deg:
+        t = np.deg2rad(float(rotate_deg))
+        dirs = np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]]) @ dirs
     c = np.asarray(center, float)
     wc = np.array([(p.width - 1) / 2.0, (p.height - 1) / 2.0])
     a = dirs @ np.diag([axes[0] / (p.width / 2.0), axes[1] / (p.height / 2.0)])
@@ -151,7 +158,7 @@ def to_gray(image) -> np.ndarray:
     return a if a.ndim == 2 else cv2.cvtColor(np.ascontiguousarray(a[..., :3]), cv2.COLOR_RGB2GRAY)
 
 
-def warp_snapshot(image, center, covariance, params: GaborParams | None = None):
+def warp_snapshot(image, center, covariance, params: GaborParams | None = None, rotate_deg: float = 0.0):
     """Warp the object's enclosing ellipse onto the window's inscribed ellipse (Sec. 4).
 
     Parameters
@@ -160,6 +167,8 @@ def warp_snapshot(image, center, covariance, params: GaborParams | None = None):
     center : (2,) float, (column, row)
     covariance : (2, 2) or (3,) float (px^2), e.g. the EM segmenter's
     params : GaborParams, optional
+    rotate_deg : float
+        See :func:`ellipse_affine` (training-view augmentation).
 
     Returns
     -------
@@ -168,7 +177,7 @@ def warp_snapshot(image, center, covariance, params: GaborParams | None = None):
     """
     p = params or GaborParams()
     gray = to_gray(image)
-    m = ellipse_affine(center, covariance, p)
+    m = ellipse_affine(center, covariance, p, rotate_deg)
     flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
     warped = cv2.warpAffine(gray, m, (p.width, p.height), flags=flags, borderMode=cv2.BORDER_CONSTANT)
     valid = cv2.warpAffine(np.full(gray.shape, 255, np.uint8), m, (p.width, p.height), flags=flags,
@@ -250,6 +259,6 @@ class GaborJets:
         eps = np.float32(1e-3) * max(float(norms.max()), 1e-30)
         return (mag / (norms + eps)).astype(np.float32).ravel()
 
-    def snapshot_features(self, image, center, covariance) -> np.ndarray:
+    def snapshot_features(self, image, center, covariance, rotate_deg: float = 0.0) -> np.ndarray:
         """Warp (:func:`warp_snapshot`) and describe one camera image."""
-        return self.features(*warp_snapshot(image, center, covariance, self.params))
+        return self.features(*warp_snapshot(image, center, covariance, self.params, rotate_deg))

@@ -40,6 +40,14 @@ class SgbmParams:
         Speckle filter (0 disables it).
     mode : str
         ``"sgbm"``, ``"hh"``, ``"sgbm_3way"`` or ``"hh4"``.
+    cross_check_px : float or None
+        None: off.  Else a second match with the right image as reference (both images
+        mirrored) and a pixel is kept only if the two disparities agree within this many px
+        (:func:`compute_disparity`'s notes).
+    pad_search_range : bool
+        Pad both images by ``num_disparities`` columns (edge replicated) before matching, so
+        that the matcher also answers in the first ``num_disparities`` columns, which it
+        otherwise leaves invalid (a pixel whose disparity exceeds its column stays invalid).
     """
 
     min_disparity: int = 0
@@ -52,6 +60,8 @@ class SgbmParams:
     speckle_window_size: int = 100
     speckle_range: int = 2
     mode: str = "sgbm_3way"
+    cross_check_px: float | None = None
+    pad_search_range: bool = False
 
     def __post_init__(self):
         if self.num_disparities <= 0 or self.num_disparities % 16:
@@ -62,6 +72,8 @@ class SgbmParams:
             raise ValueError(f"0 <= p1_factor < p2_factor required, got {self.p1_factor!r}, {self.p2_factor!r}")
         if self.mode not in _MODES:
             raise ValueError(f"mode must be one of {sorted(_MODES)}, got {self.mode!r}")
+        if self.cross_check_px is not None and not (np.isfinite(self.cross_check_px) and self.cross_check_px >= 0):
+            raise ValueError(f"cross_check_px must be None or >= 0, got {self.cross_check_px!r}")
 
 
 _MODES = {
@@ -85,17 +97,8 @@ def _check_pair(left, right) -> tuple[np.ndarray, np.ndarray]:
     return ims[0], ims[1]
 
 
-def compute_disparity(left, right, params: SgbmParams | None = None) -> np.ndarray:
-    """Disparity (H, W) float32 in px of a rectified pair; invalid pixels are ``-1``.
-
-    Parameters
-    ----------
-    left, right : (H, W) or (H, W, 3|4) uint8
-        Rectified images (epipolar lines are rows), the reference is ``left``.
-    params : SgbmParams, optional
-    """
-    p = params or SgbmParams()
-    left, right = _check_pair(left, right)
+def _match(left, right, p: SgbmParams) -> np.ndarray:
+    """One SGBM pass, left the reference: disparity (H, W) float32, ``-1`` invalid."""
     channels = 1 if left.ndim == 2 else 3
     area = channels * p.block_size ** 2
     sgbm = cv2.StereoSGBM_create(
@@ -104,10 +107,54 @@ def compute_disparity(left, right, params: SgbmParams | None = None) -> np.ndarr
         uniquenessRatio=p.uniqueness_ratio, speckleWindowSize=p.speckle_window_size,
         speckleRange=p.speckle_range, mode=_MODES[p.mode],
     )
-    raw = sgbm.compute(left, right)  # fixed point, 4 fractional bits
+    pad = p.num_disparities if p.pad_search_range else 0
+    if pad:
+        left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        right = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+    raw = sgbm.compute(left, right)[:, pad:]  # fixed point, 4 fractional bits
     disp = raw.astype(np.float32) / 16.0
     disp[raw < 16 * p.min_disparity] = -1.0
+    if pad:  # a match left of the right image's first column is not a match
+        disp[disp > np.arange(disp.shape[1], dtype=np.float32)[None, :]] = -1.0
     return disp
+
+
+def compute_disparity(left, right, params: SgbmParams | None = None) -> np.ndarray:
+    """Disparity (H, W) float32 in px of a rectified pair, ``-1`` invalid (see :func:`disparity_pair`)."""
+    return disparity_pair(left, right, params)[1]
+
+
+def disparity_pair(left, right, params: SgbmParams | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The left pass's disparity and the cross-checked one, (H, W) float32 px each, ``-1`` invalid
+    (the same array twice when ``params.cross_check_px`` is None).
+
+    Parameters
+    ----------
+    left, right : (H, W) or (H, W, 3|4) uint8
+        Rectified images (epipolar lines are rows), the reference is ``left``.
+    params : SgbmParams, optional
+
+    Cross check (``params.cross_check_px``): background just left of a nearer object is seen
+    by the left camera only (the right one sees the object there); the matcher still gives
+    it a disparity, mostly the object's, which says "something near" where there is only
+    background.  The right image is matched as the reference too (both images mirrored,
+    so the same matcher applies) and a left pixel ``x`` with disparity ``d`` is kept only
+    where the right disparity at ``x - d`` agrees with ``d`` within the tolerance (the
+    standard left-right consistency test; OpenCV's ``disp12MaxDiff`` is computed from the
+    left pass alone and lets most of that band through).
+    """
+    p = params or SgbmParams()
+    left, right = _check_pair(left, right)
+    disp = _match(left, right, p)
+    if p.cross_check_px is None:
+        return disp, disp
+    disp_r = _match(np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]), p)[:, ::-1]
+    w = disp.shape[1]
+    x_r = np.rint(np.arange(w, dtype=np.float32)[None, :] - disp).astype(np.int64)
+    inside = (disp > 0) & (x_r >= 0) & (x_r < w)
+    d_r = np.take_along_axis(disp_r, np.clip(x_r, 0, w - 1), axis=1)
+    keep = inside & (d_r > 0) & (np.abs(d_r - disp) <= np.float32(p.cross_check_px))
+    return disp, np.where(keep, disp, np.float32(-1.0))
 
 
 def disparity_from_depth(depth, focal_px: float, baseline_m: float) -> np.ndarray:
