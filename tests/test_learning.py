@@ -229,3 +229,18 @@ def test_training_scans_keep_turned_views_test_scans_do_not(protocol):
         assert not np.array_equal(tr["label_features_aug"][ok, 0], tr["label_features"][ok])
         rows = learning_protocol._training_rows(dict(tr), "label", np.flatnonzero(ok))
         assert rows.shape == ((1 + a) * int(ok.sum()), d)
+
+
+def test_rates_by_view_kind_add_up(protocol):
+    _, names, results = protocol
+    by = results["rate_by_view"]
+    for row in ("label_image", "em"):
+        r = results["rows"][row]
+        gap_views = sum(by[row][g]["views"] for g in ("gap <= 10 deg", "gap 10-20 deg", "gap > 20 deg"))
+        assert gap_views == r["correct"] + r["errors"]
+        correct = sum(by[row][g]["views"] * (by[row][g]["rate"] or 0.0) / 100.0
+                      for g in ("gap <= 10 deg", "gap 10-20 deg", "gap > 20 deg"))
+        assert correct == pytest.approx(r["correct"])
+        if "a unique face seen" in by[row]:
+            assert by[row]["a unique face seen"]["views"] + by[row]["only shared or plain faces"]["views"] == gap_views
+    assert "flags" not in (results["shared_only_views"] or {})

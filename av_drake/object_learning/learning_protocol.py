@@ -159,6 +159,7 @@ def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
 
     data = {(n, s): _load(out, n, s) for n in names for s in SPLITS}
     rows, per_object = {}, {n: {} for n in names}
+    hits = {}  # row -> per test view (all objects in order): 1 correct, 0 wrong, nan no snapshot
     for row in ROWS:
         key = "label" if row == "label_image" else "em"
         x, y = [], []
@@ -169,12 +170,16 @@ def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
         model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed))
         model.save(out / f"classifier_{row}")
         correct = errors = missing = 0
+        hits[row] = []
         for i, n in enumerate(names):
             d = data[(n, "test")]
             ok = d[f"{key}_valid"]
             missing += int((~ok).sum())
+            h = np.full(len(ok), np.nan)
+            hits[row].append(h)
             if ok.any():
                 pred = np.argmax(model.decision_function(d[f"{key}_features"][ok].astype(np.float32)), axis=1)
+                h[ok] = pred == i
                 c = int((pred == i).sum())
                 per_object[n][row] = c / int(ok.sum())
                 correct, errors = correct + c, errors + int(ok.sum()) - c
@@ -189,13 +194,36 @@ def evaluate(out: Path, names, object_set, *, seed: int) -> dict:
         tr, te = data[(n, "train")]["view_dirs"], data[(n, "test")]["view_dirs"]
         if len(tr) and len(te):
             gaps.append(np.degrees(np.arccos(np.clip(te @ tr.T, -1.0, 1.0).max(axis=1))))
+        else:
+            gaps.append(np.full(len(te), np.nan))
     gaps = np.concatenate(gaps) if gaps else np.zeros(0)
     shared = shared_view_share(object_set, names, data)
+    by_view = _rates_by_view({r: np.concatenate(h) for r, h in hits.items()}, gaps, shared)
+    if shared:
+        shared.pop("flags")
+    gaps = gaps[np.isfinite(gaps)]
     return {"object_set": str(object_set), "objects": list(names), "rows": rows, "segmentation_iou": iou,
-            "per_object_rate": per_object, "shared_only_views": shared,
+            "per_object_rate": per_object, "shared_only_views": shared, "rate_by_view": by_view,
             "test_view_gap_deg": {"median": float(np.median(gaps)), "share_over_20": float(np.mean(gaps > 20.0)),
                                   "share_over_40": float(np.mean(gaps > 40.0))} if gaps.size else None,
             "views": {s: {n: int(len(data[(n, s)]["em_valid"])) for n in names} for s in SPLITS}}
+
+
+def _rates_by_view(hits: dict, gaps, shared) -> dict:
+    """Diagnostic: each row's rate (%) on the test views by the angle to the nearest training
+    view (object frame) and by whether a face unique to the object is seen."""
+    groups = {"gap <= 10 deg": gaps <= 10.0, "gap 10-20 deg": (gaps > 10.0) & (gaps <= 20.0),
+              "gap > 20 deg": gaps > 20.0}
+    if shared and shared.get("flags") is not None and len(shared["flags"]) == len(gaps):
+        flags = np.asarray(shared["flags"], bool)
+        groups.update({"a unique face seen": ~flags, "only shared or plain faces": flags})
+    out = {}
+    for row, h in hits.items():
+        out[row] = {}
+        for g, sel in groups.items():
+            v = h[sel & np.isfinite(h)]
+            out[row][g] = {"views": int(v.size), "rate": float(100.0 * v.mean()) if v.size else None}
+    return out
 
 
 def _training_rows(d: dict, key: str, idx) -> np.ndarray:
@@ -259,16 +287,17 @@ def shared_view_share(object_set, names, data) -> dict | None:
     """Share of the test views that show only shared (or plain) faces, from each mesh's ``faces.yaml``."""
     specs = {s.name: s for s in load_object_set(object_set)}
     total = shared = 0
-    per = {}
+    per, all_flags = {}, []
     for n in names:
         f = specs[n].mesh.parent / "faces.yaml"
         if not f.is_file():
             return None
         manifest = yaml.safe_load(f.read_text())
         flags = [shows_only_shared(manifest, v) for v in data[(n, "test")]["view_dirs"]]
+        all_flags += [bool(x) for x in flags]
         per[n] = float(np.mean(flags)) if flags else None
         total, shared = total + len(flags), shared + int(np.sum(flags))
-    return {"fraction": shared / total if total else None, "per_object": per}
+    return {"fraction": shared / total if total else None, "per_object": per, "flags": all_flags}
 
 
 def _fmt_rate(r) -> str:
@@ -306,6 +335,12 @@ def format_table(results: dict) -> str:
         lines.append(f"Angle from a test view's direction to the nearest training view's (object frame): median "
                      f"{gap['median']:.1f} deg; {100 * gap['share_over_20']:.0f}% over 20 deg, "
                      f"{100 * gap['share_over_40']:.0f}% over 40 deg.")
+    by_view = results.get("rate_by_view")
+    if by_view:
+        lines.append("")
+        lines.append("Diagnostic, rate % on the test views by kind (views): " + "; ".join(
+            f"{key}: " + ", ".join(f"{g} {v['rate']:.1f} ({v['views']})" for g, v in by_view[key].items()
+                                   if v["rate"] is not None) for key in ROWS if key in by_view) + ".")
     shared = results.get("shared_only_views")
     if shared and shared["fraction"] is not None:
         lines.append("")
