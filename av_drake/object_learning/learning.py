@@ -16,7 +16,9 @@
    background was learned with the object in view and ``ValueError`` says so.
 4. **Centre and scan** (Sec. 2, strategy 3): the servo runs on the EM segmenter's centre
    and size (``EmObjectFeature``), the arm's pixels excluded by ``ArmMaskProjector``,
-   disparity from the stereo pair by SGBM (``disparity="depth"``: the documented shortcut).
+   disparity from the stereo pair by SGBM (``disparity="depth"``: the documented shortcut),
+   cross-checked for the background model and the segmenter, the left pass for the arm
+   mask's depth test (``LearningParams.sgbm``).
 5. **Snapshots** (Sec. 4): at evenly spaced frames of the scan the image is warped by the
    EM ellipse (centre and covariance) and described by Gabor jets; the same frames are
    also warped by the ellipse of Drake's label image (the stand-in for the paper's views

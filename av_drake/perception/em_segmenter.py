@@ -25,7 +25,10 @@ with ``n`` the number of pixels used.
   and pull its centre toward the hand (by 5-6 px without the spread, in the tests' scene
   of a 60 x 32 px ellipse beside a 32 px hand, smoothed by 1 to 3 px).
 * The object mask (Fig. 4, right) is the largest 8-connected component of
-  ``P(u | Theta_o) > mask_threshold`` after a morphological close (OpenCV).
+  ``P(u | Theta_o) > mask_threshold`` after a morphological close (OpenCV).  With
+  ``fill_holes`` (not in the paper; the learning pipeline sets it) its holes are filled too:
+  pixels left out under the arm mask, or taken by the hand process, inside the object's
+  outline belong to the object's silhouette.
 
 No object
 ---------
