@@ -25,7 +25,10 @@ with ``n`` the number of pixels used.
   and pull its centre toward the hand (by 5-6 px without the spread, in the tests' scene
   of a 60 x 32 px ellipse beside a 32 px hand, smoothed by 1 to 3 px).
 * The object mask (Fig. 4, right) is the largest 8-connected component of
-  ``P(u | Theta_o) > mask_threshold`` after a morphological close (OpenCV).
+  ``P(u | Theta_o) > mask_threshold`` after a morphological close (OpenCV).  With
+  ``fill_holes`` (not in the paper; the learning pipeline sets it) its holes are filled too:
+  pixels left out under the arm mask, or taken by the hand process, inside the object's
+  outline belong to the object's silhouette.
 
 No object
 ---------
@@ -78,6 +81,8 @@ class EmParams:
         Threshold on ``P(u | Theta_o)`` for the mask.
     close_kernel_px : int
         Size of the elliptical structuring element of the morphological close (0: none).
+    fill_holes : bool
+        Fill the mask's holes (see the module notes).
     min_object_pixels : int
         Fewer object pixels than this: no object (see the module notes).
     hand_spread_px : int or None
@@ -94,6 +99,7 @@ class EmParams:
     min_object_std_px: float = 1.0
     mask_threshold: float = 0.5
     close_kernel_px: int = 7
+    fill_holes: bool = False
     min_object_pixels: int = 30
     hand_spread_px: int | None = None
 
@@ -314,7 +320,13 @@ def object_mask(posterior: np.ndarray, params: EmParams) -> np.ndarray:
     if n <= 1:
         return np.zeros(posterior.shape, bool)
     largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    return labels == largest
+    mask = labels == largest
+    if params.fill_holes:
+        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        filled = np.zeros(mask.shape, np.uint8)
+        cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+        mask = filled.astype(bool)
+    return mask
 
 
 def run_em(frame: FrameLikelihoods, start: ObjectEstimate, params: EmParams):
