@@ -129,7 +129,7 @@ def test_the_learned_classifier_drives_nn_esc_up_from_a_poor_view(result, names)
     assert summary["initial_p_true"] == pytest.approx(p0[name, angle], abs=1e-9) and summary["initial_p_true"] < 0.5
     p_true = trajectory[:, TRAJECTORY_COLUMNS.index("p_true")]
     print(f"{name} at {angle:g} deg: p_true {summary['initial_p_true']:.2f} -> max {p_true.max():.2f}")
-    # Measured here: cereal_box at 180 deg, 0.16 -> 0.26 (a poorly transferring classifier, see
+    # Measured here: cracker_box at 90 deg, 0.16 -> 0.34 (a poorly transferring classifier, see
     # the README; a passive run stays at its initial value).
     assert p_true.max() > summary["initial_p_true"] + 0.05, (name, angle, summary["initial_p_true"], p_true.max())
 
