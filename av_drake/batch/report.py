@@ -79,7 +79,7 @@ def percent_with_interval_of(key: str) -> Metric:
 
 
 def paired_comparison_table(rows: Sequence[Mapping[str, Any]], *, reference: str, outcome: str,
-                            group_header: str = "condition") -> str:
+                            group_header: str = "condition", other_header: str = "baseline") -> str:
     """Markdown table of :func:`av_drake.batch.stats.paired_comparisons` rows.
 
     One line per (group, other method): the pairs, how many only ``reference`` or only the
@@ -89,7 +89,7 @@ def paired_comparison_table(rows: Sequence[Mapping[str, Any]], *, reference: str
                    "b_only": r["b_only"], "p": f"{r['p_value']:.3g}"} for r in rows]
     return markdown_table(
         table_rows, ["group", "other", "n", "a_only", "b_only", "p"],
-        headers=[group_header, "baseline", "paired runs", f"only {reference}: {outcome}",
+        headers=[group_header, other_header, "paired runs", f"only {reference}: {outcome}",
                  f"only the baseline: {outcome}", "McNemar exact p"])
 
 

@@ -188,10 +188,11 @@ def protocol_table(results) -> str:
         found = paired_comparisons([r for r in ok if r["recognizer"] == rec], method_key="optimizer",
                                    pair_keys=CONDITION_KEYS, outcome=lambda r: bool(r["success"]),
                                    reference="nn_esc", others=[m for m in OPTIMIZERS if m != "nn_esc"],
-                                   group=lambda r: r["condition"] + (f" ({r['recognizer']})" if by else ""))
-        pairs += [dict(p, _order=(cond_order.get(p["group"].split(" (")[0], 9), rec_order[rec],
-                                  order.get(p["other"], 9))) for p in found]
-    pairs.sort(key=lambda r: r.pop("_order"))
+                                   group=lambda r: r["condition"])
+        found.sort(key=lambda p: (cond_order.get(p["group"], 9), order.get(p["other"], 9)))
+        pairs += [dict(p, group=p["group"] + (f" ({rec})" if by else ""), _key=cond_order.get(p["group"], 9))
+                  for p in found]
+    pairs.sort(key=lambda p: p.pop("_key"))  # by condition; stable: recognizers, then methods, within it
     if pairs:
         table += ("\nCI: Wilson score interval. NN-ESC against each baseline on the same runs (same object, "
                   "angle, occlusion and lighting), reached 95% & correct, McNemar's exact test (two-sided "
@@ -232,8 +233,8 @@ def recognizer_comparison(ok, recognizers, cond_order) -> str:
     return (f"\nNN-ESC with the {recognizers[0]} recognizer against NN-ESC with the other recognizer on the same "
             "conditions (same object, angle, occlusion, lighting and initial direction), reached 95% & correct, "
             "McNemar's exact test:\n\n"
-            + paired_comparison_table(pairs, reference=f"nn_esc ({recognizers[0]})", outcome="reached 95%")
-            .replace("| baseline ", "| recognizer ", 1))
+            + paired_comparison_table(pairs, reference=f"nn_esc ({recognizers[0]})", outcome="reached 95%",
+                                      other_header="recognizer"))
 
 
 def check_folder_options(results, run_options, training, out_dir) -> None:
