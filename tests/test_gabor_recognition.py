@@ -206,6 +206,7 @@ def test_protocol_jobs_and_results_carry_the_recognizer(names, gabor_dir, bof_di
     rows = [ln for ln in table.splitlines() if ln.startswith("| no occlusion ")]
     assert {ln.split("|")[2].strip() for ln in rows} >= {"bof", "gabor"}, table
     assert "NN-ESC with the bof recognizer against NN-ESC with the other recognizer" in table
+    assert "only nn_esc (that recognizer): reached 95%" in table  # not "the baseline"
     assert f"model `{gabor_dir}`" in table and f"model `{bof_dir}`" in table
     # A folder holds one model per recognizer: another gabor model is refused, naming it.
     other = tmp_path / "other_model"

@@ -54,4 +54,6 @@ def test_paired_comparisons_pair_runs_by_condition():
     assert (row["n"], row["a_only"], row["b_only"]) == (3, 1, 1)
     assert row["p_value"] == pytest.approx(1.0)
     table = paired_comparison_table([row], reference="nn_esc", outcome="grasped")
-    assert "McNemar exact p" in table and "| passive" in table
+    assert "McNemar exact p" in table and "| passive" in table and "only the baseline: grasped" in table
+    named = paired_comparison_table([row], reference="a", outcome="won", other_label="b")
+    assert "only a: won" in named and "only b: won" in named and "the baseline" not in named

@@ -79,18 +79,20 @@ def percent_with_interval_of(key: str) -> Metric:
 
 
 def paired_comparison_table(rows: Sequence[Mapping[str, Any]], *, reference: str, outcome: str,
-                            group_header: str = "condition", other_header: str = "baseline") -> str:
+                            group_header: str = "condition", other_header: str = "baseline",
+                            other_label: str = "the baseline") -> str:
     """Markdown table of :func:`av_drake.batch.stats.paired_comparisons` rows.
 
     One line per (group, other method): the pairs, how many only ``reference`` or only the
-    other got ``outcome``, and McNemar's exact two-sided p-value.
+    other got ``outcome``, and McNemar's exact two-sided p-value. ``other_label`` names the
+    other side in its column's header (``"only the baseline: ..."``).
     """
     table_rows = [{"group": r["group"], "other": r["other"], "n": r["n"], "a_only": r["a_only"],
                    "b_only": r["b_only"], "p": f"{r['p_value']:.3g}"} for r in rows]
     return markdown_table(
         table_rows, ["group", "other", "n", "a_only", "b_only", "p"],
         headers=[group_header, other_header, "paired runs", f"only {reference}: {outcome}",
-                 f"only the baseline: {outcome}", "McNemar exact p"])
+                 f"only {other_label}: {outcome}", "McNemar exact p"])
 
 
 def mean_of(key: str) -> Metric:

@@ -234,7 +234,7 @@ def recognizer_comparison(ok, recognizers, cond_order) -> str:
             "conditions (same object, angle, occlusion, lighting and initial direction), reached 95% & correct, "
             "McNemar's exact test:\n\n"
             + paired_comparison_table(pairs, reference=f"nn_esc ({recognizers[0]})", outcome="reached 95%",
-                                      other_header="recognizer"))
+                                      other_header="recognizer", other_label="nn_esc (that recognizer)"))
 
 
 def check_folder_options(results, run_options, training, out_dir) -> None:
