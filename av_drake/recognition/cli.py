@@ -36,6 +36,8 @@ def add_run_arguments(parser) -> None:
     add_option_arguments(parser)
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
+    parser.add_argument("--trace", action="store_true",
+                        help="also write optimizer_trace.csv (objective parts, NN-ESC state per loop sample)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -109,7 +111,8 @@ def run_from_args(args) -> dict:
                                       options=options, progress=not args.no_progress)
     model = load_recognizer_model(params.recognizer, model_dir)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
-    summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html)
+    summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html,
+                              trace=args.trace)
     print(f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} (p_true {summary['initial_p_true']:.2f}), "
           f"final guess {summary['final_guess']} ({'correct' if summary['correct_final'] else 'wrong'}), "
           f"95% reached: {summary['stopped_at_95']} at t = {summary['time_to_95']}, "

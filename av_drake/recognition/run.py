@@ -39,10 +39,12 @@ def _prime_recognizer(loop: RecognitionLoop, context):
     rec_ctx.SetDiscreteState(update)
 
 
-def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams):
+def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace=None):
     """Simulate a built loop to the stop (95%) or the time budget.
 
-    ``passive`` is the initial view only: nothing is simulated past t = 0.
+    ``passive`` is the initial view only: nothing is simulated past t = 0. ``trace``: an
+    optional :class:`~av_drake.recognition.trace.TraceRecorder`, called (read only) after
+    every simulator step.
 
     Returns
     -------
@@ -62,6 +64,8 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams):
     sup_ctx = loop.supervisor.GetMyContextFromRoot(context)
 
     def monitor(root_context):
+        if trace is not None:
+            trace(root_context)
         stopped, _ = loop.supervisor.stopped(loop.supervisor.GetMyContextFromRoot(root_context))
         return EventStatus.ReachedTermination(loop.supervisor, "stop probability reached") if stopped \
             else EventStatus.Succeeded()
@@ -102,8 +106,11 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams):
 
 
 def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
-                    out_dir=None, meshcat=None, html=None) -> dict:
+                    out_dir=None, meshcat=None, html=None, trace: bool = False) -> dict:
     """One active-recognition run; with ``out_dir``, write the run folder. Returns the summary.
+
+    ``trace``: also write ``optimizer_trace.csv`` (:mod:`av_drake.recognition.trace`: the
+    objective's parts and the NN-ESC's state per loop sample) into the run folder.
 
     ``model`` is of the kind ``params.recognizer`` names (see :func:`build_recognition_loop`);
     the summary's ``recognizer`` says which.
@@ -111,7 +118,12 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
     loop = build_recognition_loop(scenario, params, model, meshcat=meshcat)
     out, recording = start_run_folder(out_dir, loop.diagram, meshcat=meshcat, visualizer=loop.station.visualizer,
                                       html=html)
-    summary, trajectory, simulator = simulate_recognition(loop, params)
+    recorder = None
+    if trace:
+        from av_drake.recognition.trace import TraceRecorder
+
+        recorder = TraceRecorder(loop, 1.0 / params.loop_hz, loop.true_class)
+    summary, trajectory, simulator = simulate_recognition(loop, params, trace=recorder)
     summary = dict(
         object=scenario.object or loop.station.object_spec.name,
         object_set=str(scenario.object_set_path()),
@@ -124,6 +136,10 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
         **summary,
     )
     finish_run_folder(out, lambda out: _write_run_folder(out, loop, simulator, summary, trajectory), recording, html)
+    if out is not None and recorder is not None:
+        from av_drake.recognition.trace import write_trace_csv
+
+        write_trace_csv(out, recorder.array(), loop.class_names)
     return summary
 
 
