@@ -216,3 +216,70 @@ def test_time_barrier_makes_nn_esc_reset_a_stale_region():
     obj_context = diagram.GetSubsystemContext(objective, simulator.get_context())
     assert objective.GetOutputPort("f_o").Eval(obj_context)[0] == BARRIER_FLOOR
     assert np.all(np.isfinite(esc.GetOutputPort("velocity").Eval(esc_context)))
+
+
+# -- the f_g filter (ObjectiveParams.fg_time_constant) --------------------------------------
+from av_drake.control.objective import fg_filter_gain, filter_fg_step  # noqa: E402
+
+
+def test_fg_filter_starts_at_first_sample_then_follows_the_first_order_recursion():
+    gain = fg_filter_gain(1.0, 0.1)
+    assert gain == pytest.approx(1.0 - math.exp(-0.1))
+    assert fg_filter_gain(0.0, 0.1) == 1.0
+    y, state = filter_fg_step(np.zeros(2), 0.7, gain)
+    assert y == 0.7 and state.tolist() == [1.0, 0.7]
+    y, state = filter_fg_step(state, -0.3, gain)
+    assert y == pytest.approx(0.7 + gain * (-0.3 - 0.7))
+    # A non-finite sample passes through and leaves the state alone.
+    y_nan, state_nan = filter_fg_step(state, math.nan, gain)
+    assert math.isnan(y_nan) and state_nan.tolist() == state.tolist()
+    # White noise of std 1: the filtered std is sqrt(gain / (2 - gain)).
+    rng = np.random.default_rng(0)
+    state, ys = np.array([1.0, 0.0]), []
+    for v in rng.normal(size=20000):
+        y, state = filter_fg_step(state, v, gain)
+        ys.append(y)
+    assert np.std(ys) == pytest.approx(math.sqrt(gain / (2 - gain)), rel=0.05)
+    with pytest.raises(ValueError, match="fg_time_constant"):
+        ObjectiveParams(fg_time_constant=-1.0)
+
+
+def _filtered_objective(samples, restart_at=()):
+    """Drive ObjectiveValue (tau = 0.5 s, h = 0.1 s, no bounds) with f_g samples; the objective
+    minus f_o at each update time (what the NN-ESC's update sees)."""
+    from pydrake.systems.framework import LeafSystem
+
+    class Source(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort("f_g", 1, lambda c, o: o.SetAtIndex(
+                0, samples[min(int(round(c.get_time() / 0.1)), len(samples) - 1)]))
+            self.DeclareVectorOutputPort("restart", 1, lambda c, o: o.SetAtIndex(
+                0, 1.0 if int(round(c.get_time() / 0.1)) in restart_at else 0.0))
+
+    builder = DiagramBuilder()
+    src = builder.AddSystem(Source())
+    dut = builder.AddSystem(ObjectiveValue(ObjectiveParams(fg_time_constant=0.5), period_sec=0.1))
+    builder.Connect(src.GetOutputPort("f_g"), dut.GetInputPort("f_g"))
+    builder.Connect(src.GetOutputPort("restart"), dut.GetInputPort("restart"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    seen = []
+    for k in range(len(samples)):
+        simulator.AdvanceTo(k * 0.1)
+        ctx = diagram.GetSubsystemContext(dut, simulator.get_context())
+        seen.append(dut.GetOutputPort("objective").Eval(ctx)[0] - dut.GetOutputPort("f_o").Eval(ctx)[0])
+    return np.array(seen)
+
+
+def test_leaf_system_filters_f_g_and_restarts_the_filter():
+    samples = [1.0, 0.0, 0.0, 0.0, 2.0, 2.0]
+    gain = fg_filter_gain(0.5, 0.1)
+    expected, y = [], None
+    for k, v in enumerate(samples):
+        y = v if (y is None or k == 4) else y + gain * (v - y)
+        expected.append(y)
+    got = _filtered_objective(samples, restart_at={4})
+    assert got == pytest.approx(expected)
+    # Without the restart the jump at sample 4 is smoothed.
+    assert _filtered_objective(samples)[4] == pytest.approx(expected[3] + gain * (2.0 - expected[3]))

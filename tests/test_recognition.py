@@ -253,3 +253,41 @@ def test_jobs_name_their_model_by_content_and_take_a_subset_of_conditions(tmp_pa
         rec.protocol_jobs("set.yaml", b, objects=["x"], conditions=["fog"])
     with pytest.raises(ValueError, match="no readable arrays_sha256"):
         rec.protocol_jobs("set.yaml", tmp_path / "nothing", objects=["x"])
+
+
+def test_trace_records_the_objective_parts_and_the_nn_esc_state(object_set, model, tmp_path):
+    from av_drake.recognition.trace import TRACE_COLUMNS
+
+    params = rec.RecognitionParams(duration_sec=1.0, stop_probability=1.0, nn_esc_fg_filter_sec=0.5)
+    rec.run_recognition(_scenario(object_set, object="tea_box", seed=2), params, model, out_dir=tmp_path,
+                        trace=True)
+    with open(tmp_path / "optimizer_trace.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == list(TRACE_COLUMNS)
+    assert len(rows) == pytest.approx(7, abs=1)  # one per loop sample
+    col = {c: np.array([float(r[c]) for r in rows]) for c in TRACE_COLUMNS if c != "best_class"}
+    assert np.allclose(np.diff(col["t"]), 1.0 / 7.0)
+    assert col["f"] == pytest.approx(col["f_g_objective"] + col["f_s"] + col["f_o"], abs=1e-4)  # 6 digits
+    U = params.nn_esc.U
+    assert set(np.round(col["h1"], 9)) <= {-U, U} and set(np.round(col["h2"], 9)) <= {0.0, U}
+    assert np.hypot(col["u_x"], col["u_y"]) == pytest.approx(U)
+    # The filter (NN-ESC only): f_g in the objective follows y_k = y_k-1 + a (f_g,k - y_k-1) on
+    # the recognizer's f_g, restarted whenever the supervisor restarts the optimizer.
+    from av_drake.control.objective import fg_filter_gain
+
+    a = fg_filter_gain(0.5, 1.0 / 7.0)
+    fg, fo = col["f_g"], col["f_g_objective"]
+    for k in range(1, len(rows)):
+        if col["restart"][k] < 0.5:
+            assert fo[k] == pytest.approx(fo[k - 1] + a * (fg[k] - fo[k - 1]), abs=1e-4)
+    assert not np.allclose(fg, fo)
+
+
+def test_fg_filter_is_the_nn_esc_s_only():
+    from av_drake.recognition.loop import loop_objective_params
+
+    for optimizer in rec.OPTIMIZERS:
+        p = rec.RecognitionParams(optimizer=optimizer, nn_esc_fg_filter_sec=0.7)
+        assert loop_objective_params(p).fg_time_constant == (0.7 if optimizer == "nn_esc" else 0.0)
+    with pytest.raises(ValueError, match="nn_esc_fg_filter_sec"):
+        rec.RecognitionParams(nn_esc_fg_filter_sec=-1.0)

@@ -116,6 +116,8 @@ __all__ = [
     "barrier_term",
     "interval_bounds",
     "objective_value",
+    "fg_filter_gain",
+    "filter_fg_step",
     "time_barrier",
     "time_since_improvement_step",
     "workspace_barrier",
@@ -338,6 +340,29 @@ def time_since_improvement_step(state: np.ndarray, f_g: float, period_sec: float
     return np.array([1.0, best, tau_p + period_sec])
 
 
+def fg_filter_gain(time_constant: float, period_sec: float) -> float:
+    """Gain alpha = 1 - exp(-h / tau) of the discretised first-order f_g filter (1 for tau = 0)."""
+    if time_constant == 0.0:
+        return 1.0
+    return float(1.0 - math.exp(-period_sec / time_constant))
+
+
+def filter_fg_step(state: np.ndarray, f_g: float, gain: float) -> tuple[float, np.ndarray]:
+    """One sample of the f_g low-pass filter: (filtered f_g, next state).
+
+    ``state`` (2,) = [initialized (0/1), filtered f_g before this sample]. The first finite
+    sample starts the filter at f_g (no arbitrary prior); then y_k = y_k-1 + gain (f_g - y_k-1),
+    the exact discretisation of tau dy/dt = f_g - y with f_g held over a period (the same filter
+    as the recognizer's on the probabilities). A non-finite f_g is returned as it is (the NN-ESC
+    skips it) and leaves the state unchanged.
+    """
+    initialized, y = float(state[0]), float(state[1])
+    if not math.isfinite(f_g):
+        return f_g, np.array([initialized, y])
+    y_next = f_g if initialized < 0.5 else y + gain * (f_g - y)
+    return y_next, np.array([1.0, y_next])
+
+
 @dataclasses.dataclass(frozen=True)
 class ObjectiveParams:
     """Weights and horizon of the barriers (see module docstring for the choice).
@@ -354,12 +379,17 @@ class ObjectiveParams:
         Time without improvement (s) at which the time barrier reaches its floor (> 0).
     bounds : tuple of WorkspaceBound
         The workspace bounds; the ``workspace`` input port has one entry per bound.
+    fg_time_constant : float
+        Time constant (s) of a first-order low-pass filter on f_g before eq. 14
+        (:func:`filter_fg_step`, see *The f_g filter* in the module docstring); 0 (the
+        default, the paper's eq. 14): f_g enters unfiltered.
     """
 
     barrier: BarrierShape | None = None
     mu_o: float = 0.05
     tau_o: float = 20.0
     bounds: tuple = ()
+    fg_time_constant: float = 0.0
 
     def __post_init__(self):
         if self.barrier is not None and not isinstance(self.barrier, BarrierShape):
@@ -368,6 +398,9 @@ class ObjectiveParams:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"ObjectiveParams.{name} must be finite and > 0, got {value!r}")
+        t = self.fg_time_constant
+        if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
+            raise ValueError(f"ObjectiveParams.fg_time_constant must be finite and >= 0, got {t!r}")
         for b in self.bounds:
             if not isinstance(b, WorkspaceBound):
                 raise ValueError(f"ObjectiveParams.bounds must hold WorkspaceBound, got {b!r}")
@@ -426,7 +459,9 @@ class ObjectiveValue(LeafSystem):
             self.DeclareVectorInputPort(name="workspace", size=n) if n > 0 else None
         )
         self._restart = self.DeclareVectorInputPort(name="restart", size=1)
-        self._state_index = self.DeclareDiscreteState(np.zeros(3))
+        # [initialized, best f_g, tau_p] of the time barrier, then [initialized, filtered f_g].
+        self._state_index = self.DeclareDiscreteState(np.zeros(5))
+        self._gain = fg_filter_gain(params.fg_time_constant, self._period)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=0.0, update=self._update
         )
@@ -448,18 +483,27 @@ class ObjectiveValue(LeafSystem):
     def _tau_p(self, context) -> float:
         return float(context.get_discrete_state(self._state_index).get_value()[2])
 
+    def _restarting(self, context) -> bool:
+        return bool(self._restart.HasValue(context) and self._restart.Eval(context)[0] > 0.5)
+
+    def _filtered_f_g(self, context) -> tuple[float, np.ndarray]:
+        """(f_g as it enters eq. 14 at this sample, the filter's next state)."""
+        state = context.get_discrete_state(self._state_index).get_value()[3:5]
+        if self._restarting(context):
+            state = np.zeros(2)  # a restart (new best class: f_g is another class's score)
+        return filter_fg_step(state, float(self._f_g.Eval(context)[0]), self._gain)
+
     def _update(self, context, discrete_state) -> None:
-        state = context.get_discrete_state(self._state_index).get_value()
-        if self._restart.HasValue(context) and self._restart.Eval(context)[0] > 0.5:
+        state = context.get_discrete_state(self._state_index).get_value()[0:3]
+        if self._restarting(context):
             state = np.zeros(3)
-        f_g = float(self._f_g.Eval(context)[0])
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            time_since_improvement_step(state, f_g, self._period)
-        )
+        f_g, filter_state = self._filtered_f_g(context)
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(np.concatenate([
+            time_since_improvement_step(state, f_g, self._period), filter_state]))
 
     def _calc_objective(self, context, output: BasicVector) -> None:
         f, _, _ = objective_value(
-            float(self._f_g.Eval(context)[0]), self._workspace_values(context),
+            self._filtered_f_g(context)[0], self._workspace_values(context),
             self._tau_p(context), self._params,
         )
         output.SetAtIndex(0, f)

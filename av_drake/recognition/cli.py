@@ -48,6 +48,9 @@ def add_option_arguments(parser) -> None:
                              "f_g noise estimate so that delta_1 = 3 noise stds; needs --noise-frames)")
     parser.add_argument("--eq8", default="nested",
                         help="NN-ESC output (eq. 8): nested (default) or paper (u = (u1+u2, u2+u3))")
+    parser.add_argument("--fg-filter", type=float, default=0.0, metavar="SEC",
+                        help="NN-ESC only: time constant (s) of a first-order low-pass filter on f_g before "
+                             "the objective (default 0: unfiltered, the paper's eq. 14)")
     from av_drake.recognition.model_cache import TrainingOptions
 
     d = TrainingOptions()
@@ -101,7 +104,8 @@ def run_from_args(args) -> dict:
                         lighting=args.lighting, seed=args.seed)
     validate_scenario(scenario)
     params = recognition_params(args.optimizer, args.recognizer, args.duration,
-                                dict(fg_scale=args.fg_scale, output_form=args.eq8))
+                                dict(fg_scale=args.fg_scale, output_form=args.eq8,
+                                     nn_esc_fg_filter_sec=args.fg_filter))
     model_dir = check_model_dir(params.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
@@ -150,7 +154,7 @@ def protocol_from_args(args) -> int:
     if args.report_only:
         print(write_report(args.out))
         return 0
-    run_options = dict(fg_scale=args.fg_scale, output_form=args.eq8)
+    run_options = dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter)
     recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
     model_dir = check_model_dir(args.recognizer, args.model)
     options = training_options(args)

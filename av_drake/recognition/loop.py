@@ -80,6 +80,7 @@ class RecognitionParams:
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
     fg_scale: str = "margin"
+    nn_esc_fg_filter_sec: float = 0.0
 
     def __post_init__(self):
         if self.fg_scale not in FG_SCALES:
@@ -87,6 +88,9 @@ class RecognitionParams:
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
         check_recognizer(self.recognizer)
+        t = self.nn_esc_fg_filter_sec
+        if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
+            raise ValueError(f"RecognitionParams.nn_esc_fg_filter_sec must be finite and >= 0, got {t!r}")
         for name in ("duration_sec", "loop_hz", "motion_hz", "radius", "speed"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -323,9 +327,12 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
 def loop_objective_params(params: RecognitionParams) -> ObjectiveParams:
     """``params.objective`` with its workspace barrier derived from the run's NN-ESC, speed and
     camera rate when not given (the same barrier for every optimizer: one objective)."""
-    if params.objective.barrier is not None:
-        return params.objective
-    return dc.replace(params.objective, barrier=barrier_for_nn_esc(params.nn_esc, 1.0 / params.loop_hz, params.speed))
+    objective = params.objective
+    if params.optimizer == "nn_esc" and params.nn_esc_fg_filter_sec > 0:
+        objective = dc.replace(objective, fg_time_constant=params.nn_esc_fg_filter_sec)
+    if objective.barrier is not None:
+        return objective
+    return dc.replace(objective, barrier=barrier_for_nn_esc(params.nn_esc, 1.0 / params.loop_hz, params.speed))
 
 
 def make_optimizer(params: RecognitionParams, period, seed, az0, el0, el_limits, az_half):

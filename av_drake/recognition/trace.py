@@ -2,7 +2,8 @@
 
 ``TraceRecorder`` is a Simulator monitor (it only *reads* the root context, so a traced run
 is the same run as an untraced one) that records one row per loop sample: the objective and
-its parts (eq. 14: f = f_g + f_s + f_o), the recognizer's best class and probabilities, the
+its parts (eq. 14: f = f_g + f_s + f_o; ``f_g`` is the recognizer's, ``f_g_objective`` the
+value in eq. 14, different from it with ``ObjectiveParams.fg_time_constant``), the recognizer's best class and probabilities, the
 camera's viewsphere coordinates and, for the NN-ESC, its state (the reference f_p of eqs.
 1-3 and 12, the switches h_1..h_3 of eqs. 5-7, the W switch of eq. 12, the cycle count).
 ``av-drake recognize --trace`` writes it as ``optimizer_trace.csv`` into the run folder.
@@ -20,7 +21,7 @@ import math
 import numpy as np
 
 #: Columns of ``optimizer_trace.csv``; the NN-ESC columns are NaN for another optimizer.
-TRACE_COLUMNS = ("t", "f", "f_g", "f_s", "f_o", "best_class", "p_best", "p_true", "azimuth_deg",
+TRACE_COLUMNS = ("t", "f", "f_g", "f_g_objective", "f_s", "f_o", "best_class", "p_best", "p_true", "azimuth_deg",
                  "elevation_deg", "restart", "f_p", "e", "h1", "h2", "h3", "f_w", "cycles", "u_x", "u_y")
 
 
@@ -83,7 +84,7 @@ class TraceRecorder:
                 nn = [x[m._FP], x[m._FP] - f, x[m._H1], x[m._H2], x[m._H3], x[m._FW], x[m._CYCLES],
                       x[m._UX], x[m._UY]]
         p_true = float(p[self._true]) if self._true >= 0 else math.nan
-        return [t_k, f, f_g, f_s, f_o, best, float(p[best]), p_true, float(az), float(el), restart, *nn]
+        return [t_k, f, f_g, f - f_s - f_o, f_s, f_o, best, float(p[best]), p_true, float(az), float(el), restart, *nn]
 
     def array(self) -> np.ndarray:
         """(N, len(TRACE_COLUMNS)) array of the recorded rows."""
