@@ -2,6 +2,7 @@
 the resumable protocol batch and the command-line errors."""
 
 import csv
+import math
 import dataclasses as dc
 import json
 
@@ -291,3 +292,21 @@ def test_fg_filter_is_the_nn_esc_s_only():
         assert loop_objective_params(p).fg_time_constant == (0.7 if optimizer == "nn_esc" else 0.0)
     with pytest.raises(ValueError, match="nn_esc_fg_filter_sec"):
         rec.RecognitionParams(nn_esc_fg_filter_sec=-1.0)
+
+
+def test_noise_scale_with_the_fg_filter_uses_the_filtered_noise():
+    from types import SimpleNamespace
+
+    from av_drake.control.objective import fg_filter_gain, filtered_noise_ratio
+    from av_drake.recognition.loop import loop_fg_scale
+
+    model = SimpleNamespace(metadata={"fg_noise": {"std_median": 0.2}})
+    raw = 0.08 / (3 * 0.2)  # delta_1 = 3 noise stds of the unfiltered f_g
+    assert loop_fg_scale(rec.RecognitionParams(fg_scale="noise"), model) == pytest.approx(raw)
+    a = fg_filter_gain(0.5, 1.0 / 7.0)
+    p = rec.RecognitionParams(fg_scale="noise", nn_esc_fg_filter_sec=0.5)
+    assert loop_fg_scale(p, model) == pytest.approx(raw / math.sqrt(a / (2 - a)))
+    assert filtered_noise_ratio(a) == pytest.approx(math.sqrt(a / (2 - a)))
+    # A baseline sees neither the filter nor its scale; "margin" is never scaled.
+    assert loop_fg_scale(dc.replace(p, optimizer="random_walk"), model) == pytest.approx(raw)
+    assert loop_fg_scale(dc.replace(p, fg_scale="margin"), model) == 1.0

@@ -118,6 +118,7 @@ __all__ = [
     "objective_value",
     "fg_filter_gain",
     "filter_fg_step",
+    "filtered_noise_ratio",
     "time_barrier",
     "time_since_improvement_step",
     "workspace_barrier",
@@ -345,6 +346,14 @@ def fg_filter_gain(time_constant: float, period_sec: float) -> float:
     if time_constant == 0.0:
         return 1.0
     return float(1.0 - math.exp(-period_sec / time_constant))
+
+
+def filtered_noise_ratio(gain: float) -> float:
+    """Standard deviation of the filtered f_g over that of white noise on f_g: sqrt(a / (2 - a))
+    (the stationary variance of y_k = (1 - a) y_k-1 + a x_k is a / (2 - a) times x's)."""
+    if not (isinstance(gain, (int, float)) and 0.0 < gain <= 1.0):
+        raise ValueError(f"filter gain must be in (0, 1], got {gain!r}")
+    return math.sqrt(gain / (2.0 - gain))
 
 
 def filter_fg_step(state: np.ndarray, f_g: float, gain: float) -> tuple[float, np.ndarray]:

@@ -28,7 +28,8 @@ from pydrake.systems.primitives import Gain
 
 from av_drake.control.baselines import Passive, RandomWalk, ViewpointSweep, sweep_viewpoints
 from av_drake.control.nn_esc import NnEsc, NnEscParams
-from av_drake.control.objective import ObjectiveParams, barrier_for_nn_esc
+from av_drake.control.objective import (
+    ObjectiveParams, barrier_for_nn_esc, fg_filter_gain, filtered_noise_ratio)
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
@@ -300,7 +301,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     objective = search.objective
     f_g = recognizer.GetOutputPort("f_g")
     if params.fg_scale != "margin":
-        scale = builder.AddNamedSystem("f_g_scale", Gain(fg_scale(model, params.fg_scale, params.nn_esc.delta1), 1))
+        scale = builder.AddNamedSystem("f_g_scale", Gain(loop_fg_scale(params, model), 1))
         builder.Connect(f_g, scale.get_input_port())
         f_g = scale.get_output_port()
     builder.Connect(f_g, objective.GetInputPort("f_g"))
@@ -322,6 +323,18 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     return RecognitionLoop(diagram=diagram, station=station, recognizer=recognizer, supervisor=supervisor,
                            viewsphere=search.viewsphere, log=log, q0=search.q0, true_class=true_class,
                            class_names=names, center=np.asarray(station.object_center))
+
+
+def loop_fg_scale(params: RecognitionParams, model) -> float:
+    """The factor on f_g (``params.fg_scale``). With ``"noise"`` it puts delta_1 at three noise
+    standard deviations of the f_g the optimizer sees: with the NN-ESC's f_g filter that is the
+    filtered noise, the model's estimate times :func:`~av_drake.control.objective.filtered_noise_ratio`
+    (white noise through the filter), so the factor is divided by that ratio."""
+    scale = fg_scale(model, params.fg_scale, params.nn_esc.delta1)
+    tau = loop_objective_params(params).fg_time_constant
+    if params.fg_scale == "noise" and tau > 0:
+        scale /= filtered_noise_ratio(fg_filter_gain(tau, 1.0 / params.loop_hz))
+    return scale
 
 
 def loop_objective_params(params: RecognitionParams) -> ObjectiveParams:
