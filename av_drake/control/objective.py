@@ -70,6 +70,11 @@ Against the paper (Calli et al. 2018, eqs. 14-16, text in ``shared/papers/``)
   when the best class changes); tau_p is not reset when the NN-ESC changes direction or
   starts a W-switch cycle. Past tau_o the term is floored at ``BARRIER_FLOOR``.
 
+The f_g filter (an option; off by default)
+------------------------------------------
+``ObjectiveParams.fg_time_constant`` = tau > 0 low-pass filters f_g before eq. 14
+(:mod:`av_drake.control.fg_filter`: why, and how); the barriers are not filtered.
+
 Sign convention of the workspace bounds
 ---------------------------------------
 Each bound is ``WorkspaceBound(limit, side)`` applied to one measured value w_n. Its margin is
@@ -103,6 +108,7 @@ import numpy as np
 
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from av_drake.control.fg_filter import fg_filter_gain, filter_fg_step, filtered_noise_ratio
 from av_drake.control.nn_esc import NnEscParams
 
 __all__ = [
@@ -339,37 +345,6 @@ def time_since_improvement_step(state: np.ndarray, f_g: float, period_sec: float
     if initialized < 0.5:
         return np.array([0.0, 0.0, 0.0])
     return np.array([1.0, best, tau_p + period_sec])
-
-
-def fg_filter_gain(time_constant: float, period_sec: float) -> float:
-    """Gain alpha = 1 - exp(-h / tau) of the discretised first-order f_g filter (1 for tau = 0)."""
-    if time_constant == 0.0:
-        return 1.0
-    return float(1.0 - math.exp(-period_sec / time_constant))
-
-
-def filtered_noise_ratio(gain: float) -> float:
-    """Standard deviation of the filtered f_g over that of white noise on f_g: sqrt(a / (2 - a))
-    (the stationary variance of y_k = (1 - a) y_k-1 + a x_k is a / (2 - a) times x's)."""
-    if not (isinstance(gain, (int, float)) and 0.0 < gain <= 1.0):
-        raise ValueError(f"filter gain must be in (0, 1], got {gain!r}")
-    return math.sqrt(gain / (2.0 - gain))
-
-
-def filter_fg_step(state: np.ndarray, f_g: float, gain: float) -> tuple[float, np.ndarray]:
-    """One sample of the f_g low-pass filter: (filtered f_g, next state).
-
-    ``state`` (2,) = [initialized (0/1), filtered f_g before this sample]. The first finite
-    sample starts the filter at f_g (no arbitrary prior); then y_k = y_k-1 + gain (f_g - y_k-1),
-    the exact discretisation of tau dy/dt = f_g - y with f_g held over a period (the same filter
-    as the recognizer's on the probabilities). A non-finite f_g is returned as it is (the NN-ESC
-    skips it) and leaves the state unchanged.
-    """
-    initialized, y = float(state[0]), float(state[1])
-    if not math.isfinite(f_g):
-        return f_g, np.array([initialized, y])
-    y_next = f_g if initialized < 0.5 else y + gain * (f_g - y)
-    return y_next, np.array([1.0, y_next])
 
 
 @dataclasses.dataclass(frozen=True)
