@@ -344,3 +344,39 @@ def test_eq8_form_is_checked():
     with pytest.raises(ValueError, match="output_form"):
         NnEscParams(output_form="sum")
     assert NnEscParams().output_form == "nested"
+
+
+def _direction_shares(filter_tau, scale, seed=0, n=700, sigma=0.3):
+    """Share of samples in each of the four search directions of an NN-ESC fed a flat f_g with
+    white noise of std ``sigma`` (the recognition regime: noise above Delta), optionally low-pass
+    filtered (tau s) and scaled as ``loop_fg_scale`` does."""
+    from av_drake.control.fg_filter import fg_filter_gain, filter_fg_step
+
+    h = 1.0 / 7.0
+    core = NnEscCore(NnEscParams(), period_sec=h)
+    rng = np.random.default_rng(seed)
+    gain = fg_filter_gain(filter_tau, h)
+    state = np.zeros(2)
+    counts = np.zeros(4)
+    for _ in range(n):
+        f, state = filter_fg_step(state, float(rng.normal(0.0, sigma)), gain)
+        core.step(scale * f)
+        h1, h2, h3 = core.switch_states
+        counts[0 if (h2 == 0 and h1 < 0) else 1 if h2 == 0 else 2 if h3 == 0 else 3] += 1
+    return counts / n
+
+
+def test_noise_above_delta_skips_the_middle_directions_and_the_filtered_scaled_f_g_restores_them():
+    # Unfiltered noise of 0.3 >> Delta = 0.17: one noisy dip jumps from the first direction to the
+    # fourth (the README's "Why the NN-ESC walks away from good views"), so the second and third
+    # directions are almost never used and the camera drifts along the first + fourth.
+    raw = _direction_shares(0.0, 1.0)
+    assert raw[1] + raw[2] < 0.1 and raw[0] > 0.5 and raw[3] > 0.2
+    # Filtered (tau = 0.5 s) and scaled so that delta_1 is 3 filtered-noise stds: the reversal
+    # (second direction) and the second axis (third) are used again.
+    from av_drake.control.fg_filter import fg_filter_gain, filtered_noise_ratio
+
+    a = fg_filter_gain(0.5, 1.0 / 7.0)
+    scale = 0.08 / (3 * 0.3 * filtered_noise_ratio(a))
+    fixed = _direction_shares(0.5, scale)
+    assert fixed[1] + fixed[2] > 0.3

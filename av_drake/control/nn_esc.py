@@ -73,6 +73,14 @@ in a cycle that circles the maximum inside a band of about 2 Delta in objective 
 than converging onto it; measurement noise and the time barrier of the objective break that
 cycle (see benchmarks/esc_benchmark.py).
 
+Known behaviour under noise above Delta: a single dip of more than Delta takes e past every
+width in one sample, so the output jumps from the first direction to the fourth (and a reset
+starts) and the next rise returns it to the first; the second and third directions are
+skipped and the search becomes a drift along the sum of the first and fourth directions.
+That is what the recognition loop's unfiltered f_g does (README, "Why the NN-ESC walks away
+from good views"); :mod:`av_drake.control.fg_filter` is the optional remedy on the objective
+side (eq. 4 and the widths above the noise), the NN-ESC itself is unchanged.
+
 The first valid measurement initialises the optimizer (f_p = f_r = f, switches (-U, 0, 0),
 W switch off), so the first output is (-U, 0). A non-finite measurement never enters the
 state: the previous velocity is returned and ``invalid_samples`` is incremented.
