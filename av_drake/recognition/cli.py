@@ -36,6 +36,8 @@ def add_run_arguments(parser) -> None:
     add_option_arguments(parser)
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
+    parser.add_argument("--trace", action="store_true",
+                        help="also write optimizer_trace.csv (objective parts, NN-ESC state per loop sample)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -46,6 +48,9 @@ def add_option_arguments(parser) -> None:
                              "f_g noise estimate so that delta_1 = 3 noise stds; needs --noise-frames)")
     parser.add_argument("--eq8", default="nested",
                         help="NN-ESC output (eq. 8): nested (default) or paper (u = (u1+u2, u2+u3))")
+    parser.add_argument("--fg-filter", type=float, default=0.0, metavar="SEC",
+                        help="NN-ESC only: time constant (s) of a first-order low-pass filter on f_g before "
+                             "the objective (default 0: unfiltered, the paper's eq. 14)")
     from av_drake.recognition.model_cache import TrainingOptions
 
     d = TrainingOptions()
@@ -99,7 +104,8 @@ def run_from_args(args) -> dict:
                         lighting=args.lighting, seed=args.seed)
     validate_scenario(scenario)
     params = recognition_params(args.optimizer, args.recognizer, args.duration,
-                                dict(fg_scale=args.fg_scale, output_form=args.eq8))
+                                dict(fg_scale=args.fg_scale, output_form=args.eq8,
+                                     nn_esc_fg_filter_sec=args.fg_filter))
     model_dir = check_model_dir(params.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
@@ -109,7 +115,8 @@ def run_from_args(args) -> dict:
                                       options=options, progress=not args.no_progress)
     model = load_recognizer_model(params.recognizer, model_dir)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
-    summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html)
+    summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html,
+                              trace=args.trace)
     print(f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} (p_true {summary['initial_p_true']:.2f}), "
           f"final guess {summary['final_guess']} ({'correct' if summary['correct_final'] else 'wrong'}), "
           f"95% reached: {summary['stopped_at_95']} at t = {summary['time_to_95']}, "
@@ -147,7 +154,7 @@ def protocol_from_args(args) -> int:
     if args.report_only:
         print(write_report(args.out))
         return 0
-    run_options = dict(fg_scale=args.fg_scale, output_form=args.eq8)
+    run_options = dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter)
     recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
     model_dir = check_model_dir(args.recognizer, args.model)
     options = training_options(args)

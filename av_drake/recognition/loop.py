@@ -28,7 +28,8 @@ from pydrake.systems.primitives import Gain
 
 from av_drake.control.baselines import Passive, RandomWalk, ViewpointSweep, sweep_viewpoints
 from av_drake.control.nn_esc import NnEsc, NnEscParams
-from av_drake.control.objective import ObjectiveParams, barrier_for_nn_esc
+from av_drake.control.objective import (
+    ObjectiveParams, barrier_for_nn_esc, fg_filter_gain, filtered_noise_ratio)
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
@@ -80,6 +81,7 @@ class RecognitionParams:
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
     fg_scale: str = "margin"
+    nn_esc_fg_filter_sec: float = 0.0
 
     def __post_init__(self):
         if self.fg_scale not in FG_SCALES:
@@ -87,6 +89,9 @@ class RecognitionParams:
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
         check_recognizer(self.recognizer)
+        t = self.nn_esc_fg_filter_sec
+        if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
+            raise ValueError(f"RecognitionParams.nn_esc_fg_filter_sec must be finite and >= 0, got {t!r}")
         for name in ("duration_sec", "loop_hz", "motion_hz", "radius", "speed"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -296,7 +301,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     objective = search.objective
     f_g = recognizer.GetOutputPort("f_g")
     if params.fg_scale != "margin":
-        scale = builder.AddNamedSystem("f_g_scale", Gain(fg_scale(model, params.fg_scale, params.nn_esc.delta1), 1))
+        scale = builder.AddNamedSystem("f_g_scale", Gain(loop_fg_scale(params, model), 1))
         builder.Connect(f_g, scale.get_input_port())
         f_g = scale.get_output_port()
     builder.Connect(f_g, objective.GetInputPort("f_g"))
@@ -320,12 +325,27 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
                            class_names=names, center=np.asarray(station.object_center))
 
 
+def loop_fg_scale(params: RecognitionParams, model) -> float:
+    """The factor on f_g (``params.fg_scale``). With ``"noise"`` it puts delta_1 at three noise
+    standard deviations of the f_g the optimizer sees: with the NN-ESC's f_g filter that is the
+    filtered noise, the model's estimate times :func:`~av_drake.control.objective.filtered_noise_ratio`
+    (white noise through the filter), so the factor is divided by that ratio."""
+    scale = fg_scale(model, params.fg_scale, params.nn_esc.delta1)
+    tau = loop_objective_params(params).fg_time_constant
+    if params.fg_scale == "noise" and tau > 0:
+        scale /= filtered_noise_ratio(fg_filter_gain(tau, 1.0 / params.loop_hz))
+    return scale
+
+
 def loop_objective_params(params: RecognitionParams) -> ObjectiveParams:
     """``params.objective`` with its workspace barrier derived from the run's NN-ESC, speed and
     camera rate when not given (the same barrier for every optimizer: one objective)."""
-    if params.objective.barrier is not None:
-        return params.objective
-    return dc.replace(params.objective, barrier=barrier_for_nn_esc(params.nn_esc, 1.0 / params.loop_hz, params.speed))
+    objective = params.objective
+    if params.optimizer == "nn_esc" and params.nn_esc_fg_filter_sec > 0:
+        objective = dc.replace(objective, fg_time_constant=params.nn_esc_fg_filter_sec)
+    if objective.barrier is not None:
+        return objective
+    return dc.replace(objective, barrier=barrier_for_nn_esc(params.nn_esc, 1.0 / params.loop_hz, params.speed))
 
 
 def make_optimizer(params: RecognitionParams, period, seed, az0, el0, el_limits, az_half):
