@@ -16,10 +16,10 @@ OPTIMIZERS = ("nn_esc", "passive", "random_walk")
 OPTIMIZER_ALIASES = {"none": "passive"}
 GRASP_VIEWS = ("best", "final")
 
-# Initial robot poses of the protocol: viewsphere (azimuth offset, elevation) in degrees.
-# Pose 1 is pose 0 turned by 60 deg about the vertical axis through the object (the arm
-# reaches elevations 30 ... 75 deg only, too narrow for two views 60 deg apart in elevation).
-INITIAL_POSES_DEG = ((0.0, 45.0), (-60.0, 45.0))
+# Fixed initial robot poses (``--initial-views fixed``): viewsphere (azimuth offset,
+# elevation) in degrees, as the paper's two poses 60 deg apart about the camera's x axis (a
+# high view and a low side view; the ceiling grasp cell reaches elevations 10 ... 80 deg).
+INITIAL_POSES_DEG = ((0.0, 75.0), (0.0, 15.0))
 
 
 @dc.dataclass
@@ -46,7 +46,7 @@ class GraspingParams:
     initial_azimuth_deg: float = 180.0
     initial_pose: int = 0
     initial_view: tuple | None = None  # (azimuth, elevation) deg: replaces initial_pose's view
-    elevation_limits_deg: tuple = (30.0, 75.0)
+    elevation_limits_deg: tuple = (10.0, 80.0)
     azimuth_half_range_deg: float = 60.0
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams.grasping)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)

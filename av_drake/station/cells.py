@@ -4,7 +4,11 @@ the turntable and its riser.
 The recognition cell follows issue #13's reach study (``results/reach/README.md``): the UR5
 hangs from a ceiling frame with its pan axis through the turntable, so the pan joint alone
 circles the object and the wrist camera reaches elevation 0-80 deg at every azimuth.  The
-grasping cell (:mod:`av_drake.station.grasp_station`) keeps the upright UR5 on the table.
+grasping cell (:mod:`av_drake.station.grasp_station`, :data:`GRASP_CELL`) hangs its UR5 from
+the same ceiling frame (issue #14: the side views of tall objects, below the upright arm's
+30 deg, and the grasp approach from them).  ``GRASP_ROBOT_SPECS`` and ``GRASP_PLATFORM_XY``
+are the former upright grasping cell, the reach study's "before" cell (``tools/reach_map.py``'s
+default).
 """
 
 import dataclasses as dc
@@ -21,8 +25,8 @@ PLATFORM_DISC_HEIGHT = 0.03  # models/scene/platform.sdf: platform_top above the
 PLATFORM_TOP_Z = PLATFORM_RISER_HEIGHT + PLATFORM_DISC_HEIGHT
 PLATFORM_RADIUS = 0.12  # models/scene/platform.sdf (the riser has the same radius)
 UR5_CEILING_XYZ = (0.0, 0.0, 0.95)  # base_link (the flange face of the base) above the table centre
-# The grasping cell (grasp_station.py) keeps its own upright geometry: the UR5 on the table
-# at the origin, the turntable at (0.6, 0) on the table top.
+# The former upright grasping cell (the reach study's "before"): the UR5 on the table at the
+# origin, the turntable at (0.6, 0) on the table top.  The grasping cell is GRASP_CELL below.
 GRASP_PLATFORM_XY = np.array([0.6, 0.0])
 # The textured lab wall (``scenario.backdrop``): its centre in the world, facing +x (the camera).
 BACKDROP_XYZ = np.array([-0.9, 0.0, 0.75])
@@ -69,7 +73,7 @@ ROBOT_SPECS = {
     ),
 }
 
-# The grasping cell's UR5 (grasp_station.py): upright on the table at the origin; home: the
+# The former upright grasping cell's UR5: upright on the table at the origin; home: the
 # webcam looks down at the turntable at GRASP_PLATFORM_XY (azimuth pi, elevation 45 deg,
 # 0.35 m) on the IK branch that reaches the widest viewsphere patch without folding into the table.
 GRASP_ROBOT_SPECS = {
@@ -80,6 +84,48 @@ GRASP_ROBOT_SPECS = {
         camera_frame="webcam",
     ),
 }
+
+
+@dc.dataclass(frozen=True)
+class GraspCell:
+    """Where the grasping cell's arm and turntable stand (:mod:`av_drake.station.grasp_station`).
+
+    ``robot``: the UR5's RobotSpec (base pose, home posture); ``platform_xy`` (m): the
+    turntable's centre on the table; ``riser_height`` (m): its riser (0 = on the table top).
+    """
+
+    robot: RobotSpec
+    platform_xy: tuple
+    riser_height: float
+
+    def specs(self) -> dict:
+        """``{"ur5": robot}``, the form ``home_positions`` takes."""
+        return {"ur5": self.robot}
+
+
+# The grasping cell (issue #14): the recognition cell's ceiling mount, the base 0.07 m lower
+# and the turntable (on the same 0.08 m riser) 0.12 m off the pan axis, away from the search's
+# home azimuth pi.  With the turntable under the pan axis (the recognition cell) the views
+# above 55 deg elevation are reached but the grasp approach from them is not (the gripper
+# cannot get down to an object right under the shoulder); here the camera reaches every view
+# at 10-80 deg elevation, +-60 deg azimuth about pi, and the gripper the object's centre and
+# the 10 cm lift from each of them (checked by IK for the six built-in grasp objects; the
+# tests check a side view and a top view).  Home: the webcam at azimuth pi, elevation 45 deg,
+# 0.35 m from the first built-in grasp object, on the pan-joint branch (solved from the
+# recognition cell's home).
+GRASP_CELL = GraspCell(
+    robot=RobotSpec(
+        urdf="ur5/ur5.urdf",
+        base_link="base_link",
+        home_q=(0.227, 2.835, 1.877, -2.370, -1.731, 2.980),
+        camera_frame="webcam",
+        base_xyz=(0.0, 0.0, 0.88),
+        base_rpy_deg=(180.0, 0.0, 0.0),
+        base_mount="scene/ceiling_mount.sdf",
+    ),
+    platform_xy=(-0.12, 0.0),
+    riser_height=0.08,
+)
 
 
 def riser_sdf(height: float, radius: float = PLATFORM_RADIUS) -> str:

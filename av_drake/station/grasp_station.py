@@ -26,6 +26,10 @@ built from the same helpers.
     - query_object
     - contact_results
 
+Cell: :data:`~av_drake.station.cells.GRASP_CELL`, the UR5 hanging from a ceiling mount 0.88 m
+above the table with the turntable on a riser 0.12 m off its pan axis, so the wrist camera
+reaches side views down to 10 deg elevation and the gripper the grasp approach from them.
+
 Arm: the same joint-velocity interface as the kinematic station.  A
 :class:`~av_drake.station.station.JointVelocityIntegrator` turns ``ur5.velocity_command``
 into a desired joint state ``[q_d, v_d]`` that the plant tracks with *implicit* PD control
@@ -68,20 +72,22 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
 
 from av_drake.paths import models_dir
+from av_drake.station.cells import GRASP_CELL
 from av_drake.station.objects import ObjectSpec, load_object_set, mesh_bounds, object_body_name, object_sdf
 from av_drake.station.scenario import Scenario, validate_scenario
-from av_drake.station.station import (  # the grasping cell's own geometry (upright UR5, turntable at (0.6, 0))
-    GRASP_ROBOT_SPECS as ROBOT_SPECS,
+from av_drake.station.station import (  # the grasping cell's own geometry: GRASP_CELL (cells.py)
     add_arm_integrator,
     add_eye_in_hand_camera,
-    add_grasp_platform as add_platform,
+    add_platform,
     add_table,
     export_camera_and_visualizer,
-    grasp_home_positions as home_positions,
+    home_positions,
     make_scene_graph,
     model_parser,
     object_label,
 )
+
+ROBOT_SPECS = GRASP_CELL.specs()
 
 GRIPPER_SDF = "gripper/parallel_gripper.sdf"
 GRIPPER_MAX_WIDTH = 0.116  # m: both fingers at their upper limit (0.06) minus a margin
@@ -110,6 +116,10 @@ class GraspStationParams:
         Thickness (m) of the horizontal slabs whose convex hulls make the object's collision
         geometry (see :func:`sliced_collision_meshes`); 0 keeps the object set's single
         convex hull.
+    support_tile : float
+        Side (m) of the columns the bottom slab is split into (see
+        :func:`sliced_collision_meshes`; 0: one piece), so an object rests on several contact
+        points.
     contact_stiffness : float
         Point-contact stiffness (N/m) of the object's collision pieces (the gripper's pads
         declare 2e5 in their SDF; the pair's stiffness is the series combination).  Stiff
@@ -128,6 +138,7 @@ class GraspStationParams:
     finger_kd: float = 20.0
     integrator_period: float = 0.01
     collision_slab: float = 0.01
+    support_tile: float = 0.03
     contact_stiffness: float = 2e5
     contact_dissipation: float = 5.0
 
@@ -136,6 +147,9 @@ class GraspStationParams:
                 and self.collision_slab >= 0):
             raise ValueError(f"GraspStationParams.collision_slab must be finite and >= 0, "
                              f"got {self.collision_slab!r}")
+        if not (isinstance(self.support_tile, (int, float)) and np.isfinite(self.support_tile)
+                and self.support_tile >= 0):
+            raise ValueError(f"GraspStationParams.support_tile must be finite and >= 0, got {self.support_tile!r}")
         for name in ("time_step", "arm_kp", "arm_kd", "finger_kp", "finger_kd", "integrator_period",
                      "contact_stiffness", "contact_dissipation"):
             v = getattr(self, name)
@@ -186,24 +200,64 @@ def slab_points(vertices, triangles, z0: float, z1: float) -> np.ndarray:
     return np.concatenate(cuts)
 
 
+def _clip(polygon: np.ndarray, axis: int, value: float, keep_above: bool) -> np.ndarray:
+    """Sutherland-Hodgman: the part of a convex ``polygon`` (K, 3) on one side of the plane
+    ``x[axis] = value`` (``keep_above``: where ``x[axis] >= value``)."""
+    out = []
+    n = len(polygon)
+    for i in range(n):
+        a, b = polygon[i], polygon[(i + 1) % n]
+        da = (a[axis] - value) if keep_above else (value - a[axis])
+        db = (b[axis] - value) if keep_above else (value - b[axis])
+        if da >= 0:
+            out.append(a)
+        if (da >= 0) != (db >= 0):
+            out.append(a + (b - a) * (da / (da - db)))
+    return np.asarray(out, float).reshape(-1, 3)
+
+
+def box_points(vertices, triangles, lo, hi) -> np.ndarray:
+    """Points whose convex hull is the hull of the mesh surface inside the box [lo, hi] (3,):
+    every triangle clipped to the box (so a face crossing the box without a vertex in it counts)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    tri = vertices[triangles]  # (M, 3, 3)
+    near = np.all(tri.max(axis=1) >= lo, axis=1) & np.all(tri.min(axis=1) <= hi, axis=1)
+    points = []
+    for polygon in tri[near]:
+        for axis in range(3):
+            polygon = _clip(polygon, axis, lo[axis], True)
+            if len(polygon):
+                polygon = _clip(polygon, axis, hi[axis], False)
+            if not len(polygon):
+                break
+        points.append(polygon)
+    return np.concatenate(points) if points else np.zeros((0, 3))
+
+
 def _cache_root() -> Path:
     root = os.environ.get("AV_DRAKE_CACHE")
     return Path(root) if root else Path.home() / ".cache" / "av_drake"
 
 
-def sliced_collision_meshes(spec: ObjectSpec, slab: float) -> list:
+def sliced_collision_meshes(spec: ObjectSpec, slab: float, tile: float = 0.0) -> list:
     """Convex collision pieces of an object: the convex hulls of horizontal slabs of its mesh.
 
     A single convex hull fills every concavity the grasp synthesis looks for (a glass's stem,
     a bottle's neck), so fingers closing there would meet the hull, not the object.  Slabs of
     thickness ``slab`` keep concavities along the height (objects stand upright on the
-    turntable).  The pieces are written as OBJ files (cached by mesh content and slab) and
-    returned as paths, bottom first.
+    turntable).  ``tile > 0`` splits the bottom slab, the one the object stands on, into
+    ``tile`` x ``tile`` m columns (each the hull of the mesh surface clipped to it,
+    :func:`box_points`): point contact gives one contact per geometry pair, so a wide flat
+    bottom (a racket lying on the turntable) would rest on one point that wanders over it,
+    and the object crept over the turntable; several pieces give several support points.
+    The pieces are written as OBJ files (cached by mesh content, slab and tile) and returned
+    as paths, bottom first.
     """
     from scipy.spatial import ConvexHull, QhullError
 
     mesh = Path(spec.mesh)
-    key = hashlib.sha256(mesh.read_bytes() + f"{spec.scale:.9g} {slab:.9g}".encode()).hexdigest()[:16]
+    key_text = f"{spec.scale:.9g} {slab:.9g}" + (f" {tile:.9g}" if tile > 0 else "")
+    key = hashlib.sha256(mesh.read_bytes() + key_text.encode()).hexdigest()[:16]
     folder = _cache_root() / "collision" / f"{spec.name}-{key}"
     done = folder / "COMPLETE"
     if done.is_file():
@@ -215,18 +269,29 @@ def sliced_collision_meshes(spec: ObjectSpec, slab: float) -> list:
     edges = np.linspace(z_lo, z_hi, n + 1)
     tmp = folder.with_name(folder.name + f".tmp{os.getpid()}")
     tmp.mkdir(parents=True, exist_ok=True)
-    names = []
+    pieces = []  # (file name, points)
     for i in range(n):
-        points = slab_points(vertices, triangles, edges[i], edges[i + 1])
+        if i == 0 and tile > 0:
+            lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+            xs = np.linspace(lo[0], hi[0], max(1, int(np.ceil((hi[0] - lo[0]) / tile - 1e-9))) + 1)
+            ys = np.linspace(lo[1], hi[1], max(1, int(np.ceil((hi[1] - lo[1]) / tile - 1e-9))) + 1)
+            for a in range(len(xs) - 1):
+                for b in range(len(ys) - 1):
+                    pieces.append((f"slab_{i:03d}_{a:02d}_{b:02d}.obj", box_points(
+                        vertices, triangles, [xs[a], ys[b], edges[0]], [xs[a + 1], ys[b + 1], edges[1]])))
+        else:
+            pieces.append((f"slab_{i:03d}.obj", slab_points(vertices, triangles, edges[i], edges[i + 1])))
+    names = []
+    for name, points in pieces:
         try:
             hull = ConvexHull(points)
-        except (QhullError, ValueError):
-            continue  # a flat or empty slab adds nothing solid
+        except (QhullError, ValueError, IndexError):
+            continue  # a flat or empty piece adds nothing solid
         used = np.unique(hull.simplices)
         remap = {int(v): k + 1 for k, v in enumerate(used)}
         lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in points[used]]
         lines += ["f " + " ".join(str(remap[int(v)]) for v in tri) for tri in hull.simplices]
-        names.append(f"slab_{i:03d}.obj")
+        names.append(name)
         (tmp / names[-1]).write_text("\n".join(lines) + "\n")
     (tmp / "COMPLETE").write_text("\n".join(names) + "\n")
     folder.parent.mkdir(parents=True, exist_ok=True)
@@ -240,10 +305,11 @@ def sliced_collision_meshes(spec: ObjectSpec, slab: float) -> list:
 
 
 def physics_object_sdf(spec: ObjectSpec, slab: float, stiffness: float | None = None,
-                       dissipation: float | None = None) -> str:
+                       dissipation: float | None = None, tile: float = 0.0) -> str:
     """``object_sdf(spec)`` with its collision replaced by :func:`sliced_collision_meshes`.
 
-    ``slab == 0`` keeps the object set's single convex hull.  ``stiffness`` (N/m) and
+    ``slab == 0`` keeps the object set's single convex hull; ``tile``: the bottom slab's
+    columns (:func:`sliced_collision_meshes`).  ``stiffness`` (N/m) and
     ``dissipation`` (s/m, Hunt-Crossley) are written into every collision piece's proximity
     properties (None: Drake's default, which derives the stiffness from a 1 mm penetration
     under the plant's weights and lets a 40 N grip sink a centimetre into a light object).
@@ -264,7 +330,7 @@ def physics_object_sdf(spec: ObjectSpec, slab: float, stiffness: float | None = 
         f"""<collision name="collision_{i}">
         <geometry><mesh><uri>file://{path}</uri><drake:declare_convex/></mesh></geometry>
         {props.group(0)}
-      </collision>""" for i, path in enumerate(sliced_collision_meshes(spec, slab)))
+      </collision>""" for i, path in enumerate(sliced_collision_meshes(spec, slab, tile)))
     return text[:match.start()] + pieces + text[match.end():]
 
 
@@ -291,10 +357,15 @@ class BodyPoseSelector(LeafSystem):
 
 
 def _add_arm_and_gripper(plant, parser):
-    """UR5 welded at the origin, gripper welded to tool0; returns (ur5, gripper) instances."""
+    """UR5 welded at the cell's base pose (and its mount), gripper welded to tool0; returns
+    (ur5, gripper) instances."""
     spec = ROBOT_SPECS["ur5"]
     (ur5,) = parser.AddModels(str(models_dir() / spec.urdf))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), RigidTransform())
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), spec.X_WB())
+    if spec.base_mount:
+        (mount,) = parser.AddModels(str(models_dir() / spec.base_mount))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("__model__", mount),
+                         RigidTransform(spec.X_WB().translation()))
     (gripper,) = parser.AddModels(str(models_dir() / GRIPPER_SDF))
     plant.WeldFrames(plant.GetFrameByName("tool0", ur5), plant.GetFrameByName("palm", gripper), RigidTransform())
     return ur5, gripper
@@ -345,13 +416,15 @@ class GraspStation(Diagram):
 
         ur5, gripper = _add_arm_and_gripper(plant, parser)
         add_table(plant, parser)
-        _, X_W_top = add_platform(plant, parser, platform_yaw_deg=0.0)
+        _, X_W_top = add_platform(plant, parser, platform_yaw_deg=0.0, xy=np.asarray(GRASP_CELL.platform_xy, float),
+                                  riser_height=GRASP_CELL.riser_height)
 
         obj = load_object_set(scenario.object_set_path())
         obj = obj.get(scenario.object) if scenario.object else obj.objects[0]
         lo, hi = mesh_bounds(obj)
         (obj_instance,) = parser.AddModelsFromString(physics_object_sdf(
-            obj, params.collision_slab, params.contact_stiffness, params.contact_dissipation), "sdf")
+            obj, params.collision_slab, params.contact_stiffness, params.contact_dissipation,
+            params.support_tile), "sdf")
         obj_body = plant.GetBodyByName(object_body_name(obj), obj_instance)
         # The object stands free on the turntable, turned by the platform angle (the
         # turntable's own yaw is invisible in physics: the disc is rotationally symmetric).
@@ -369,7 +442,7 @@ class GraspStation(Diagram):
                 PdControllerGains(p=params.finger_kp, d=params.finger_kd))
 
         label = object_label(plant, scene_graph, obj_instance, obj.name)
-        home_q = home_positions(scenario, 6)
+        home_q = home_positions(scenario, 6, specs=ROBOT_SPECS)
         # Arm-only kinematic plant for differential IK (its positions are the arm's joints).
         control_plant, control_camera_frame, control_grasp_frame = _arm_only_plant()
         integrator = add_arm_integrator(builder, control_plant, home_q, period_sec=params.integrator_period,
@@ -477,7 +550,7 @@ def _arm_only_plant():
     plant = MultibodyPlant(0.0)
     spec = ROBOT_SPECS["ur5"]
     (ur5,) = model_parser(plant).AddModels(str(models_dir() / spec.urdf))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), RigidTransform())
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), spec.X_WB())
     grasp_frame = plant.AddFrame(FixedOffsetFrame("grasp_center", plant.GetFrameByName("tool0", ur5), X_palm_G, ur5))
     plant.Finalize()
     return plant, plant.GetFrameByName(spec.camera_frame, ur5), grasp_frame
