@@ -92,15 +92,17 @@ def test_quality_command_rejects_bad_input(argv, match, tmp_path):
 
 def test_quality_ranking_agrees_with_the_physics_on_fixed_grasps():
     """Two fixed passive grasps of the box, shortened (0.5 s hold, 7 cm lift), with the opening
-    allowed up to 10 cm: the lower-quality grasp (across the 10.6 cm side, 8 mm of pre-grasp
-    room) is not held, the higher-quality one is."""
+    allowed up to 10 cm: the lower-quality grasp (quality 1.5, across the 10 cm side seen
+    obliquely, 10.5 cm between the contacts and 5.5 mm of pre-grasp room) is not held, the
+    higher-quality one (2.9, 9.2 cm) is."""
     from av_drake.grasping.run import run_grasping
     from av_drake.station import Scenario
 
     short = dict(optimizer="passive", hold_sec=0.5, lift_height=0.07, success_height=0.04, settle_sec=0.1,
                  standoff=0.06, close_sec=0.6, max_opening=0.10, pregrasp_margin=0.016)
     runs = []
-    for angle, view in ((152.0, (183.0, 35.0)), (160.0, (231.0, 59.0))):
+    # The ceiling grasp cell (cells.GRASP_CELL), the box unturned, two views 30 deg apart.
+    for angle, view in ((0.0, (150.0, 35.0)), (0.0, (180.0, 35.0))):
         s = run_grasping(Scenario(object_set=str(default_grasp_object_set()), object="box",
                                   platform_angle_deg=angle), GraspingParams(initial_view=view, **short))
         assert s["final_valid"] and s["physics_error"] is None
