@@ -147,13 +147,15 @@ def test_a_grasp_whose_tips_would_pass_below_the_support_is_never_executed():
     assert RigidTransform(x.X_WG_grasp).translation()[2] == pytest.approx(0.058)
 
 
-def test_a_cycle_without_any_valid_grasp_does_not_end_the_search():
+def test_a_cycle_without_any_acceptable_grasp_does_not_end_the_search():
     p = GraspingParams()
     invalid = p.grasp.invalid_quality
     x, calls = _step(ExecutorState(), 1.0, quality=invalid, cycles=1.0)
     assert x.phase == OPTIMIZE and not calls  # a cycle, but nothing graspable seen yet
-    x, calls = _step(x, 2.0, quality=invalid + 5.0, cycles=1.0)
-    assert x.phase == RETURN  # a valid grasp seen: the cycle ends the search
+    x, calls = _step(x, 2.0, quality=p.accept_quality - 1.0, cycles=1.0)
+    assert x.phase == OPTIMIZE and not calls  # a valid grasp, but below the acceptable quality
+    x, calls = _step(x, 3.0, quality=p.accept_quality + 0.5, cycles=1.0)
+    assert x.phase == RETURN  # an acceptable grasp seen: the cycle ends the search
     x, calls = _step(ExecutorState(), p.optimize_budget_sec, quality=invalid, cycles=3.0)
     assert calls or x.phase != OPTIMIZE  # the budget ends it anyway
 

@@ -3,7 +3,8 @@
 While optimising, the :class:`GraspExecutor` passes the viewsphere's pose through and keeps
 the camera pose of the best grasp quality seen (the scorer's f_g, so the view where that
 grasp was actually found).  After one full NN-ESC cycle (``cycles >= 1``: the W switch has
-started its first reset) once a valid grasp has been seen, or the time budget, it returns to
+started its first reset) once a grasp of at least ``accept_quality`` has been seen, or the
+time budget, it returns to
 that best view (``grasp_view="best"``, the default; ``"final"`` stays where the search stopped),
 synthesises the grasp from the depth image of that instant (the same silhouette -> EFD ->
 force-closure pipeline as the scorer) and executes it (if no grasp is found there and the
@@ -171,10 +172,10 @@ def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, 
     if x.phase == OPTIMIZE:
         if quality > x.best_quality:
             x = dc.replace(x, best_quality=quality, X_best=X_WC.GetAsMatrix4())
-        # A completed cycle ends the search only once some view had a valid grasp; the
-        # budget always ends it.
-        seen_valid = x.best_quality > p.grasp.invalid_quality
-        if (cycles >= p.min_cycles and seen_valid) or t >= budget:
+        # A completed cycle ends the search only once some view had a grasp of at least the
+        # acceptable quality (above the invalid one); the budget always ends it.
+        seen_acceptable = x.best_quality > p.grasp.invalid_quality and x.best_quality >= p.accept_quality
+        if (cycles >= p.min_cycles and seen_acceptable) or t >= budget:
             if p.grasp_view == "best" and budget > 0:
                 return dc.replace(
                     x, phase=RETURN, t0=t, X_start=X_WC.GetAsMatrix4(), X_goal=x.X_best,

@@ -29,7 +29,11 @@ class GraspingParams:
     Angles in degrees, lengths in m, times in s.  ``initial_pose`` selects the camera's start
     on the viewsphere from ``INITIAL_POSES_DEG`` (azimuth offset from ``initial_azimuth_deg``,
     elevation).  ``optimize_budget_sec`` ends the search if no NN-ESC cycle has completed
-    by then; ``min_cycles`` is the number of cycles that ends it (the paper: one).
+    by then; ``min_cycles`` is the number of cycles that ends it (the paper: one), once a
+    grasp of quality at least ``accept_quality`` has been seen (the paper stops after one
+    cycle whatever it found; here a cycle that climbed from views with no grasp only to a
+    grasp of negative quality, whose centroid offset outweighs its concavity and closure
+    terms, searches on within the budget).
     ``grasp_view``: "final" grasps from the view where the search stopped; "best" (default)
     first returns to the view of the highest filtered quality seen during the search (a
     cycle only ends once the objective has dropped by Delta below its peak, so the final
@@ -39,6 +43,7 @@ class GraspingParams:
     optimizer: str = "nn_esc"  # or "passive" (alias "none"): grasp from the initial view, or "random_walk"
     optimize_budget_sec: float = 40.0
     min_cycles: int = 1
+    accept_quality: float = 0.0
     grasp_view: str = "best"
     loop_hz: float = 7.0
     motion_hz: float = 50.0
@@ -89,6 +94,8 @@ class GraspingParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"GraspingParams.{name} must be finite and >= 0, got {v!r}")
+        if not (isinstance(self.accept_quality, (int, float)) and math.isfinite(self.accept_quality)):
+            raise ValueError(f"GraspingParams.accept_quality must be finite, got {self.accept_quality!r}")
         if isinstance(self.min_cycles, bool) or not isinstance(self.min_cycles, int) or self.min_cycles < 1:
             raise ValueError(f"GraspingParams.min_cycles must be an integer >= 1, got {self.min_cycles!r}")
         if self.initial_pose not in range(len(INITIAL_POSES_DEG)):
