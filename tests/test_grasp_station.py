@@ -167,7 +167,8 @@ def test_a_flat_object_rests_without_creeping(tmp_path, monkeypatch):
     assert len(sliced_collision_meshes(racket, 0.01, 0.03)) > len(sliced_collision_meshes(racket, 0.01)) + 5
     drift = {}
     for tile in (0.03, 0.0):
-        station = MakeGraspStation(_scenario(object="table_tennis_racket"), params=GraspStationParams(support_tile=tile))
+        station = MakeGraspStation(_scenario(object="table_tennis_racket"),
+                                   params=GraspStationParams(support_tile=tile))
         context = station.CreateDefaultContext()
         station.set_joint_positions(context, station.home_q)
         station.GetInputPort("ur5.velocity_command").FixValue(context, np.zeros(6))
