@@ -26,6 +26,10 @@ built from the same helpers.
     - query_object
     - contact_results
 
+Cell: :data:`~av_drake.station.cells.GRASP_CELL`, the UR5 hanging from a ceiling mount 0.88 m
+above the table with the turntable on a riser 0.12 m off its pan axis, so the wrist camera
+reaches side views down to 10 deg elevation and the gripper the grasp approach from them.
+
 Arm: the same joint-velocity interface as the kinematic station.  A
 :class:`~av_drake.station.station.JointVelocityIntegrator` turns ``ur5.velocity_command``
 into a desired joint state ``[q_d, v_d]`` that the plant tracks with *implicit* PD control
@@ -53,10 +57,6 @@ which keeps concavities along the height of an upright object.
 """
 
 import dataclasses as dc
-import hashlib
-import os
-import re
-from pathlib import Path
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -68,20 +68,24 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
 
 from av_drake.paths import models_dir
-from av_drake.station.objects import ObjectSpec, load_object_set, mesh_bounds, object_body_name, object_sdf
+from av_drake.station.cells import GRASP_CELL
+from av_drake.station.grasp_collision import (  # noqa: F401 (re-exported: the station's collision pieces)
+    _obj_mesh, box_points, physics_object_sdf, slab_points, sliced_collision_meshes)
+from av_drake.station.objects import load_object_set, mesh_bounds, object_body_name
 from av_drake.station.scenario import Scenario, validate_scenario
-from av_drake.station.station import (  # the grasping cell's own geometry (upright UR5, turntable at (0.6, 0))
-    GRASP_ROBOT_SPECS as ROBOT_SPECS,
+from av_drake.station.station import (  # the grasping cell's own geometry: GRASP_CELL (cells.py)
     add_arm_integrator,
     add_eye_in_hand_camera,
-    add_grasp_platform as add_platform,
+    add_platform,
     add_table,
     export_camera_and_visualizer,
-    grasp_home_positions as home_positions,
+    home_positions,
     make_scene_graph,
     model_parser,
     object_label,
 )
+
+ROBOT_SPECS = GRASP_CELL.specs()
 
 GRIPPER_SDF = "gripper/parallel_gripper.sdf"
 GRIPPER_MAX_WIDTH = 0.116  # m: both fingers at their upper limit (0.06) minus a margin
@@ -110,6 +114,10 @@ class GraspStationParams:
         Thickness (m) of the horizontal slabs whose convex hulls make the object's collision
         geometry (see :func:`sliced_collision_meshes`); 0 keeps the object set's single
         convex hull.
+    support_tile : float
+        Side (m) of the columns the bottom slab is split into (see
+        :func:`sliced_collision_meshes`; 0: one piece), so an object rests on several contact
+        points.
     contact_stiffness : float
         Point-contact stiffness (N/m) of the object's collision pieces (the gripper's pads
         declare 2e5 in their SDF; the pair's stiffness is the series combination).  Stiff
@@ -128,6 +136,7 @@ class GraspStationParams:
     finger_kd: float = 20.0
     integrator_period: float = 0.01
     collision_slab: float = 0.01
+    support_tile: float = 0.03
     contact_stiffness: float = 2e5
     contact_dissipation: float = 5.0
 
@@ -136,6 +145,9 @@ class GraspStationParams:
                 and self.collision_slab >= 0):
             raise ValueError(f"GraspStationParams.collision_slab must be finite and >= 0, "
                              f"got {self.collision_slab!r}")
+        if not (isinstance(self.support_tile, (int, float)) and np.isfinite(self.support_tile)
+                and self.support_tile >= 0):
+            raise ValueError(f"GraspStationParams.support_tile must be finite and >= 0, got {self.support_tile!r}")
         for name in ("time_step", "arm_kp", "arm_kd", "finger_kp", "finger_kd", "integrator_period",
                      "contact_stiffness", "contact_dissipation"):
             v = getattr(self, name)
@@ -151,121 +163,6 @@ _APPROXIMATION = {
     "sap": DiscreteContactApproximation.kSap,
     "similar": DiscreteContactApproximation.kSimilar,
 }
-
-
-def _obj_mesh(path: Path) -> tuple:
-    """(vertices (N, 3), triangles (M, 3) zero-based) of an OBJ file (polygons fanned)."""
-    vertices, faces = [], []
-    with open(path) as f:
-        for line in f:
-            if line.startswith("v "):
-                vertices.append([float(x) for x in line.split()[1:4]])
-            elif line.startswith("f "):
-                idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
-                idx = [i - 1 if i > 0 else len(vertices) + i for i in idx]
-                faces.extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
-    if not vertices or not faces:
-        raise ValueError(f"mesh {path}: needs 'v' and 'f' lines")
-    return np.asarray(vertices, float), np.asarray(faces, int)
-
-
-def slab_points(vertices, triangles, z0: float, z1: float) -> np.ndarray:
-    """Points whose convex hull is the hull of the mesh surface between heights z0 and z1.
-
-    The mesh vertices inside the slab plus every crossing of a triangle edge with the planes
-    z = z0 and z = z1 (so a slab between two vertex rings still gets its cross-sections).
-    """
-    inside = vertices[(vertices[:, 2] >= z0) & (vertices[:, 2] <= z1)]
-    edges = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
-    a, b = vertices[edges[:, 0]], vertices[edges[:, 1]]
-    cuts = [inside]
-    for z in (z0, z1):
-        crossing = (a[:, 2] - z) * (b[:, 2] - z) < 0
-        s = (z - a[crossing, 2]) / (b[crossing, 2] - a[crossing, 2])
-        cuts.append(a[crossing] + s[:, None] * (b[crossing] - a[crossing]))
-    return np.concatenate(cuts)
-
-
-def _cache_root() -> Path:
-    root = os.environ.get("AV_DRAKE_CACHE")
-    return Path(root) if root else Path.home() / ".cache" / "av_drake"
-
-
-def sliced_collision_meshes(spec: ObjectSpec, slab: float) -> list:
-    """Convex collision pieces of an object: the convex hulls of horizontal slabs of its mesh.
-
-    A single convex hull fills every concavity the grasp synthesis looks for (a glass's stem,
-    a bottle's neck), so fingers closing there would meet the hull, not the object.  Slabs of
-    thickness ``slab`` keep concavities along the height (objects stand upright on the
-    turntable).  The pieces are written as OBJ files (cached by mesh content and slab) and
-    returned as paths, bottom first.
-    """
-    from scipy.spatial import ConvexHull, QhullError
-
-    mesh = Path(spec.mesh)
-    key = hashlib.sha256(mesh.read_bytes() + f"{spec.scale:.9g} {slab:.9g}".encode()).hexdigest()[:16]
-    folder = _cache_root() / "collision" / f"{spec.name}-{key}"
-    done = folder / "COMPLETE"
-    if done.is_file():
-        return [folder / name for name in done.read_text().split()]
-    vertices, triangles = _obj_mesh(mesh)
-    vertices = vertices * spec.scale
-    z_lo, z_hi = vertices[:, 2].min(), vertices[:, 2].max()
-    n = max(1, int(np.ceil((z_hi - z_lo) / slab - 1e-9)))
-    edges = np.linspace(z_lo, z_hi, n + 1)
-    tmp = folder.with_name(folder.name + f".tmp{os.getpid()}")
-    tmp.mkdir(parents=True, exist_ok=True)
-    names = []
-    for i in range(n):
-        points = slab_points(vertices, triangles, edges[i], edges[i + 1])
-        try:
-            hull = ConvexHull(points)
-        except (QhullError, ValueError):
-            continue  # a flat or empty slab adds nothing solid
-        used = np.unique(hull.simplices)
-        remap = {int(v): k + 1 for k, v in enumerate(used)}
-        lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in points[used]]
-        lines += ["f " + " ".join(str(remap[int(v)]) for v in tri) for tri in hull.simplices]
-        names.append(f"slab_{i:03d}.obj")
-        (tmp / names[-1]).write_text("\n".join(lines) + "\n")
-    (tmp / "COMPLETE").write_text("\n".join(names) + "\n")
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        os.replace(tmp, folder)
-    except OSError:  # another process wrote the same pieces first
-        import shutil
-
-        shutil.rmtree(tmp, ignore_errors=True)
-    return [folder / name for name in names]
-
-
-def physics_object_sdf(spec: ObjectSpec, slab: float, stiffness: float | None = None,
-                       dissipation: float | None = None) -> str:
-    """``object_sdf(spec)`` with its collision replaced by :func:`sliced_collision_meshes`.
-
-    ``slab == 0`` keeps the object set's single convex hull.  ``stiffness`` (N/m) and
-    ``dissipation`` (s/m, Hunt-Crossley) are written into every collision piece's proximity
-    properties (None: Drake's default, which derives the stiffness from a 1 mm penetration
-    under the plant's weights and lets a 40 N grip sink a centimetre into a light object).
-    """
-    text = object_sdf(spec)
-    extra = ""
-    if stiffness is not None:
-        extra += f"\n          <drake:point_contact_stiffness>{stiffness:.9g}</drake:point_contact_stiffness>"
-    if dissipation is not None:
-        extra += f"\n          <drake:hunt_crossley_dissipation>{dissipation:.9g}</drake:hunt_crossley_dissipation>"
-    if extra:
-        text = text.replace("</drake:mu_static>", "</drake:mu_static>" + extra, 1)
-    if slab == 0:
-        return text
-    match = re.search(r"<collision name=\"collision\">.*?</collision>", text, flags=re.S)
-    props = re.search(r"<drake:proximity_properties>.*?</drake:proximity_properties>", match.group(0), flags=re.S)
-    pieces = "\n      ".join(
-        f"""<collision name="collision_{i}">
-        <geometry><mesh><uri>file://{path}</uri><drake:declare_convex/></mesh></geometry>
-        {props.group(0)}
-      </collision>""" for i, path in enumerate(sliced_collision_meshes(spec, slab)))
-    return text[:match.start()] + pieces + text[match.end():]
 
 
 class BodyPoseSelector(LeafSystem):
@@ -291,10 +188,15 @@ class BodyPoseSelector(LeafSystem):
 
 
 def _add_arm_and_gripper(plant, parser):
-    """UR5 welded at the origin, gripper welded to tool0; returns (ur5, gripper) instances."""
+    """UR5 welded at the cell's base pose (and its mount), gripper welded to tool0; returns
+    (ur5, gripper) instances."""
     spec = ROBOT_SPECS["ur5"]
     (ur5,) = parser.AddModels(str(models_dir() / spec.urdf))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), RigidTransform())
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), spec.X_WB())
+    if spec.base_mount:
+        (mount,) = parser.AddModels(str(models_dir() / spec.base_mount))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("__model__", mount),
+                         RigidTransform(spec.X_WB().translation()))
     (gripper,) = parser.AddModels(str(models_dir() / GRIPPER_SDF))
     plant.WeldFrames(plant.GetFrameByName("tool0", ur5), plant.GetFrameByName("palm", gripper), RigidTransform())
     return ur5, gripper
@@ -345,13 +247,15 @@ class GraspStation(Diagram):
 
         ur5, gripper = _add_arm_and_gripper(plant, parser)
         add_table(plant, parser)
-        _, X_W_top = add_platform(plant, parser, platform_yaw_deg=0.0)
+        _, X_W_top = add_platform(plant, parser, platform_yaw_deg=0.0, xy=np.asarray(GRASP_CELL.platform_xy, float),
+                                  riser_height=GRASP_CELL.riser_height)
 
         obj = load_object_set(scenario.object_set_path())
         obj = obj.get(scenario.object) if scenario.object else obj.objects[0]
         lo, hi = mesh_bounds(obj)
         (obj_instance,) = parser.AddModelsFromString(physics_object_sdf(
-            obj, params.collision_slab, params.contact_stiffness, params.contact_dissipation), "sdf")
+            obj, params.collision_slab, params.contact_stiffness, params.contact_dissipation,
+            params.support_tile), "sdf")
         obj_body = plant.GetBodyByName(object_body_name(obj), obj_instance)
         # The object stands free on the turntable, turned by the platform angle (the
         # turntable's own yaw is invisible in physics: the disc is rotationally symmetric).
@@ -369,7 +273,7 @@ class GraspStation(Diagram):
                 PdControllerGains(p=params.finger_kp, d=params.finger_kd))
 
         label = object_label(plant, scene_graph, obj_instance, obj.name)
-        home_q = home_positions(scenario, 6)
+        home_q = home_positions(scenario, 6, specs=ROBOT_SPECS)
         # Arm-only kinematic plant for differential IK (its positions are the arm's joints).
         control_plant, control_camera_frame, control_grasp_frame = _arm_only_plant()
         integrator = add_arm_integrator(builder, control_plant, home_q, period_sec=params.integrator_period,
@@ -477,7 +381,7 @@ def _arm_only_plant():
     plant = MultibodyPlant(0.0)
     spec = ROBOT_SPECS["ur5"]
     (ur5,) = model_parser(plant).AddModels(str(models_dir() / spec.urdf))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), RigidTransform())
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(spec.base_link, ur5), spec.X_WB())
     grasp_frame = plant.AddFrame(FixedOffsetFrame("grasp_center", plant.GetFrameByName("tool0", ur5), X_palm_G, ur5))
     plant.Finalize()
     return plant, plant.GetFrameByName(spec.camera_frame, ur5), grasp_frame
