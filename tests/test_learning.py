@@ -42,7 +42,7 @@ def protocol(tmp_path_factory):
     names = [s.name for s in load_object_set(builtin_object_set())][:3]
     results = learning_protocol.run_learning_protocol(
         out, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
-        progress=False)
+        keep_windows=True, progress=False)
     return out, names, results
 
 
@@ -85,7 +85,7 @@ def test_the_protocol_resumes_without_running_anything_new(protocol, monkeypatch
     monkeypatch.setattr(learning_protocol, "learning_job", must_not_run)
     again = learning_protocol.run_learning_protocol(
         out, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
-        progress=False)
+        keep_windows=True, progress=False)
     assert (out / "results.jsonl").read_text() == before
     assert again["rows"] == results["rows"]
 
@@ -103,7 +103,7 @@ def test_a_moved_run_folder_resumes(protocol, tmp_path, monkeypatch):
     monkeypatch.setattr(learning_protocol, "learning_job", must_not_run)
     again = learning_protocol.run_learning_protocol(
         moved, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
-        progress=False)
+        keep_windows=True, progress=False)
     assert again["rows"] == results["rows"]
 
 
@@ -210,6 +210,7 @@ def test_learning_command_rejects_bad_options(tmp_path, capsys):
 
     for argv, needle in ((["--only", "no_such_object"], "no_such_object"),
                          (["--test-lighting", "disco"], "--test-lighting"),
+                         (["--train-lighting", "nominal", "overhead"], "--train-lighting"),
                          (["--train-views", "10", "--test-views", "1000", "--scan-sec", "10"], "test_views"),
                          (["--objects", str(tmp_path / "missing.yaml")], "no such object-set file")):
         with pytest.raises(SystemExit) as exc:
@@ -231,6 +232,24 @@ def test_training_scans_keep_turned_views_test_scans_do_not(protocol):
         assert rows.shape == ((1 + a) * int(ok.sum()), d)
 
 
+def test_scans_keep_each_views_ellipses_iou_and_windows(protocol):
+    from av_drake.perception.gabor_jets import GaborJets
+
+    out, names, _ = protocol
+    with np.load(out / "scans" / f"{names[0]}_test.npz") as z:
+        n = len(z["em_valid"])
+        assert z["em_ellipse"].shape == (n, 5) and z["label_ellipse"].shape == (n, 5) and z["view_iou"].shape == (n,)
+        ok = z["em_valid"]
+        assert np.all(np.isfinite(z["em_ellipse"][ok])) and np.all(np.isnan(z["em_ellipse"][~ok]))
+        iou = z["view_iou"][np.isfinite(z["view_iou"])]
+        assert iou.size and np.all((iou >= 0) & (iou <= 1))
+        assert z["em_window"].shape == (n, 120, 160) and z["em_window"].dtype == np.uint8
+        # the kept window gives the kept features (up to the window's rounding to 8 bits)
+        i = int(np.flatnonzero(ok)[0])
+        f = GaborJets().features(z["em_window"][i].astype(np.float32), z["em_inside"][i])
+        assert np.corrcoef(f, z["em_features"][i].astype(np.float32))[0, 1] > 0.99
+
+
 def test_rates_by_view_kind_add_up(protocol):
     _, names, results = protocol
     by = results["rate_by_view"]
@@ -244,3 +263,55 @@ def test_rates_by_view_kind_add_up(protocol):
         if "a unique face seen" in by[row]:
             assert by[row]["a unique face seen"]["views"] + by[row]["only shared or plain faces"]["views"] == gap_views
     assert "flags" not in (results["shared_only_views"] or {})
+
+
+def test_training_lights_share_the_views_between_them_and_never_use_the_test_light():
+    kw = dict(seed=3, train_views=104, test_views=20, X_WC=np.eye(4).tolist(), width=W, height=H, rate_hz=4.0,
+              disparity="sgbm", scan_sec=6.0)
+    default = learning_protocol.learning_jobs("set.yaml", ["a", "b"], **kw)
+    # the default (one nominal training light) jobs are those of earlier versions: no new keys
+    assert [sorted(j) for j in default] == [sorted(default[0])] * 4
+    assert "view_phase" not in default[0] and "keep_windows" not in default[0]
+    jobs = learning_protocol.learning_jobs("set.yaml", ["a"], train_lighting=("nominal", "low", "grazing"), **kw)
+    train = [j for j in jobs if j["split"] == "train"]
+    test = [j for j in jobs if j["split"] == "test"]
+    assert [j["lighting"] for j in train] == ["nominal", "low", "grazing"]
+    assert [j["views"] for j in train] == [35, 35, 35] and test[0]["views"] == 20
+    assert [j.get("view_phase", 0.0) for j in train] == pytest.approx([0.0, 1 / 3, 2 / 3])
+    assert {j["seed"] for j in train} == {3} and test[0]["seed"] == 4 and test[0]["lighting"] == "overhead"
+    assert [learning_protocol.scan_stem("a", j["split"], j["lighting"]) for j in jobs] == [
+        "a_train", "a_train_low", "a_train_grazing", "a_test"]
+    assert learning_protocol.check_lightings(["low", "nominal"], "overhead") == ("low", "nominal")
+    for lights, test_light, needle in ((["nominal", "overhead"], "overhead", "must not be a training"),
+                                       (["nominal", "nominal"], "overhead", "distinct"),
+                                       (["disco"], "overhead", "disco"), ([], "overhead", "distinct")):
+        with pytest.raises(ValueError, match=needle):
+            learning_protocol.check_lightings(lights, test_light)
+
+
+def test_phased_snapshot_frames_fall_between_the_unphased_ones():
+    from av_drake.object_learning.learning import snapshot_frames
+
+    base = snapshot_frames(240, 10)
+    assert len(base) == 10 and base[0] == 0 and base[-1] == 239
+    third = snapshot_frames(240, 10, 1 / 3)
+    assert len(third) == 10 and np.all(third[:-1] > base[:-1]) and np.all(third[:-1] < base[1:])
+    assert third.max() <= 239
+    with pytest.raises(ValueError, match="view_phase"):
+        snapshot_frames(240, 10, 1.0)
+
+
+def test_training_scans_of_several_lights_are_merged_view_by_view(tmp_path):
+    (tmp_path / "scans").mkdir()
+    d = 8
+    for light, n in (("nominal", 3), ("low", 2)):
+        arrays = {"em_features": np.full((n, d), n, np.float16), "em_valid": np.ones(n, bool),
+                  "label_features": np.zeros((n, d), np.float16), "label_valid": np.ones(n, bool),
+                  "em_features_aug": np.zeros((n, 1, d), np.float16), "label_features_aug": np.zeros((n, 1, d), np.float16),
+                  "iou": np.full(4 * n, 0.5), "view_dirs": np.tile([0.0, 0.0, 1.0], (n, 1))}
+        np.savez(tmp_path / "scans" / f"{learning_protocol.scan_stem('a', 'train', light)}.npz", **arrays)
+    merged = learning_protocol.load_split(tmp_path, "a", "train", ("nominal", "low"))
+    assert merged["em_features"].shape == (5, d) and merged["em_features_aug"].shape == (5, 1, d)
+    assert merged["em_features"][:, 0].tolist() == [3, 3, 3, 2, 2] and merged["iou"].shape == (20,)
+    with pytest.raises(ValueError, match="a_train_grazing.npz is missing or corrupt"):
+        learning_protocol.load_split(tmp_path, "a", "train", ("nominal", "grazing"))

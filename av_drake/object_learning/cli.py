@@ -167,7 +167,12 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=10.0, help="camera and segmenter rate (Hz)")
     parser.add_argument("--scan-sec", type=float, default=60.0, help="length of each scan after centring (s)")
     parser.add_argument("--test-lighting", default="overhead",
-                        help="lighting preset of the test scans (training: nominal; default overhead)")
+                        help="lighting preset of the test scans (default overhead; never a training light)")
+    parser.add_argument("--train-lighting", nargs="+", default=["nominal"], metavar="PRESET",
+                        help="lighting presets of the training scans, one scan each, the object's training "
+                             "views shared among them (default: nominal)")
+    parser.add_argument("--keep-windows", action="store_true",
+                        help="the scans also keep the warped snapshot windows (diagnostics, ~40 kB per view)")
     parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",
                         help="stereo matching (default) or the depth-image shortcut f B / Z")
     parser.add_argument("--mask-object", action="store_true",
@@ -188,6 +193,12 @@ def learning_from_args(args) -> int:
 
     if args.test_lighting not in LIGHTING_PRESETS:
         raise ValueError(f"--test-lighting must be one of {LIGHTING_PRESETS}, got {args.test_lighting!r}")
+    bad = [x for x in args.train_lighting if x not in LIGHTING_PRESETS]
+    if bad:
+        raise ValueError(f"--train-lighting must name presets of {LIGHTING_PRESETS}, got {bad}")
+    if args.test_lighting in args.train_lighting or len(set(args.train_lighting)) != len(args.train_lighting):
+        raise ValueError(f"--train-lighting must be distinct presets other than the test lighting "
+                         f"{args.test_lighting!r}, got {args.train_lighting}")
     if not args.rate > 0 or not args.scan_sec > 0:
         raise ValueError(f"--rate and --scan-sec must be positive, got {args.rate}, {args.scan_sec}")
     start = time.perf_counter()
@@ -195,6 +206,7 @@ def learning_from_args(args) -> int:
                           train_views=args.train_views, test_views=args.test_views, width=args.width,
                           height=args.height, rate_hz=args.rate, disparity=args.disparity, scan_sec=args.scan_sec,
                           test_lighting=args.test_lighting, mask_object=args.mask_object,
+                          train_lighting=tuple(args.train_lighting), keep_windows=args.keep_windows,
                           **batch_options(args))
     print((Path(args.out) / "table.md").read_text())
     print(f"wall time: {time.perf_counter() - start:.1f} s")

@@ -82,6 +82,8 @@ class LearningParams:
         snapshot warped with its ellipse's axes turned by these angles (the sign of the
         major axis is arbitrary, 180; small errors of its direction): more training views of
         the same frames, so that the classifier does not rely on the ellipse's orientation.
+    keep_windows : also keep every snapshot's warped grey window and its inside mask, of
+        both segmentations (diagnostics, offline feature experiments: about 40 kB a view).
     """
 
     away_poses: tuple = ((0.7, -0.9, 0.0, -0.9, 0.0, -0.8, 0.0), (-0.7, -0.9, 0.0, -0.9, 0.0, -0.8, 0.0))
@@ -100,6 +102,7 @@ class LearningParams:
     min_label_pixels: int = 30
     gabor: GaborParams = field(default_factory=GaborParams)
     augment_rotations_deg: tuple = (180.0,)
+    keep_windows: bool = False
 
     def __post_init__(self):
         if self.disparity not in DISPARITY_SOURCES:
@@ -246,7 +249,11 @@ class ScanSnapshots:
     ``LearningParams.augment_rotations_deg`` (A = 0 without augmentation); ``iou`` (F,) per scanned frame
     with a visible object; ``present`` (F,) bool; ``view_dirs`` (N, 3) the camera's direction
     in the object's frame at each view (true kinematics, for scoring only); ``warped`` (k, 120, 160) uint8 EM windows
-    for Fig. 6; ``stages`` the images of Fig. 4; ``summary`` numbers for the results line.
+    for Fig. 6; ``stages`` the images of Fig. 4; ``summary`` numbers for the results line;
+    ``em_ellipse``, ``label_ellipse`` (N, 5) each view's ellipse ``(u, v, S_uu, S_uv, S_vv)``
+    (NaN where invalid) and ``view_iou`` (N,) the EM mask's IoU at each view (NaN: object not
+    visible), for diagnostics; ``windows`` (only with ``LearningParams.keep_windows``):
+    ``{em,label}_window`` (N, 120, 160) uint8 and ``{em,label}_inside`` (N, 120, 160) bool.
     """
 
     em_features: np.ndarray
@@ -261,6 +268,10 @@ class ScanSnapshots:
     warped: np.ndarray
     stages: dict
     summary: dict
+    em_ellipse: np.ndarray | None = None
+    label_ellipse: np.ndarray | None = None
+    view_iou: np.ndarray | None = None
+    windows: dict = field(default_factory=dict)
 
     def save(self, path) -> Path:
         path = Path(path)
@@ -269,7 +280,9 @@ class ScanSnapshots:
                  label_valid=self.label_valid, em_features_aug=self.em_features_aug,
                  label_features_aug=self.label_features_aug, iou=self.iou, present=self.present, view_dirs=self.view_dirs,
                  warped=self.warped,
-                 **{f"stage_{k}": v for k, v in self.stages.items()})
+                 **{k: v for k, v in (("em_ellipse", self.em_ellipse), ("label_ellipse", self.label_ellipse),
+                                      ("view_iou", self.view_iou)) if v is not None},
+                 **self.windows, **{f"stage_{k}": v for k, v in self.stages.items()})
         return path
 
 
@@ -298,16 +311,30 @@ def _iou(a, b) -> float:
     return float(np.logical_and(a, b).sum() / union) if union else 1.0
 
 
+def snapshot_frames(n_frames: int, num_views: int, view_phase: float = 0.0) -> np.ndarray:
+    """Sorted distinct frame indices (<= num_views) of the snapshots: evenly spread over
+    ``n_frames``, shifted by ``view_phase`` in [0, 1) of their spacing (clipped to the scan)."""
+    if not 0.0 <= view_phase < 1.0:
+        raise ValueError(f"view_phase must be in [0, 1), got {view_phase!r}")
+    last = max(n_frames - 1, 0)
+    picks = np.linspace(0, last, num_views) + view_phase * last / max(num_views - 1, 1)
+    return np.unique(np.clip(np.round(picks), 0, last).astype(int))
+
+
 def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params: LearningParams = LearningParams(),
-               scan: ScanParams | None = None, work_dir, num_warped: int = 4, augment: bool = False) -> ScanSnapshots:
+               scan: ScanParams | None = None, work_dir, num_warped: int = 4, augment: bool = False,
+               view_phase: float = 0.0) -> ScanSnapshots:
     """Steps 1-5 of the module notes for ``scenario``'s object; ``num_views`` snapshots evenly
     spread over a scan of ``scan_sec`` (strategy 3, after the centring phase; every camera
     frame is segmented, the EM tracks from frame to frame).  ``augment``: also the turned
-    views of ``params.augment_rotations_deg`` (for a training scan).
+    views of ``params.augment_rotations_deg`` (for a training scan).  ``view_phase`` in
+    [0, 1): the snapshots are shifted by this fraction of their spacing (scans of one object
+    under several lights then take their views between each other's).
     """
     rate = scenario.camera.rate_hz
     if num_views < 1 or num_views > int(round(scan_sec * rate)):
         raise ValueError(f"num_views must be in [1, scan_sec * rate = {int(round(scan_sec * rate))}], got {num_views}")
+    snapshot_frames(1, 1, view_phase)  # checks view_phase before the models are learned
     t0 = time.perf_counter()
     scan = scan or ScanParams(max_duration_sec=scan_sec, min_reversals=10 ** 6, stall_sec=0.0)
     station0 = MakeStation(scenario)
@@ -322,12 +349,27 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
     t_models = time.perf_counter() - t0
 
     n_frames = int(round(scan.max_duration_sec * rate))
-    chosen = set(np.unique(np.round(np.linspace(0, max(n_frames - 1, 0), num_views)).astype(int)).tolist())
+    chosen = set(snapshot_frames(n_frames, num_views, view_phase).tolist())
     jets = GaborJets(params.gabor)
     d = jets.num_features
     angles = tuple(float(a) for a in params.augment_rotations_deg) if augment else ()
     em_aug, lab_aug = [], []
     em_f, em_ok, lab_f, lab_ok, ious, present, warped, views = [], [], [], [], [], [], [], []
+    em_ell, lab_ell, view_iou = [], [], []
+    wins = {k: [] for k in ("em_window", "em_inside", "label_window", "label_inside")}
+    blank = (np.zeros((params.gabor.height, params.gabor.width), np.uint8),
+             np.zeros((params.gabor.height, params.gabor.width), bool))
+
+    def keep_window(kind, image, center, cov, mask):
+        if not params.keep_windows:
+            return
+        if image is None:
+            g, inside = blank
+        else:
+            g, inside = warp_snapshot(image, center, cov, params.gabor, mask)
+            g = np.clip(np.round(g), 0, 255).astype(np.uint8)
+        wins[f"{kind}_window"].append(g)
+        wins[f"{kind}_inside"].append(inside)
     stages = {"background": background_frame, "smoothed": smooth(background_frame, params.background.blur_sigma)}
     state = {"k": 0, "label": None}
 
@@ -345,6 +387,11 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
             return
         views.append(state["view"](frame["q"]))
         cov = frame["covariance"]
+        view_iou.append(ious[-1] if visible else np.nan)
+        c3 = np.asarray(cov, float).reshape(-1)
+        em_ell.append(np.r_[frame["center"], c3[[0, 1, 3]] if c3.size == 4 else c3] if frame["present"]
+                      else np.full(5, np.nan))
+        keep_window("em", frame["color"] if frame["present"] else None, frame["center"], cov, frame["mask"])
         if frame["present"]:
             f = jets.snapshot_features(frame["color"], frame["center"], cov, frame["mask"])
             em_f.append(f.astype(np.float16))
@@ -361,6 +408,8 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
             em_ok.append(False)
             em_aug.append([np.zeros(d, np.float16) for _ in angles])
         ell = ellipse_from_mask(truth) if visible else None
+        lab_ell.append(np.r_[ell[0], ell[1][0, 0], ell[1][0, 1], ell[1][1, 1]] if ell is not None else np.full(5, np.nan))
+        keep_window("label", frame["color"] if ell is not None else None, *(ell or (None, None)), truth)
         if ell is not None:
             lab_f.append(jets.snapshot_features(frame["color"], *ell, truth).astype(np.float16))
             lab_ok.append(True)
@@ -446,5 +495,9 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
         label_features_aug=np.asarray(lab_aug, np.float16).reshape(len(lab_aug), len(angles), d),
         iou=iou, present=np.asarray(present, bool), view_dirs=np.asarray(views, float).reshape(-1, 3),
         warped=np.stack(warped) if warped else np.zeros((0, params.gabor.height, params.gabor.width), np.uint8),
-        stages={k: np.asarray(v) for k, v in stages.items()}, summary=summary)
+        stages={k: np.asarray(v) for k, v in stages.items()}, summary=summary,
+        em_ellipse=np.asarray(em_ell, float).reshape(-1, 5), label_ellipse=np.asarray(lab_ell, float).reshape(-1, 5),
+        view_iou=np.asarray(view_iou, float),
+        windows={k: np.asarray(v).reshape((-1, params.gabor.height, params.gabor.width)) for k, v in wins.items()}
+        if params.keep_windows else {})
 

@@ -63,29 +63,65 @@ def learning_job(params: dict, scans_dir) -> dict:
                                  width=p["width"], height=p["height"], rate_hz=p["rate_hz"])
     X_WC = RigidTransform(np.asarray(p["X_WC"], float))
     scans = Path(scans_dir)
-    lp = LearningParams(disparity=p["disparity"], gabor=GaborParams(mask_object=bool(p.get("mask_object", False))))
+    lp = LearningParams(disparity=p["disparity"], gabor=GaborParams(mask_object=bool(p.get("mask_object", False))),
+                        keep_windows=bool(p.get("keep_windows", False)))
+    stem = scan_stem(p["object"], p["split"], p["lighting"])
     snaps = learn_scan(scenario, X_WC, num_views=p["views"], scan_sec=p["scan_sec"], params=lp,
-                       work_dir=scans / f"{p['object']}_{p['split']}", augment=p["split"] == "train")
-    path = snaps.save(scans / f"{p['object']}_{p['split']}.npz")
+                       work_dir=scans / stem, augment=p["split"] == "train",
+                       view_phase=float(p.get("view_phase", 0.0)))
+    path = snaps.save(scans / f"{stem}.npz")
     return dict(snaps.summary, features_file=str(path.name))
 
 
+def scan_stem(name: str, split: str, lighting: str) -> str:
+    """File stem of a scan: ``<object>_test``, ``<object>_train`` (nominal light) or
+    ``<object>_train_<lighting>`` (a further training light)."""
+    return f"{name}_{split}" if split == "test" or lighting == "nominal" else f"{name}_{split}_{lighting}"
+
+
 def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, width, height, rate_hz,
-                  disparity, scan_sec, test_lighting="overhead", mask_object=False) -> list:
-    """One job per object and split; ``mask_object`` enters a job only when on (so the
-    default jobs, hence their run ids, are those of earlier versions)."""
+                  disparity, scan_sec, test_lighting="overhead", mask_object=False,
+                  train_lighting=("nominal",), keep_windows=False) -> list:
+    """One job per object and split, and per training light.
+
+    With L training lights the object's ``train_views`` are shared among L scans
+    (``ceil(train_views / L)`` each), each scan's views shifted by ``l / L`` of their spacing
+    (``view_phase``), so the lights' views lie between each other's.  ``mask_object``,
+    ``keep_windows`` and ``view_phase`` enter a job only when on / non-zero (so the default
+    jobs of one nominal training light, hence their run ids, are those of earlier versions)."""
+    lights = tuple(train_lighting)
     jobs = []
     for name in names:
         for split, s in SPLITS.items():
-            lighting = test_lighting if split == "test" else s["lighting"]
-            jobs.append({"object_set": str(object_set), "object": name, "split": split,
-                         "seed": seed + s["seed_offset"], "lighting": lighting,
-                         "views": train_views if split == "train" else test_views, "X_WC": X_WC,
-                         "width": width, "height": height, "rate_hz": rate_hz,
-                         "disparity": disparity, "scan_sec": scan_sec})
-            if mask_object:
-                jobs[-1]["mask_object"] = True
+            for k, lighting in enumerate(lights if split == "train" else (test_lighting,)):
+                views = test_views if split == "test" else int(np.ceil(train_views / len(lights)))
+                jobs.append({"object_set": str(object_set), "object": name, "split": split,
+                             "seed": seed + s["seed_offset"], "lighting": lighting, "views": views, "X_WC": X_WC,
+                             "width": width, "height": height, "rate_hz": rate_hz,
+                             "disparity": disparity, "scan_sec": scan_sec})
+                if split == "train" and k > 0:
+                    jobs[-1]["view_phase"] = k / len(lights)
+                if mask_object:
+                    jobs[-1]["mask_object"] = True
+                if keep_windows:
+                    jobs[-1]["keep_windows"] = True
     return jobs
+
+
+def check_lightings(train_lighting, test_lighting) -> tuple:
+    """The training lights as a tuple; ValueError for an unknown, repeated or the test light."""
+    from av_drake.station.scenario import LIGHTING_PRESETS
+
+    lights = tuple(train_lighting)
+    for name, values in (("test lighting", (test_lighting,)), ("training lighting", lights)):
+        bad = [v for v in values if v not in LIGHTING_PRESETS]
+        if bad:
+            raise ValueError(f"{name} {bad} not one of {LIGHTING_PRESETS}")
+    if not lights or len(set(lights)) != len(lights):
+        raise ValueError(f"training lighting must name distinct presets, got {list(lights)}")
+    if test_lighting in lights:
+        raise ValueError(f"the test lighting {test_lighting!r} must not be a training lighting {list(lights)}")
+    return lights
 
 
 def _hand_eye(out: Path, scenario: Scenario, seed: int):
@@ -102,8 +138,13 @@ def _hand_eye(out: Path, scenario: Scenario, seed: int):
 
 def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_views=104, test_views=552,
                           width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0,
-                          test_lighting="overhead", mask_object=False, progress=True, **batch) -> dict:
+                          test_lighting="overhead", mask_object=False, train_lighting=("nominal",),
+                          keep_windows=False, progress=True, **batch) -> dict:
     """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results.
+
+    ``train_lighting``: the lighting presets of the training scans (one scan each, the
+    object's ``train_views`` shared among them, see :func:`learning_jobs`); never the test
+    lighting.  ``keep_windows``: the scans also keep their warped windows (diagnostics).
 
     ``mask_object``: the snapshots' windows keep only the segmented object's pixels
     (:class:`~av_drake.perception.gabor_jets.GaborParams`; off: the paper's window, every
@@ -112,6 +153,7 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
     from av_drake.paths import builtin_object_set
 
     start = time.perf_counter()
+    train_lighting = check_lightings(train_lighting, test_lighting)
     object_set = Path(object_set).resolve() if object_set else builtin_object_set()
     names = [s.name for s in load_object_set(object_set)]
     if only:
@@ -132,25 +174,41 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
     jobs = learning_jobs(object_set, names, seed=seed, train_views=train_views, test_views=test_views,
                          X_WC=X_WC.GetAsMatrix4().tolist(), width=width,
                          height=height, rate_hz=rate_hz, disparity=disparity, scan_sec=scan_sec,
-                         test_lighting=test_lighting, mask_object=mask_object)
+                         test_lighting=test_lighting, mask_object=mask_object,
+                         train_lighting=train_lighting, keep_windows=keep_windows)
     job = functools.partial(learning_job, scans_dir=str((out / "scans").resolve()))
     lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, **batch)
     failed = [ln["run_id"] for ln in lines if ln.get("error")]
     if failed:
         raise RuntimeError(f"{len(failed)} scan(s) failed: {failed}; see {out / 'results.jsonl'} and rerun to retry")
-    results = evaluate(out, names, object_set, seed=seed, mask_object=mask_object)
+    results = evaluate(out, names, object_set, seed=seed, mask_object=mask_object, train_lighting=train_lighting)
     results["test_lighting"] = test_lighting
+    results["train_lighting"] = list(train_lighting)
     results["wall_time_sec"] = time.perf_counter() - start
     results["scan_wall_sec"] = float(sum(ln.get("wall_time_s", 0.0) for ln in lines))
     (out / "results.json").write_text(json.dumps(results, indent=2))
     (out / "table.md").write_text(format_table(results))
-    plot_fig4(out / "fig4_segmentation.png", out / "scans" / f"{names[0]}_train.npz")
-    plot_fig6(out / "fig6_snapshots.png", [out / "scans" / f"{n}_train.npz" for n in names], names)
+    first = [out / "scans" / f"{scan_stem(n, 'train', train_lighting[0])}.npz" for n in names]
+    plot_fig4(out / "fig4_segmentation.png", first[0])
+    plot_fig6(out / "fig6_snapshots.png", first, names)
     return results
 
 
-def _load(out: Path, name: str, split: str) -> dict:
-    path = out / "scans" / f"{name}_{split}.npz"
+_MERGED = ("em_features", "em_valid", "label_features", "label_valid", "em_features_aug", "label_features_aug",
+           "iou", "view_dirs", "em_ellipse", "label_ellipse", "view_iou")
+
+
+def load_split(out: Path, name: str, split: str, lightings) -> dict:
+    """One object's scans of a split (the training lights' scans concatenated, view by view)."""
+    parts = [_load(out, name, split, lighting) for lighting in lightings]
+    if len(parts) == 1:
+        return parts[0]
+    keys = [k for k in _MERGED if all(k in p for p in parts)]
+    return {k: np.concatenate([p[k] for p in parts]) for k in keys}
+
+
+def _load(out: Path, name: str, split: str, lighting: str = "nominal") -> dict:
+    path = out / "scans" / f"{scan_stem(name, split, lighting)}.npz"
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files if not k.startswith("stage_")}
@@ -163,12 +221,14 @@ def _load(out: Path, name: str, split: str) -> dict:
     return data
 
 
-def evaluate(out: Path, names, object_set, *, seed: int, mask_object: bool = False) -> dict:
+def evaluate(out: Path, names, object_set, *, seed: int, mask_object: bool = False,
+             train_lighting=("nominal",)) -> dict:
     """Train one classifier per segmentation on the train scans, test on the test scans."""
     from av_drake.perception.gabor_jets import GaborParams
     from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams
 
-    data = {(n, s): _load(out, n, s) for n in names for s in SPLITS}
+    data = {(n, s): load_split(out, n, s, train_lighting if s == "train" else ("nominal",))
+            for n in names for s in SPLITS}
     rows, per_object = {}, {n: {} for n in names}
     hits = {}  # row -> per test view (all objects in order): 1 correct, 0 wrong, nan no snapshot
     for row in ROWS:
@@ -323,7 +383,8 @@ def format_table(results: dict) -> str:
     lines = ["Learning by manipulation (Sec. 5.2, Table 1)", "",
              f"Object set: `{results['object_set']}` ({len(results['objects'])} objects); views per object: "
              f"train {sorted(set(results['views']['train'].values()))}, test {sorted(set(results['views']['test'].values()))} "
-             f"(test: another grasp, lighting `{results.get('test_lighting', 'overhead')}`; training: `nominal`).", "",
+             f"(test: another grasp, lighting `{results.get('test_lighting', 'overhead')}`; training: "
+             f"{', '.join(f'`{x}`' for x in results.get('train_lighting', ['nominal']))}).", "",
              "| views | correct | errors | recognition rate % [95% Wilson] | paper % |", "|---|---|---|---|---|"]
     paper = {"label_image": PAPER_ROWS["detected by colour"], "em": PAPER_ROWS["detected by manipulation"]}
     for key, label in ROWS.items():
