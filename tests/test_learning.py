@@ -276,7 +276,9 @@ def test_training_lights_share_the_views_between_them_and_never_use_the_test_lig
     train = [j for j in jobs if j["split"] == "train"]
     test = [j for j in jobs if j["split"] == "test"]
     assert [j["lighting"] for j in train] == ["nominal", "low", "grazing"]
-    assert [j["views"] for j in train] == [35, 35, 35] and test[0]["views"] == 20
+    assert [j["views"] for j in train] == [104, 104, 104] and test[0]["views"] == 20
+    # the first light's scan is the one-light protocol's job (a nominal run folder resumes)
+    assert train[0] == learning_protocol.learning_jobs("set.yaml", ["a"], **kw)[0]
     assert [j.get("view_phase", 0.0) for j in train] == pytest.approx([0.0, 1 / 3, 2 / 3])
     assert {j["seed"] for j in train} == {3} and test[0]["seed"] == 4 and test[0]["lighting"] == "overhead"
     assert [learning_protocol.scan_stem("a", j["split"], j["lighting"]) for j in jobs] == [

@@ -160,7 +160,7 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="only these objects of the set")
     parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="grasp seed of the training scans (the test scans use seed + 1)")
-    parser.add_argument("--train-views", type=positive_int, default=104, help="snapshots per object for training")
+    parser.add_argument("--train-views", type=positive_int, default=104, help="snapshots per object and training light")
     parser.add_argument("--test-views", type=positive_int, default=552, help="snapshots per object for testing")
     parser.add_argument("--width", type=positive_int, default=320, help="camera width (px)")
     parser.add_argument("--height", type=positive_int, default=240, help="camera height (px)")
@@ -169,8 +169,8 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--test-lighting", default="overhead",
                         help="lighting preset of the test scans (default overhead; never a training light)")
     parser.add_argument("--train-lighting", nargs="+", default=["nominal"], metavar="PRESET",
-                        help="lighting presets of the training scans, one scan each, the object's training "
-                             "views shared among them (default: nominal)")
+                        help="lighting presets of the training scans, one scan of --train-views views each "
+                             "(default: nominal)")
     parser.add_argument("--keep-windows", action="store_true",
                         help="the scans also keep the warped snapshot windows (diagnostics, ~40 kB per view)")
     parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",

@@ -84,9 +84,11 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, wid
                   train_lighting=("nominal",), keep_windows=False) -> list:
     """One job per object and split, and per training light.
 
-    With L training lights the object's ``train_views`` are shared among L scans
-    (``ceil(train_views / L)`` each), each scan's views shifted by ``l / L`` of their spacing
-    (``view_phase``), so the lights' views lie between each other's.  ``mask_object``,
+    With L training lights the object has L training scans of ``train_views`` views each
+    (L x ``train_views`` training views), the l-th scan's views shifted by ``l / L`` of their
+    spacing (``view_phase``), so the lights' views lie between each other's.  (The first
+    light's scan is then the job of a one-light protocol: a run folder of nominal training
+    scans resumes with further lights added.)  ``mask_object``,
     ``keep_windows`` and ``view_phase`` enter a job only when on / non-zero (so the default
     jobs of one nominal training light, hence their run ids, are those of earlier versions)."""
     lights = tuple(train_lighting)
@@ -94,7 +96,7 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, wid
     for name in names:
         for split, s in SPLITS.items():
             for k, lighting in enumerate(lights if split == "train" else (test_lighting,)):
-                views = test_views if split == "test" else int(np.ceil(train_views / len(lights)))
+                views = test_views if split == "test" else train_views
                 jobs.append({"object_set": str(object_set), "object": name, "split": split,
                              "seed": seed + s["seed_offset"], "lighting": lighting, "views": views, "X_WC": X_WC,
                              "width": width, "height": height, "rate_hz": rate_hz,
@@ -142,9 +144,8 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
                           keep_windows=False, progress=True, **batch) -> dict:
     """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results.
 
-    ``train_lighting``: the lighting presets of the training scans (one scan each, the
-    object's ``train_views`` shared among them, see :func:`learning_jobs`); never the test
-    lighting.  ``keep_windows``: the scans also keep their warped windows (diagnostics).
+    ``train_lighting``: the lighting presets of the training scans (one scan of
+    ``train_views`` views each, see :func:`learning_jobs`); never the test lighting.  ``keep_windows``: the scans also keep their warped windows (diagnostics).
 
     ``mask_object``: the snapshots' windows keep only the segmented object's pixels
     (:class:`~av_drake.perception.gabor_jets.GaborParams`; off: the paper's window, every
