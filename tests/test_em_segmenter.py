@@ -250,3 +250,32 @@ def test_fill_holes_closes_what_the_arm_mask_cut_out_of_the_object(scene):
     filled = object_mask(post, EmParams(close_kernel_px=0, fill_holes=True))
     assert not plain[30, 40] and filled[30, 40]
     assert filled.sum() == 40 * 60 and not filled[5, 5]
+
+
+def test_a_missing_disparity_before_the_textured_backdrop_counts_against_the_background():
+    """A textureless object (no disparity) whose colour is close to the backdrop's: with
+    ``invalid_disparity_rate`` the missing disparity is evidence for the object."""
+    rng = np.random.default_rng(0)
+    bg = _background(rng)
+    om = _ellipse_mask()
+
+    def frame(obj):
+        img, disp = bg.copy(), np.full((H, W), 10.0, np.float32)
+        if obj:
+            img[om] = np.clip(bg[om] + [9.0, 0.0, -9.0], 0, 255)
+            disp[om] = 0.0  # the matcher finds nothing on the textureless face
+        img = np.clip(img + rng.normal(0.0, 2.0, img.shape), 0, 255).astype(np.uint8)
+        return img, disp + np.where(disp > 0, rng.normal(0.0, 0.3, disp.shape), 0.0).astype(np.float32)
+
+    frames = [frame(False) for _ in range(5)]
+    f, d = frame(True)
+    iou = {}
+    for q in (None, 0.3):
+        model = learn_background([x for x, _ in frames], [y for _, y in frames],
+                                 BackgroundParams(blur_sigma=0.0, invalid_disparity_rate=q))
+        m = segment(f, d, model, None, None, None, EmParams()).object_mask
+        iou[q] = (m & om).sum() / max((m | om).sum(), 1)
+    assert iou[None] < 0.7 and iou[0.3] > 0.85, iou
+    for bad in ({"invalid_disparity_rate": 1.0}, {"invalid_disparity_rate": 0.0}, {"invalid_disparity_floor": 0.5}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            BackgroundParams(**bad)

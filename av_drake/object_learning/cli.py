@@ -171,6 +171,9 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--train-lighting", nargs="+", default=["nominal"], metavar="PRESET",
                         help="lighting presets of the training scans, one scan of --train-views views each "
                              "(default: nominal)")
+    parser.add_argument("--invalid-disparity-rate", type=float, default=None, metavar="Q",
+                        help="the background model takes a missing disparity as evidence: the other processes "
+                             "give none with probability Q (default: off, no evidence; see background_model.py)")
     parser.add_argument("--keep-windows", action="store_true",
                         help="the scans also keep the warped snapshot windows (diagnostics, ~40 kB per view)")
     parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",
@@ -207,6 +210,7 @@ def learning_from_args(args) -> int:
                           height=args.height, rate_hz=args.rate, disparity=args.disparity, scan_sec=args.scan_sec,
                           test_lighting=args.test_lighting, mask_object=args.mask_object,
                           train_lighting=tuple(args.train_lighting), keep_windows=args.keep_windows,
+                          invalid_disparity_rate=args.invalid_disparity_rate,
                           **batch_options(args))
     print((Path(args.out) / "table.md").read_text())
     print(f"wall time: {time.perf_counter() - start:.1f} s")

@@ -63,8 +63,11 @@ def learning_job(params: dict, scans_dir) -> dict:
                                  width=p["width"], height=p["height"], rate_hz=p["rate_hz"])
     X_WC = RigidTransform(np.asarray(p["X_WC"], float))
     scans = Path(scans_dir)
+    from av_drake.perception.background_model import BackgroundParams
+
     lp = LearningParams(disparity=p["disparity"], gabor=GaborParams(mask_object=bool(p.get("mask_object", False))),
-                        keep_windows=bool(p.get("keep_windows", False)))
+                        keep_windows=bool(p.get("keep_windows", False)),
+                        background=BackgroundParams(invalid_disparity_rate=p.get("invalid_disparity_rate")))
     stem = scan_stem(p["object"], p["split"], p["lighting"])
     snaps = learn_scan(scenario, X_WC, num_views=p["views"], scan_sec=p["scan_sec"], params=lp,
                        work_dir=scans / stem, augment=p["split"] == "train",
@@ -81,7 +84,7 @@ def scan_stem(name: str, split: str, lighting: str) -> str:
 
 def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, width, height, rate_hz,
                   disparity, scan_sec, test_lighting="overhead", mask_object=False,
-                  train_lighting=("nominal",), keep_windows=False) -> list:
+                  train_lighting=("nominal",), keep_windows=False, invalid_disparity_rate=None) -> list:
     """One job per object and split, and per training light.
 
     With L training lights the object has L training scans of ``train_views`` views each
@@ -89,7 +92,9 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, wid
     spacing (``view_phase``), so the lights' views lie between each other's.  (The first
     light's scan is then the job of a one-light protocol: a run folder of nominal training
     scans resumes with further lights added.)  ``mask_object``,
-    ``keep_windows`` and ``view_phase`` enter a job only when on / non-zero (so the default
+    ``keep_windows``, ``invalid_disparity_rate`` (the background model's, see
+    :class:`~av_drake.perception.background_model.BackgroundParams`) and ``view_phase``
+    enter a job only when on / set / non-zero (so the default
     jobs of one nominal training light, hence their run ids, are those of earlier versions)."""
     lights = tuple(train_lighting)
     jobs = []
@@ -107,6 +112,8 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, wid
                     jobs[-1]["mask_object"] = True
                 if keep_windows:
                     jobs[-1]["keep_windows"] = True
+                if invalid_disparity_rate is not None:
+                    jobs[-1]["invalid_disparity_rate"] = float(invalid_disparity_rate)
     return jobs
 
 
@@ -141,7 +148,7 @@ def _hand_eye(out: Path, scenario: Scenario, seed: int):
 def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_views=104, test_views=552,
                           width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0,
                           test_lighting="overhead", mask_object=False, train_lighting=("nominal",),
-                          keep_windows=False, progress=True, **batch) -> dict:
+                          keep_windows=False, invalid_disparity_rate=None, progress=True, **batch) -> dict:
     """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results.
 
     ``train_lighting``: the lighting presets of the training scans (one scan of
@@ -176,7 +183,8 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
                          X_WC=X_WC.GetAsMatrix4().tolist(), width=width,
                          height=height, rate_hz=rate_hz, disparity=disparity, scan_sec=scan_sec,
                          test_lighting=test_lighting, mask_object=mask_object,
-                         train_lighting=train_lighting, keep_windows=keep_windows)
+                         train_lighting=train_lighting, keep_windows=keep_windows,
+                         invalid_disparity_rate=invalid_disparity_rate)
     job = functools.partial(learning_job, scans_dir=str((out / "scans").resolve()))
     lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, **batch)
     failed = [ln["run_id"] for ln in lines if ln.get("error")]

@@ -25,6 +25,18 @@ ratio to the outlier's.  The background's ratio is then
 disc's area and ``R_D`` the disparity range; pixels with no valid disparity (in the model or
 in the frame) get the disparity factor 1 (no evidence either way).
 
+Missing disparities (an option, not in the paper)
+-------------------------------------------------
+Eq. 10 assumes a disparity at every pixel; a stereo matcher gives none on textureless or
+half-occluded pixels.  With ``invalid_disparity_rate = q`` set, a missing disparity is a
+measurement outcome of its own: the background gives none at a pixel with probability
+``p_u`` (``invalid_disparity_floor`` where the background frames had a disparity, one minus
+it where they had none), every other process with probability ``q``.  The disparity factor
+of the background's ratio is then ``p_u / q`` for a missing disparity and
+``(1 - p_u) / (1 - q)`` times eq. 10's Gaussian ratio (or times 1 where the model has no
+mean) for a present one.  So a textureless object face before the textured backdrop (no
+disparity where the backdrop had one) is no longer explained by the backdrop's colour alone.
+
 Background with something moving
 --------------------------------
 A learner cannot tell a static object from background, but an object that moves while the
@@ -129,6 +141,10 @@ class BackgroundParams:
         A pixel whose standard deviation over the frames exceeds either is unstable.
     max_unstable_fraction : float
         More unstable pixels than this fraction: the frames are not of a static background.
+    invalid_disparity_rate : float or None
+        ``q`` of the module notes (None: a missing disparity is no evidence, factor 1).
+    invalid_disparity_floor : float
+        ``p_u`` where the background had a disparity (see the module notes).
     """
 
     blur_sigma: float = 2.0
@@ -139,8 +155,15 @@ class BackgroundParams:
     max_chroma_std: float = 0.08
     max_disparity_std: float = 3.0
     max_unstable_fraction: float = 0.01
+    invalid_disparity_rate: float | None = None
+    invalid_disparity_floor: float = 0.05
 
     def __post_init__(self):
+        q = self.invalid_disparity_rate
+        if q is not None and not (np.isfinite(q) and 0.0 < q < 1.0):
+            raise ValueError(f"invalid_disparity_rate must be in (0, 1) or None, got {q!r}")
+        if not 0.0 < self.invalid_disparity_floor < 0.5:
+            raise ValueError(f"invalid_disparity_floor must be in (0, 0.5), got {self.invalid_disparity_floor!r}")
         for name in ("chroma_std_floor", "disparity_sigma", "disparity_range", "max_chroma_std",
                      "max_disparity_std"):
             v = getattr(self, name)
@@ -236,7 +259,8 @@ class BackgroundModel:
             disp = np.asarray(disparity, np.float32)
             if disp.shape != self.shape:
                 raise ValueError(f"disparity is {disp.shape}, the background model {self.shape}")
-            invalid = ~(self.disparity_valid & (disp > 0.0) & (disp < np.inf))
+            measured = (disp > 0.0) & (disp < np.inf)
+            invalid = ~(self.disparity_valid & measured)
             z = disp - self.disparity_mean
             z *= np.float32(1.0 / self.params.disparity_sigma)
             z *= z
@@ -244,6 +268,11 @@ class BackgroundModel:
             dfac = np.exp(z, out=z)
             dfac *= self._dpeak
             np.copyto(dfac, np.float32(1.0), where=invalid)
+            q = self.params.invalid_disparity_rate
+            if q is not None:  # missing disparities as an outcome (module notes)
+                f = self.params.invalid_disparity_floor
+                p_u = np.where(self.disparity_valid, np.float32(f), np.float32(1.0 - f))
+                dfac *= np.where(measured, (1.0 - p_u) / np.float32(1.0 - q), p_u / np.float32(q))
             ratio *= dfac  # eq. 10
         return ratio
 
