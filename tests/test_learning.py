@@ -66,7 +66,7 @@ def test_short_learning_run_beats_chance_on_held_out_snapshots(protocol):
 def test_servo_runs_on_the_segmenters_centre_and_size(protocol):
     out, names, _ = protocol
     lines = [json.loads(x) for x in (out / "results.jsonl").read_text().splitlines()]
-    assert len(lines) == 2 * len(names)
+    assert len(lines) == 3 * len(names)  # two training lights, one test scan
     for line in lines:
         assert line["error"] is None
         # the EM found the object in every scanned frame and the servo, fed by it, centred it
@@ -268,8 +268,8 @@ def test_rates_by_view_kind_add_up(protocol):
 def test_training_lights_share_the_views_between_them_and_never_use_the_test_light():
     kw = dict(seed=3, train_views=104, test_views=20, X_WC=np.eye(4).tolist(), width=W, height=H, rate_hz=4.0,
               disparity="sgbm", scan_sec=6.0)
-    default = learning_protocol.learning_jobs("set.yaml", ["a", "b"], **kw)
-    # the default (one nominal training light) jobs are those of earlier versions: no new keys
+    default = learning_protocol.learning_jobs("set.yaml", ["a", "b"], train_lighting=("nominal",), **kw)
+    # the one-nominal-light jobs are those of earlier versions: no new keys
     assert [sorted(j) for j in default] == [sorted(default[0])] * 4
     assert "view_phase" not in default[0] and "keep_windows" not in default[0]
     jobs = learning_protocol.learning_jobs("set.yaml", ["a"], train_lighting=("nominal", "low", "grazing"), **kw)
@@ -278,7 +278,9 @@ def test_training_lights_share_the_views_between_them_and_never_use_the_test_lig
     assert [j["lighting"] for j in train] == ["nominal", "low", "grazing"]
     assert [j["views"] for j in train] == [104, 104, 104] and test[0]["views"] == 20
     # the first light's scan is the one-light protocol's job (a nominal run folder resumes)
-    assert train[0] == learning_protocol.learning_jobs("set.yaml", ["a"], **kw)[0]
+    assert train[0] == learning_protocol.learning_jobs("set.yaml", ["a"], train_lighting=("nominal",), **kw)[0]
+    assert [j["lighting"] for j in learning_protocol.learning_jobs("set.yaml", ["a"], **kw)] == [
+        "nominal", "low", "overhead"]
     assert [j.get("view_phase", 0.0) for j in train] == pytest.approx([0.0, 1 / 3, 2 / 3])
     assert {j["seed"] for j in train} == {3} and test[0]["seed"] == 4 and test[0]["lighting"] == "overhead"
     assert [learning_protocol.scan_stem("a", j["split"], j["lighting"]) for j in jobs] == [

@@ -168,9 +168,9 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scan-sec", type=float, default=60.0, help="length of each scan after centring (s)")
     parser.add_argument("--test-lighting", default="overhead",
                         help="lighting preset of the test scans (default overhead; never a training light)")
-    parser.add_argument("--train-lighting", nargs="+", default=["nominal"], metavar="PRESET",
+    parser.add_argument("--train-lighting", nargs="+", default=["nominal", "low"], metavar="PRESET",
                         help="lighting presets of the training scans, one scan of --train-views views each "
-                             "(default: nominal)")
+                             "(default: nominal low)")
     parser.add_argument("--invalid-disparity-rate", type=float, default=None, metavar="Q",
                         help="the background model takes a missing disparity as evidence: the other processes "
                              "give none with probability Q (default: off, no evidence; see background_model.py)")

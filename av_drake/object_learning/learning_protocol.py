@@ -3,8 +3,9 @@
 For every object of a set two scans are made, each a batch job (:func:`learning_job`, one
 JSON line in ``results.jsonl`` and the snapshots' features in ``scans/<object>_<split>.npz``):
 
-* ``train``: grasp seed ``seed``, lighting ``nominal``, ``train_views`` snapshots (the
-  paper's 1456 / 14 = 104);
+* ``train``: grasp seed ``seed``, one scan per training light (``TRAIN_LIGHTING``, default
+  ``nominal`` and ``low``; never the test light), ``train_views`` snapshots each (the
+  paper's 1456 / 14 = 104 per object from one light);
 * ``test``: another grasp (seed ``seed + 1``: another in-hand pose) under another lighting
   (``overhead``), ``test_views`` snapshots (the paper's 7728 / 14 = 552).
 
@@ -42,6 +43,11 @@ PAPER_ROWS = {"full library": 94.6, "detected by colour": 94.2, "detected by man
 ROWS = {"label_image": "views segmented with the label image (stand-in: known colour)",
         "em": "views segmented by manipulation (EM segmenter)"}
 SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}
+#: The training scans' default lights (never the test light, ``overhead``): the nominal
+#: light and ``low`` (a darker camera light, a weak fill).  Measured on four objects of the
+#: distinct set (README): nominal + low beat nominal alone and nominal + low + grazing (under
+#: the grazing light the EM segmentation fails on most views).
+TRAIN_LIGHTING = ("nominal", "low")
 
 
 def learning_scenario(object_set: str, name: str, *, seed: int, lighting: str, width: int, height: int,
@@ -84,7 +90,7 @@ def scan_stem(name: str, split: str, lighting: str) -> str:
 
 def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, width, height, rate_hz,
                   disparity, scan_sec, test_lighting="overhead", mask_object=False,
-                  train_lighting=("nominal",), keep_windows=False, invalid_disparity_rate=None) -> list:
+                  train_lighting=TRAIN_LIGHTING, keep_windows=False, invalid_disparity_rate=None) -> list:
     """One job per object and split, and per training light.
 
     With L training lights the object has L training scans of ``train_views`` views each
@@ -147,7 +153,7 @@ def _hand_eye(out: Path, scenario: Scenario, seed: int):
 
 def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_views=104, test_views=552,
                           width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0,
-                          test_lighting="overhead", mask_object=False, train_lighting=("nominal",),
+                          test_lighting="overhead", mask_object=False, train_lighting=TRAIN_LIGHTING,
                           keep_windows=False, invalid_disparity_rate=None, progress=True, **batch) -> dict:
     """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results.
 
