@@ -11,8 +11,9 @@ Neither paper does this; it is what their two halves ask for (issue #12):
    learns the background and its hand, grasps the object, centres and scans it in front of
    its fixed camera, takes EM-segmented snapshots and describes them by Gabor jets; a
    Gabor-jet SVM is trained on the snapshots of all objects.  This is
-   ``av-drake experiments learning`` (``run_learning_protocol``): a training scan and a
-   held-out test scan (another grasp, another light) per object, so the classifier's
+   ``av-drake experiments learning`` (``run_learning_protocol``): a training scan under
+   each training light (default ``nominal`` and ``low``) and a held-out test scan (another
+   grasp, another light) per object, so the classifier's
    learning accuracy is known.  Its model folder is ``learning/classifier_em``.
 2. **Recognition** (Calli et al. 2018, the first paper): one active-recognition run per
    learned object on the UR5 station, the object on the platform at a seeded angle, the
