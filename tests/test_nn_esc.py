@@ -380,3 +380,49 @@ def test_noise_above_delta_skips_the_middle_directions_and_the_filtered_scaled_f
     scale = 0.08 / (3 * 0.3 * filtered_noise_ratio(a))
     fixed = _direction_shares(0.5, scale)
     assert fixed[1] + fixed[2] > 0.3
+
+
+# -- restart_mode "keep" (issue #13 round 2) ------------------------------------------------
+def _in_second_direction(params):
+    core = NnEscCore(params, period_sec=H)
+    core.step(1.0)
+    u = core.step(1.0 - 0.5 * (params.delta1 + params.delta2))  # delta1 <= e < delta2
+    np.testing.assert_array_equal(u, [U, 0.0])
+    return core
+
+
+def test_restart_keep_keeps_the_direction_and_restarts_only_the_reference():
+    keep = _in_second_direction(NnEscParams(restart_mode="keep"))
+    keep.step(1.0 - P.Delta - 0.01)  # a W cycle starts (fourth direction)
+    assert keep.cycles == 1
+    h = keep.switch_states
+    keep.reset()
+    assert not keep.initialized
+    u = keep.step(0.2)
+    np.testing.assert_array_equal(u, [0.0, U])  # still the fourth direction, not (-U, 0)
+    assert keep.switch_states == h and keep.f_p == 0.2 and keep.f_w == 0.0 and keep.cycles == 0
+    # The default goes back to the first direction.
+    initial = _in_second_direction(P)
+    initial.reset()
+    np.testing.assert_array_equal(initial.step(0.2), [-U, 0.0])
+    # A restart before the first measurement is a plain initialisation in both modes.
+    fresh = NnEscCore(NnEscParams(restart_mode="keep"), period_sec=H)
+    fresh.reset()
+    np.testing.assert_array_equal(fresh.step(0.3), [-U, 0.0])
+
+
+def test_leaf_system_restart_keep_uses_the_mode():
+    for mode, expected in (("keep", [U, 0.0]), ("initial", [-U, 0.0])):
+        params = NnEscParams(restart_mode=mode)
+        dut = NnEsc(params, period_sec=H)
+        context = dut.CreateDefaultContext()
+        context.SetDiscreteState(_in_second_direction(params).pack())
+        dut.GetInputPort("objective").FixValue(context, [0.3])
+        dut.GetInputPort("restart").FixValue(context, [1.0])
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value())
+        np.testing.assert_array_equal(dut.GetOutputPort("velocity").Eval(context), expected)
+
+
+def test_restart_mode_is_checked():
+    with pytest.raises(ValueError, match="restart_mode"):
+        NnEscParams(restart_mode="random")

@@ -283,3 +283,48 @@ def test_leaf_system_filters_f_g_and_restarts_the_filter():
     assert got == pytest.approx(expected)
     # Without the restart the jump at sample 4 is smoothed.
     assert _filtered_objective(samples)[4] == pytest.approx(expected[3] + gain * (2.0 - expected[3]))
+
+
+# -- eq. 16 as the paper words it (issue #13 round 2) -----------------------------------------
+def test_time_since_improvement_with_a_noise_threshold():
+    from av_drake.control.objective import time_since_improvement_step as step
+
+    x = step(np.zeros(3), 0.5, 0.1, threshold=0.2)
+    x = step(x, 0.69, 0.1, threshold=0.2)  # a rise within the noise: no new maximum
+    assert x[1] == 0.5 and x[2] == pytest.approx(0.1)
+    x = step(x, 0.71, 0.1, threshold=0.2)  # beats the best by more than the threshold
+    assert x[1] == 0.71 and x[2] == 0.0
+    assert step(x, 0.72, 0.1)[2] == 0.0  # without a threshold any rise counts
+
+
+def test_time_barrier_for_arc_rule():
+    from av_drake.control.objective import time_barrier_for_arc
+
+    tau_o, mu_o = time_barrier_for_arc(0.18, 0.02, 1.0 / 7.0, 0.17)
+    assert tau_o == pytest.approx(9.0)
+    drop = time_barrier(0.0, tau_o, mu_o) - time_barrier(tau_o - 1.0 / 7.0, tau_o, mu_o)
+    assert drop == pytest.approx(0.17)
+    with pytest.raises(ValueError, match="speed"):
+        time_barrier_for_arc(0.18, 0.0, 0.1, 0.17)
+    with pytest.raises(ValueError, match="less than two samples"):
+        time_barrier_for_arc(0.001, 0.02, 0.1, 0.17)
+    with pytest.raises(ValueError, match="improvement_threshold"):
+        ObjectiveParams(improvement_threshold=-0.1)
+
+
+def test_leaf_system_reset_on_cycle_forgets_the_maximum_when_the_cycle_changes():
+    assert not ObjectiveValue(ObjectiveParams(), 0.1).HasInputPort("cycles")
+    params = ObjectiveParams(reset_on_cycle=True, improvement_threshold=0.05)
+    dut = ObjectiveValue(params, period_sec=0.1)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("f_g").FixValue(context, [0.6])
+    cycles = dut.GetInputPort("cycles")
+
+    def update(n_cycles):
+        cycles.FixValue(context, [n_cycles])
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value())
+        return context.get_discrete_state(0).get_value()[2]
+
+    assert [update(0.0) for _ in range(4)] == pytest.approx([0.0, 0.1, 0.2, 0.3])
+    assert update(1.0) == 0.0  # a new NN-ESC cycle: the maximum of the old one is forgotten
+    assert update(1.0) == pytest.approx(0.1)

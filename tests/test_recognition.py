@@ -312,3 +312,34 @@ def test_noise_scale_with_the_fg_filter_uses_the_filtered_noise():
     # A baseline sees neither the filter nor its scale; "margin" is never scaled.
     assert loop_fg_scale(dc.replace(p, optimizer="random_walk"), model) == pytest.approx(raw)
     assert loop_fg_scale(dc.replace(p, fg_scale="margin"), model) == 1.0
+
+
+def test_time_arc_sets_eq16_per_cycle_for_the_nn_esc_only():
+    from types import SimpleNamespace
+
+    from av_drake.recognition.loop import loop_objective_params
+
+    model = SimpleNamespace(metadata={"fg_noise": {"std_median": 0.2}})
+    p = rec.RecognitionParams(nn_esc_time_arc_deg=30.0)
+    o = loop_objective_params(p, model)
+    assert o.reset_on_cycle and o.improvement_threshold == pytest.approx(3 * 0.2)  # margin units
+    assert o.tau_o == pytest.approx(0.35 * math.radians(30.0) / 0.02)
+    assert o.mu_o * math.log(o.tau_o * 7.0) == pytest.approx(p.nn_esc.Delta)
+    # With the noise scale the threshold is delta_1 (3 noise stds of the scaled f_g).
+    assert loop_objective_params(dc.replace(p, fg_scale="noise"), model).improvement_threshold == pytest.approx(0.08)
+    for optimizer in rec.OPTIMIZERS[1:]:  # the baselines keep the default eq. 16
+        b = loop_objective_params(dc.replace(p, optimizer=optimizer), model)
+        assert not b.reset_on_cycle and b.improvement_threshold == 0.0 and b.tau_o == 20.0
+    with pytest.raises(ValueError, match="needs the model"):
+        loop_objective_params(p)
+    with pytest.raises(ValueError, match="nn_esc_time_arc_deg"):
+        rec.RecognitionParams(nn_esc_time_arc_deg=-5.0)
+
+
+def test_run_options_reach_the_params():
+    from av_drake.recognition.protocol import recognition_params
+
+    p = recognition_params("nn_esc", run_options={"restart_mode": "keep", "nn_esc_time_arc_deg": 30.0})
+    assert p.nn_esc.restart_mode == "keep" and p.nn_esc_time_arc_deg == 30.0
+    with pytest.raises(ValueError, match="restart_mode"):
+        recognition_params("nn_esc", run_options={"restart_mode": "sideways"})

@@ -89,6 +89,7 @@ state: the previous velocity is returned and ``invalid_samples`` is incremented.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -99,6 +100,7 @@ __all__ = [
     "GRASPING",
     "OUTPUT_FORMS",
     "RECOGNITION",
+    "RESTART_MODES",
     "STATE_SIZE",
     "NnEsc",
     "NnEscCore",
@@ -123,6 +125,11 @@ STATE_SIZE = 10
 
 #: The readings of eq. 8 (see the module docstring): the default first.
 OUTPUT_FORMS = ("nested", "paper")
+#: What a restart keeps (see ``NnEscParams.restart_mode``): the default first.
+RESTART_MODES = ("initial", "keep")
+# _INIT value of a restart that keeps the switches: re-initialise f_p, f_w and the cycle
+# count with the next valid measurement, keep h_1..h_3 and the velocity.
+_INIT_KEEP = -1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -149,6 +156,14 @@ class NnEscParams:
         How eq. 8 combines the switches (see the module docstring): ``"nested"`` (the
         default, the form every committed result was made with) keeps the speed at U;
         ``"paper"`` is the printed sum u = (u_1 + u_2, u_2 + u_3).
+    restart_mode : {"initial", "keep"}
+        What a restart (the ``restart`` input; the recognition supervisor's class change)
+        does. ``"initial"`` (the default, the form every committed result was made with):
+        the next valid measurement re-initialises everything, so the output returns to the
+        first direction (-U, 0) (eq. 9). ``"keep"``: only the reference restarts (f_p = f,
+        W switch off, ``cycles`` 0); the switches h_1..h_3 and so the current search
+        direction are kept, so a class change does not send the search back into the
+        same first direction every time.
     """
 
     U: float = 0.02
@@ -159,8 +174,11 @@ class NnEscParams:
     M: float = 0.2
     W: float = 0.5
     output_form: str = "nested"
+    restart_mode: str = "initial"
 
     def __post_init__(self):
+        if self.restart_mode not in RESTART_MODES:
+            raise ValueError(f"NnEscParams.restart_mode must be one of {RESTART_MODES}, got {self.restart_mode!r}")
         if self.output_form not in OUTPUT_FORMS:
             raise ValueError(f"NnEscParams.output_form must be one of {OUTPUT_FORMS}, got {self.output_form!r}")
         for name in ("U", "delta1", "delta2", "delta3", "Delta", "M", "W"):
@@ -255,6 +273,14 @@ def step_state(params: NnEscParams, period_sec: float, x: np.ndarray, f: float) 
         x_next[_INVALID] += 1.0
         return x_next
     p = params
+    if x[_INIT] == _INIT_KEEP:
+        # Restart keeping the switches: only the reference restarts (restart_mode "keep").
+        x_next[_INIT] = 1.0
+        x_next[_FP] = f
+        x_next[_FW] = 0.0
+        x_next[_UX], x_next[_UY] = switch_output(x[_H1], x[_H2], x[_H3], p.U, p.output_form)
+        x_next[_CYCLES] = 0.0
+        return x_next
     if x[_INIT] < 0.5:
         # Initialisation with the first measurement: f_r = f_p = f, switches (-U, 0, 0).
         x_next[_INIT] = 1.0
@@ -328,7 +354,7 @@ class NnEscCore:
         Same as a ``restart`` of the LeafSystem: ``cycles`` returns to 0, while the
         diagnostic ``invalid_samples`` counter is kept.
         """
-        self._x = restart_state(self._x)
+        self._x = restart_state(self._x, self._params.restart_mode)
 
     # -- flat-state interface shared with the LeafSystem ------------------------------------
     def step_state(self, x: np.ndarray, f: float) -> np.ndarray:
@@ -390,10 +416,21 @@ class NnEscCore:
         return int(self._x[_INVALID])
 
 
-def restart_state(x: np.ndarray) -> np.ndarray:
-    """State after a restart: uninitialised, keeping only the invalid-sample count."""
+def restart_state(x: np.ndarray, mode: str = "initial") -> np.ndarray:
+    """State after a restart (``NnEscParams.restart_mode``).
+
+    ``"initial"``: uninitialised, keeping only the invalid-sample count. ``"keep"``: the same
+    but keeping the switch states h_1..h_3 and the held velocity too (if the optimizer was
+    initialised; else as ``"initial"``); the next valid measurement restarts the reference
+    f_p = f with the W switch off and ``cycles`` 0.
+    """
+    if mode not in RESTART_MODES:
+        raise ValueError(f"restart mode must be one of {RESTART_MODES}, got {mode!r}")
     x_next = initial_state()
     x_next[_INVALID] = x[_INVALID]
+    if mode == "keep" and x[_INIT] != 0.0:
+        x_next[_INIT] = _INIT_KEEP
+        x_next[_H1:_UY + 1] = x[_H1:_UY + 1]
     return x_next
 
 
@@ -417,7 +454,8 @@ class NnEsc(SteppedOptimizerSystem):
     update at t_k they reflect the measurement at t_k and are held until t_k+1 (before the
     first update the velocity is zero). ``restart`` (size 1, optional: unconnected means no
     restart): a value > 0.5 at an update re-initialises the optimizer with that update's
-    measurement (first output (-U, 0) again, ``cycles`` back to 0).
+    measurement (first output (-U, 0) again, ``cycles`` back to 0; with
+    ``params.restart_mode == "keep"`` only the reference and ``cycles``, the direction is kept).
 
     Parameters
     ----------
@@ -429,5 +467,5 @@ class NnEsc(SteppedOptimizerSystem):
         if not isinstance(params, NnEscParams):
             raise ValueError(f"params must be an NnEscParams, got {params!r}")
         super().__init__(params=params, period_sec=_check_period(period_sec), x0=initial_state(),
-                         step=step_state, restart=restart_state,
+                         step=step_state, restart=functools.partial(restart_state, mode=params.restart_mode),
                          velocity_slice=slice(_UX, _UY + 1), cycles_index=_CYCLES)

@@ -67,8 +67,12 @@ Against the paper (Calli et al. 2018, eqs. 14-16, text in ``shared/papers/``)
 * Eq. 16: the paper's tau_p is "the elapsed time since the maximum value of f_g is measured
   in the current state of the optimizer". Here "the current state" is read as "since the
   optimizer last (re)started" (the ``restart`` input, driven by the recognition supervisor
-  when the best class changes); tau_p is not reset when the NN-ESC changes direction or
-  starts a W-switch cycle. Past tau_o the term is floored at ``BARRIER_FLOOR``.
+  when the best class changes); by default tau_p is not reset when the NN-ESC changes
+  direction or starts a W-switch cycle, and any rise of f_g is a new maximum. Options closer
+  to the paper's words (issue #13): ``reset_on_cycle`` (the maximum belongs to the NN-ESC's
+  current W-switch cycle), ``improvement_threshold`` (a new maximum must beat the old by more
+  than the noise) and :func:`~av_drake.control.time_barrier.time_barrier_for_arc` (tau_o the
+  time to travel a stated arc). Past tau_o the term is floored at ``BARRIER_FLOOR``.
 
 The f_g filter (an option; off by default)
 ------------------------------------------
@@ -110,6 +114,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from av_drake.control.fg_filter import fg_filter_gain, filter_fg_step, filtered_noise_ratio
 from av_drake.control.nn_esc import NnEscParams
+from av_drake.control.time_barrier import (
+    BARRIER_FLOOR, time_barrier, time_barrier_for_arc, time_since_improvement_step)
 
 __all__ = [
     "BARRIER_FLOOR",
@@ -126,12 +132,10 @@ __all__ = [
     "filter_fg_step",
     "filtered_noise_ratio",
     "time_barrier",
+    "time_barrier_for_arc",
     "time_since_improvement_step",
     "workspace_barrier",
 ]
-
-BARRIER_FLOOR = -10.0
-
 
 @dataclasses.dataclass(frozen=True)
 class WorkspaceBound:
@@ -169,13 +173,6 @@ def interval_bounds(lo: float, hi: float, name: str = "") -> tuple[WorkspaceBoun
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise ValueError(f"interval_bounds needs finite lo < hi, got lo={lo!r}, hi={hi!r}")
     return WorkspaceBound(lo, "lower", f"{name}_lo"), WorkspaceBound(hi, "upper", f"{name}_hi")
-
-
-def _log_term(weight: float, margin: float) -> float:
-    """weight * ln(margin), BARRIER_FLOOR at or past the bound, never below the floor (eq. 16)."""
-    if not math.isfinite(margin) or margin <= 0.0:
-        return BARRIER_FLOOR
-    return max(weight * math.log(margin), BARRIER_FLOOR)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -316,37 +313,6 @@ def workspace_barrier(values: Sequence[float], bounds: Sequence[WorkspaceBound],
     return float(sum(barrier_term(b.margin(v), shape) for b, v in zip(bounds, values)))
 
 
-def time_barrier(tau_p: float, tau_o: float, mu_o: float) -> float:
-    """Eq. 16: f_o = mu_o * ln(tau_o - tau_p), BARRIER_FLOOR once tau_p >= tau_o."""
-    return _log_term(mu_o, tau_o - tau_p)
-
-
-def time_since_improvement_step(state: np.ndarray, f_g: float, period_sec: float) -> np.ndarray:
-    """Advance the (initialized, best f_g, tau_p) state by one sample of f_g.
-
-    A new maximum of f_g (or the first sample) sets tau_p = 0; otherwise tau_p grows by
-    ``period_sec``. A non-finite f_g is no measurement of the maximum, so only time advances
-    (once initialised).
-
-    Parameters
-    ----------
-    state : (3,) float array
-        [initialized (0/1), best f_g so far, tau_p (s)].
-    f_g : float
-    period_sec : float
-
-    Returns
-    -------
-    (3,) float array, the next state.
-    """
-    initialized, best, tau_p = float(state[0]), float(state[1]), float(state[2])
-    if math.isfinite(f_g) and (initialized < 0.5 or f_g > best):
-        return np.array([1.0, f_g, 0.0])
-    if initialized < 0.5:
-        return np.array([0.0, 0.0, 0.0])
-    return np.array([1.0, best, tau_p + period_sec])
-
-
 @dataclasses.dataclass(frozen=True)
 class ObjectiveParams:
     """Weights and horizon of the barriers (see module docstring for the choice).
@@ -367,6 +333,14 @@ class ObjectiveParams:
         Time constant (s) of a first-order low-pass filter on f_g before eq. 14
         (:func:`filter_fg_step`, see *The f_g filter* in the module docstring); 0 (the
         default, the paper's eq. 14): f_g enters unfiltered.
+    improvement_threshold : float
+        Eq. 16 under noise (>= 0, objective units): a sample of f_g is a new maximum (tau_p
+        back to 0) only when it exceeds the best by more than this; 0 (the default): any rise.
+    reset_on_cycle : bool
+        Eq. 16's "maximum ... in the current state of the optimizer" read as the optimizer's
+        current cycle: with True the system has a ``cycles`` input (the NN-ESC's W-switch
+        cycle count) and a change of it forgets the best f_g, as a restart does. Default
+        False: only a restart does.
     """
 
     barrier: BarrierShape | None = None
@@ -374,6 +348,8 @@ class ObjectiveParams:
     tau_o: float = 20.0
     bounds: tuple = ()
     fg_time_constant: float = 0.0
+    improvement_threshold: float = 0.0
+    reset_on_cycle: bool = False
 
     def __post_init__(self):
         if self.barrier is not None and not isinstance(self.barrier, BarrierShape):
@@ -385,6 +361,11 @@ class ObjectiveParams:
         t = self.fg_time_constant
         if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
             raise ValueError(f"ObjectiveParams.fg_time_constant must be finite and >= 0, got {t!r}")
+        t = self.improvement_threshold
+        if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
+            raise ValueError(f"ObjectiveParams.improvement_threshold must be finite and >= 0, got {t!r}")
+        if not isinstance(self.reset_on_cycle, bool):
+            raise ValueError(f"ObjectiveParams.reset_on_cycle must be a bool, got {self.reset_on_cycle!r}")
         for b in self.bounds:
             if not isinstance(b, WorkspaceBound):
                 raise ValueError(f"ObjectiveParams.bounds must hold WorkspaceBound, got {b!r}")
@@ -413,6 +394,7 @@ class ObjectiveValue(LeafSystem):
         - f_g
         - workspace (only if params.bounds is not empty)
         - restart (optional)
+        - cycles (only if params.reset_on_cycle)
         output_ports:
         - objective
         - f_s
@@ -421,7 +403,9 @@ class ObjectiveValue(LeafSystem):
     ``f_g`` (size 1) is the success value; ``workspace`` (size ``len(params.bounds)``) the
     bounded values, entry n for bound n; ``restart`` (size 1, optional, unconnected = never):
     > 0.5 at an update forgets the best f_g so tau_p restarts from 0 (connect it to the same
-    signal as the NN-ESC's restart). The time-since-improvement state [initialized, best f_g,
+    signal as the NN-ESC's restart); ``cycles`` (size 1, with ``params.reset_on_cycle``): the
+    optimizer's cycle count, whose change at an update forgets the best f_g too (connect the
+    NN-ESC's ``cycles`` output). The time-since-improvement state [initialized, best f_g,
     tau_p] is discrete state updated every ``period_sec`` from t = 0. The outputs are direct
     feedthrough of f_g and the workspace values plus f_o from the state, so the objective at
     t_k uses tau_p as of before the update at t_k. A non-finite f_g passes through to
@@ -443,8 +427,10 @@ class ObjectiveValue(LeafSystem):
             self.DeclareVectorInputPort(name="workspace", size=n) if n > 0 else None
         )
         self._restart = self.DeclareVectorInputPort(name="restart", size=1)
-        # [initialized, best f_g, tau_p] of the time barrier, then [initialized, filtered f_g].
-        self._state_index = self.DeclareDiscreteState(np.zeros(5))
+        self._cycles = self.DeclareVectorInputPort(name="cycles", size=1) if params.reset_on_cycle else None
+        # [initialized, best f_g, tau_p] of the time barrier, then [initialized, filtered f_g],
+        # then the optimizer's cycle count at the last update (NaN: none yet).
+        self._state_index = self.DeclareDiscreteState(np.array([0.0, 0.0, 0.0, 0.0, 0.0, np.nan]))
         self._gain = fg_filter_gain(params.fg_time_constant, self._period)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._period, offset_sec=0.0, update=self._update
@@ -478,12 +464,16 @@ class ObjectiveValue(LeafSystem):
         return filter_fg_step(state, float(self._f_g.Eval(context)[0]), self._gain)
 
     def _update(self, context, discrete_state) -> None:
-        state = context.get_discrete_state(self._state_index).get_value()[0:3]
-        if self._restarting(context):
+        full = context.get_discrete_state(self._state_index).get_value()
+        state = full[0:3]
+        cycles = float(self._cycles.Eval(context)[0]) if self._cycles is not None else np.nan
+        new_cycle = math.isfinite(full[5]) and math.isfinite(cycles) and cycles != full[5]
+        if self._restarting(context) or new_cycle:
             state = np.zeros(3)
         f_g, filter_state = self._filtered_f_g(context)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(np.concatenate([
-            time_since_improvement_step(state, f_g, self._period), filter_state]))
+            time_since_improvement_step(state, f_g, self._period, self._params.improvement_threshold),
+            filter_state, [cycles]]))
 
     def _calc_objective(self, context, output: BasicVector) -> None:
         f, _, _ = objective_value(

@@ -51,6 +51,13 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--fg-filter", type=float, default=0.0, metavar="SEC",
                         help="NN-ESC only: time constant (s) of a first-order low-pass filter on f_g before "
                              "the objective (default 0: unfiltered, the paper's eq. 14)")
+    parser.add_argument("--restart-mode", default="initial",
+                        help="NN-ESC only: what a restart (best class changed) does: initial (default: back to "
+                             "the first direction, eq. 9) or keep (only the reference restarts, the direction is kept)")
+    parser.add_argument("--time-arc", type=float, default=0.0, metavar="DEG",
+                        help="NN-ESC only: eq. 16 as the paper words it (maximum and tau_p per NN-ESC cycle, a new "
+                             "maximum must beat the old by 3 noise stds, tau_o = time to travel DEG of the viewsphere); "
+                             "default 0: off")
     from av_drake.recognition.model_cache import TrainingOptions
 
     d = TrainingOptions()
@@ -66,6 +73,12 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--noise-frames", type=int, default=d.noise_frames,
                         help="jittered frames per held-out view for the cached recognizer's f_g noise "
                              f"estimate (default {d.noise_frames}; 0: none)")
+
+
+def run_options_of(args) -> dict:
+    """The protocol's run options (``RUN_OPTIONS``) of the parsed options."""
+    return dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter,
+                restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc)
 
 
 def training_options(args):
@@ -104,8 +117,7 @@ def run_from_args(args) -> dict:
                         lighting=args.lighting, seed=args.seed)
     validate_scenario(scenario)
     params = recognition_params(args.optimizer, args.recognizer, args.duration,
-                                dict(fg_scale=args.fg_scale, output_form=args.eq8,
-                                     nn_esc_fg_filter_sec=args.fg_filter))
+                                run_options_of(args))
     model_dir = check_model_dir(params.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
@@ -154,7 +166,7 @@ def protocol_from_args(args) -> int:
     if args.report_only:
         print(write_report(args.out))
         return 0
-    run_options = dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter)
+    run_options = run_options_of(args)
     recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
     model_dir = check_model_dir(args.recognizer, args.model)
     options = training_options(args)

@@ -29,11 +29,11 @@ from pydrake.systems.primitives import Gain
 from av_drake.control.baselines import Passive, RandomWalk, ViewpointSweep, sweep_viewpoints
 from av_drake.control.nn_esc import NnEsc, NnEscParams
 from av_drake.control.objective import (
-    ObjectiveParams, barrier_for_nn_esc, fg_filter_gain, filtered_noise_ratio)
+    ObjectiveParams, barrier_for_nn_esc, fg_filter_gain, filtered_noise_ratio, time_barrier_for_arc)
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
-from av_drake.recognition.fg_noise import FG_SCALES, fg_scale
+from av_drake.recognition.fg_noise import FG_SCALES, NOISE_MULTIPLE, fg_scale, model_noise_std
 from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
 from av_drake.station import MakeStation, Scenario
 
@@ -63,6 +63,10 @@ class RecognitionParams:
     :func:`~av_drake.recognition.fg_noise.fg_scale` of the model's own f_g noise estimate
     (delta_1 = 3 noise standard deviations; the model must have been trained with
     ``--noise-frames``). The logged ``f_g`` column is then the scaled value.
+    ``nn_esc_time_arc_deg`` (NN-ESC only; 0, the default: off): eq. 16 as the paper words it
+    (:func:`loop_objective_params`): the maximum of f_g and tau_p belong to the NN-ESC's
+    current cycle, a new maximum must beat the old by three noise standard deviations, and
+    the horizon tau_o is the time to travel this arc of the viewsphere at ``speed``.
     """
 
     optimizer: str = "nn_esc"
@@ -82,6 +86,7 @@ class RecognitionParams:
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
     fg_scale: str = "margin"
     nn_esc_fg_filter_sec: float = 0.0
+    nn_esc_time_arc_deg: float = 0.0
 
     def __post_init__(self):
         if self.fg_scale not in FG_SCALES:
@@ -92,6 +97,9 @@ class RecognitionParams:
         t = self.nn_esc_fg_filter_sec
         if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
             raise ValueError(f"RecognitionParams.nn_esc_fg_filter_sec must be finite and >= 0, got {t!r}")
+        a = self.nn_esc_time_arc_deg
+        if not (isinstance(a, (int, float)) and math.isfinite(a) and 0 <= a < 360):
+            raise ValueError(f"RecognitionParams.nn_esc_time_arc_deg must be in [0, 360), got {a!r}")
         for name in ("duration_sec", "loop_hz", "motion_hz", "radius", "speed"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -291,7 +299,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         joint_velocity_command=station.GetInputPort(f"{robot}.velocity_command"),
         center=station.object_center, radius=params.radius, initial_azimuth=az0, initial_elevation=el0,
         elevation_limits=el_limits, azimuth_half_range=az_half,
-        make_objective=objective_factory(loop_objective_params(params), period),
+        make_objective=objective_factory(loop_objective_params(params, model), period),
         # The optimizers' first direction is fixed (-U, 0): rotate it by a seeded angle.
         # The sweep heads for its viewpoints itself.
         heading=None if params.optimizer == "viewpoint_sweep" else initial_heading(scenario.seed),
@@ -307,6 +315,8 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     builder.Connect(f_g, objective.GetInputPort("f_g"))
     builder.Connect(supervisor.GetOutputPort("restart"), objective.GetInputPort("restart"))
     builder.Connect(supervisor.GetOutputPort("restart"), optimizer.GetInputPort("restart"))
+    if objective.HasInputPort("cycles"):  # eq. 16 per cycle (nn_esc_time_arc_deg)
+        builder.Connect(optimizer.GetOutputPort("cycles"), objective.GetInputPort("cycles"))
 
     signals = builder.AddSystem(RunSignals(num_classes=len(names), true_class=true_class))
     signals.set_name("run_signals")
@@ -331,21 +341,45 @@ def loop_fg_scale(params: RecognitionParams, model) -> float:
     filtered noise, the model's estimate times :func:`~av_drake.control.objective.filtered_noise_ratio`
     (white noise through the filter), so the factor is divided by that ratio."""
     scale = fg_scale(model, params.fg_scale, params.nn_esc.delta1)
-    tau = loop_objective_params(params).fg_time_constant
+    nn_filter = params.optimizer == "nn_esc" and params.nn_esc_fg_filter_sec > 0
+    tau = params.nn_esc_fg_filter_sec if nn_filter else params.objective.fg_time_constant
     if params.fg_scale == "noise" and tau > 0:
         scale /= filtered_noise_ratio(fg_filter_gain(tau, 1.0 / params.loop_hz))
     return scale
 
 
-def loop_objective_params(params: RecognitionParams) -> ObjectiveParams:
+def loop_objective_params(params: RecognitionParams, model=None) -> ObjectiveParams:
     """``params.objective`` with its workspace barrier derived from the run's NN-ESC, speed and
-    camera rate when not given (the same barrier for every optimizer: one objective)."""
+    camera rate when not given (the same barrier for every optimizer: one objective).
+
+    NN-ESC only: ``nn_esc_fg_filter_sec`` sets the f_g filter; ``nn_esc_time_arc_deg`` > 0 sets
+    eq. 16 as the paper words it ("the maximum value of f_g ... in the current state of the
+    optimizer"): the best f_g is forgotten at every new W-switch cycle of the NN-ESC
+    (``reset_on_cycle``) as at a restart; a new maximum must exceed the best by
+    ``NOISE_MULTIPLE`` standard deviations of the f_g noise the objective sees (the model's
+    own estimate, times the f_g scale and the filter's noise ratio; needs ``model``); and
+    (tau_o, mu_o) = :func:`~av_drake.control.objective.time_barrier_for_arc` of that arc on the
+    viewsphere at the run's speed, f_o falling by the NN-ESC's Delta one sample before tau_o.
+    """
     objective = params.objective
-    if params.optimizer == "nn_esc" and params.nn_esc_fg_filter_sec > 0:
+    nn = params.optimizer == "nn_esc"
+    period = 1.0 / params.loop_hz
+    if nn and params.nn_esc_fg_filter_sec > 0:
         objective = dc.replace(objective, fg_time_constant=params.nn_esc_fg_filter_sec)
+    if nn and params.nn_esc_time_arc_deg > 0:
+        if model is None:
+            raise ValueError("nn_esc_time_arc_deg needs the model (its f_g noise estimate)")
+        # The noise of f_g in eq. 14: the model's estimate, scaled, through the filter.
+        sigma = model_noise_std(model) * loop_fg_scale(params, model)
+        if objective.fg_time_constant > 0:
+            sigma *= filtered_noise_ratio(fg_filter_gain(objective.fg_time_constant, period))
+        arc = params.radius * math.radians(params.nn_esc_time_arc_deg)
+        tau_o, mu_o = time_barrier_for_arc(arc, params.speed, period, params.nn_esc.Delta)
+        objective = dc.replace(objective, improvement_threshold=NOISE_MULTIPLE * sigma, reset_on_cycle=True,
+                               tau_o=tau_o, mu_o=mu_o)
     if objective.barrier is not None:
         return objective
-    return dc.replace(objective, barrier=barrier_for_nn_esc(params.nn_esc, 1.0 / params.loop_hz, params.speed))
+    return dc.replace(objective, barrier=barrier_for_nn_esc(params.nn_esc, period, params.speed))
 
 
 def make_optimizer(params: RecognitionParams, period, seed, az0, el0, el_limits, az_half):
