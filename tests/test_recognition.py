@@ -343,3 +343,17 @@ def test_run_options_reach_the_params():
     assert p.nn_esc.restart_mode == "keep" and p.nn_esc_time_arc_deg == 30.0
     with pytest.raises(ValueError, match="restart_mode"):
         recognition_params("nn_esc", run_options={"restart_mode": "sideways"})
+
+
+def test_no_class_restart_disconnects_the_nn_esc_restart_only(object_set, model):
+    for optimizer, class_restart, connected in (("nn_esc", True, True), ("nn_esc", False, False),
+                                                ("random_walk", False, True)):
+        params = rec.RecognitionParams(optimizer=optimizer, nn_esc_class_restart=class_restart)
+        loop = rec.build_recognition_loop(_scenario(object_set, object="tea_box"), params, model)
+        context = loop.diagram.CreateDefaultContext()
+        for name in (optimizer, "objective"):
+            system = loop.diagram.GetSubsystemByName(name)
+            port = system.GetInputPort("restart")
+            assert port.HasValue(system.GetMyContextFromRoot(context)) == connected, (optimizer, name)
+    with pytest.raises(ValueError, match="nn_esc_class_restart"):
+        rec.RecognitionParams(nn_esc_class_restart="no")

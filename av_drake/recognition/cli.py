@@ -58,6 +58,9 @@ def add_option_arguments(parser) -> None:
                         help="NN-ESC only: eq. 16 as the paper words it (maximum and tau_p per NN-ESC cycle, a new "
                              "maximum must beat the old by 3 noise stds, tau_o = time to travel DEG of the viewsphere); "
                              "default 0: off")
+    parser.add_argument("--no-class-restart", action="store_true",
+                        help="NN-ESC only: a best-class change does not restart the NN-ESC and its objective "
+                             "(default: it does, as in the paper)")
     from av_drake.recognition.model_cache import TrainingOptions
 
     d = TrainingOptions()
@@ -78,7 +81,8 @@ def add_option_arguments(parser) -> None:
 def run_options_of(args) -> dict:
     """The protocol's run options (``RUN_OPTIONS``) of the parsed options."""
     return dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter,
-                restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc)
+                restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc,
+                nn_esc_class_restart=not args.no_class_restart)
 
 
 def training_options(args):

@@ -67,6 +67,9 @@ class RecognitionParams:
     (:func:`loop_objective_params`): the maximum of f_g and tau_p belong to the NN-ESC's
     current cycle, a new maximum must beat the old by three noise standard deviations, and
     the horizon tau_o is the time to travel this arc of the viewsphere at ``speed``.
+    ``nn_esc_class_restart`` (NN-ESC only; True, the default, the paper's restart): the
+    supervisor's restart on a best-class change reaches the NN-ESC and its objective; False:
+    it does not (the time barrier's tau_p then runs across class changes).
     """
 
     optimizer: str = "nn_esc"
@@ -87,8 +90,11 @@ class RecognitionParams:
     fg_scale: str = "margin"
     nn_esc_fg_filter_sec: float = 0.0
     nn_esc_time_arc_deg: float = 0.0
+    nn_esc_class_restart: bool = True
 
     def __post_init__(self):
+        if not isinstance(self.nn_esc_class_restart, bool):
+            raise ValueError(f"RecognitionParams.nn_esc_class_restart must be a bool, got {self.nn_esc_class_restart!r}")
         if self.fg_scale not in FG_SCALES:
             raise ValueError(f"RecognitionParams.fg_scale must be one of {FG_SCALES}, got {self.fg_scale!r}")
         if self.optimizer not in OPTIMIZERS:
@@ -313,8 +319,9 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         builder.Connect(f_g, scale.get_input_port())
         f_g = scale.get_output_port()
     builder.Connect(f_g, objective.GetInputPort("f_g"))
-    builder.Connect(supervisor.GetOutputPort("restart"), objective.GetInputPort("restart"))
-    builder.Connect(supervisor.GetOutputPort("restart"), optimizer.GetInputPort("restart"))
+    if params.optimizer != "nn_esc" or params.nn_esc_class_restart:
+        builder.Connect(supervisor.GetOutputPort("restart"), objective.GetInputPort("restart"))
+        builder.Connect(supervisor.GetOutputPort("restart"), optimizer.GetInputPort("restart"))
     if objective.HasInputPort("cycles"):  # eq. 16 per cycle (nn_esc_time_arc_deg)
         builder.Connect(optimizer.GetOutputPort("cycles"), objective.GetInputPort("cycles"))
 

@@ -70,7 +70,7 @@ def recognition_job(params: dict) -> dict:
 #: Options of a run beyond the grid, with their defaults; a job carries one only when it is
 #: not the default (so the default jobs, hence their run ids, are those of earlier versions).
 RUN_OPTIONS = {"fg_scale": "margin", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
-               "restart_mode": "initial", "nn_esc_time_arc_deg": 0.0}
+               "restart_mode": "initial", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True}
 
 
 def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_options=None) -> RecognitionParams:
@@ -84,7 +84,8 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
                              nn_esc=NnEscParams(output_form=options["output_form"],
                                                 restart_mode=options["restart_mode"]),
                              nn_esc_fg_filter_sec=float(options["nn_esc_fg_filter_sec"]),
-                             nn_esc_time_arc_deg=float(options["nn_esc_time_arc_deg"]))
+                             nn_esc_time_arc_deg=float(options["nn_esc_time_arc_deg"]),
+                             nn_esc_class_restart=bool(options["nn_esc_class_restart"]))
 
 
 def non_default_run_options(run_options) -> dict:
