@@ -200,6 +200,8 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["experiments", "recognition", "--out", "x", "--conditions", "fog"], "fog"),
         (["recognize", "--fg-filter", "-1"], "nn_esc_fg_filter_sec"),
         (["experiments", "recognition", "--out", "x", "--fg-filter", "-1"], "nn_esc_fg_filter_sec"),
+        (["recognize", "--restart-mode", "sideways"], "restart_mode"),
+        (["experiments", "recognition", "--out", "x", "--time-arc", "-1"], "nn_esc_time_arc_deg"),
     ],
 )
 def test_bad_cli_input_gives_clear_error(argv, needle, capsys):
