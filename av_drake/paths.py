@@ -34,3 +34,20 @@ def builtin_object_set() -> Path:
 def default_grasp_object_set() -> Path:
     """Return the YAML file of the household grasping set (``models/grasp_objects``)."""
     return models_dir() / "grasp_objects" / "objects.yaml"
+
+
+def display_path(path) -> str:
+    """``path`` as a report shows it: relative to the repository (or the models folder's
+    parent) when it lies inside, so a table made on one machine reads the same on another;
+    otherwise as given."""
+    p = Path(path)
+    try:
+        resolved = p.resolve()
+    except OSError:
+        return str(path)
+    for root in (Path(__file__).resolve().parents[1], Path.cwd().resolve()):
+        try:
+            return str(resolved.relative_to(root))
+        except ValueError:
+            continue
+    return str(path)

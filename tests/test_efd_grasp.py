@@ -272,6 +272,8 @@ def test_grasp_is_immutable_and_finite():
         (dict(max_width_px=1.0), "max_width_px"),
         (dict(min_contour_points=2), "min_contour_points"),
         (dict(invalid_quality=np.inf), "invalid_quality"),
+        (dict(infeasibility_weight=-1.0), "infeasibility_weight"),
+        (dict(infeasibility_weight=np.nan), "infeasibility_weight"),
     ],
 )
 def test_bad_params_raise(kwargs, match):
@@ -607,3 +609,77 @@ def test_clearance_filter_rejects_pairs_that_cannot_be_lifted_to_the_world():
     assert keep(points, normals, np.array([0, 2]), np.array([1, 3])).tolist() == [True, False]
     no_mask = clearance_filter(depth, info, X_WC, 0.0, FingerClearance(clearance=0.0, max_backoff=0.0))
     assert no_mask(points, normals, np.array([0, 2]), np.array([1, 3])).tolist() == [True, False]  # no depth
+
+
+# --- the graded invalid quality (a slope out of infeasible views) -------------------------
+
+
+def test_graded_invalid_quality_falls_with_the_excess_width():
+    """Blocks too wide for the opening: the wider, the lower the quality, all at or below the
+    invalid quality (so below every valid grasp); without the weight, one plateau."""
+    p = EfdGraspParams(max_width_px=30.0, invalid_quality=-10.0, infeasibility_weight=10.0)
+    qualities = []
+    for h in (36, 42, 48):
+        m = blank()
+        m[120 - h // 2:120 + h // 2, 100:220] = True  # 120 x h px block, too wide across
+        g = synthesize_grasp(m.astype(bool), p)
+        assert not g.valid and g.status == GraspStatus.NO_FORCE_CLOSURE
+        qualities.append(g.quality)
+        # Expected: -10 - 10 * (h - 1 - 30) / 30 (the contour runs on pixel centres).
+        assert g.quality == pytest.approx(-10.0 - 10.0 * (h - 1 - 30.0) / 30.0, abs=1.0)
+        flat = synthesize_grasp(m.astype(bool), dataclasses.replace(p, infeasibility_weight=0.0))
+        assert flat.quality == -10.0
+    assert qualities[0] > qualities[1] > qualities[2]
+    fits = synthesize_grasp(disc(12), p)
+    assert fits.valid and fits.quality > -10.0 > qualities[0]
+
+
+def test_graded_invalid_quality_of_empty_frames_is_the_floor():
+    p = EfdGraspParams(invalid_quality=-10.0, infeasibility_weight=10.0)
+    assert synthesize_grasp(blank().astype(bool), p).quality == -20.0
+    edge = blank()
+    edge[0:40, 0:40] = 1
+    g = synthesize_grasp(edge.astype(bool), p)
+    assert g.status == GraspStatus.TOUCHES_BORDER and g.quality == -20.0
+
+
+def test_graded_invalid_quality_uses_the_filters_shortfall():
+    """A pair filter that rejects everything: with a ``shortfall`` attribute the quality
+    follows the smallest shortfall (clipped to [0, 1]); without one it is the floor."""
+    p = EfdGraspParams(invalid_quality=-10.0, infeasibility_weight=10.0)
+
+    def reject(points, normals, i, j):
+        return np.zeros(len(i), bool)
+
+    assert synthesize_grasp(dumbbell(), p, pair_filter=reject).quality == -20.0
+    for s, expected in ((0.25, -12.5), (0.6, -16.0), (3.0, -20.0)):
+        def reject_by(points, normals, i, j, s=s):
+            return np.zeros(len(i), bool)
+        reject_by.shortfall = lambda points, normals, i, j, s=s: np.full(len(i), s) + 0.1 * (i % 2)
+        g = synthesize_grasp(dumbbell(), p, pair_filter=reject_by)
+        assert g.status == GraspStatus.NO_CLEARANCE and g.quality == pytest.approx(expected)
+
+
+def test_clearance_shortfall_shrinks_as_the_object_grows_taller():
+    """A camera looking down on a box on the support plane: the taller the box, the nearer
+    its grasps come to clearing the plane (smaller shortfall, higher graded quality)."""
+    from av_drake.perception.efd_grasp_system import FingerClearance, score_depth_image
+    from av_drake.perception.silhouette import SilhouetteParams
+
+    info = CameraInfo(W, H, np.pi / 4)
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.5])
+    sil = SilhouetteParams(table_height=0.0, margin=0.005)
+    grasp = EfdGraspParams(invalid_quality=-10.0, infeasibility_weight=10.0)
+    fingers = FingerClearance(clearance=0.005, max_backoff=0.0, shortfall_scale=0.03)
+    qualities = []
+    for height in (0.008, 0.012, 0.016):
+        depth = np.full((H, W), 0.5, np.float32)
+        depth[100:140, 130:190] = 0.5 - height
+        g = score_depth_image(depth, info, X_WC, EfdGraspScorerParams(silhouette=sil, grasp=grasp, fingers=fingers))
+        assert not g.valid and g.status == GraspStatus.NO_CLEARANCE
+        # Tips 2 cm below the contacts (at the box's top): they miss 0.005 + 0.02 - height.
+        assert g.quality == pytest.approx(-10.0 - 10.0 * (0.025 - height) / 0.03, abs=0.3)
+        qualities.append(g.quality)
+    assert qualities[0] < qualities[1] < qualities[2] < -10.0
+    with pytest.raises(ValueError, match="shortfall_scale"):
+        FingerClearance(shortfall_scale=0.0)

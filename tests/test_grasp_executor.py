@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.sensors import CameraInfo
 
 from av_drake.grasping.executor import (
     ALIGN, APPROACH, CLOSE, DONE, FAILED, HOLD, LIFT, OPTIMIZE, RETURN, ExecutorState, executor_step,
@@ -168,3 +169,35 @@ def test_no_grasp_at_the_returned_view_resumes_the_search_within_the_budget():
     assert calls == [5.0] and again.phase == OPTIMIZE and again.retries == 1 and again.best_quality == -np.inf
     late, _ = _step(dataclasses.replace(x, t0=p.optimize_budget_sec), p.optimize_budget_sec + 5.0, decided=failed)
     assert late.phase == FAILED  # the budget is spent: the run fails
+
+
+def test_a_grasp_wider_in_the_world_than_the_opening_is_never_executed():
+    """Contacts 9.5 cm apart in the world (the image's estimate said they fit): failed, the
+    camera holds still; 8 cm apart is executed."""
+    wide = np.array([[0.5525, 0.0, 0.15], [0.6475, 0.0, 0.15]])
+    assert np.linalg.norm(wide[1] - wide[0]) > GraspingParams().max_opening
+    x = _plan(_grasp(), (wide, np.array([1.0, 0.0, 0.0])))
+    assert x.phase == FAILED and x.grasp["status"] == "too_wide"
+    assert np.array_equal(x.X_goal, x.X_start)
+    fits = np.array([[0.56, 0.0, 0.15], [0.64, 0.0, 0.15]])
+    assert _plan(_grasp(), (fits, np.array([1.0, 0.0, 0.0]))).phase == ALIGN
+
+
+def test_the_clearance_filter_rejects_pairs_too_wide_in_the_world():
+    """A tilted plane seen from above: a pair whose contacts are close in the image but far
+    apart in depth is too wide in the world; its shortfall is its relative excess width."""
+    from av_drake.perception.efd_grasp_system import FingerClearance, clearance_filter
+
+    info = CameraInfo(320, 240, np.pi / 4)
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.5])
+    depth = np.full((240, 320), 0.3, np.float32)
+    depth[:, 160:] = 0.2  # right half 10 cm nearer the camera (higher)
+    fingers = FingerClearance(clearance=0.0, max_backoff=0.0)
+    pts = np.array([[140.0, 120.0], [180.0, 120.0], [150.0, 120.0]])
+    i, j = np.array([0, 0]), np.array([1, 2])
+    free = clearance_filter(depth, info, X_WC, -1.0, fingers)
+    limited = clearance_filter(depth, info, X_WC, -1.0, fingers, max_width_m=0.08)
+    assert free(pts, None, i, j).tolist() == [True, True]
+    assert limited(pts, None, i, j).tolist() == [False, True]
+    short = limited.shortfall(pts, None, i, j)
+    assert short[0] > 0.0 and short[1] == 0.0

@@ -92,9 +92,10 @@ def test_quality_command_rejects_bad_input(argv, match, tmp_path):
 
 def test_quality_ranking_agrees_with_the_physics_on_fixed_grasps():
     """Two fixed passive grasps of the box, shortened (0.5 s hold, 7 cm lift), with the opening
-    allowed up to 10 cm: the lower-quality grasp (quality 1.5, across the 10 cm side seen
-    obliquely, 10.5 cm between the contacts and 5.5 mm of pre-grasp room) is not held, the
-    higher-quality one (2.9, 9.2 cm) is."""
+    allowed up to 10 cm.  Seen from (150, 35) deg the best pair lies across the 10 cm side
+    seen obliquely, 10.5 cm apart in the world: executed (before the world-width check) it
+    was dropped; now the scorer rejects it (its graded quality is below the invalid one) and
+    it is never executed.  From (180, 35) deg the grasp (9.2 cm) is valid, executed and held."""
     from av_drake.grasping.run import run_grasping
     from av_drake.station import Scenario
 
@@ -105,8 +106,10 @@ def test_quality_ranking_agrees_with_the_physics_on_fixed_grasps():
     for angle, view in ((0.0, (150.0, 35.0)), (0.0, (180.0, 35.0))):
         s = run_grasping(Scenario(object_set=str(default_grasp_object_set()), object="box",
                                   platform_angle_deg=angle), GraspingParams(initial_view=view, **short))
-        assert s["final_valid"] and s["physics_error"] is None
+        assert s["physics_error"] is None
         runs.append(s)
     low, high = sorted(runs, key=lambda s: s["final_quality"])
-    assert high["final_quality"] > low["final_quality"] + 0.5
+    assert not low["final_valid"] and low["final_quality"] < GraspingParams().grasp.invalid_quality
+    assert low["final_phase"] == "failed" and low["object_lift"] < 0.01  # never executed
+    assert high["final_valid"] and high["final_quality"] > 0.5
     assert high["success"] and not low["success"]

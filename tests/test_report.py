@@ -114,3 +114,11 @@ def test_markdown_table_errors(kwargs, match):
     kwargs.setdefault("rows", [{"a": 1}])
     with pytest.raises(ValueError, match=match):
         markdown_table(**kwargs)
+
+
+def test_display_path_is_repository_relative_inside_and_unchanged_outside(tmp_path):
+    from av_drake.paths import default_grasp_object_set, display_path
+
+    assert display_path(default_grasp_object_set()) == "models/grasp_objects/objects.yaml"
+    outside = tmp_path / "objects.yaml"
+    assert display_path(outside) == str(outside)

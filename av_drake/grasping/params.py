@@ -56,7 +56,8 @@ class GraspingParams:
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams.grasping)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
     grasp: EfdGraspParams = dc.field(default_factory=lambda: EfdGraspParams(
-        normalize_curvature=True, max_concavity=4.0, margin_weight=2.0, offset_weight=2.0, invalid_quality=-10.0))
+        normalize_curvature=True, max_concavity=4.0, margin_weight=2.0, offset_weight=2.0, invalid_quality=-10.0,
+        infeasibility_weight=10.0))
     quality_time_constant: float = 1.0  # low-pass filter of the compressed f_g (s)
     max_opening: float = 0.085  # the widest grasp (m): plus pregrasp_margin, within the gripper's opening
     min_opening: float = 0.012  # the narrowest grasp accepted (m): thinner parts slip between the fingers

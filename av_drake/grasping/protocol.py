@@ -16,7 +16,7 @@ from av_drake.batch.stats import paired_comparisons, wilson_interval
 from av_drake.experiment_common import make_out_dir
 from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
 from av_drake.grasping.run import run_grasping
-from av_drake.paths import default_grasp_object_set
+from av_drake.paths import default_grasp_object_set, display_path
 from av_drake.station import Scenario, load_object_set
 
 ORIENTATIONS_DEG = (0.0, 120.0, 240.0)
@@ -151,7 +151,7 @@ def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget
         views = "initial poses (" + ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg"
                                               for i, (a, e) in enumerate(INITIAL_POSES_DEG)) + ")"
     text = (TABLE_TITLE
-            + f"Object set: `{object_set}`; {n_runs} runs; orientations {list(orientations)} deg; "
+            + f"Object set: `{display_path(object_set)}`; {n_runs} runs; orientations {list(orientations)} deg; "
             f"{views}; NN-ESC stopped after one cycle or {budget:g} s, the random walk after {budget:g} s.\n"
             "Success: the object is held more than 5 cm above the turntable 2 s after a 10 cm lift.\n\n"
             + table + "\n" + notes)

@@ -21,7 +21,7 @@ from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.grasping.params import GraspingParams
 from av_drake.grasping.protocol import grasping_job
-from av_drake.paths import default_grasp_object_set
+from av_drake.paths import default_grasp_object_set, display_path
 from av_drake.station import load_object_set
 
 TERM_NAMES = ("concavity", "force-closure margin", "centroid offset (negated)")
@@ -101,7 +101,7 @@ def run_quality_study(out_dir, *, grasps: int, seed: int = 0, object_set=None, o
     out = make_out_dir(out_dir)
     jobs = quality_study_jobs(object_set, grasps, seed, objects=objects)
     results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, **batch)
-    text = (f"# Grasp quality vs physical hold\n\nObject set: `{object_set}`; `--grasps {grasps} --seed {seed}`.\n\n"
+    text = (f"# Grasp quality vs physical hold\n\nObject set: `{display_path(object_set)}`; `--grasps {grasps} --seed {seed}`.\n\n"
             + quality_report(results, bins))
     (out / "quality.md").write_text(text)
     return text

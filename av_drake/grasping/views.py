@@ -5,8 +5,10 @@ of every view of a grid on the viewsphere the search may use (:func:`view_grid`:
 within the search range, 10 deg in from its ends, and elevations 5 deg in from the limits),
 from the object's rest pose, with the scorer of the run; the hard initial views are the
 ``count`` views the arm reaches, pairwise at least ``min_separation_deg`` apart in azimuth,
-of the *lowest* sum of qualities (a view where the quality rejects every grasp has the
-invalid quality, the lowest; ties: the first in grid order), listed by increasing quality.
+of the *lowest* sum of qualities (a view where the quality rejects every grasp scores at
+or below the invalid quality, lower the farther its nearest candidate is from executable,
+``EfdGraspParams.infeasibility_weight``; ties: the first in grid order), listed by
+increasing quality.
 With a quality that predicts a hold, the grasp from such a view fails or tends to; the
 viewpoint search has to find a better one.
 """

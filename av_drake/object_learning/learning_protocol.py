@@ -36,6 +36,7 @@ import yaml
 
 from av_drake.batch.runner import run_batch
 from av_drake.batch.stats import wilson_interval
+from av_drake.paths import display_path
 from av_drake.station.objects import load_object_set
 from av_drake.station.scenario import CameraParams, Scenario
 
@@ -396,7 +397,7 @@ def _fmt_rate(r) -> str:
 def format_table(results: dict) -> str:
     rows = results["rows"]
     lines = ["Learning by manipulation (Sec. 5.2, Table 1)", "",
-             f"Object set: `{results['object_set']}` ({len(results['objects'])} objects); views per object: "
+             f"Object set: `{display_path(results['object_set'])}` ({len(results['objects'])} objects); views per object: "
              f"train {sorted(set(results['views']['train'].values()))}, test {sorted(set(results['views']['test'].values()))} "
              f"(test: another grasp, lighting `{results.get('test_lighting', 'overhead')}`; training: "
              f"{', '.join(f'`{x}`' for x in results.get('train_lighting', ['nominal']))}).", "",

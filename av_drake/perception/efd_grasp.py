@@ -32,6 +32,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from av_drake.perception import efd
+from av_drake.perception.efd_grasp_params import EfdGraspParams, GraspStatus
 from av_drake.perception.silhouette import has_enough_points, outer_contour, touches_border
 
 __all__ = [
@@ -40,137 +41,12 @@ __all__ = [
     "GraspStatus",
     "force_closure",
     "invalid_grasp",
+    "graded_invalid",
     "metres_to_pixels",
     "synthesize_grasp",
     "contact_candidates",
     "best_grasp",
 ]
-
-
-class GraspStatus:
-    """Values of :attr:`Grasp.status` (plain strings, so they survive copying and JSON)."""
-
-    OK = "ok"
-    EMPTY = "empty"
-    TOUCHES_BORDER = "touches_border"
-    TOO_FEW_POINTS = "too_few_points"
-    DEGENERATE = "degenerate"
-    NO_FORCE_CLOSURE = "no_force_closure"
-    NO_ACCESS = "no_accessible_grasp"
-    NO_CLEARANCE = "no_clearance"
-    NOT_COMPUTED = "not_computed"
-
-
-@dataclass(frozen=True)
-class EfdGraspParams:
-    """Parameters of :func:`synthesize_grasp`.
-
-    Attributes
-    ----------
-    order : int
-        Number of EFD harmonics.  Low orders smooth the pixel staircase of the contour; high
-        orders follow small concavities (and noise).
-    mu : float
-        Coulomb friction coefficient of the finger contacts, >= 0.
-    n_samples : int
-        Contour parameter samples searched; all ``n_samples * (n_samples - 1) / 2`` pairs are
-        tested.
-    max_width_px : float or None
-        Gripper maximum opening (pixels); None means unlimited.  Use :func:`metres_to_pixels`
-        for an opening in metres.
-    min_width_px : float
-        Contact pairs closer than this (pixels) are ignored.
-    min_contour_points : int
-        Contours with fewer distinct points give an invalid grasp with status
-        ``too_few_points``.
-    normalize_curvature : bool
-        False: quality in 1 / pixel, the paper's sum of curvatures.  True: curvature times the
-        equivalent radius ``sqrt(|area| / pi)`` of the EFD contour, a dimensionless quality
-        that does not change with the object's size in the image (a disc scores -2).
-    check_access : bool
-        Also require that each finger can reach its contact: the ray from a contact away from
-        the other contact, along the closing line, must not cross the contour again.
-    reject_border : bool
-        A mask touching the image border (the object is cut off) gives an invalid grasp with
-        status ``touches_border``.
-    border_margin_px : int
-        Distance to the border (pixels) that counts as touching.
-    invalid_quality : float
-        Quality reported for an invalid grasp; choose it below the qualities expected of valid
-        grasps (the default, -1 / pixel, is below a disc of radius 2 px).
-    concavity_weight, max_concavity : float, float or None
-        The paper's term is ``concavity_weight * -(kappa_1 + kappa_2)``, clipped to
-        ``[-max_concavity, max_concavity]`` (None: not clipped): the cap stops a sharp corner
-        of the contour (a spike of the curvature, e.g. where a thin stem meets a foot) from
-        outweighing everything else, and bounds the quality of valid grasps from below so an
-        ``invalid_quality`` below ``-max_concavity * concavity_weight - offset_weight * 3`` is
-        below every valid grasp.
-    margin_weight : float
-        Weight of the force-closure margin ``m = (min(cos a_1, cos a_2) - cos(atan mu)) /
-        (1 - cos(atan mu))`` in [0, 1], a_i the angle between the closing line and the inward
-        normal at contact i: 1 for an antipodal pair, 0 at the edge of a friction cone
-        (a grasp near the edge slips under any disturbance).
-    offset_weight : float
-        Weight of the penalty ``-e``, e the distance of the contour's centroid (the EFD DC
-        term) from the closing line in equivalent radii ``sqrt(|area| / pi)``: gravity's
-        torque about the line through two contacts grows with it (no object model: the
-        silhouette's centroid stands for the centre of mass).
-    The default weights (1, None, 0, 0) are the paper's quality, the sum of concavities.
-    The grasping runs use ``max_concavity=4, margin_weight=2, offset_weight=2`` and
-    ``invalid_quality=-10`` (:class:`~av_drake.grasping.params.GraspingParams`).
-    """
-
-    order: int = 12
-    mu: float = 0.5
-    n_samples: int = 256
-    max_width_px: float | None = None
-    min_width_px: float = 2.0
-    min_contour_points: int = 20
-    normalize_curvature: bool = False
-    check_access: bool = True
-    reject_border: bool = True
-    border_margin_px: int = 0
-    invalid_quality: float = -1.0
-    concavity_weight: float = 1.0
-    max_concavity: float | None = None
-    margin_weight: float = 0.0
-    offset_weight: float = 0.0
-
-    def __post_init__(self):
-        def is_int(x):
-            return not isinstance(x, bool) and isinstance(x, (int, np.integer))
-
-        if not is_int(self.order) or self.order < 1:
-            raise ValueError(f"order must be an integer >= 1, got {self.order!r}")
-        if not (np.isfinite(self.mu) and self.mu >= 0.0):
-            raise ValueError(f"mu must be finite and >= 0, got {self.mu!r}")
-        if not is_int(self.n_samples) or self.n_samples < 8:
-            raise ValueError(f"n_samples must be an integer >= 8, got {self.n_samples!r}")
-        if not (np.isfinite(self.min_width_px) and self.min_width_px >= 0.0):
-            raise ValueError(f"min_width_px must be finite and >= 0, got {self.min_width_px!r}")
-        if self.max_width_px is not None and not (
-            np.isfinite(self.max_width_px) and self.max_width_px > self.min_width_px
-        ):
-            raise ValueError(
-                f"max_width_px must be None or finite and > min_width_px={self.min_width_px!r}, "
-                f"got {self.max_width_px!r}"
-            )
-        if not is_int(self.min_contour_points) or self.min_contour_points < 3:
-            raise ValueError(
-                f"min_contour_points must be an integer >= 3, got {self.min_contour_points!r}"
-            )
-        if not is_int(self.border_margin_px) or self.border_margin_px < 0:
-            raise ValueError(
-                f"border_margin_px must be an integer >= 0, got {self.border_margin_px!r}"
-            )
-        if not np.isfinite(self.invalid_quality):
-            raise ValueError(f"invalid_quality must be finite, got {self.invalid_quality!r}")
-        for name in ("concavity_weight", "margin_weight", "offset_weight"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0.0):
-                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
-        if self.max_concavity is not None and not np.isfinite(self.max_concavity):
-            raise ValueError(f"max_concavity must be None or finite, got {self.max_concavity!r}")
 
 
 def _frozen(a, shape) -> np.ndarray:
@@ -248,6 +124,14 @@ class Grasp:
 def invalid_grasp(status: str, invalid_quality: float = -1.0) -> Grasp:
     """An invalid grasp with the given status: zeros everywhere, quality ``invalid_quality``."""
     return Grasp(quality=invalid_quality, valid=False, status=status)
+
+
+def graded_invalid(status: str, params: "EfdGraspParams", violation: float = 1.0) -> Grasp:
+    """An invalid grasp scored ``invalid_quality - infeasibility_weight * clip(violation, 0, 1)``
+    (see :class:`EfdGraspParams`; a NaN or infinite violation counts as 1)."""
+    v = float(violation)
+    v = 1.0 if not np.isfinite(v) else min(max(v, 0.0), 1.0)
+    return invalid_grasp(status, params.invalid_quality - params.infeasibility_weight * v)
 
 
 def metres_to_pixels(width_m: float, depth_m: float, focal_px: float) -> float:
@@ -368,19 +252,25 @@ def best_grasp(coeffs, locus, params: EfdGraspParams | None = None, pair_filter=
     # Antipodal test (module docstring) without normalising d: compare with cos * dist.
     c1 = -(d[:, 0] * nrm[ii, 0] + d[:, 1] * nrm[ii, 1])
     c2 = d[:, 0] * nrm[jj, 0] + d[:, 1] * nrm[jj, 1]
-    ok = (c1 > cos_cone * dist) & (c2 > cos_cone * dist) & (dist >= max(p.min_width_px, 1e-9))
-    if p.max_width_px is not None:
-        ok &= dist <= p.max_width_px
+    antipodal = (c1 > cos_cone * dist) & (c2 > cos_cone * dist) & (dist >= max(p.min_width_px, 1e-9))
+    ok = antipodal if p.max_width_px is None else antipodal & (dist <= p.max_width_px)
     pairs = np.flatnonzero(ok)
     if pairs.size == 0:
-        return invalid_grasp(GraspStatus.NO_FORCE_CLOSURE, p.invalid_quality)
+        violation = 1.0
+        if p.max_width_px is not None and antipodal.any():  # only too wide: how much
+            violation = (float(dist[antipodal].min()) - p.max_width_px) / p.max_width_px
+        return graded_invalid(GraspStatus.NO_FORCE_CLOSURE, p, violation)
     if pair_filter is not None:
         keep = np.asarray(pair_filter(pts, nrm, ii[pairs], jj[pairs]), bool)
         if keep.shape != pairs.shape:
             raise ValueError(f"pair_filter must return {pairs.shape} bools, got shape {keep.shape}")
+        if not keep.any():
+            violation = 1.0
+            shortfall = getattr(pair_filter, "shortfall", None)
+            if shortfall is not None and p.infeasibility_weight > 0.0:
+                violation = float(np.min(shortfall(pts, nrm, ii[pairs], jj[pairs])))
+            return graded_invalid(GraspStatus.NO_CLEARANCE, p, violation)
         pairs = pairs[keep]
-        if pairs.size == 0:
-            return invalid_grasp(GraspStatus.NO_CLEARANCE, p.invalid_quality)
 
     # Quality: the sum of concavities of the two stable grasp points (module docstring),
     # optionally capped, plus the force-closure margin, minus the centroid offset.
@@ -407,7 +297,7 @@ def best_grasp(coeffs, locus, params: EfdGraspParams | None = None, pair_filter=
             chosen = int(idx[free[0]])
             break
     if chosen < 0:
-        return invalid_grasp(GraspStatus.NO_ACCESS, p.invalid_quality)
+        return graded_invalid(GraspStatus.NO_ACCESS, p, 0.0)
 
     k = pairs[chosen]
     i, j = int(ii[k]), int(jj[k])
@@ -472,7 +362,8 @@ def synthesize_grasp(source, params: EfdGraspParams | None = None, pair_filter=N
     Returns
     -------
     Grasp
-        ``valid`` False (and ``quality = invalid_quality``) for an empty mask, a mask touching
+        ``valid`` False (and ``quality = invalid_quality``, minus ``infeasibility_weight``
+        when that is set) for an empty mask, a mask touching
         the border, a contour with too few points, a contour enclosing no area, or when no
         contact pair is in force closure; never raises for these.
 
@@ -489,19 +380,19 @@ def synthesize_grasp(source, params: EfdGraspParams | None = None, pair_filter=N
         raise ValueError(f"source must be an (H, W) mask or an (N, 2) contour, got {src.shape}")
     if _is_mask(src):
         if not np.any(src):
-            return invalid_grasp(GraspStatus.EMPTY, p.invalid_quality)
+            return graded_invalid(GraspStatus.EMPTY, p)
         if p.reject_border and touches_border(src, p.border_margin_px):
-            return invalid_grasp(GraspStatus.TOUCHES_BORDER, p.invalid_quality)
+            return graded_invalid(GraspStatus.TOUCHES_BORDER, p)
         contour = outer_contour(src)
     else:
         contour = src.astype(float)
         if not np.all(np.isfinite(contour)):
             raise ValueError("contour must contain only finite coordinates")
     if not has_enough_points(contour, max(p.min_contour_points, 3)):
-        return invalid_grasp(GraspStatus.TOO_FEW_POINTS, p.invalid_quality)
+        return graded_invalid(GraspStatus.TOO_FEW_POINTS, p)
     coeffs, locus = efd.efd_coefficients(contour, p.order)
     try:
         efd.orientation(coeffs)
     except ValueError:
-        return invalid_grasp(GraspStatus.DEGENERATE, p.invalid_quality)
+        return graded_invalid(GraspStatus.DEGENERATE, p)
     return best_grasp(coeffs, locus, p, pair_filter)

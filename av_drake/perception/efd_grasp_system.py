@@ -34,6 +34,9 @@ class FingerClearance:
     lowest point of the two tips must stay ``clearance`` above the support plane; G may be
     backed off along the approach axis by at most ``max_backoff`` to get there (the fingers
     then hold the contacts' sides that much nearer their tips), otherwise the grasp is rejected.
+    ``shortfall_scale``: a rejected pair's tips missing the clearance height by this much
+    (after the largest backoff) count as fully infeasible in the graded invalid quality
+    (``EfdGraspParams.infeasibility_weight``).
     """
 
     clearance: float = 0.008
@@ -43,6 +46,7 @@ class FingerClearance:
     pregrasp_margin: float = 0.03
     max_opening: float = 0.116
     max_backoff: float = 0.015
+    shortfall_scale: float = 0.03
 
     def __post_init__(self):
         for name in ("clearance", "reach", "half_width", "thickness", "pregrasp_margin", "max_opening",
@@ -50,6 +54,9 @@ class FingerClearance:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0.0):
                 raise ValueError(f"FingerClearance.{name} must be finite and >= 0, got {v!r}")
+        if not (isinstance(self.shortfall_scale, (int, float)) and np.isfinite(self.shortfall_scale)
+                and self.shortfall_scale > 0.0):
+            raise ValueError(f"FingerClearance.shortfall_scale must be finite and > 0, got {self.shortfall_scale!r}")
 
     def opening(self, width):
         """Approach opening (m) for contacts ``width`` apart (array_like)."""
@@ -76,14 +83,20 @@ class FingerClearance:
 
 
 def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: FingerClearance,
-                     inset_px: float = 3.0, mask=None):
+                     inset_px: float = 3.0, mask=None, max_width_m: float | None = None):
     """A ``pair_filter`` for :func:`~av_drake.perception.efd_grasp.best_grasp`: contact pairs
     whose finger tips stay above the support plane (see :class:`FingerClearance`).
 
     Each contact is moved ``inset_px`` inwards along the closing line and back-projected with
     the depth image, exactly as :func:`grasp_in_world` does for the chosen grasp; a pair whose
     moved contacts have no valid depth (or, with ``mask``, fall outside the silhouette) is
-    rejected, so every grasp the filter passes can be lifted to the world.
+    rejected, so every grasp the filter passes can be lifted to the world.  With
+    ``max_width_m`` a pair whose back-projected contacts lie farther apart than that is
+    rejected too (the scorer's pixel limit uses the silhouette's median depth; a box's side
+    seen obliquely can be wider in the world than in that estimate).  The filter's
+    ``shortfall(points, normals, i, j)`` attribute gives, per pair, how far the tips stay
+    below the clearance height after the largest backoff, in ``fingers.shortfall_scale``
+    (0 for a pair the filter keeps, inf without depth): the graded invalid quality's measure.
     """
     d = np.asarray(depth, dtype=float).reshape(np.shape(depth)[:2])
     K = intrinsic_matrix(camera_info)
@@ -103,16 +116,32 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
         p_C = np.column_stack([(uv[:, 0] - K[0, 2]) / K[0, 0] * z, (uv[:, 1] - K[1, 2]) / K[1, 1] * z, z])
         return p_C @ R.T + t, ok
 
-    def keep(points, normals, i, j):
+    def tips(points, i, j):
         du = points[j] - points[i]
         u = du / np.maximum(np.linalg.norm(du, axis=1, keepdims=True), 1e-12)
         p_i, ok_i = lift(points[i] + inset_px * u)
         p_j, ok_j = lift(points[j] - inset_px * u)
         x_W = np.column_stack([u, np.zeros(len(u))]) @ R.T
         width = np.linalg.norm(p_j - p_i, axis=1)
-        low = fingers.lowest_tip_z(0.5 * (p_i + p_j), x_W, R[:, 2], width)
-        return ok_i & ok_j & (fingers.backoff(low, R[:, 2], support_z) <= fingers.max_backoff)
+        return ok_i & ok_j, fingers.lowest_tip_z(0.5 * (p_i + p_j), x_W, R[:, 2], width), width
 
+    def keep(points, normals, i, j):
+        ok, low, width = tips(points, i, j)
+        ok = ok & (fingers.backoff(low, R[:, 2], support_z) <= fingers.max_backoff)
+        return ok if max_width_m is None else ok & (width <= max_width_m)
+
+    def shortfall(points, normals, i, j):
+        # How far (in units of shortfall_scale) the tips stay below the clearance height
+        # once G has backed off by max_backoff, or (relative) how much too wide the pair is
+        # in the world, whichever is worse; inf where a contact has no depth.
+        ok, low, width = tips(points, i, j)
+        up = max(-float(R[2, 2]), 0.0)
+        miss = np.maximum(support_z + fingers.clearance - (low + up * fingers.max_backoff), 0.0) / fingers.shortfall_scale
+        if max_width_m is not None:
+            miss = np.maximum(miss, (width - max_width_m) / max_width_m)
+        return np.where(ok, miss, np.inf)
+
+    keep.shortfall = shortfall
     return keep
 
 
@@ -137,7 +166,8 @@ class EfdGraspScorerParams:
     fingers : FingerClearance or None
         With a FingerClearance, a grasp whose finger tips would come below the support plane
         (``silhouette.table_height``) plus its clearance is never chosen (status
-        ``no_clearance`` if no pair is left).  None: no check.
+        ``no_clearance`` if no pair is left), nor one whose back-projected contacts lie
+        farther apart than ``max_opening_m``.  None: no check.
     """
 
     rate_hz: float = 7.0
@@ -200,7 +230,7 @@ def score_depth_image(depth, camera_info, X_WC, params: EfdGraspScorerParams) ->
     pair_filter = None
     if params.fingers is not None:
         pair_filter = clearance_filter(d, camera_info, X_WC, params.silhouette.table_height, params.fingers,
-                                       mask=mask)
+                                       mask=mask, max_width_m=params.max_opening_m)
     return synthesize_grasp(mask, params.grasp, pair_filter=pair_filter, **overrides)
 
 

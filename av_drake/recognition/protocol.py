@@ -15,7 +15,7 @@ from av_drake.batch.report import (
 from av_drake.batch.stats import paired_comparisons
 from av_drake.batch.runner import load_results, make_run_id, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
-from av_drake.paths import builtin_object_set
+from av_drake.paths import builtin_object_set, display_path
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
 from av_drake.control.nn_esc import NnEscParams
 from av_drake.recognition.model_cache import TrainingOptions, TrainingSize, ensure_recognizer
@@ -328,7 +328,7 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     models[recognizer] = str(model_dir)
     (out / "table.md").write_text(
         TABLE_TITLE
-        + f"Object set: `{object_set}`; "
+        + f"Object set: `{display_path(object_set)}`; "
         + "; ".join(f"recognizer {k} (model `{v}`)" for k, v in models.items()) + "; "
         + f"{len(jobs)} runs in this batch; time budget {duration_sec:g} s per run.\n\n"
         + table + "\n\n"
