@@ -181,6 +181,11 @@ def test_a_grasp_wider_in_the_world_than_the_opening_is_never_executed():
     assert np.array_equal(x.X_goal, x.X_start)
     fits = np.array([[0.56, 0.0, 0.15], [0.64, 0.0, 0.15]])
     assert _plan(_grasp(), (fits, np.array([1.0, 0.0, 0.0]))).phase == ALIGN
+    # A glass stem 1 cm thick: narrower than min_opening, never executed either.
+    stem = np.array([[0.595, 0.0, 0.15], [0.605, 0.0, 0.15]])
+    assert np.linalg.norm(stem[1] - stem[0]) < GraspingParams().min_opening
+    thin = _plan(_grasp(), (stem, np.array([1.0, 0.0, 0.0])))
+    assert thin.phase == FAILED and thin.grasp["status"] == "too_narrow"
 
 
 def test_the_clearance_filter_rejects_pairs_too_wide_in_the_world():
@@ -201,3 +206,7 @@ def test_the_clearance_filter_rejects_pairs_too_wide_in_the_world():
     assert limited(pts, None, i, j).tolist() == [False, True]
     short = limited.shortfall(pts, None, i, j)
     assert short[0] > 0.0 and short[1] == 0.0
+    # The pair at 150 px lies 10 px (about 1 cm at 0.3 m) from the first: too narrow for 2 cm.
+    narrow = clearance_filter(depth, info, X_WC, -1.0, fingers, min_width_m=0.02)
+    assert narrow(pts, None, i, j).tolist() == [True, False]
+    assert narrow.shortfall(pts, None, i, j)[1] == pytest.approx(1.0 - 0.004 / 0.02, abs=0.05)

@@ -235,9 +235,11 @@ def plan_grasp(x: ExecutorState, t: float, *, grasp, contacts, X_WC: RigidTransf
     center = np.mean(p_W, axis=0)
     lowest = float(fingers.lowest_tip_z(center, R_WG.col(0), R_WG.col(2), [width])[0])
     backoff = float(fingers.backoff(lowest, R_WG.col(2), support_z))
-    if width > params.max_opening + 1e-6:
-        # Wider in the world than the grasp opening (the scorer's filter rejects such pairs).
-        return ExecutorState(phase=FAILED, grasp=dict(grasp.to_dict(), status="too_wide", width_m=width), **base)
+    if width > params.max_opening + 1e-6 or width < params.min_opening - 1e-6:
+        # Wider or narrower in the world than the grasp opening allows (the scorer's filter
+        # rejects such pairs): never executed.
+        status = "too_wide" if width > params.max_opening else "too_narrow"
+        return ExecutorState(phase=FAILED, grasp=dict(grasp.to_dict(), status=status, width_m=width), **base)
     if backoff > fingers.max_backoff:
         # The scorer never chooses such a grasp; a grasp that reaches here anyway (another
         # depth image, a scorer without the check) is rejected, never executed.

@@ -83,7 +83,8 @@ class FingerClearance:
 
 
 def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: FingerClearance,
-                     inset_px: float = 3.0, mask=None, max_width_m: float | None = None):
+                     inset_px: float = 3.0, mask=None, max_width_m: float | None = None,
+                     min_width_m: float | None = None):
     """A ``pair_filter`` for :func:`~av_drake.perception.efd_grasp.best_grasp`: contact pairs
     whose finger tips stay above the support plane (see :class:`FingerClearance`).
 
@@ -91,9 +92,10 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
     the depth image, exactly as :func:`grasp_in_world` does for the chosen grasp; a pair whose
     moved contacts have no valid depth (or, with ``mask``, fall outside the silhouette) is
     rejected, so every grasp the filter passes can be lifted to the world.  With
-    ``max_width_m`` a pair whose back-projected contacts lie farther apart than that is
-    rejected too (the scorer's pixel limit uses the silhouette's median depth; a box's side
-    seen obliquely can be wider in the world than in that estimate).  The filter's
+    ``max_width_m`` (``min_width_m``) a pair whose back-projected contacts lie farther apart
+    (nearer together) than that is rejected too: the scorer's pixel limits use the
+    silhouette's median depth, and a box's side seen obliquely can be wider, a glass's stem
+    in front of its bowl narrower, in the world than in that estimate.  The filter's
     ``shortfall(points, normals, i, j)`` attribute gives, per pair, how far the tips stay
     below the clearance height after the largest backoff, in ``fingers.shortfall_scale``
     (0 for a pair the filter keeps, inf without depth): the graded invalid quality's measure.
@@ -128,7 +130,9 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
     def keep(points, normals, i, j):
         ok, low, width = tips(points, i, j)
         ok = ok & (fingers.backoff(low, R[:, 2], support_z) <= fingers.max_backoff)
-        return ok if max_width_m is None else ok & (width <= max_width_m)
+        if max_width_m is not None:
+            ok = ok & (width <= max_width_m)
+        return ok if min_width_m is None else ok & (width >= min_width_m)
 
     def shortfall(points, normals, i, j):
         # How far (in units of shortfall_scale) the tips stay below the clearance height
@@ -139,6 +143,8 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
         miss = np.maximum(support_z + fingers.clearance - (low + up * fingers.max_backoff), 0.0) / fingers.shortfall_scale
         if max_width_m is not None:
             miss = np.maximum(miss, (width - max_width_m) / max_width_m)
+        if min_width_m is not None and min_width_m > 0.0:
+            miss = np.maximum(miss, (min_width_m - width) / min_width_m)
         return np.where(ok, miss, np.inf)
 
     keep.shortfall = shortfall
@@ -167,7 +173,7 @@ class EfdGraspScorerParams:
         With a FingerClearance, a grasp whose finger tips would come below the support plane
         (``silhouette.table_height``) plus its clearance is never chosen (status
         ``no_clearance`` if no pair is left), nor one whose back-projected contacts lie
-        farther apart than ``max_opening_m``.  None: no check.
+        farther apart than ``max_opening_m`` or nearer than ``min_opening_m``.  None: no check.
     """
 
     rate_hz: float = 7.0
@@ -230,7 +236,8 @@ def score_depth_image(depth, camera_info, X_WC, params: EfdGraspScorerParams) ->
     pair_filter = None
     if params.fingers is not None:
         pair_filter = clearance_filter(d, camera_info, X_WC, params.silhouette.table_height, params.fingers,
-                                       mask=mask, max_width_m=params.max_opening_m)
+                                       mask=mask, max_width_m=params.max_opening_m,
+                                       min_width_m=params.min_opening_m)
     return synthesize_grasp(mask, params.grasp, pair_filter=pair_filter, **overrides)
 
 
