@@ -169,6 +169,11 @@ def test_protocol_grid_and_table():
     overall = next(line for line in lines if line.startswith("| overall"))
     assert "1/2" in box and "0/1" in box and "1.5" in box
     assert "1/2" in overall and "1/2" in overall.split("|", 3)[3]
+    assert overall.rstrip(" |").endswith("19/24")  # the paper's overall beside its box
+    # A set without the paper's objects: no paper figure beside its overall row.
+    mine = [dict(r, object="my_mug") for r in results]
+    overall = next(line for line in gr.grasp_protocol_table(mine).splitlines() if line.startswith("| overall"))
+    assert "19/24" not in overall
 
 
 # --- command-line errors -----------------------------------------------------------------

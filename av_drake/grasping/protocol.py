@@ -114,7 +114,9 @@ def grasp_protocol_table(results) -> str:
                 row[m] = "-"
             q = [r["final_quality"] for r in runs if r.get("final_valid")]
             row[f"{m}_q"] = float(np.mean(q)) if q else None
-        row["paper"] = PAPER_TABLE_II.get(name, "–")
+        # The paper's overall figure only beside (some of) the paper's objects.
+        paper_objects = any(o in PAPER_TABLE_II for o in objects)
+        row["paper"] = PAPER_TABLE_II.get(name, "–") if name != "overall" or paper_objects else "–"
         rows.append(row)
     columns = ["object"] + [c for m in methods for c in (m, f"{m}_q")] + ["paper"]
     headers = ["object"] + [h for m in methods for h in (f"{METHOD_LABELS[m]}: grasped [95% CI]",
