@@ -37,9 +37,9 @@ def default_grasp_object_set() -> Path:
 
 
 def display_path(path) -> str:
-    """``path`` as a report shows it: relative to the repository (or the models folder's
-    parent) when it lies inside, so a table made on one machine reads the same on another;
-    otherwise as given."""
+    """``path`` as a report shows it: relative to the repository, or else to the working
+    folder, when it lies inside one, so a table made on one machine reads the same on
+    another; otherwise as given."""
     p = Path(path)
     try:
         resolved = p.resolve()
