@@ -96,9 +96,11 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
     (nearer together) than that is rejected too: the scorer's pixel limits use the
     silhouette's median depth, and a box's side seen obliquely can be wider, a glass's stem
     in front of its bowl narrower, in the world than in that estimate.  The filter's
-    ``shortfall(points, normals, i, j)`` attribute gives, per pair, how far the tips stay
-    below the clearance height after the largest backoff, in ``fingers.shortfall_scale``
-    (0 for a pair the filter keeps, inf without depth): the graded invalid quality's measure.
+    ``shortfall(points, normals, i, j)`` attribute gives, per pair, how far it is from being
+    kept: the larger of the tips' miss of the clearance height after the largest backoff (in
+    ``fingers.shortfall_scale``) and the relative excess of its world width over
+    ``max_width_m`` or below ``min_width_m`` (0 for a pair the filter keeps, inf without
+    depth): the graded invalid quality's measure.
     """
     d = np.asarray(depth, dtype=float).reshape(np.shape(depth)[:2])
     K = intrinsic_matrix(camera_info)
