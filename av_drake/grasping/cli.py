@@ -10,7 +10,8 @@ from pathlib import Path
 from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, finish_batch, make_out_dir, resolve_object_set)
-from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
+from av_drake.grasping.params import (
+    INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.protocol import (
     INITIAL_VIEW_RULES, METHODS, ORIENTATIONS_DEG, run_grasp_protocol, write_report)
 from av_drake.grasping.run import run_grasping
@@ -28,7 +29,8 @@ def add_run_arguments(parser) -> None:
                         help=f"initial camera pose index, one of {list(range(len(INITIAL_POSES_DEG)))}")
     parser.add_argument("--optimizer", default="nn_esc",
                         help=f"one of {', '.join(OPTIMIZERS)} ('none' is an old name of 'passive')")
-    parser.add_argument("--budget", type=float, default=40.0, help="viewpoint-search time budget (simulated s)")
+    parser.add_argument("--budget", type=float, default=SEARCH_BUDGET_SEC,
+                        help="viewpoint-search time budget (simulated s)")
     parser.add_argument("--seed", type=int, default=0, help="seeds the initial velocity direction")
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
@@ -86,7 +88,8 @@ def add_protocol_arguments(parser) -> None:
                         help="object orientations on the turntable (deg)")
     parser.add_argument("--initial-poses", nargs="+", type=int, default=[0, 1],
                         help=f"initial camera pose indices (of {list(range(len(INITIAL_POSES_DEG)))})")
-    parser.add_argument("--budget", type=float, default=40.0, help="viewpoint-search budget per run (simulated s)")
+    parser.add_argument("--budget", type=float, default=SEARCH_BUDGET_SEC,
+                        help="viewpoint-search budget per run (simulated s)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
     parser.add_argument("--initial-views", default="hard", choices=INITIAL_VIEW_RULES,
                         help="hard (default): the lowest-quality reachable views of a grid (README); "

@@ -21,6 +21,15 @@ GRASP_VIEWS = ("best", "final")
 # high view and a low side view; the ceiling grasp cell reaches elevations 10 ... 80 deg).
 INITIAL_POSES_DEG = ((0.0, 75.0), (0.0, 15.0))
 
+#: The search's time cap (simulated s). The paper stops after one NN-ESC cycle and has no
+#: cap; this one only ends a search that has not completed a cycle (or has found no grasp of
+#: acceptable quality) by then. At U = 2 cm/s it is 1.8 m along the sphere, about three
+#: crossings of the search region's diagonal (120 deg of azimuth by 70 deg of elevation at
+#: 0.35 m): a search started at a corner of the region has time to zig-zag to the far one.
+#: 40 s (the earlier value) cut 3 of 6 table-tennis-racket searches off before any view with
+#: a grasp (``results/grasping/at_16fe2c4``).
+SEARCH_BUDGET_SEC = 90.0
+
 
 @dc.dataclass
 class GraspingParams:
@@ -41,7 +50,7 @@ class GraspingParams:
     """
 
     optimizer: str = "nn_esc"  # or "passive" (alias "none"): grasp from the initial view, or "random_walk"
-    optimize_budget_sec: float = 40.0
+    optimize_budget_sec: float = SEARCH_BUDGET_SEC
     min_cycles: int = 1
     accept_quality: float = 0.0
     grasp_view: str = "best"

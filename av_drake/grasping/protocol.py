@@ -14,7 +14,8 @@ from av_drake.batch.report import markdown_table, paired_comparison_table
 from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.batch.stats import paired_comparisons, wilson_interval
 from av_drake.experiment_common import make_out_dir
-from av_drake.grasping.params import INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, GraspingParams
+from av_drake.grasping.params import (
+    INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.run import run_grasping
 from av_drake.paths import default_grasp_object_set, display_path
 from av_drake.station import Scenario, load_object_set
@@ -46,7 +47,7 @@ def grasping_job(params: dict) -> dict:
     scenario = Scenario(object_set=params["object_set"], object=params["object"],
                         platform_angle_deg=float(params["orientation_deg"]), seed=int(params["seed"]))
     kw = dict(optimizer=params["optimizer"], initial_pose=int(params["initial_pose"]),
-              optimize_budget_sec=float(params.get("optimize_budget_sec", 40.0)))
+              optimize_budget_sec=float(params.get("optimize_budget_sec", SEARCH_BUDGET_SEC)))
     view = params.get("initial_view")
     mode = params.get("initial_views", "fixed")
     if mode not in INITIAL_VIEW_RULES:
@@ -70,7 +71,8 @@ grasping_job_from_dict = grasping_job
 
 
 def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
-                        initial_poses=(0, 1), base_seed=0, optimize_budget_sec=40.0, initial_views="hard") -> list:
+                        initial_poses=(0, 1), base_seed=0, optimize_budget_sec=SEARCH_BUDGET_SEC,
+                        initial_views="hard") -> list:
     """The run grid of Table II: object x orientation x initial pose, for each method.
 
     A run's seed is :func:`~av_drake.batch.runner.run_seed` of ``base_seed`` and its
@@ -162,7 +164,7 @@ def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget
 
 
 def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
-                       initial_poses=(0, 1), optimize_budget_sec=40.0, base_seed=0, initial_views="hard",
+                       initial_poses=(0, 1), optimize_budget_sec=SEARCH_BUDGET_SEC, base_seed=0, initial_views="hard",
                        progress=True, **batch) -> list:
     """Run (or resume) the grasping protocol into ``out_dir``; write results.jsonl and table.md.
 
