@@ -592,6 +592,72 @@ def test_min_opening_in_metres_rejects_thin_parts():
         EfdGraspScorerParams(min_opening_m=0.2, max_opening_m=0.1)
 
 
+def _waisted_depth(neck_rows: int):
+    """Depth (camera 0.5 m above the support plane, looking down) of a block with a waist: a
+    head 60 px wide over a neck 30 px wide and ``neck_rows`` tall over a body 60 px wide, the
+    top 10 cm above the plane (a spray bottle's profile, squared off)."""
+    d = np.full((H, W), 0.5, np.float32)
+    d[50:90, 130:190] = 0.4
+    d[90:90 + neck_rows, 145:175] = 0.4
+    d[90 + neck_rows:160 + neck_rows, 130:190] = 0.4
+    return d
+
+
+def test_flat_pads_never_grasp_a_notch_narrower_than_the_pad():
+    """The neck of a waisted block is a concave, force-closure pair the point-contact quality
+    prefers; a flat pad (2.2 cm wide, 16 px at this depth) closing on a 10 px neck touches the
+    head and body flanks instead, so with the pad check that pair is rejected and the grasp
+    goes across the head or the body; a neck taller than the pad keeps its grasp."""
+    from av_drake.perception.efd_grasp_system import FingerClearance, score_depth_image
+    from av_drake.perception.silhouette import SilhouetteParams
+
+    info = CameraInfo(W, H, np.pi / 4)
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.5])
+
+    def grasp(neck_rows, pad_tolerance):
+        fingers = FingerClearance(clearance=0.0, max_backoff=0.0, pad_tolerance=pad_tolerance)
+        return score_depth_image(_waisted_depth(neck_rows), info, X_WC, EfdGraspScorerParams(
+            silhouette=SilhouetteParams(table_height=0.0, margin=0.005), fingers=fingers))
+
+    def on_neck(g, neck_rows):
+        return bool(np.all((g.points[:, 1] > 90) & (g.points[:, 1] < 90 + neck_rows)
+                           & (g.points[:, 0] > 140) & (g.points[:, 0] < 180)))
+
+    point_fingers = grasp(10, None)
+    assert point_fingers.valid and on_neck(point_fingers, 10)
+    pads = grasp(10, 0.003)
+    assert pads.valid and not on_neck(pads, 10)
+    assert np.ptp(pads.points[:, 0]) > 50  # across the head or the body, 60 px wide
+    tall = grasp(60, 0.003)
+    assert tall.valid and on_neck(tall, 60)
+    with pytest.raises(ValueError, match="pad_tolerance"):
+        FingerClearance(pad_tolerance=-0.001)
+
+
+def test_pad_check_keeps_every_pair_across_a_convex_block():
+    """On a rectangle's straight sides (and at its corners) nothing stands out beyond a
+    contact's tangent line: the pad check rejects no pair the rest of the filter keeps."""
+    from av_drake.perception.efd_grasp_system import FingerClearance, clearance_filter
+
+    info = CameraInfo(W, H, np.pi / 4)
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.5])
+    depth = np.full((H, W), np.inf, np.float32)
+    depth[100:140, 130:190] = 0.4
+    mask = np.isfinite(depth)
+    ys = np.linspace(102, 138, 10)
+    points = np.concatenate([np.column_stack([np.full(10, 130.0), ys]), np.column_stack([np.full(10, 189.0), ys]),
+                             np.column_stack([np.linspace(132, 187, 10), np.full(10, 100.0)])])
+    normals = np.concatenate([np.tile([-1.0, 0.0], (10, 1)), np.tile([1.0, 0.0], (10, 1)),
+                              np.tile([0.0, -1.0], (10, 1))])
+    i, j = np.arange(10), np.arange(10, 20)
+    with_pads = clearance_filter(depth, info, X_WC, 0.0, FingerClearance(clearance=0.0, max_backoff=0.0), mask=mask)
+    without = clearance_filter(depth, info, X_WC, 0.0, FingerClearance(clearance=0.0, max_backoff=0.0,
+                                                                       pad_tolerance=None), mask=mask)
+    assert without(points, normals, i, j).all()
+    assert with_pads(points, normals, i, j).all()
+    assert np.all(with_pads.shortfall(points, normals, i, j) == 0.0)
+
+
 def test_clearance_filter_rejects_pairs_that_cannot_be_lifted_to_the_world():
     """Contacts moved inwards along the closing line, as grasp_in_world moves them: a pair
     whose moved contacts leave the silhouette (or have no depth) is rejected."""

@@ -197,7 +197,7 @@ def test_the_clearance_filter_rejects_pairs_too_wide_in_the_world():
     X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.5])
     depth = np.full((240, 320), 0.3, np.float32)
     depth[:, 160:] = 0.2  # right half 10 cm nearer the camera (higher)
-    fingers = FingerClearance(clearance=0.0, max_backoff=0.0)
+    fingers = FingerClearance(clearance=0.0, max_backoff=0.0, pad_tolerance=None)  # no contour: no pad check
     pts = np.array([[140.0, 120.0], [180.0, 120.0], [150.0, 120.0]])
     i, j = np.array([0, 0]), np.array([1, 2])
     free = clearance_filter(depth, info, X_WC, -1.0, fingers)

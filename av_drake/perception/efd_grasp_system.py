@@ -37,6 +37,14 @@ class FingerClearance:
     ``shortfall_scale``: a rejected pair's tips missing the clearance height by this much
     (after the largest backoff) count as fully infeasible in the graded invalid quality
     (``EfdGraspParams.infeasibility_weight``).
+
+    ``pad_tolerance``: the finger pads are flat, ``2 half_width`` wide across the closing
+    line, not points. A contact in a notch narrower than the pad (the waist under a spray
+    bottle's head, a glass stem just below its bowl) is not where the pad touches: the
+    silhouette beside it, within the pad's width, stands out towards the finger, and the pad
+    closes on those flanks, whose normals push the object out of the grip. A pair whose
+    silhouette stands out more than ``pad_tolerance`` beyond either contact's tangent line, over
+    the pad's width and the finger's closing stroke, is rejected (``None``: no pad check).
     """
 
     clearance: float = 0.008
@@ -47,6 +55,7 @@ class FingerClearance:
     max_opening: float = 0.116
     max_backoff: float = 0.015
     shortfall_scale: float = 0.03
+    pad_tolerance: float | None = 0.003
 
     def __post_init__(self):
         for name in ("clearance", "reach", "half_width", "thickness", "pregrasp_margin", "max_opening",
@@ -57,6 +66,10 @@ class FingerClearance:
         if not (isinstance(self.shortfall_scale, (int, float)) and np.isfinite(self.shortfall_scale)
                 and self.shortfall_scale > 0.0):
             raise ValueError(f"FingerClearance.shortfall_scale must be finite and > 0, got {self.shortfall_scale!r}")
+        if self.pad_tolerance is not None and not (
+                isinstance(self.pad_tolerance, (int, float)) and np.isfinite(self.pad_tolerance)
+                and self.pad_tolerance >= 0.0):
+            raise ValueError(f"FingerClearance.pad_tolerance must be None or finite and >= 0, got {self.pad_tolerance!r}")
 
     def opening(self, width):
         """Approach opening (m) for contacts ``width`` apart (array_like)."""
@@ -95,12 +108,16 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
     ``max_width_m`` (``min_width_m``) a pair whose back-projected contacts lie farther apart
     (nearer together) than that is rejected too: the scorer's pixel limits use the
     silhouette's median depth, and a box's side seen obliquely can be wider, a glass's stem
-    in front of its bowl narrower, in the world than in that estimate.  The filter's
+    in front of its bowl narrower, in the world than in that estimate.  With
+    ``fingers.pad_tolerance``, a pair is rejected where the contour stands out more than that
+    beyond a contact's tangent line within the flat pad's width (a notch narrower than the
+    pad: the pad closes on its flanks; :class:`FingerClearance`).  The filter's
     ``shortfall(points, normals, i, j)`` attribute gives, per pair, how far it is from being
     kept: the larger of the tips' miss of the clearance height after the largest backoff (in
     ``fingers.shortfall_scale``) and the relative excess of its world width over
-    ``max_width_m`` or below ``min_width_m`` (0 for a pair the filter keeps, inf without
-    depth): the graded invalid quality's measure.
+    ``max_width_m`` or below ``min_width_m`` and the pad's excess protrusion per
+    ``fingers.half_width`` (0 for a pair the filter keeps, inf without depth): the graded
+    invalid quality's measure.
     """
     d = np.asarray(depth, dtype=float).reshape(np.shape(depth)[:2])
     K = intrinsic_matrix(camera_info)
@@ -129,9 +146,37 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
         width = np.linalg.norm(p_j - p_i, axis=1)
         return ok_i & ok_j, fingers.lowest_tip_z(0.5 * (p_i + p_j), x_W, R[:, 2], width), width
 
+    focal = 0.5 * (K[0, 0] + K[1, 1])
+
+    def pad_protrusion(points, normals, i, j):
+        # Per pair (m): the larger of its two contacts' protrusions. A contact's protrusion is
+        # how far the contour stands out beyond its tangent line (along its outward normal,
+        # towards the finger) within the pad's half-width along the tangent and the finger's
+        # stroke (from the open pad to the contact): 0 on a convex or straight stretch of
+        # the contour, > 0 in a notch narrower than the pad, inf without depth at the contact.
+        # Measured per contact, the pad taken across the contact's normal rather than across
+        # the pair's closing line (they differ by less than the friction cone's half-angle).
+        if normals is None:
+            raise ValueError("clearance_filter: the pad check (FingerClearance.pad_tolerance) needs the contour's "
+                             "normals, got None")
+        P, N = np.asarray(points, float), np.asarray(normals, float)
+        n_c = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-12)
+        p_W, ok = lift(P - inset_px * n_c)  # inside the silhouette, as tips() lifts a contact
+        z = np.where(ok, (p_W - t) @ R[:, 2], 1.0)
+        rel = P[None, :, :] - P[:, None, :]  # (n, n, 2): contour point minus contact
+        beyond = np.einsum("cnd,cd->cn", rel, n_c)
+        along = np.abs(rel[..., 0] * -n_c[:, None, 1] + rel[..., 1] * n_c[:, None, 0])
+        stroke_px = (0.5 * fingers.pregrasp_margin + fingers.thickness) * focal / z
+        band = (along <= (fingers.half_width * focal / z)[:, None]) & (beyond <= stroke_px[:, None])
+        stand = np.maximum(np.max(np.where(band, beyond, 0.0), axis=1), 0.0)
+        per_contact = np.where(ok, stand * z / focal, np.inf)
+        return np.maximum(per_contact[np.asarray(i)], per_contact[np.asarray(j)])
+
     def keep(points, normals, i, j):
         ok, low, width = tips(points, i, j)
         ok = ok & (fingers.backoff(low, R[:, 2], support_z) <= fingers.max_backoff)
+        if fingers.pad_tolerance is not None:
+            ok = ok & (pad_protrusion(points, normals, i, j) <= fingers.pad_tolerance)
         if max_width_m is not None:
             ok = ok & (width <= max_width_m)
         return ok if min_width_m is None else ok & (width >= min_width_m)
@@ -147,6 +192,9 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
             miss = np.maximum(miss, (width - max_width_m) / max_width_m)
         if min_width_m is not None and min_width_m > 0.0:
             miss = np.maximum(miss, (min_width_m - width) / min_width_m)
+        if fingers.pad_tolerance is not None and fingers.half_width > 0.0:
+            excess = np.maximum(pad_protrusion(points, normals, i, j) - fingers.pad_tolerance, 0.0)
+            miss = np.maximum(miss, excess / fingers.half_width)
         return np.where(ok, miss, np.inf)
 
     keep.shortfall = shortfall
