@@ -69,7 +69,8 @@ class FingerClearance:
         if self.pad_tolerance is not None and not (
                 isinstance(self.pad_tolerance, (int, float)) and np.isfinite(self.pad_tolerance)
                 and self.pad_tolerance >= 0.0):
-            raise ValueError(f"FingerClearance.pad_tolerance must be None or finite and >= 0, got {self.pad_tolerance!r}")
+            raise ValueError(
+                f"FingerClearance.pad_tolerance must be None or finite and >= 0, got {self.pad_tolerance!r}")
 
     def opening(self, width):
         """Approach opening (m) for contacts ``width`` apart (array_like)."""
