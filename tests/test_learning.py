@@ -269,8 +269,13 @@ def test_training_lights_share_the_views_between_them_and_never_use_the_test_lig
     kw = dict(seed=3, train_views=104, test_views=20, X_WC=np.eye(4).tolist(), width=W, height=H, rate_hz=4.0,
               disparity="sgbm", scan_sec=6.0)
     default = learning_protocol.learning_jobs("set.yaml", ["a", "b"], train_lighting=("nominal",), **kw)
-    # the one-nominal-light jobs are those of earlier versions: no new keys
     assert [sorted(j) for j in default] == [sorted(default[0])] * 4
+    assert all(j["invalid_disparity_rate"] == learning_protocol.INVALID_DISPARITY_RATE for j in default)
+    # without the missing-disparity evidence, the one-nominal-light jobs are those of earlier
+    # versions: no new keys
+    paper = learning_protocol.learning_jobs("set.yaml", ["a", "b"], train_lighting=("nominal",),
+                                            invalid_disparity_rate=None, **kw)
+    assert [sorted(j) for j in paper] == [sorted(set(default[0]) - {"invalid_disparity_rate"})] * 4
     assert "view_phase" not in default[0] and "keep_windows" not in default[0]
     jobs = learning_protocol.learning_jobs("set.yaml", ["a"], train_lighting=("nominal", "low", "grazing"), **kw)
     train = [j for j in jobs if j["split"] == "train"]
@@ -319,3 +324,18 @@ def test_training_scans_of_several_lights_are_merged_view_by_view(tmp_path):
     assert merged["em_features"][:, 0].tolist() == [3, 3, 3, 2, 2] and merged["iou"].shape == (20,)
     with pytest.raises(ValueError, match="a_train_grazing.npz is missing or corrupt"):
         learning_protocol.load_split(tmp_path, "a", "train", ("nominal", "grazing"))
+
+
+def test_the_invalid_disparity_rate_option_takes_a_probability_or_off():
+    import argparse
+
+    from av_drake.object_learning.cli import add_learning_arguments
+
+    parser = argparse.ArgumentParser()
+    add_learning_arguments(parser)
+    assert parser.parse_args(["--out", "x"]).invalid_disparity_rate == learning_protocol.INVALID_DISPARITY_RATE
+    assert parser.parse_args(["--out", "x", "--invalid-disparity-rate", "off"]).invalid_disparity_rate is None
+    assert parser.parse_args(["--out", "x", "--invalid-disparity-rate", "0.2"]).invalid_disparity_rate == 0.2
+    for bad in ("1.5", "0", "many"):
+        with pytest.raises(SystemExit):
+            parser.parse_args(["--out", "x", "--invalid-disparity-rate", bad])

@@ -152,8 +152,22 @@ def scan_run_from_args(args) -> dict:
     return summary
 
 
+def _rate_or_off(text: str):
+    """``--invalid-disparity-rate``: a probability in (0, 1), or 'off' (None)."""
+    if text.strip().lower() in ("off", "none"):
+        return None
+    try:
+        q = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability in (0, 1) or 'off', got {text!r}") from None
+    if not 0.0 < q < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a probability in (0, 1) or 'off', got {text!r}")
+    return q
+
+
 def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     from av_drake.batch.runner import add_batch_arguments
+    from av_drake.object_learning.learning_protocol import INVALID_DISPARITY_RATE
 
     parser.add_argument("--out", required=True, help="output folder (resumable)")
     parser.add_argument("--objects", default=None, help="object-set YAML (default: the built-in set)")
@@ -171,9 +185,10 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--train-lighting", nargs="+", default=["nominal", "low"], metavar="PRESET",
                         help="lighting presets of the training scans, one scan of --train-views views each "
                              "(default: nominal low)")
-    parser.add_argument("--invalid-disparity-rate", type=float, default=None, metavar="Q",
+    parser.add_argument("--invalid-disparity-rate", type=_rate_or_off, default=INVALID_DISPARITY_RATE, metavar="Q",
                         help="the background model takes a missing disparity as evidence: the other processes "
-                             "give none with probability Q (default: off, no evidence; see background_model.py)")
+                             f"give none with probability Q (default {INVALID_DISPARITY_RATE}; 'off': eq. 10 alone, "
+                             "no evidence; see background_model.py)")
     parser.add_argument("--keep-windows", action="store_true",
                         help="the scans also keep the warped snapshot windows (diagnostics, ~40 kB per view)")
     parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",

@@ -43,6 +43,12 @@ from av_drake.station.scenario import CameraParams, Scenario
 PAPER_ROWS = {"full library": 94.6, "detected by colour": 94.2, "detected by manipulation": 95.3}
 ROWS = {"label_image": "views segmented with the label image (stand-in: known colour)",
         "em": "views segmented by manipulation (EM segmenter)"}
+#: The protocol's background model takes a missing disparity as evidence (the other processes
+#: give none with this probability; :class:`~av_drake.perception.background_model.BackgroundParams`,
+#: module notes of ``background_model.py``); None is eq. 10 alone (the paper). A modelling
+#: value, not fitted: a textureless face before the textured wall gives no disparity where
+#: the wall had one, about a third of an object's pixels here.
+INVALID_DISPARITY_RATE = 0.3
 SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}
 #: The training scans' default lights (never the test light, ``overhead``): the nominal
 #: light and ``low`` (a darker camera light, a weak fill).  Measured on four objects of the
@@ -91,7 +97,8 @@ def scan_stem(name: str, split: str, lighting: str) -> str:
 
 def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, width, height, rate_hz,
                   disparity, scan_sec, test_lighting="overhead", mask_object=False,
-                  train_lighting=TRAIN_LIGHTING, keep_windows=False, invalid_disparity_rate=None) -> list:
+                  train_lighting=TRAIN_LIGHTING, keep_windows=False,
+                  invalid_disparity_rate=INVALID_DISPARITY_RATE) -> list:
     """One job per object and split, and per training light.
 
     With L training lights the object has L training scans of ``train_views`` views each
@@ -100,9 +107,10 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, wid
     light's scan is then the job of a one-light protocol: a run folder of nominal training
     scans resumes with further lights added.)  ``mask_object``,
     ``keep_windows``, ``invalid_disparity_rate`` (the background model's, see
-    :class:`~av_drake.perception.background_model.BackgroundParams`) and ``view_phase``
-    enter a job only when on / set / non-zero (so the default
-    jobs of one nominal training light, hence their run ids, are those of earlier versions)."""
+    :class:`~av_drake.perception.background_model.BackgroundParams`; default
+    ``INVALID_DISPARITY_RATE``, None for eq. 10 alone) and ``view_phase``
+    enter a job only when on / set / non-zero (so the jobs of one nominal training light
+    without the missing-disparity evidence, hence their run ids, are those of earlier versions)."""
     lights = tuple(train_lighting)
     jobs = []
     for name in names:
@@ -155,7 +163,8 @@ def _hand_eye(out: Path, scenario: Scenario, seed: int):
 def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_views=104, test_views=552,
                           width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0,
                           test_lighting="overhead", mask_object=False, train_lighting=TRAIN_LIGHTING,
-                          keep_windows=False, invalid_disparity_rate=None, progress=True, **batch) -> dict:
+                          keep_windows=False, invalid_disparity_rate=INVALID_DISPARITY_RATE, progress=True,
+                          **batch) -> dict:
     """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results.
 
     ``train_lighting``: the lighting presets of the training scans (one scan of
