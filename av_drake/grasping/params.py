@@ -27,7 +27,7 @@ INITIAL_POSES_DEG = ((0.0, 75.0), (0.0, 15.0))
 #: crossings of the search region's diagonal (120 deg of azimuth by 70 deg of elevation at
 #: 0.35 m): a search started at a corner of the region has time to zig-zag to the far one.
 #: 40 s (the earlier value) cut 3 of 6 table-tennis-racket searches off before any view with
-#: a grasp (``results/grasping/at_16fe2c4``).
+#: a grasp (``results/grasping/at_f40cc9e``; 90 s: ``at_e0642d4``).
 SEARCH_BUDGET_SEC = 90.0
 
 
