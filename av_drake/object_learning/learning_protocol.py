@@ -46,8 +46,9 @@ ROWS = {"label_image": "views segmented with the label image (stand-in: known co
 #: The protocol's background model takes a missing disparity as evidence (the other processes
 #: give none with this probability; :class:`~av_drake.perception.background_model.BackgroundParams`,
 #: module notes of ``background_model.py``); None is eq. 10 alone (the paper). A modelling
-#: value, not fitted: a textureless face before the textured wall gives no disparity where
-#: the wall had one, about a third of an object's pixels here.
+#: value (the chance that a pixel of the object or the hand has no disparity), set before it
+#: was measured, not fitted: a textureless face before the textured wall gives no disparity
+#: where the wall had one.
 INVALID_DISPARITY_RATE = 0.3
 SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}
 #: The training scans' default lights (never the test light, ``overhead``): the nominal
