@@ -183,9 +183,11 @@ def clearance_filter(depth, camera_info, X_WC, support_z: float, fingers: Finger
         return ok if min_width_m is None else ok & (width >= min_width_m)
 
     def shortfall(points, normals, i, j):
-        # How far (in units of shortfall_scale) the tips stay below the clearance height
-        # once G has backed off by max_backoff, or (relative) how much too wide the pair is
-        # in the world, whichever is worse; inf where a contact has no depth.
+        # The worst of: how far (in units of shortfall_scale) the tips stay below the
+        # clearance height once G has backed off by max_backoff; how much (relative) too wide
+        # or too narrow the pair is in the world; how far (per pad half-width) the contour
+        # stands out beyond pad_tolerance. Each is 0 exactly where keep() passes that test;
+        # inf where a contact has no depth.
         ok, low, width = tips(points, i, j)
         up = max(-float(R[2, 2]), 0.0)
         miss = np.maximum(support_z + fingers.clearance - (low + up * fingers.max_backoff), 0.0) / fingers.shortfall_scale
