@@ -111,3 +111,58 @@ def test_malformed_observation_fields(text, needle):
 
     with pytest.raises(ValueError, match=needle):
         load_scenario(data=text)
+
+
+def test_a_mostly_inconsistent_point_set_is_an_error_not_a_pose():
+    rng = np.random.default_rng(1)
+    X_WC = RigidTransform(RollPitchYaw(2.0, 0.1, 1.5), [1.2, 0.1, 0.5])
+    p_C = np.c_[rng.uniform(-0.2, 0.2, (40, 2)), rng.uniform(0.4, 0.8, 40)]
+    p_W = np.array([X_WC @ p for p in p_C])
+    K = np.array([[290.0, 0, 160], [0, 290.0, 120], [0, 0, 1]])
+    px = (K @ p_C.T).T
+    px = px[:, :2] / px[:, 2:]
+    px[:25] = rng.uniform([0, 0], [320, 240], (25, 2))  # 25 of 40 detections are something else
+    with pytest.raises(ValueError, match="only .* of 40 marker points agree"):
+        estimate_camera_pose(p_W, px, K)
+    X_est, inliers, _ = estimate_camera_pose(p_W, px, K, min_inlier_fraction=0.0)
+    assert 6 <= len(inliers) < 20  # the gate, not RANSAC, is what refuses the pose
+    with pytest.raises(ValueError, match="min_inlier_fraction"):
+        estimate_camera_pose(p_W, px, K, min_inlier_fraction=1.5)
+
+
+def _magenta_cube_set(folder):
+    """An object set of one cube in the hand marker's colour (OBJ + MTL, no texture)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    s = 0.04
+    lines = ["mtllib cube.mtl", "usemtl magenta"]
+    vid = 0
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            n = np.zeros(3)
+            n[axis] = sign
+            u, w = np.eye(3)[(axis + 1) % 3], np.eye(3)[(axis + 2) % 3]
+            if sign < 0:
+                u, w = w, u  # counter-clockwise seen from outside
+            corners = [s * (n + a * u + b * w) for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+            lines += [f"v {c[0]} {c[1]} {c[2]}" for c in corners] + [f"vn {n[0]} {n[1]} {n[2]}"]
+            k = axis * 2 + (sign > 0) + 1
+            lines.append("f " + " ".join(f"{vid + i + 1}//{k}" for i in range(4)))
+            vid += 4
+    (folder / "cube.mtl").write_text("newmtl magenta\nKa 0 0 0\nKd 1.0 0.0 1.0\nKs 0 0 0\n")
+    (folder / "cube.obj").write_text("\n".join(lines) + "\n")
+    (folder / "objects.yaml").write_text("objects:\n- name: magenta_cube\n  mesh: cube.obj\n  mass: 0.2\n")
+    return folder / "objects.yaml"
+
+
+def test_calibration_with_a_marker_coloured_object_in_hand_refuses_and_the_empty_hand_calibrates(tmp_path):
+    from av_drake.object_learning.hand_eye import calibrate_hand_eye_empty, empty_hand_object_set
+
+    scenario = Scenario(robot="iiwa", object_set=str(_magenta_cube_set(tmp_path / "set")), object="magenta_cube")
+    with pytest.raises(ValueError, match="marker points agree|marker was seen"):
+        calibrate_hand_eye(MakeStation(scenario), seed=0, num_samples=60)
+    result = calibrate_hand_eye_empty(scenario, tmp_path / "empty", seed=0, num_samples=60)
+    assert result.rotation_error_deg < 2.0 and result.translation_error_mm < 10.0
+    assert result.num_inliers >= 0.5 * result.num_points
+    import yaml
+    spec = yaml.safe_load(empty_hand_object_set(scenario, tmp_path / "e2").read_text())["objects"]
+    assert len(spec) == 1 and spec[0]["name"] == "magenta_cube" and spec[0]["scale"] == pytest.approx(1e-3)

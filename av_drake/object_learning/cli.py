@@ -41,12 +41,12 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def calibrate_from_args(args) -> int:
-    from av_drake.object_learning.hand_eye import calibrate_hand_eye
-    from av_drake.station.station import MakeStation
+    from av_drake.object_learning.hand_eye import calibrate_hand_eye_empty
 
     if args.samples < 6:
         raise ValueError(f"--samples must be >= 6, got {args.samples}")
-    result = calibrate_hand_eye(MakeStation(_scenario(args)), seed=args.seed, num_samples=args.samples)
+    result = calibrate_hand_eye_empty(_scenario(args), Path(args.out) / "hand_eye_empty_hand", seed=args.seed,
+                                      num_samples=args.samples)
     path = result.write(Path(args.out) / "hand_eye.json")
     for key in ("rotation_error_deg", "translation_error_mm", "reprojection_error_px", "num_points"):
         value = getattr(result, key)
@@ -98,10 +98,9 @@ def scan_run_from_args(args) -> dict:
 
     from av_drake.diagram_io import MeshcatRecording, start_meshcat, write_graphviz
     from av_drake.object_learning import loop
-    from av_drake.object_learning.hand_eye import calibrate_hand_eye
+    from av_drake.object_learning.hand_eye import calibrate_hand_eye_empty
     from av_drake.object_learning.protocol import plot_view_directions
     from av_drake.object_learning.scanning import ScanParams, azimuth_elevation
-    from av_drake.station.station import MakeStation
 
     if args.images < 0:
         raise ValueError(f"--images must be >= 0, got {args.images}")
@@ -109,7 +108,7 @@ def scan_run_from_args(args) -> dict:
     scenario = _scenario(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    hand_eye = calibrate_hand_eye(MakeStation(scenario), seed=args.seed)
+    hand_eye = calibrate_hand_eye_empty(scenario, out / "hand_eye_empty_hand", seed=args.seed)
     hand_eye.write(out / "hand_eye.json")
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     end = scan.start_sec + scan.max_duration_sec

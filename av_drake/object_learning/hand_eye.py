@@ -8,7 +8,14 @@ the arm's forward kinematics (the marker's place on the hand is read from the ro
 model).  A sample is kept when it differs enough from every kept one, in the image or in
 the world (the paper's rule).  The camera pose is then estimated with OpenCV's
 ``solvePnPRansac`` with the known intrinsics, refined on the inliers with
-``solvePnPRefineLM``.
+``solvePnPRefineLM``.  Fewer RANSAC inliers than ``min_inlier_fraction`` of the points is an
+error, not an estimate: the points then do not agree on one camera (something else in view
+has the marker's colour), and a pose fitted to a few of them is wrong by centimetres.
+
+The robot calibrates before it takes an object (:func:`calibrate_hand_eye_empty`: the
+scenario's object shrunk away), as in the paper: an object's texture can hold the marker's
+colour (a magenta box gave 9 inliers of 140 and a pose 110 mm off, when the calibration ran
+with the object in the hand).
 
 The scenario's true camera pose is used only to score the estimate
 (``rotation_error_deg``, ``translation_error_mm``).
@@ -83,11 +90,15 @@ def keep_distinct(points_W, pixels, *, min_world_m: float, min_image_px: float) 
     return np.asarray(kept, int)
 
 
-def estimate_camera_pose(points_W, pixels, K, *, ransac_px: float = 2.0, seed: int = 0):
+def estimate_camera_pose(points_W, pixels, K, *, ransac_px: float = 2.0, seed: int = 0,
+                         min_inlier_fraction: float = 0.5):
     """Camera pose X_WC from 3-D/2-D correspondences with OpenCV (RANSAC PnP + LM refinement).
 
     Returns ``(X_WC, inlier indices, RMS reprojection error of the inliers in px)``.
+    ``ValueError`` when fewer than 6 points or than ``min_inlier_fraction`` of them are inliers.
     """
+    if not 0.0 <= min_inlier_fraction <= 1.0:
+        raise ValueError(f"min_inlier_fraction must be in [0, 1], got {min_inlier_fraction!r}")
     points_W = np.ascontiguousarray(points_W, np.float64).reshape(-1, 3)
     pixels = np.ascontiguousarray(pixels, np.float64).reshape(-1, 2)
     if len(points_W) < 6:
@@ -99,6 +110,11 @@ def estimate_camera_pose(points_W, pixels, K, *, ransac_px: float = 2.0, seed: i
     if not ok or inliers is None or len(inliers) < 6:
         raise ValueError("hand-eye calibration failed: no consistent camera pose for the marker points")
     inliers = inliers.reshape(-1)
+    if len(inliers) < min_inlier_fraction * len(points_W):
+        raise ValueError(
+            f"hand-eye calibration failed: only {len(inliers)} of {len(points_W)} marker points agree on one "
+            f"camera pose (RANSAC inliers, fewer than min_inlier_fraction={min_inlier_fraction:g}); is something "
+            "else in view marker-coloured? (calibrate with the empty hand)")
     rvec, tvec = cv2.solvePnPRefineLM(points_W[inliers], pixels[inliers], K, None, rvec, tvec)
     projected, _ = cv2.projectPoints(points_W[inliers], rvec, tvec, K, None)
     rms = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - pixels[inliers]) ** 2, axis=1))))
@@ -166,10 +182,42 @@ def random_arm_motion(home_q, q_lower, q_upper, *, num_samples: int, step_rad: f
     return out
 
 
+def empty_hand_object_set(scenario, folder) -> Path:
+    """An object set whose only object is the scenario's shrunk to 1/1000 (the empty hand),
+    written to ``folder/empty_hand.yaml``."""
+    import yaml
+
+    from av_drake.station.objects import load_object_set
+
+    objects = load_object_set(scenario.object_set_path())
+    spec = objects.get(scenario.object) if scenario.object else objects.objects[0]
+    path = Path(folder) / "empty_hand.yaml"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({"objects": [{"name": spec.name, "mesh": str(spec.mesh),
+                                                 "scale": float(spec.scale) * 1e-3}]}))
+    return path
+
+
+def empty_hand_scenario(scenario, folder):
+    """The scenario with the empty hand (:func:`empty_hand_object_set`; same camera, light, seed)."""
+    import dataclasses
+
+    return dataclasses.replace(scenario, object_set=str(empty_hand_object_set(scenario, folder)), object="")
+
+
+def calibrate_hand_eye_empty(scenario, folder, **kwargs) -> HandEyeResult:
+    """:func:`calibrate_hand_eye` on the scenario's station with the empty hand (before the robot
+    takes the object; see the module notes).  ``folder`` receives the empty hand's object set."""
+    from av_drake.station.station import MakeStation
+
+    return calibrate_hand_eye(MakeStation(empty_hand_scenario(scenario, folder)), **kwargs)
+
+
 def calibrate_hand_eye(station, *, seed: int = 0, num_samples: int = 150, step_rad: float = 0.12,
                        max_deviation_rad: float = 0.45, min_world_m: float = 0.02,
-                       min_image_px: float = 8.0) -> HandEyeResult:
-    """Run the calibration motion on a built iiwa ``Station`` and estimate its camera pose."""
+                       min_image_px: float = 8.0, min_inlier_fraction: float = 0.5) -> HandEyeResult:
+    """Run the calibration motion on a built iiwa ``Station`` and estimate its camera pose
+    (whatever the station's hand holds stays in view: see :func:`calibrate_hand_eye_empty`)."""
     if station.sensor_right is None or not station.scenario.robot == "iiwa":
         raise ValueError("hand-eye calibration needs the iiwa station with its fixed camera")
     if num_samples < 6:
@@ -196,7 +244,8 @@ def calibrate_hand_eye(station, *, seed: int = 0, num_samples: int = 150, step_r
     points, pixels = np.asarray(points), np.asarray(pixels)
     kept = keep_distinct(points, pixels, min_world_m=min_world_m, min_image_px=min_image_px)
     K = intrinsics_matrix(station.camera_info)
-    X_WC, inliers, rms = estimate_camera_pose(points[kept], pixels[kept], K, seed=seed)
+    X_WC, inliers, rms = estimate_camera_pose(points[kept], pixels[kept], K, seed=seed,
+                                              min_inlier_fraction=min_inlier_fraction)
     X_true = station.camera_pose(station.home_q)
     rot_err, trans_err = pose_errors(X_WC, X_true)
     return HandEyeResult(

@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from av_drake.object_learning.hand_eye import empty_hand_scenario
 from av_drake.object_learning.learning_systems import (
     ArmMaskProjector, DepthDisparity, EmObjectFeature, HandRegionEmSegmenter, RegionHandModel, SnapshotRecorder,
     StereoDisparity, hand_mask)
@@ -50,7 +50,6 @@ from av_drake.perception.gabor_jets import GaborJets, GaborParams, warp_snapshot
 from av_drake.perception.gabor_recognizer import ellipse_from_mask
 from av_drake.perception.hand_model import HandColourModel, HandModelParams, learn_hand_model
 from av_drake.perception.stereo import SgbmParams, disparity_from_depth, disparity_pair
-from av_drake.station.objects import load_object_set
 from av_drake.station.station import MakeStation
 
 DISPARITY_SOURCES = ("sgbm", "depth")
@@ -200,21 +199,9 @@ def merge_backgrounds(models, covered) -> BackgroundModel:
                            params=models[0].params)
 
 
-def empty_hand_object_set(scenario, folder) -> Path:
-    """An object set whose only object is the scenario's shrunk to 1/1000 (the empty hand)."""
-    objects = load_object_set(scenario.object_set_path())
-    spec = objects.get(scenario.object) if scenario.object else objects.objects[0]
-    path = Path(folder) / "empty_hand.yaml"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump({"objects": [{"name": spec.name, "mesh": str(spec.mesh),
-                                                 "scale": float(spec.scale) * 1e-3}]}))
-    return path
-
-
 def learn_hand(scenario, X_WC, params: LearningParams, folder) -> HandColourModel:
     """Hand colour model (eq. 11) from the empty hand at the home posture (see the module notes)."""
-    empty = dc.replace(scenario, object_set=str(empty_hand_object_set(scenario, folder)), object="")
-    station = MakeStation(empty)
+    station = MakeStation(empty_hand_scenario(scenario, folder))
     context = station.CreateDefaultContext()
     frames = [render_frame(station, context, params)[0] for _ in range(params.hand_frames)]
     mask = hand_mask(station, station.home_q, X_WC, intrinsics(station.camera_info))

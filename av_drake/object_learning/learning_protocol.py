@@ -150,13 +150,12 @@ def check_lightings(train_lighting, test_lighting) -> tuple:
 
 
 def _hand_eye(out: Path, scenario: Scenario, seed: int):
-    from av_drake.object_learning.hand_eye import calibrate_hand_eye, load_hand_eye
-    from av_drake.station.station import MakeStation
+    from av_drake.object_learning.hand_eye import calibrate_hand_eye_empty, load_hand_eye
 
     path = out / "hand_eye.json"
     if path.is_file():
         return load_hand_eye(path)
-    result = calibrate_hand_eye(MakeStation(scenario), seed=seed)
+    result = calibrate_hand_eye_empty(scenario, out / "hand_eye_empty_hand", seed=seed)
     result.write(path)
     return result.pose()
 

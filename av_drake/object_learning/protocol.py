@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from av_drake.object_learning.hand_eye import calibrate_hand_eye
+from av_drake.object_learning.hand_eye import calibrate_hand_eye_empty
 from av_drake.object_learning.loop import STRATEGIES, ObservationParams, build_observation_diagram, simulate
 from av_drake.object_learning.scanning import ScanParams, azimuth_elevation
 from av_drake.station.scenario import Scenario, validate_scenario
@@ -55,7 +55,7 @@ def run_scanning_protocol(out_dir, *, scenario: Scenario, feature: str = "label"
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     station = MakeStation(scenario)
-    hand_eye = calibrate_hand_eye(station, seed=scenario.seed)
+    hand_eye = calibrate_hand_eye_empty(scenario, out / "hand_eye_empty_hand", seed=scenario.seed)
     hand_eye.write(out / "hand_eye.json")
     entries, directions = [], {}
     for s in strategies:
