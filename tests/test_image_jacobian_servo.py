@@ -9,6 +9,7 @@ from av_drake.control.image_jacobian_servo import (
     image_axes,
     image_jacobian,
     joint_velocity_command,
+    limit_approach,
     limit_joint_velocity,
     null_space_projector,
     project,
@@ -83,6 +84,25 @@ def test_controllers_move_towards_the_target_and_size_along_the_ray():
     np.testing.assert_allclose(J @ x_c, 0.0, atol=1e-9)
 
 
+def test_approach_is_capped_near_the_minimum_distance_and_reversed_past_it():
+    R_CW, p_WC, p_W = _camera(3)
+    J = image_jacobian(p_W, R_CW, p_WC, K)
+    _, _, N = image_axes(J, p_W, p_WC)
+    uv = project(p_W, R_CW, p_WC, K)
+    # a far too small object: the size control pulls it towards the camera at 0.3 m/s
+    x_c = control_velocity((uv[0] + 10.0, uv[1], 20.0), (*uv, 50.0), (2.0, 0.01), J, N)
+    assert x_c @ N == pytest.approx(0.3)
+    far = limit_approach(x_c, N, 1.0, 0.4, 0.5)
+    np.testing.assert_allclose(far, x_c)  # 1.2 m/s allowed: unchanged
+    near = limit_approach(x_c, N, 0.45, 0.4, 0.5)
+    assert near @ N == pytest.approx(0.1)  # (0.45 - 0.4) / 0.5
+    np.testing.assert_allclose(J @ near, J @ x_c, atol=1e-9)  # the centring part is kept
+    past = limit_approach(x_c, N, 0.3, 0.4, 0.5)
+    assert past @ N == pytest.approx(-0.2)  # backs off
+    receding = -0.2 * N
+    np.testing.assert_allclose(limit_approach(receding, N, 0.3, 0.4, 0.5), receding)
+
+
 def _arm_jacobian(seed, m=3, n=7):
     return np.random.default_rng(seed).normal(size=(m, n))
 
@@ -121,7 +141,8 @@ def test_joint_limits_scale_and_clip():
 
 @pytest.mark.parametrize("field, value", [("position_gain", 0.0), ("size_gain", -1.0),
                                           ("period_sec", float("nan")), ("desired_size", 0.0),
-                                          ("weights", (1.0, -1.0, 1.0)), ("desired_uv", (1.0,))])
+                                          ("weights", (1.0, -1.0, 1.0)), ("desired_uv", (1.0,)),
+                                          ("min_distance_m", 0.0), ("distance_time_constant_sec", 0.0)])
 def test_invalid_parameters_name_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         ImageJacobianServoParams(**{field: value})

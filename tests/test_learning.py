@@ -12,7 +12,7 @@ from av_drake.object_learning.learning import (
     LearningParams, check_object_found, learn_background_away, learn_hand, render_frame)
 from av_drake.object_learning.learning_systems import (
     ArmMaskProjector, DepthDisparity, EmObjectFeature, HandRegionEmSegmenter, SnapshotRecorder, StereoDisparity)
-from av_drake.object_learning.robot_geometry import depth_image, robot_shapes
+from av_drake.object_learning.robot_geometry import depth_arm_mask, depth_image, robot_shapes
 from av_drake.object_learning.loop import intrinsics
 from av_drake.perception.background_model import learn_background
 from av_drake.perception.hand_model import learn_hand_model
@@ -187,6 +187,24 @@ def test_pydrake_system_blocks_match_the_ports(station):
         inputs, outputs = _documented_ports(type(dut))
         assert inputs == [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())], type(dut)
         assert outputs == [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())], type(dut)
+
+
+def test_holes_in_the_disparity_go_with_their_measured_border():
+    fb = 20.0
+    depth = np.full((60, 80), np.inf, np.float32)
+    depth[10:50, 10:70] = 1.0  # the arm's image: disparity 20 px
+    disp = np.full((60, 80), 5.0, np.float32)  # the backdrop
+    disp[10:50, 10:70] = 20.0
+    disp[15:30, 15:40] = 30.0  # an object held in front of the arm ...
+    disp[18:27, 18:37] = -1.0  # ... whose plain face has no disparity
+    disp[35:45, 45:65] = -1.0  # a plain patch of the arm itself
+    kw = dict(stereo_fb=fb, dilate_px=0, disparity_margin_px=2.0)
+    mask = depth_arm_mask(depth, disp, **kw)
+    assert not mask[15:30, 15:40].any()  # the whole object, its plain face too, is not the arm
+    assert mask[35:45, 45:65].all()  # the arm's plain patch is
+    assert mask[10:50, 10:70].sum() == 40 * 60 - 15 * 25
+    legacy = depth_arm_mask(depth, disp, attribute_holes=False, **kw)
+    assert legacy[18:27, 18:37].all() and not legacy[15:18, 15:40].any()
 
 
 def test_shared_panel_views_from_faces_yaml():

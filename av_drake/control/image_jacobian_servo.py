@@ -144,6 +144,15 @@ def control_velocity(feature, desired, gains, J_im, N_im, W=None) -> np.ndarray:
     return weighted_generalized_inverse(J_im, W) @ i_c + np.asarray(N_im) * d_c
 
 
+def limit_approach(x_c, N_im, distance_m: float, min_distance_m: float, time_constant_sec: float) -> np.ndarray:
+    """``x_c`` with its component along ``N_im`` (towards the camera) capped at
+    ``(distance_m - min_distance_m) / time_constant_sec`` (negative past the limit: backs off)."""
+    N_im = np.asarray(N_im, float)
+    approach = float(x_c @ N_im)
+    cap = (distance_m - min_distance_m) / time_constant_sec
+    return x_c - N_im * (approach - cap) if approach > cap else x_c
+
+
 def depth_rotation_jacobian(j_u, j_v, J_rot) -> np.ndarray:
     """Eq. (7): ``J_dr = [j_u j_v]^# J_rot`` (2, n) from the angular Jacobian (3, n)."""
     B = np.column_stack([j_u, j_v])
@@ -196,6 +205,13 @@ class ImageJacobianServoParams:
         i.e. do not use the redundant rotation about the camera ray (strategies 1, 2).
     max_speed : grasp-point speed limit (m/s) applied to ``x_c``.
     epsilon, lambda_max : damping of the robot-Jacobian inverse near singularities.
+    min_distance_m : None, or the nearest the grasp point may come to the (estimated) camera
+        (not in the paper: a workspace limit, e.g. the stereo matcher's range).  The speed
+        towards the camera is capped at ``(distance - min_distance_m) / distance_time_constant_sec``
+        (:func:`limit_approach`): the size control slows to a stop at the limit and backs
+        off past it, whatever size the object shows (a thin object seen end-on would
+        otherwise be pulled into the lens).
+    distance_time_constant_sec : see ``min_distance_m``.
     """
 
     period_sec: float = 0.02
@@ -208,10 +224,12 @@ class ImageJacobianServoParams:
     max_speed: float = 0.15
     epsilon: float = 0.02
     lambda_max: float = 0.05
+    min_distance_m: Optional[float] = None
+    distance_time_constant_sec: float = 0.5
 
     def __post_init__(self):
         for name in ("period_sec", "position_gain", "size_gain", "desired_size", "max_speed",
-                     "epsilon"):
+                     "epsilon", "distance_time_constant_sec"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f"ImageJacobianServo {name} must be positive and finite, got {value!r}")
@@ -220,6 +238,8 @@ class ImageJacobianServoParams:
         w = np.asarray(self.weights, float)
         if w.shape != (3,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
             raise ValueError(f"ImageJacobianServo weights must be 3 positive numbers, got {self.weights!r}")
+        if self.min_distance_m is not None and not (np.isfinite(self.min_distance_m) and self.min_distance_m > 0):
+            raise ValueError(f"ImageJacobianServo min_distance_m must be None or positive, got {self.min_distance_m!r}")
         if self.desired_uv is not None:
             d = np.asarray(self.desired_uv, float)
             if d.shape != (2,) or not np.all(np.isfinite(d)):
@@ -373,6 +393,9 @@ class ImageJacobianServo(LeafSystem):
         j_u, j_v, N_im = image_axes(J_im, p_W, self._p_WC)  # eq. (2)
         x_c = control_velocity(feature[:3], (*self._desired_uv, p.desired_size),
                                (p.position_gain, p.size_gain), J_im, N_im, p.weights)  # eqs. (3-4)
+        if p.min_distance_m is not None:
+            x_c = limit_approach(x_c, N_im, float(np.linalg.norm(p_W - self._p_WC)), p.min_distance_m,
+                                 p.distance_time_constant_sec)
         speed = np.linalg.norm(x_c)
         if speed > p.max_speed:
             x_c = x_c * (p.max_speed / speed)

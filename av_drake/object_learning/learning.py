@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from av_drake.control.image_jacobian_servo import ImageJacobianServoParams
 from av_drake.object_learning.hand_eye import empty_hand_scenario
 from av_drake.object_learning.learning_systems import (
     ArmMaskProjector, DepthDisparity, EmObjectFeature, HandRegionEmSegmenter, RegionHandModel, SnapshotRecorder,
@@ -69,6 +70,10 @@ class LearningParams:
         default cross-checked (left-right consistency, 1 px) and with the search range padded
         (:class:`~av_drake.perception.stereo.SgbmParams`): the background model and the
         segmenter get the checked disparity, the arm mask's depth test the left pass.
+    held_object_reach_m : how much nearer to the camera than the grasp point the held object's
+        surface may be; the servo keeps the grasp point ``nearest_m + held_object_reach_m``
+        from the estimated camera (``ImageJacobianServoParams.min_distance_m``), so the object
+        stays in the stereo matcher's range whatever size it shows.
     background, hand, em : the perception models' parameters (the mask's holes filled: pixels
         under the arm mask or taken by the hand process inside the object's outline).
     arm_dilate_px, arm_disparity_margin_px : ``ArmMaskProjector`` settings.
@@ -91,6 +96,7 @@ class LearningParams:
     disparity: str = "sgbm"
     sgbm: SgbmParams = field(default_factory=lambda: SgbmParams(cross_check_px=1.0, pad_search_range=True))
     nearest_m: float = 0.25
+    held_object_reach_m: float = 0.12
     background: BackgroundParams = field(default_factory=BackgroundParams)
     hand: HandModelParams = field(default_factory=HandModelParams)
     em: EmParams = field(default_factory=lambda: EmParams(fill_holes=True))
@@ -452,7 +458,8 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
             builder.Connect(em.GetOutputPort(name), rec.GetInputPort(name))
         return feature
 
-    obs = build_observation_diagram(scenario, X_WC, ObservationParams(strategy=3, scan=scan),
+    servo = ImageJacobianServoParams(min_distance_m=params.nearest_m + params.held_object_reach_m)
+    obs = build_observation_diagram(scenario, X_WC, ObservationParams(strategy=3, scan=scan, servo=servo),
                                     feature_builder=add_segmenter)
     record = simulate(obs, duration_sec=scan.start_sec + scan.max_duration_sec + 0.5 * period)
     iou = np.asarray(ious, float)

@@ -166,9 +166,17 @@ def depth_image(plant, plant_context, shapes, X_WC, K, size) -> np.ndarray:
 
 
 def depth_arm_mask(depth, disparity=None, *, stereo_fb: float | None = None, dilate_px: int = 3,
-                   disparity_margin_px: float = 2.0) -> np.ndarray:
+                   disparity_margin_px: float = 2.0, attribute_holes: bool = True) -> np.ndarray:
     """The arm's pixels (H, W) bool from its depth image: hit pixels, dilated, minus those whose
-    measured disparity puts them more than ``disparity_margin_px`` in front of the arm."""
+    measured disparity puts them more than ``disparity_margin_px`` in front of the arm.
+
+    A pixel without a measured disparity (a textureless face, a half-occlusion) tells nothing
+    by itself.  With ``attribute_holes`` each 4-connected region of such pixels inside the arm's
+    image goes with the majority of the measured pixels on its border (inside the arm's image):
+    in front of the arm (e.g. the plain lid of a can held before the arm, whose edge matches)
+    or not (the arm's own plain surface, bordered by its matched edges and the background).
+    Without it every such pixel stays in the mask.
+    """
     hit = np.isfinite(depth)
     z = np.where(hit, depth, 1e6).astype(np.float32)
     if dilate_px > 0:
@@ -178,7 +186,21 @@ def depth_arm_mask(depth, disparity=None, *, stereo_fb: float | None = None, dil
     if disparity is None or stereo_fb is None:
         return hit
     d = np.asarray(disparity, np.float32)
-    in_front = (d > 0) & np.isfinite(d) & (d > np.float32(stereo_fb) / z + disparity_margin_px)
+    measured = (d > 0) & np.isfinite(d)
+    in_front = measured & (d > np.float32(stereo_fb) / z + disparity_margin_px)
+    if attribute_holes:
+        holes = hit & ~measured
+        n, labels = cv2.connectedComponents(holes.astype(np.uint8), connectivity=4)
+        if n > 1:
+            cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+            border = (cv2.dilate(holes.astype(np.uint8), cross) > 0) & hit & measured
+            # each border pixel's hole: the largest label among its 4-neighbours
+            owner = cv2.dilate(labels.astype(np.float32), cross)[border].astype(np.int64)
+            front_votes = np.bincount(owner, weights=in_front[border], minlength=n)
+            votes = np.bincount(owner, minlength=n)
+            hole_front = front_votes > 0.5 * votes
+            hole_front[0] = False
+            in_front |= hole_front[labels] & holes
     return hit & ~in_front
 
 
