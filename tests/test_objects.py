@@ -384,3 +384,33 @@ def test_generator_only_subset_and_unknown_name(tmp_path):
     assert load_object_set(tmp_path / "objects.yaml").names == (name,)
     with pytest.raises(SystemExit):
         make_objects.main(["--out", str(tmp_path), "--only", "no_such_object"])
+
+
+@pytest.mark.parametrize("kind", ["cylinder", "bottle"])
+def test_distinct_lathe_objects_have_artwork_on_every_side(kind, tmp_path):
+    from av_drake.object_learning.learning_protocol import shows_only_shared
+
+    manifests = {}
+    for distinct in (False, True):
+        make_objects.make_object(kind, f"o_{kind}", 3, tmp_path / str(distinct), distinct=distinct)
+        manifests[distinct] = yaml.safe_load((tmp_path / str(distinct) / f"o_{kind}" / "faces.yaml").read_text())
+    m = manifests[True]
+    ends = {f["region"]: f["normal"] for f in m["faces"] if "normal" in f}
+    assert ends["top"] == [0, 0, 1] and ends["bottom"] == [0, 0, -1]
+    assert (kind == "bottle") == ("shoulder" in ends)
+    atlas = cv2.imread(str(tmp_path / "True" / f"o_{kind}" / f"o_{kind}.png"))
+    for region in ends:
+        info = m["regions"][region]
+        assert not info["plain"] and info["shared"] is None
+        x, y, w, h = info["rect_px"]
+        assert atlas[y:y + h, x:x + w].std() > 10.0  # artwork, not a flat colour
+    for v in ([0, 0, 1], [0, 0, -1]):  # end-on: only the distinct object shows a face of its own
+        assert not shows_only_shared(m, v)
+        assert shows_only_shared(manifests[False], v)
+    # the end discs are in the mesh: texture coordinates inside the top region's rectangle
+    obj = (tmp_path / "True" / f"o_{kind}" / f"o_{kind}.obj").read_text().splitlines()
+    vts = np.array([[float(t) for t in ln.split()[1:3]] for ln in obj if ln.startswith("vt ")])
+    x, y, w, h = m["regions"]["top"]["rect_px"]
+    H, W = atlas.shape[:2]
+    inside = ((vts[:, 0] * W > x) & (vts[:, 0] * W < x + w) & ((1 - vts[:, 1]) * H > y) & ((1 - vts[:, 1]) * H < y + h))
+    assert inside.sum() > 10

@@ -39,8 +39,9 @@ The second writes the grasping set: plain-coloured household objects (a box, a
 spray bottle, a wine glass, beer and water bottles, a table tennis racket) with
 realistic masses, in the same object-set format.  The third writes a set for learning by
 manipulation (the second paper's Table 1): boxes, cans and bottles of random sizes whose every
-face (box sides, top and bottom; a label's front and back arcs) carries artwork of its own, so
-that no view is shared between objects; textures at half the resolution.
+face (box sides, top and bottom; a label's front and back arcs; the end discs of cans and
+bottles and a bottle's shoulder) carries artwork of its own, so that no view is shared between
+objects; textures at half the resolution.
 
 The same seed gives byte-identical files.
 """
@@ -523,16 +524,19 @@ def _lathe_mesh(mesh: _Mesh, segments: list, rects: dict, atlas_shape, offset=(0
 
     ``segments`` is a list of ``((r0, z0), (r1, z1), parts)``, following the profile
     from the bottom centre to the top centre; ``parts`` is a list of
-    ``(a0, a1, region)`` angular ranges in turns (0 = +x, increasing towards +y).
-    Wall segments map angle to u and height to v; flat discs map planar into their
-    region.  Normals are per segment (smooth around z).
+    ``(a0, a1, region)`` angular ranges in turns (0 = +x, increasing towards +y), or
+    ``(a0, a1, region, (v0, v1))`` to map the segment onto the rows ``v0..v1`` of the region
+    (several wall segments sharing one artwork).  Wall segments map angle to u and height
+    to v; flat discs map planar into their region.  Normals are per segment (smooth around z).
     """
     for (r0, z0), (r1, z1), parts in segments:
         dr, dz = r1 - r0, z1 - z0
         ln = math.hypot(dr, dz)
         flat = abs(dz) < 1e-12
         rmax = max(r0, r1)
-        for a0, a1, region in parts:
+        for part in parts:
+            a0, a1, region = part[:3]
+            v0, v1 = part[3] if len(part) > 3 else (0.0, 1.0)
             rect = rects[region]
             n_seg = max(2, int(math.ceil(_SEGMENTS * (a1 - a0))))
             ring = []
@@ -546,7 +550,7 @@ def _lathe_mesh(mesh: _Mesh, segments: list, rects: dict, atlas_shape, offset=(0
                     if flat:
                         uv = _uv_of(rect, atlas_shape, 0.5 + 0.5 * r / rmax * ct, 0.5 + 0.5 * r / rmax * st)
                     else:
-                        uv = _uv_of(rect, atlas_shape, s, t)
+                        uv = _uv_of(rect, atlas_shape, s, v0 + t * (v1 - v0))
                     pair.append(mesh.vertex((offset[0] + r * ct, offset[1] + r * st, zz), uv, normal))
                 ring.append(pair)
             for k in range(n_seg):
@@ -569,38 +573,42 @@ def _art_size(width_m: float, height_m: float, art_px: int = _ART_PX) -> tuple:
     return max(64, int(round(width_m * s))), max(64, int(round(height_m * s)))
 
 
-def _cylinder_profile(radius, height, lid, label_parts, plain, lid_region):
-    """Segments of a can (lid == 0: rims) or a jar (lid > 0: wider lid on top)."""
+def _cylinder_profile(radius, height, lid, label_parts, plain, lid_region, top_region=None, bottom_region=None):
+    """Segments of a can (lid == 0: rims) or a jar (lid > 0: wider lid on top).  ``top_region``,
+    ``bottom_region``: artwork of the end discs (default: the lid's / the plain colour)."""
     rim = 0.006
     if lid > 0:
         rl = radius * 1.04
         body_top = height - lid
         return [
-            ((0.0, 0.0), (radius, 0.0), [(0, 1, plain)]),
+            ((0.0, 0.0), (radius, 0.0), [(0, 1, bottom_region or plain)]),
             ((radius, 0.0), (radius, 0.1 * body_top), [(0, 1, plain)]),
             ((radius, 0.1 * body_top), (radius, 0.9 * body_top), label_parts),
             ((radius, 0.9 * body_top), (radius, body_top), [(0, 1, plain)]),
             ((radius, body_top), (rl, body_top), [(0, 1, lid_region)]),
             ((rl, body_top), (rl, height), [(0, 1, lid_region)]),
-            ((rl, height), (0.0, height), [(0, 1, lid_region)]),
+            ((rl, height), (0.0, height), [(0, 1, top_region or lid_region)]),
         ]
     return [
-        ((0.0, 0.0), (radius * 0.94, 0.0), [(0, 1, lid_region)]),
+        ((0.0, 0.0), (radius * 0.94, 0.0), [(0, 1, bottom_region or lid_region)]),
         ((radius * 0.94, 0.0), (radius, rim), [(0, 1, lid_region)]),
         ((radius, rim), (radius, height - rim), label_parts),
         ((radius, height - rim), (radius * 0.94, height), [(0, 1, lid_region)]),
-        ((radius * 0.94, height), (0.0, height), [(0, 1, lid_region)]),
+        ((radius * 0.94, height), (0.0, height), [(0, 1, top_region or lid_region)]),
     ]
 
 
-def _bottle_profile(radius, height, neck, label_parts, plain, cap_region):
-    """Segments of a bottle: base, body (label), shoulder, neck, cap."""
+def _bottle_profile(radius, height, neck, label_parts, plain, cap_region, top_region=None, bottom_region=None,
+                    shoulder_region=None):
+    """Segments of a bottle: base, body (label), shoulder, neck, cap.  ``top_region`` (the cap's
+    top), ``bottom_region`` (the base) and ``shoulder_region`` (one artwork over the shoulder's
+    segments) default to the cap's / the plain colour."""
     body_top = 0.63 * height
     shoulder_top = 0.8 * height
     cap_bottom = 0.9 * height
     cap_r = neck * 1.25
     segs = [
-        ((0.0, 0.0), (radius * 0.85, 0.0), [(0, 1, plain)]),
+        ((0.0, 0.0), (radius * 0.85, 0.0), [(0, 1, bottom_region or plain)]),
         ((radius * 0.85, 0.0), (radius, 0.015), [(0, 1, plain)]),
         ((radius, 0.015), (radius, 0.08 * height), [(0, 1, plain)]),
         ((radius, 0.08 * height), (radius, body_top), label_parts),
@@ -612,13 +620,14 @@ def _bottle_profile(radius, height, neck, label_parts, plain, cap_region):
         # Cosine shoulder: tangent to the body below and to the neck above.
         r = neck + (radius - neck) * 0.5 * (1 + math.cos(math.pi * s))
         p = (r, body_top + s * (shoulder_top - body_top))
-        segs.append((prev, p, [(0, 1, plain)]))
+        segs.append((prev, p, [(0, 1, shoulder_region, ((k - 1) / n, k / n))] if shoulder_region
+                     else [(0, 1, plain)]))
         prev = p
     segs += [
         (prev, (neck, cap_bottom), [(0, 1, plain)]),
         ((neck, cap_bottom), (cap_r, cap_bottom), [(0, 1, cap_region)]),
         ((cap_r, cap_bottom), (cap_r, height), [(0, 1, cap_region)]),
-        ((cap_r, height), (0.0, height), [(0, 1, cap_region)]),
+        ((cap_r, height), (0.0, height), [(0, 1, top_region or cap_region)]),
     ]
     return segs
 
@@ -667,7 +676,9 @@ def make_object(kind: str, name: str, seed: int, out_dir, *, dims=None, hue=None
         Brand hue in turns; random if omitted.
     distinct : bool
         Every face its own artwork (no shared panel, no plain side): box sides, top and
-        bottom carry artwork of their own, a wrapped label a front and a back artwork.
+        bottom carry artwork of their own, a wrapped label a front and a back artwork, a
+        cylinder's or bottle's end discs (and a bottle's shoulder) artwork of their own
+        (their faces listed with a ``normal``, as a box's).
     art_px : int
         Texels along the longest side of an artwork region.
 
@@ -736,13 +747,29 @@ def make_object(kind: str, name: str, seed: int, out_dir, *, dims=None, hue=None
         ]
         other = "back" if distinct else "barcode"
         parts = [(-own_arc / 2, own_arc / 2, "front"), (own_arc / 2, 1 - own_arc / 2, other)]
+        ends = {}
+        if distinct:  # the end discs (and a bottle's shoulder) carry artwork of their own too
+            top_r = radius * 1.04 if kind == "cylinder" and dims[2] > 0 else (
+                radius if kind == "cylinder" else dims[2] * 1.25)
+            for region, (a, b) in (("top", (2 * top_r, 2 * top_r)), ("bottom", (2 * radius, 2 * radius))):
+                regions.append(_Region(region, brand_art(*_art_size(a, b, art_px), rng, pal, _word(rng))))
+            ends = {"top_region": "top", "bottom_region": "bottom"}
+            face_normals = {"top": [0, 0, 1], "bottom": [0, 0, -1]}
+            if kind == "bottle":
+                sh = (2 * math.pi * radius, 0.27 * height)
+                regions.append(_Region("shoulder", brand_art(*_art_size(*sh, art_px), rng, pal, _word(rng))))
+                ends["shoulder_region"] = "shoulder"
+                face_normals["shoulder"] = [0, 0, 1]
         if kind == "cylinder":
-            segs = _cylinder_profile(radius, height, dims[2], parts, "plain", "lid")
+            segs = _cylinder_profile(radius, height, dims[2], parts, "plain", "lid", **ends)
         else:
-            segs = _bottle_profile(radius, height, dims[2], parts, "plain", "lid")
+            segs = _bottle_profile(radius, height, dims[2], parts, "plain", "lid", **ends)
         face_info.append({"face": "label_own_arc", "region": "front", "azimuth_turns": [-own_arc / 2, own_arc / 2]})
         face_info.append({"face": "label_back_arc" if distinct else "label_shared_arc", "region": other,
                           "azimuth_turns": [own_arc / 2, 1 - own_arc / 2]})
+        if distinct:
+            for region, normal in face_normals.items():
+                face_info.append({"face": region, "region": region, "normal": normal})
     atlas, rects = _pack(regions)
     mesh = _Mesh()
     if kind == "box":

@@ -25,7 +25,7 @@ regions:
     plain: false
   plain:
     rect_px:
-    - 588
+    - 980
     - 4
     - 32
     - 32
@@ -33,12 +33,36 @@ regions:
     plain: true
   lid:
     rect_px:
-    - 628
-    - 4
+    - 788
+    - 396
     - 32
     - 32
     shared: null
     plain: true
+  top:
+    rect_px:
+    - 588
+    - 4
+    - 384
+    - 384
+    shared: null
+    plain: false
+  bottom:
+    rect_px:
+    - 4
+    - 396
+    - 384
+    - 384
+    shared: null
+    plain: false
+  shoulder:
+    rect_px:
+    - 396
+    - 396
+    - 384
+    - 127
+    shared: null
+    plain: false
 faces:
 - face: label_own_arc
   region: front
@@ -50,3 +74,21 @@ faces:
   azimuth_turns:
   - 0.25
   - 0.75
+- face: top
+  region: top
+  normal:
+  - 0
+  - 0
+  - 1
+- face: bottom
+  region: bottom
+  normal:
+  - 0
+  - 0
+  - -1
+- face: shoulder
+  region: shoulder
+  normal:
+  - 0
+  - 0
+  - 1

@@ -10,7 +10,7 @@ regions:
   front:
     rect_px:
     - 4
-    - 4
+    - 396
     - 384
     - 226
     shared: null
@@ -18,7 +18,7 @@ regions:
   back:
     rect_px:
     - 396
-    - 4
+    - 396
     - 384
     - 226
     shared: null
@@ -39,6 +39,22 @@ regions:
     - 32
     shared: null
     plain: true
+  top:
+    rect_px:
+    - 4
+    - 4
+    - 384
+    - 384
+    shared: null
+    plain: false
+  bottom:
+    rect_px:
+    - 396
+    - 4
+    - 384
+    - 384
+    shared: null
+    plain: false
 faces:
 - face: label_own_arc
   region: front
@@ -50,3 +66,15 @@ faces:
   azimuth_turns:
   - 0.25
   - 0.75
+- face: top
+  region: top
+  normal:
+  - 0
+  - 0
+  - 1
+- face: bottom
+  region: bottom
+  normal:
+  - 0
+  - 0
+  - -1

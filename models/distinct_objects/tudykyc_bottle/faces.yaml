@@ -39,6 +39,30 @@ regions:
     - 32
     shared: null
     plain: true
+  top:
+    rect_px:
+    - 4
+    - 396
+    - 384
+    - 384
+    shared: null
+    plain: false
+  bottom:
+    rect_px:
+    - 396
+    - 396
+    - 384
+    - 384
+    shared: null
+    plain: false
+  shoulder:
+    rect_px:
+    - 4
+    - 788
+    - 384
+    - 112
+    shared: null
+    plain: false
 faces:
 - face: label_own_arc
   region: front
@@ -50,3 +74,21 @@ faces:
   azimuth_turns:
   - 0.25
   - 0.75
+- face: top
+  region: top
+  normal:
+  - 0
+  - 0
+  - 1
+- face: bottom
+  region: bottom
+  normal:
+  - 0
+  - 0
+  - -1
+- face: shoulder
+  region: shoulder
+  normal:
+  - 0
+  - 0
+  - 1
