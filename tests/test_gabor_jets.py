@@ -154,3 +154,42 @@ def test_rotated_warp_turns_the_window():
     m0, m30 = ellipse_affine(c, cov), ellipse_affine(c, cov, rotate_deg=30.0)
     a0, a30 = m0[:, 0] / np.linalg.norm(m0[:, 0]), m30[:, 0] / np.linalg.norm(m30[:, 0])
     assert np.degrees(np.arccos(np.clip(a0 @ a30, -1, 1))) == pytest.approx(30.0, abs=1e-6)
+
+
+def test_colour_block_is_brightness_and_rotation_invariant_and_tells_hues_apart(tmp_path):
+    from av_drake.perception.gabor_jets import COLOUR_BINS, GaborParams, colour_histogram, snapshot_colour
+    from av_drake.perception.gabor_recognizer import GaborJetClassifier
+
+    rng = np.random.default_rng(2)
+    image = np.zeros((120, 160, 3), np.uint8)
+    image[:, :80] = (200, 40, 40)  # red
+    image[:, 80:] = (40, 60, 200)  # blue
+    image[50:70] = (128, 128, 128)  # a grey band
+    center, cov = (79.5, 59.5), np.array([[500.0, 0.0], [0.0, 300.0]])
+    h = snapshot_colour(image, center, cov)
+    assert h.shape == (COLOUR_BINS,) and np.linalg.norm(h) == pytest.approx(1.0, abs=1e-5)
+    dim = (image * 0.5).astype(np.uint8)  # a darker light: hue and saturation kept
+    np.testing.assert_allclose(snapshot_colour(dim, center, cov), h, atol=0.05)
+    np.testing.assert_allclose(snapshot_colour(image, center, cov, rotate_deg=180.0), h, atol=0.05)
+    green = image.copy()
+    green[:, :80] = (40, 200, 40)
+    assert np.linalg.norm(snapshot_colour(green, center, cov) - h) > 0.5
+    grey = np.full((10, 10, 3), 90, np.uint8)
+    assert colour_histogram(grey, np.ones((10, 10), bool))[0] == pytest.approx(1.0)  # all in the grey bin
+    assert not colour_histogram(grey, np.zeros((10, 10), bool)).any()  # nothing inside: zeros, no NaN
+    # the features with the block: jets, then weight * sqrt(G) * histogram; the model keeps the weight
+    p = GaborParams(colour_weight=0.5)
+    jets, plain = GaborJets(p), GaborJets(GaborParams())
+    f = jets.snapshot_features(image, center, cov)
+    assert f.shape == (plain.num_features + COLOUR_BINS,) == (jets.num_features,)
+    np.testing.assert_allclose(f[:plain.num_features], plain.snapshot_features(image, center, cov), atol=1e-6)
+    np.testing.assert_allclose(f[plain.num_features:], 0.5 * np.sqrt(jets.num_points) * h, atol=1e-4)
+    with pytest.raises(ValueError, match="RGB"):
+        jets.snapshot_features(image[..., 0], center, cov)
+    with pytest.raises(ValueError, match="colour_weight"):
+        GaborParams(colour_weight=-1.0)
+    x, y = rng.random((12, jets.num_features)).astype(np.float32), np.repeat([0, 1], 6)
+    model = GaborJetClassifier.fit(x, y, ["a", "b"], gabor=p)
+    loaded = GaborJetClassifier.load(model.save(tmp_path / "m"))
+    assert loaded.gabor.colour_weight == 0.5 and loaded.jets.num_features == jets.num_features
+    assert loaded.predict(image, center, cov).probabilities.shape == (2,)

@@ -61,6 +61,13 @@ def test_short_learning_run_beats_chance_on_held_out_snapshots(protocol):
     for f in ("table.md", "results.json", "fig4_segmentation.png", "fig6_snapshots.png", "hand_eye.json"):
         assert (out / f).is_file(), f
     assert "94.2" in (out / "table.md").read_text() and "95.3" in (out / "table.md").read_text()
+    # the colour weight was selected on the training lights, every candidate rated
+    cw = results["colour_weight"]
+    assert set(map(float, cw["validation_rates"])) == set(learning_protocol.COLOUR_WEIGHTS)
+    assert cw["value"] in learning_protocol.COLOUR_WEIGHTS
+    assert cw["validation_rates"][str(cw["value"])] == max(cw["validation_rates"].values())
+    assert ("rows_jets_only" in results) == (cw["value"] > 0)
+    assert "Features: grey Gabor jets" in (out / "table.md").read_text()
 
 
 def test_servo_runs_on_the_segmenters_centre_and_size(protocol):
@@ -230,11 +237,37 @@ def test_learning_command_rejects_bad_options(tmp_path, capsys):
                          (["--test-lighting", "disco"], "--test-lighting"),
                          (["--train-lighting", "nominal", "overhead"], "--train-lighting"),
                          (["--train-views", "10", "--test-views", "1000", "--scan-sec", "10"], "test_views"),
-                         (["--objects", str(tmp_path / "missing.yaml")], "no such object-set file")):
+                         (["--objects", str(tmp_path / "missing.yaml")], "no such object-set file"),
+                         (["--colour-weight", "-1"], "--colour-weight"),
+                         (["--colour-weight", "lots"], "--colour-weight")):
         with pytest.raises(SystemExit) as exc:
             main(["experiments", "learning", "--out", str(tmp_path / "o"), *argv])
         assert exc.value.code == 2
         assert needle in capsys.readouterr().err
+
+
+def test_colour_weight_fixed_or_off_and_scans_without_colour_blocks(protocol, tmp_path):
+    import shutil
+
+    out, names, results = protocol
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    off = learning_protocol.evaluate(copy, names, results["object_set"], seed=0,
+                                     train_lighting=learning_protocol.TRAIN_LIGHTING, colour_weight=0.0)
+    assert off["colour_weight"] == {"value": 0.0, "selected_by": "given"} and "rows_jets_only" not in off
+    on = learning_protocol.evaluate(copy, names, results["object_set"], seed=0,
+                                    train_lighting=learning_protocol.TRAIN_LIGHTING, colour_weight=1.0)
+    assert on["rows_jets_only"] == off["rows"]  # the same scans, the grey jets alone
+    from av_drake.perception.gabor_recognizer import GaborJetClassifier
+    assert GaborJetClassifier.load(copy / "classifier_em").gabor.colour_weight == 1.0
+    for f in (copy / "scans").glob("*.npz"):  # scans made before the colour option
+        with np.load(f) as z:
+            kept = {k: z[k] for k in z.files if not k.endswith("_colour")}
+        np.savez(f, **kept)
+    with pytest.raises(ValueError, match="no colour blocks"):
+        learning_protocol.evaluate(copy, names, results["object_set"], seed=0,
+                                   train_lighting=learning_protocol.TRAIN_LIGHTING, colour_weight=None)
+    assert learning_protocol.evaluate(copy, names, results["object_set"], seed=0, colour_weight=0.0)["rows"]
 
 
 def test_training_scans_keep_turned_views_test_scans_do_not(protocol):

@@ -151,6 +151,19 @@ def scan_run_from_args(args) -> dict:
     return summary
 
 
+def _weight_or_auto(text: str):
+    """``auto`` -> None, else a weight >= 0 (argparse type)."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        w = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a weight >= 0, got {text!r}") from None
+    if not (w == w and w != float("inf") and w >= 0.0):
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a weight >= 0, got {text!r}")
+    return w
+
+
 def _rate_or_off(text: str):
     """``--invalid-disparity-rate``: a probability in (0, 1), or 'off' (None)."""
     if text.strip().lower() in ("off", "none"):
@@ -188,6 +201,10 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the background model takes a missing disparity as evidence: the other processes "
                              f"give none with probability Q (default {INVALID_DISPARITY_RATE}; 'off': eq. 10 alone, "
                              "no evidence; see background_model.py)")
+    parser.add_argument("--colour-weight", type=_weight_or_auto, default=None, metavar="W",
+                        help="weight of the colour block appended to the grey Gabor jets (not in the paper; "
+                             "0: the paper's jets alone); default 'auto': selected on the training lights "
+                             "(trained on the first, validated on the others; the test scans never used)")
     parser.add_argument("--keep-windows", action="store_true",
                         help="the scans also keep the warped snapshot windows (diagnostics, ~40 kB per view)")
     parser.add_argument("--disparity", choices=("sgbm", "depth"), default="sgbm",
@@ -224,7 +241,7 @@ def learning_from_args(args) -> int:
                           height=args.height, rate_hz=args.rate, disparity=args.disparity, scan_sec=args.scan_sec,
                           test_lighting=args.test_lighting, mask_object=args.mask_object,
                           train_lighting=tuple(args.train_lighting), keep_windows=args.keep_windows,
-                          invalid_disparity_rate=args.invalid_disparity_rate,
+                          invalid_disparity_rate=args.invalid_disparity_rate, colour_weight=args.colour_weight,
                           **batch_options(args))
     print((Path(args.out) / "table.md").read_text())
     print(f"wall time: {time.perf_counter() - start:.1f} s")

@@ -47,7 +47,7 @@ from av_drake.object_learning.loop import ObservationParams, build_observation_d
 from av_drake.object_learning.scanning import ScanParams
 from av_drake.perception.background_model import BackgroundAccumulator, BackgroundModel, BackgroundParams, smooth
 from av_drake.perception.em_segmenter import EmParams, segment
-from av_drake.perception.gabor_jets import GaborJets, GaborParams, warp_snapshot
+from av_drake.perception.gabor_jets import COLOUR_BINS, GaborJets, GaborParams, snapshot_colour, warp_snapshot
 from av_drake.perception.gabor_recognizer import ellipse_from_mask
 from av_drake.perception.hand_model import HandColourModel, HandModelParams, learn_hand_model
 from av_drake.perception.stereo import SgbmParams, disparity_from_depth, disparity_pair
@@ -265,6 +265,8 @@ class ScanSnapshots:
     label_ellipse: np.ndarray | None = None
     view_iou: np.ndarray | None = None
     windows: dict = field(default_factory=dict)
+    em_colour: np.ndarray | None = None
+    label_colour: np.ndarray | None = None
 
     def save(self, path) -> Path:
         path = Path(path)
@@ -274,7 +276,8 @@ class ScanSnapshots:
                  label_features_aug=self.label_features_aug, iou=self.iou, present=self.present, view_dirs=self.view_dirs,
                  warped=self.warped,
                  **{k: v for k, v in (("em_ellipse", self.em_ellipse), ("label_ellipse", self.label_ellipse),
-                                      ("view_iou", self.view_iou)) if v is not None},
+                                      ("view_iou", self.view_iou), ("em_colour", self.em_colour),
+                                      ("label_colour", self.label_colour)) if v is not None},
                  **self.windows, **{f"stage_{k}": v for k, v in self.stages.items()})
         return path
 
@@ -343,12 +346,13 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
 
     n_frames = int(round(scan.max_duration_sec * rate))
     chosen = set(snapshot_frames(n_frames, num_views, view_phase).tolist())
-    jets = GaborJets(params.gabor)
+    jets = GaborJets(dc.replace(params.gabor, colour_weight=0.0))  # grey jets; the colour block apart
     d = jets.num_features
     angles = tuple(float(a) for a in params.augment_rotations_deg) if augment else ()
     em_aug, lab_aug = [], []
     em_f, em_ok, lab_f, lab_ok, ious, present, warped, views = [], [], [], [], [], [], [], []
     em_ell, lab_ell, view_iou = [], [], []
+    em_col, lab_col = [], []
     wins = {k: [] for k in ("em_window", "em_inside", "label_window", "label_inside")}
     blank = (np.zeros((params.gabor.height, params.gabor.width), np.uint8),
              np.zeros((params.gabor.height, params.gabor.width), bool))
@@ -392,6 +396,7 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
             em_aug.append([jets.snapshot_features(frame["color"], frame["center"], cov, frame["mask"],
                                                    rotate_deg=a).astype(np.float16)
                            for a in angles])
+            em_col.append(snapshot_colour(frame["color"], frame["center"], cov, params.gabor, frame["mask"]))
             if len(warped) < num_warped:
                 warped.append(np.clip(warp_snapshot(frame["color"], frame["center"], cov, params.gabor,
                                                     frame["mask"])[0], 0, 255)
@@ -400,6 +405,7 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
             em_f.append(np.zeros(d, np.float16))
             em_ok.append(False)
             em_aug.append([np.zeros(d, np.float16) for _ in angles])
+            em_col.append(np.zeros(COLOUR_BINS, np.float32))
         ell = ellipse_from_mask(truth) if visible else None
         lab_ell.append(np.r_[ell[0], ell[1][0, 0], ell[1][0, 1], ell[1][1, 1]] if ell is not None else np.full(5, np.nan))
         keep_window("label", frame["color"] if ell is not None else None, *(ell or (None, None)), truth)
@@ -407,10 +413,12 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
             lab_f.append(jets.snapshot_features(frame["color"], *ell, truth).astype(np.float16))
             lab_ok.append(True)
             lab_aug.append([jets.snapshot_features(frame["color"], *ell, truth, rotate_deg=a).astype(np.float16) for a in angles])
+            lab_col.append(snapshot_colour(frame["color"], *ell, params.gabor, truth))
         else:
             lab_f.append(np.zeros(d, np.float16))
             lab_ok.append(False)
             lab_aug.append([np.zeros(d, np.float16) for _ in angles])
+            lab_col.append(np.zeros(COLOUR_BINS, np.float32))
         if len(em_ok) == max(1, len(chosen) // 2) and frame["present"]:
             stages.update(frame=frame["color"], center=frame["center"], covariance=cov, mask=frame["mask"],
                           label=truth)
@@ -492,6 +500,8 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
         stages={k: np.asarray(v) for k, v in stages.items()}, summary=summary,
         em_ellipse=np.asarray(em_ell, float).reshape(-1, 5), label_ellipse=np.asarray(lab_ell, float).reshape(-1, 5),
         view_iou=np.asarray(view_iou, float),
+        em_colour=np.asarray(em_col, np.float16).reshape(-1, COLOUR_BINS),
+        label_colour=np.asarray(lab_col, np.float16).reshape(-1, COLOUR_BINS),
         windows={k: np.asarray(v).reshape((-1, params.gabor.height, params.gabor.width)) for k, v in wins.items()}
         if params.keep_windows else {})
 

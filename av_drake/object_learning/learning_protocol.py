@@ -25,6 +25,7 @@ is reported beside the table.  Outputs::
 
 from __future__ import annotations
 
+import dataclasses as dc
 import functools
 import json
 import time
@@ -56,6 +57,11 @@ SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting
 #: distinct set (README): nominal + low beat nominal alone and nominal + low + grazing (under
 #: the grazing light the EM segmentation fails on most views).
 TRAIN_LIGHTING = ("nominal", "low")
+#: Candidate weights of the colour block (:mod:`~av_drake.perception.gabor_jets`; 0: the
+#: paper's grey jets alone).  With ``colour_weight=None`` (the default) the protocol picks one
+#: on the training data alone: trained on the first training light's scans, validated on the
+#: views of the other training lights (never the test scans); ties go to the smaller weight.
+COLOUR_WEIGHTS = (0.0, 0.25, 0.5, 1.0)
 
 
 def learning_scenario(object_set: str, name: str, *, seed: int, lighting: str, width: int, height: int,
@@ -163,12 +169,14 @@ def _hand_eye(out: Path, scenario: Scenario, seed: int):
 def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_views=104, test_views=552,
                           width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0,
                           test_lighting="overhead", mask_object=False, train_lighting=TRAIN_LIGHTING,
-                          keep_windows=False, invalid_disparity_rate=INVALID_DISPARITY_RATE, progress=True,
-                          **batch) -> dict:
+                          keep_windows=False, invalid_disparity_rate=INVALID_DISPARITY_RATE, colour_weight=None,
+                          progress=True, **batch) -> dict:
     """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results.
 
     ``train_lighting``: the lighting presets of the training scans (one scan of
     ``train_views`` views each, see :func:`learning_jobs`); never the test lighting.  ``keep_windows``: the scans also keep their warped windows (diagnostics).
+
+    ``colour_weight``: see :func:`evaluate` (None: selected on the training lights).
 
     ``mask_object``: the snapshots' windows keep only the segmented object's pixels
     (:class:`~av_drake.perception.gabor_jets.GaborParams`; off: the paper's window, every
@@ -206,7 +214,8 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
     failed = [ln["run_id"] for ln in lines if ln.get("error")]
     if failed:
         raise RuntimeError(f"{len(failed)} scan(s) failed: {failed}; see {out / 'results.jsonl'} and rerun to retry")
-    results = evaluate(out, names, object_set, seed=seed, mask_object=mask_object, train_lighting=train_lighting)
+    results = evaluate(out, names, object_set, seed=seed, mask_object=mask_object, train_lighting=train_lighting,
+                       colour_weight=colour_weight)
     results["test_lighting"] = test_lighting
     results["train_lighting"] = list(train_lighting)
     results["wall_time_sec"] = time.perf_counter() - start
@@ -220,7 +229,7 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
 
 
 _MERGED = ("em_features", "em_valid", "label_features", "label_valid", "em_features_aug", "label_features_aug",
-           "iou", "view_dirs", "em_ellipse", "label_ellipse", "view_iou")
+           "iou", "view_dirs", "em_ellipse", "label_ellipse", "view_iou", "em_colour", "label_colour")
 
 
 def load_split(out: Path, name: str, split: str, lightings) -> dict:
@@ -246,13 +255,100 @@ def _load(out: Path, name: str, split: str, lighting: str = "nominal") -> dict:
     return data
 
 
-def evaluate(out: Path, names, object_set, *, seed: int, mask_object: bool = False,
-             train_lighting=("nominal",)) -> dict:
-    """Train one classifier per segmentation on the train scans, test on the test scans."""
+def has_colour(d: dict) -> bool:
+    return "em_colour" in d and "label_colour" in d
+
+
+def with_colour(d: dict, weight: float) -> dict:
+    """A scan's data with the weighted colour block appended to its features (and to their
+    turned copies: a histogram does not turn); unchanged for ``weight`` 0."""
+    from av_drake.perception.gabor_jets import GaborJets, GaborParams, weighted_colour
+
+    if weight <= 0.0:
+        return d
+    if not has_colour(d):
+        raise ValueError("the scans hold no colour blocks (made before the colour option): rerun them into a "
+                         "new folder, or use colour_weight 0")
+    p = GaborParams(colour_weight=weight)
+    g = GaborJets(dc.replace(p, colour_weight=0.0)).num_points
+    out = dict(d)
+    for key in ("em", "label"):
+        c = weighted_colour(d[f"{key}_colour"].astype(np.float32), p, g)
+        out[f"{key}_features"] = np.concatenate([d[f"{key}_features"].astype(np.float32), c], axis=1)
+        aug = d.get(f"{key}_features_aug")
+        if aug is not None and aug.ndim == 3 and aug.shape[1] > 0:
+            out[f"{key}_features_aug"] = np.concatenate(
+                [aug.astype(np.float32), np.repeat(c[:, None, :], aug.shape[1], axis=1)], axis=2)
+    return out
+
+
+def select_colour_weight(out: Path, names, *, seed: int, train_lighting, candidates=COLOUR_WEIGHTS) -> dict:
+    """The colour weight from the training scans alone (see :data:`COLOUR_WEIGHTS`): the EM
+    row's classifier trained on the first light's scans, rated on the other lights' views."""
     from av_drake.perception.gabor_jets import GaborParams
     from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams
 
-    data = {(n, s): load_split(out, n, s, train_lighting if s == "train" else ("nominal",))
+    lights = tuple(train_lighting)
+    fit = {n: _load(out, n, "train", lights[0]) for n in names}
+    val = {n: load_split(out, n, "train", lights[1:]) for n in names}
+    if not all(has_colour(fit[n]) and has_colour(val[n]) for n in names):
+        raise ValueError("the scans hold no colour blocks (made before the colour option): rerun them into a new "
+                         "folder, or set the colour weight (0: the paper's jets)")
+    rates = {}
+    for w in candidates:
+        x, y, xv, yv = [], [], [], []
+        for i, n in enumerate(names):
+            f, v = with_colour(fit[n], w), with_colour(val[n], w)
+            x.append(_training_rows(f, "em", np.flatnonzero(f["em_valid"])))
+            y.append(np.full(len(x[-1]), i))
+            xv.append(v["em_features"][v["em_valid"]].astype(np.float32))
+            yv.append(np.full(len(xv[-1]), i))
+        model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed),
+                                       gabor=GaborParams(colour_weight=w))
+        pred = np.argmax(model.decision_function(np.concatenate(xv)), axis=1)
+        rates[float(w)] = float(100.0 * np.mean(pred == np.concatenate(yv)))
+    best = max(rates.values())
+    chosen = min(w for w, r in rates.items() if r == best)
+    return {"value": chosen, "selected_by": f"trained on `{lights[0]}`, validated on "
+                                            f"{', '.join(f'`{x}`' for x in lights[1:])} (training scans only)",
+            "validation_rates": {str(w): r for w, r in rates.items()}}
+
+
+def evaluate(out: Path, names, object_set, *, seed: int, mask_object: bool = False,
+             train_lighting=("nominal",), colour_weight: float | None = 0.0) -> dict:
+    """Train one classifier per segmentation on the train scans, test on the test scans.
+
+    ``colour_weight``: the colour block's weight (0: the paper's grey jets), or None to select
+    it on the training lights (:func:`select_colour_weight`; 0 with a single training light).
+    With a weight above 0 the rows of the grey jets alone are reported too (``rows_jets_only``).
+    """
+    colour = None
+    if colour_weight is None:
+        if len(tuple(train_lighting)) >= 2:
+            colour = select_colour_weight(out, names, seed=seed, train_lighting=train_lighting)
+            colour_weight = colour["value"]
+        else:
+            colour_weight = 0.0
+    if not (np.isfinite(colour_weight) and colour_weight >= 0.0):
+        raise ValueError(f"colour_weight must be >= 0 or None, got {colour_weight!r}")
+    result = _evaluate_features(out, names, object_set, seed=seed, mask_object=mask_object,
+                                train_lighting=train_lighting, colour_weight=float(colour_weight), save=True)
+    result["colour_weight"] = colour or {"value": float(colour_weight), "selected_by": "given"}
+    if colour_weight > 0.0:
+        grey = _evaluate_features(out, names, object_set, seed=seed, mask_object=mask_object,
+                                  train_lighting=train_lighting, colour_weight=0.0, save=False)
+        result["rows_jets_only"] = grey["rows"]
+        result["per_object_rate_jets_only"] = grey["per_object_rate"]
+    return result
+
+
+def _evaluate_features(out: Path, names, object_set, *, seed: int, mask_object: bool, train_lighting,
+                       colour_weight: float, save: bool) -> dict:
+    from av_drake.perception.gabor_jets import GaborParams
+    from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams
+
+    data = {(n, s): with_colour(load_split(out, n, s, train_lighting if s == "train" else ("nominal",)),
+                                colour_weight)
             for n in names for s in SPLITS}
     rows, per_object = {}, {n: {} for n in names}
     hits = {}  # row -> per test view (all objects in order): 1 correct, 0 wrong, nan no snapshot
@@ -264,8 +360,9 @@ def evaluate(out: Path, names, object_set, *, seed: int, mask_object: bool = Fal
             x.append(_training_rows(d, key, np.flatnonzero(d[f"{key}_valid"])))
             y.append(np.full(len(x[-1]), i))
         model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed),
-                                       gabor=GaborParams(mask_object=mask_object))
-        model.save(out / f"classifier_{row}")
+                                       gabor=GaborParams(mask_object=mask_object, colour_weight=colour_weight))
+        if save:
+            model.save(out / f"classifier_{row}")
         correct = errors = missing = 0
         hits[row] = []
         for i, n in enumerate(names):
@@ -284,7 +381,7 @@ def evaluate(out: Path, names, object_set, *, seed: int, mask_object: bool = Fal
         lo, hi = wilson_interval(correct, n_all) if n_all else (None, None)
         rows[row] = {"correct": correct, "errors": errors, "rate": 100.0 * correct / n_all if n_all else None,
                      "ci95": [100.0 * lo, 100.0 * hi] if n_all else None, "no_snapshot": missing,
-                     "within_scan_rate": _within_scan_rate(data, names, key, seed)}
+                     "within_scan_rate": _within_scan_rate(data, names, key, seed, colour_weight)}
     iou = {n: float(np.mean(np.concatenate([data[(n, s)]["iou"] for s in SPLITS]))) for n in names}
     gaps = []
     for n in names:
@@ -332,9 +429,10 @@ def _training_rows(d: dict, key: str, idx) -> np.ndarray:
     return np.concatenate(rows)
 
 
-def _within_scan_rate(data, names, key: str, seed: int) -> float | None:
+def _within_scan_rate(data, names, key: str, seed: int, colour_weight: float = 0.0) -> float | None:
     """Diagnostic: the rate (%) on the odd views of the *training* scans of a classifier trained
     on their even views (same grasp and lighting, neighbouring frames)."""
+    from av_drake.perception.gabor_jets import GaborParams
     from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams
 
     x, y, xt, yt = [], [], [], []
@@ -347,7 +445,8 @@ def _within_scan_rate(data, names, key: str, seed: int) -> float | None:
         y.append(np.full(len(x[-1]), i))
         yt.append(np.full(len(xt[-1]), i))
     try:
-        model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed))
+        model = GaborJetClassifier.fit(np.concatenate(x), np.concatenate(y), names, svm=SvmParams(seed=seed),
+                                       gabor=GaborParams(colour_weight=colour_weight))
     except ValueError:
         return None  # too few views per object to hold out calibration
     pred = np.argmax(model.decision_function(np.concatenate(xt)), axis=1)
@@ -417,6 +516,19 @@ def format_table(results: dict) -> str:
         lines.append(f"| {label} | {r['correct']} | {r['errors']} | {_fmt_rate(r)} | {paper[key]} |")
     lines.append(f"| paper: full library | 7307 | 421 | | {PAPER_ROWS['full library']} |")
     lines.append("")
+    cw = results.get("colour_weight")
+    if cw:
+        text = "Features: grey Gabor jets (eq. 20)" + (
+            f" plus the colour block, weight {cw['value']:g}" if cw["value"] > 0 else " alone (the paper's)")
+        if "validation_rates" in cw:
+            text += (f"; the weight selected {cw['selected_by']}: EM-row rate "
+                     + ", ".join(f"{float(w):g}: {r:.1f}%" for w, r in cw["validation_rates"].items()))
+        lines.append(text + ".")
+        grey = results.get("rows_jets_only")
+        if grey:
+            lines.append("With the grey jets alone (the paper's features), same scans: "
+                         + ", ".join(f"{key} {_fmt_rate(grey[key])}%" for key in ROWS) + ".")
+        lines.append("")
     lines.append(f"Test frames where the EM segmenter found no object (no snapshot): {rows['em']['no_snapshot']}; "
                  f"where the label image showed too little of the object: {rows['label_image']['no_snapshot']}.")
     iou = results["segmentation_iou"]

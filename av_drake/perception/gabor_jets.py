@@ -32,6 +32,18 @@ Choices the paper leaves open
   most ``grid_radius`` (0.975 keeps jets off the border): 400 points, 16,000 values
   (the paper: 402 points, 16,080).
 
+Colour (an option, not in the paper)
+------------------------------------
+The paper's jets are grey.  With ``colour_weight = w > 0`` a colour block is appended: the
+hue-saturation histogram of the window's pixels inside the ellipse (the same pixels as the
+jets'), :data:`COLOUR_BINS` bins: one for the greys (saturation below
+:data:`GREY_SATURATION`) and :data:`HUE_BINS` hues (linearly interpolated between adjacent
+bins) at two saturation levels.  Hue and saturation do not change when a light scales the
+brightness, and the histogram does not change with the window's planar rotation.  The
+block is the square root of the normalised histogram (unit norm: the Hellinger embedding,
+so Euclidean distances are Hellinger distances) times ``w sqrt(G)``, G grid points: the jets
+(G unit vectors) have norm ``sqrt(G)``, the colour block ``w`` times that.
+
 Speed
 -----
 The window is filtered in the Fourier domain: one FFT of the padded window, a product with
@@ -50,6 +62,9 @@ import cv2
 import numpy as np
 import scipy.fft
 
+HUE_BINS = 12
+GREY_SATURATION = 0.2  # below: a grey (its hue is noise)
+COLOUR_BINS = 1 + 2 * HUE_BINS
 _PAD = (192, 240)  # padded FFT size (rows, cols): multiples of the grid step, >= window + 4 kernel sigmas
 _SPECTRUM_TOL = 1e-6  # kernel spectrum entries below this fraction of their peak are dropped
 
@@ -77,6 +92,8 @@ class GaborParams:
     mask_object : bool
         Exclude the ellipse's pixels off the object mask, when a mask is given (see the
         module notes; False: the paper's window, every pixel inside the ellipse).
+    colour_weight : float
+        Weight of the appended colour block (module notes); 0: grey jets only (the paper).
     """
 
     width: int = 160
@@ -89,8 +106,11 @@ class GaborParams:
     sigma: float = 2.0 * np.pi
     ellipse_scale: float = 2.0
     mask_object: bool = False
+    colour_weight: float = 0.0
 
     def __post_init__(self):
+        if not (np.isfinite(self.colour_weight) and self.colour_weight >= 0.0):
+            raise ValueError(f"colour_weight must be >= 0, got {self.colour_weight!r}")
         if not (self.width > 0 and self.height > 0 and self.grid_step > 0):
             raise ValueError(f"window and grid must be positive, got {self.width}x{self.height}/{self.grid_step}")
         if not 0.0 < self.grid_radius <= 1.0:
@@ -208,6 +228,51 @@ def warp_snapshot(image, center, covariance, params: GaborParams | None = None, 
     return np.where(inside, warped.astype(np.float32), np.float32(0.0)), inside
 
 
+def colour_histogram(rgb, inside) -> np.ndarray:
+    """(COLOUR_BINS,) float32 unit-norm square root of the hue-saturation histogram of the
+    pixels ``inside`` (H, W) bool of the uint8 RGB image ``rgb`` (H, W, 3) (module notes)."""
+    rgb = np.ascontiguousarray(np.asarray(rgb)[..., :3])
+    if rgb.dtype != np.uint8 or rgb.ndim != 3:
+        raise ValueError(f"colour_histogram needs an (H, W, 3) uint8 image, got {rgb.shape} {rgb.dtype}")
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)[inside]
+    if hsv.shape[0] == 0:
+        return np.zeros(COLOUR_BINS, np.float32)
+    sat = hsv[:, 1].astype(np.float32) / 255.0
+    hue = hsv[:, 0].astype(np.float32) * (HUE_BINS / 180.0) - 0.5  # bin centres at integers
+    lo = np.floor(hue)
+    frac = hue - lo
+    lo = lo.astype(np.int64) % HUE_BINS
+    hi = (lo + 1) % HUE_BINS
+    grey = sat < GREY_SATURATION
+    level = (sat >= 0.5).astype(np.int64)
+    hist = np.zeros(COLOUR_BINS)
+    hist[0] = grey.sum()
+    c = ~grey
+    base = 1 + level[c] * HUE_BINS
+    np.add.at(hist, base + lo[c], 1.0 - frac[c])
+    np.add.at(hist, base + hi[c], frac[c])
+    return np.sqrt(hist / hist.sum()).astype(np.float32)
+
+
+def snapshot_colour(image, center, covariance, params: GaborParams | None = None, mask=None,
+                    rotate_deg: float = 0.0) -> np.ndarray:
+    """:func:`colour_histogram` of the window :func:`warp_snapshot` makes (same pixels), unweighted."""
+    p = params or GaborParams()
+    a = np.asarray(image)
+    if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] not in (3, 4):
+        raise ValueError(f"the colour block needs an (H, W, 3|4) uint8 RGB image, got {a.shape} {a.dtype}")
+    _, inside = warp_snapshot(a, center, covariance, p, mask, rotate_deg)
+    m = ellipse_affine(center, covariance, p, rotate_deg)
+    rgb = cv2.warpAffine(np.ascontiguousarray(a[..., :3]), m, (p.width, p.height),
+                         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT)
+    return colour_histogram(rgb, inside)
+
+
+def weighted_colour(colour, params: GaborParams, num_points: int) -> np.ndarray:
+    """The colour block as appended to the jets: ``colour_weight sqrt(G)`` times the histogram(s)."""
+    return np.asarray(colour, np.float32) * np.float32(params.colour_weight * np.sqrt(num_points))
+
+
 class GaborJets:
     """Gabor-jet features of warped snapshots (eq. 20); build once, call per snapshot."""
 
@@ -252,7 +317,8 @@ class GaborJets:
 
     @property
     def num_features(self) -> int:
-        return self.num_points * self.num_jets
+        """Jets (G x J) plus the colour block's COLOUR_BINS when ``colour_weight > 0``."""
+        return self.num_points * self.num_jets + (COLOUR_BINS if self.params.colour_weight > 0 else 0)
 
     def responses(self, gray: np.ndarray, inside: np.ndarray) -> np.ndarray:
         """Complex jets (G, J) of a warped window: the convolution with each kernel at the grid."""
@@ -283,5 +349,9 @@ class GaborJets:
 
     def snapshot_features(self, image, center, covariance, mask=None, rotate_deg: float = 0.0) -> np.ndarray:
         """Warp (:func:`warp_snapshot`, with the optional object ``mask`` and ``rotate_deg``) and
-        describe one camera image."""
-        return self.features(*warp_snapshot(image, center, covariance, self.params, mask, rotate_deg))
+        describe one camera image (with the colour block if ``colour_weight > 0``)."""
+        jets = self.features(*warp_snapshot(image, center, covariance, self.params, mask, rotate_deg))
+        if self.params.colour_weight <= 0:
+            return jets
+        colour = snapshot_colour(image, center, covariance, self.params, mask, rotate_deg)
+        return np.concatenate([jets, weighted_colour(colour, self.params, self.num_points)])
