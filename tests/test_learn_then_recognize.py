@@ -46,7 +46,7 @@ def names():
 def result(example, tmp_path_factory):
     out = tmp_path_factory.mktemp("l2r") / "run"
     assert example.main(["--first", "3", "--out", str(out), "--width", str(W), "--height", str(H),
-                         "--train-views", "12", "--test-views", "8", "--scan-sec", "4", "--rate", "4",
+                         "--train-views", "24", "--test-views", "8", "--scan-sec", "8", "--rate", "4",
                          "--duration", "4", "--transfer-views", "4", "--no-progress"]) == 0
     return out, json.loads((out / "summary.json").read_text())
 
@@ -129,8 +129,10 @@ def test_the_learned_classifier_drives_nn_esc_up_from_a_poor_view(result, names)
     assert summary["initial_p_true"] == pytest.approx(p0[name, angle], abs=1e-9) and summary["initial_p_true"] < 0.5
     p_true = trajectory[:, TRAJECTORY_COLUMNS.index("p_true")]
     print(f"{name} at {angle:g} deg: p_true {summary['initial_p_true']:.2f} -> max {p_true.max():.2f}")
-    # Measured here: cracker_box at 90 deg, 0.16 -> 0.34 (a poorly transferring classifier, see
-    # the README; a passive run stays at its initial value).
+    # Measured here: cereal_box at 180 deg, 0.06 -> 0.12 (a poorly transferring classifier, see
+    # the README; a passive run stays at its initial value).  With 12 training views of 4 s
+    # scans (this test before the servo's distance limit and the empty-hand calibration) the
+    # classifier was weaker still and the rise (+0.04-0.05) sat on the threshold.
     assert p_true.max() > summary["initial_p_true"] + 0.05, (name, angle, summary["initial_p_true"], p_true.max())
 
 
