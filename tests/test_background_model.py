@@ -93,3 +93,26 @@ def test_accumulator_folds_frames_one_at_a_time():
     np.testing.assert_allclose(one_by_one.chroma_mean, batch.chroma_mean)
     np.testing.assert_allclose(one_by_one.disparity_mean, batch.disparity_mean, rtol=1e-6)
     assert one_by_one.disparity_valid.all()
+
+
+def test_brightness_option_tells_a_plain_grey_face_from_a_grey_wall_of_another_brightness():
+    from av_drake.perception.background_model import BackgroundParams, chroma_planes, learn_background
+
+    wall = np.full((40, 60, 3), 110, np.uint8)  # a grey wall
+    frames = [wall.copy() for _ in range(3)]
+    face = wall.copy()
+    face[10:30, 20:40] = 230  # a plain white face before it: same (zero) saturation, no disparity
+    plain = learn_background(frames, params=BackgroundParams())
+    bright = learn_background(frames, params=BackgroundParams(value_std=0.05))
+    assert plain.value_mean is None and bright.uses_value
+    _, x, y = chroma_planes(face, 2.0)
+    _, x2, y2, v = chroma_planes(face, 2.0, with_value=True)
+    r_plain = plain.likelihood_ratio_planes(x, y, None)
+    r_bright = bright.likelihood_ratio_planes(x2, y2, None, v)
+    assert r_plain[20, 30] > 10.0  # eq. 9 alone: the wall explains the white face
+    assert r_bright[20, 30] < 1e-3 * r_plain[20, 30]
+    np.testing.assert_allclose(r_bright[2, 2] / r_plain[2, 2], 1.0 / (0.05 * np.sqrt(2 * np.pi)), rtol=1e-3)
+    with pytest.raises(ValueError, match="value plane"):
+        bright.likelihood_ratio_planes(x2, y2, None)
+    with pytest.raises(ValueError, match="value_std"):
+        BackgroundParams(value_std=0.0)

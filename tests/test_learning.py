@@ -239,6 +239,8 @@ def test_learning_command_rejects_bad_options(tmp_path, capsys):
                          (["--train-views", "10", "--test-views", "1000", "--scan-sec", "10"], "test_views"),
                          (["--objects", str(tmp_path / "missing.yaml")], "no such object-set file"),
                          (["--colour-weight", "-1"], "--colour-weight"),
+                         (["--value-std", "0"], "--value-std"),
+                         (["--blur-sigma", "-1"], "blur_sigma"),
                          (["--colour-weight", "lots"], "--colour-weight")):
         with pytest.raises(SystemExit) as exc:
             main(["experiments", "learning", "--out", str(tmp_path / "o"), *argv])

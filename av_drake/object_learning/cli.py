@@ -151,6 +151,19 @@ def scan_run_from_args(args) -> dict:
     return summary
 
 
+def _rate_or_off_positive(text: str):
+    """``--value-std``: a positive number, or 'off' (None)."""
+    if text.strip().lower() in ("off", "none"):
+        return None
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number or 'off', got {text!r}") from None
+    if not (v > 0.0 and v != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number or 'off', got {text!r}")
+    return v
+
+
 def _weight_or_auto(text: str):
     """``auto`` -> None, else a weight >= 0 (argparse type)."""
     if text.strip().lower() == "auto":
@@ -179,7 +192,7 @@ def _rate_or_off(text: str):
 
 def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     from av_drake.batch.runner import add_batch_arguments
-    from av_drake.object_learning.learning_protocol import INVALID_DISPARITY_RATE
+    from av_drake.object_learning.learning_protocol import BLUR_SIGMA, INVALID_DISPARITY_RATE, VALUE_STD
 
     parser.add_argument("--out", required=True, help="output folder (resumable)")
     parser.add_argument("--objects", default=None, help="object-set YAML (default: the built-in set)")
@@ -201,6 +214,12 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the background model takes a missing disparity as evidence: the other processes "
                              f"give none with probability Q (default {INVALID_DISPARITY_RATE}; 'off': eq. 10 alone, "
                              "no evidence; see background_model.py)")
+    parser.add_argument("--blur-sigma", type=float, default=BLUR_SIGMA, metavar="PX",
+                        help=f"smoothing of the background and hand models' frames (default {BLUR_SIGMA}; "
+                             "the paper: strong)")
+    parser.add_argument("--value-std", type=_rate_or_off_positive, default=VALUE_STD, metavar="S",
+                        help=f"the background model's brightness option, floor of its per-pixel standard "
+                             f"deviation (default {VALUE_STD}; 'off': hue and saturation only, eq. 9)")
     parser.add_argument("--colour-weight", type=_weight_or_auto, default=None, metavar="W",
                         help="weight of the colour block appended to the grey Gabor jets (not in the paper; "
                              "0: the paper's jets alone); default 'auto': selected on the training lights "
@@ -242,6 +261,7 @@ def learning_from_args(args) -> int:
                           test_lighting=args.test_lighting, mask_object=args.mask_object,
                           train_lighting=tuple(args.train_lighting), keep_windows=args.keep_windows,
                           invalid_disparity_rate=args.invalid_disparity_rate, colour_weight=args.colour_weight,
+                          blur_sigma=args.blur_sigma, value_std=args.value_std,
                           **batch_options(args))
     print((Path(args.out) / "table.md").read_text())
     print(f"wall time: {time.perf_counter() - start:.1f} s")

@@ -200,9 +200,10 @@ def merge_backgrounds(models, covered) -> BackgroundModel:
         stack = np.stack([getattr(m, name) for m in models])
         return np.take_along_axis(stack, pick.reshape((1,) + pick.shape + (1,) * (stack.ndim - 3)), 0)[0]
 
-    return BackgroundModel(**{n: choose(n) for n in ("chroma_mean", "chroma_inv_cov", "chroma_scale",
-                                                     "disparity_mean", "disparity_valid")},
-                           params=models[0].params)
+    names = ["chroma_mean", "chroma_inv_cov", "chroma_scale", "disparity_mean", "disparity_valid"]
+    if models[0].uses_value:
+        names += ["value_mean", "value_inv_std"]
+    return BackgroundModel(**{n: choose(n) for n in names}, params=models[0].params)
 
 
 def learn_hand(scenario, X_WC, params: LearningParams, folder) -> HandColourModel:

@@ -48,6 +48,13 @@ from av_drake.station.scenario import CameraParams, Scenario
 #: was measured, not fitted: a textureless face before the textured wall gives no disparity
 #: where the wall had one.
 INVALID_DISPARITY_RATE = 0.3
+#: The protocol's smoothing and brightness option of the background model (and the hand
+#: model, which takes the background's smoothing): ``blur_sigma`` 1 px (the library default,
+#: 2 px, is for noisy cameras; the station's renders have no noise) and ``value_std`` 0.05
+#: (the brightness option, not in eq. 9; None: hue and saturation only).  Measured on 20 s
+#: scans of four objects (README): the EM mask's IoU rose by 2-8 points.
+BLUR_SIGMA = 1.0
+VALUE_STD = 0.05
 SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}
 #: The training scans' default lights (never the test light, ``overhead``): the nominal
 #: light and ``low`` (a darker camera light, a weak fill).  Measured on four objects of the
@@ -84,7 +91,9 @@ def learning_job(params: dict, scans_dir) -> dict:
 
     lp = LearningParams(disparity=p["disparity"], gabor=GaborParams(mask_object=bool(p.get("mask_object", False))),
                         keep_windows=bool(p.get("keep_windows", False)),
-                        background=BackgroundParams(invalid_disparity_rate=p.get("invalid_disparity_rate")))
+                        background=BackgroundParams(invalid_disparity_rate=p.get("invalid_disparity_rate"),
+                                                    blur_sigma=float(p.get("blur_sigma", 2.0)),
+                                                    value_std=p.get("value_std")))
     stem = scan_stem(p["object"], p["split"], p["lighting"])
     snaps = learn_scan(scenario, X_WC, num_views=p["views"], scan_sec=p["scan_sec"], params=lp,
                        work_dir=scans / stem, augment=p["split"] == "train",
@@ -102,7 +111,8 @@ def scan_stem(name: str, split: str, lighting: str) -> str:
 def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, width, height, rate_hz,
                   disparity, scan_sec, test_lighting="overhead", mask_object=False,
                   train_lighting=TRAIN_LIGHTING, keep_windows=False,
-                  invalid_disparity_rate=INVALID_DISPARITY_RATE) -> list:
+                  invalid_disparity_rate=INVALID_DISPARITY_RATE, blur_sigma=BLUR_SIGMA,
+                  value_std=VALUE_STD) -> list:
     """One job per object and split, and per training light.
 
     With L training lights the object has L training scans of ``train_views`` views each
@@ -133,6 +143,10 @@ def learning_jobs(object_set, names, *, seed, train_views, test_views, X_WC, wid
                     jobs[-1]["keep_windows"] = True
                 if invalid_disparity_rate is not None:
                     jobs[-1]["invalid_disparity_rate"] = float(invalid_disparity_rate)
+                if blur_sigma != 2.0:
+                    jobs[-1]["blur_sigma"] = float(blur_sigma)
+                if value_std is not None:
+                    jobs[-1]["value_std"] = float(value_std)
     return jobs
 
 
@@ -167,6 +181,7 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
                           width=320, height=240, rate_hz=10.0, disparity="sgbm", scan_sec=60.0,
                           test_lighting="overhead", mask_object=False, train_lighting=TRAIN_LIGHTING,
                           keep_windows=False, invalid_disparity_rate=INVALID_DISPARITY_RATE, colour_weight=None,
+                          blur_sigma=BLUR_SIGMA, value_std=VALUE_STD,
                           progress=True, **batch) -> dict:
     """Run (or resume) the protocol into ``out_dir``; write the table, results and figures; return results.
 
@@ -192,6 +207,9 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
         names = [n for n in names if n in set(only)]
     if len(names) < 2:
         raise ValueError(f"the classifier needs at least 2 objects, got {names}")
+    from av_drake.perception.background_model import BackgroundParams
+
+    BackgroundParams(blur_sigma=blur_sigma, value_std=value_std, invalid_disparity_rate=invalid_disparity_rate)  # checks
     for what, v in (("train_views", train_views), ("test_views", test_views)):
         if not 4 <= v <= int(round(scan_sec * rate_hz)):
             raise ValueError(f"{what} must be in [4, scan time x rate = {int(round(scan_sec * rate_hz))}], got {v}")
@@ -205,7 +223,8 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
                          height=height, rate_hz=rate_hz, disparity=disparity, scan_sec=scan_sec,
                          test_lighting=test_lighting, mask_object=mask_object,
                          train_lighting=train_lighting, keep_windows=keep_windows,
-                         invalid_disparity_rate=invalid_disparity_rate)
+                         invalid_disparity_rate=invalid_disparity_rate, blur_sigma=blur_sigma,
+                         value_std=value_std)
     job = functools.partial(learning_job, scans_dir=str((out / "scans").resolve()))
     lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, **batch)
     failed = [ln["run_id"] for ln in lines if ln.get("error")]

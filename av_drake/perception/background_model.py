@@ -37,6 +37,17 @@ of the background's ratio is then ``p_u / q`` for a missing disparity and
 mean) for a present one.  So a textureless object face before the textured backdrop (no
 disparity where the backdrop had one) is no longer explained by the backdrop's colour alone.
 
+Brightness (an option, not in the paper)
+----------------------------------------
+Eq. 9 models hue and saturation only, for robustness to illumination.  A plain face of an
+object whose chroma matches the backdrop's and that gives the stereo matcher nothing (a white
+label before a grey wall) is then explained by the background.  With ``value_std = s`` set, the
+background's ratio also has a per-pixel Gaussian of the HSV value ``v`` in [0, 1] (mean over
+the frames, standard deviation ``sqrt(var + s^2)``); the other processes are uniform in ``v``
+(density 1).  The background is learnt seconds before the object comes, under the same light,
+so its brightness is known as well as its colour; a shadow or a change of light shows as
+"not background" (to the outlier process, if the object's position does not claim it).
+
 Background with something moving
 --------------------------------
 A learner cannot tell a static object from background, but an object that moves while the
@@ -100,13 +111,21 @@ def hs_index(image, blur_sigma: float) -> np.ndarray:
     return hsv[..., 0].astype(np.int32) * 256 + hsv[..., 1]
 
 
-def chroma_planes(image, blur_sigma: float):
-    """Smoothed frame -> (hs index (H, W) int32, x (H, W) float32, y (H, W) float32).
+def chroma_planes(image, blur_sigma: float, with_value: bool = False):
+    """Smoothed frame -> (hs index (H, W) int32, x (H, W) float32, y (H, W) float32[, v]).
 
     ``(x, y) = (s cos h, s sin h)`` equals :data:`CHROMA_LUT` at the index (one pass of
-    ``cv2.polarToCart`` instead of a gather; the segmenter's per-frame path).
+    ``cv2.polarToCart`` instead of a gather; the segmenter's per-frame path).  ``with_value``:
+    also the HSV value ``v`` (H, W) float32 in [0, 1].
     """
     hsv = _hsv(image, blur_sigma)
+    if with_value:
+        return (*chroma_planes_from_hsv(hsv), hsv[..., 2].astype(np.float32) * np.float32(1.0 / 255.0))
+    return chroma_planes_from_hsv(hsv)
+
+
+def chroma_planes_from_hsv(hsv):
+    """:func:`chroma_planes` of an OpenCV 8-bit HSV image."""
     h, s = hsv[..., 0], hsv[..., 1]
     idx = h.astype(np.int32) * 256 + s
     x, y = cv2.polarToCart(s.astype(np.float32) * np.float32(1.0 / 255.0),
@@ -145,6 +164,8 @@ class BackgroundParams:
         ``q`` of the module notes (None: a missing disparity is no evidence, factor 1).
     invalid_disparity_floor : float
         ``p_u`` where the background had a disparity (see the module notes).
+    value_std : float or None
+        The brightness option's floor ``s`` (module notes; None: eq. 9, hue and saturation only).
     """
 
     blur_sigma: float = 2.0
@@ -157,8 +178,11 @@ class BackgroundParams:
     max_unstable_fraction: float = 0.01
     invalid_disparity_rate: float | None = None
     invalid_disparity_floor: float = 0.05
+    value_std: float | None = None
 
     def __post_init__(self):
+        if self.value_std is not None and not (np.isfinite(self.value_std) and self.value_std > 0.0):
+            raise ValueError(f"value_std must be positive or None, got {self.value_std!r}")
         q = self.invalid_disparity_rate
         if q is not None and not (np.isfinite(q) and 0.0 < q < 1.0):
             raise ValueError(f"invalid_disparity_rate must be in (0, 1) or None, got {q!r}")
@@ -194,6 +218,8 @@ class BackgroundModel:
     disparity_valid : (H, W) bool
         Pixels with a valid disparity in at least half the frames.
     params : BackgroundParams
+    value_mean, value_inv_std : (H, W) float32 or None
+        The brightness option's per-pixel mean and inverse standard deviation (None: off).
     """
 
     chroma_mean: np.ndarray
@@ -202,6 +228,8 @@ class BackgroundModel:
     disparity_mean: np.ndarray
     disparity_valid: np.ndarray
     params: BackgroundParams
+    value_mean: np.ndarray | None = None
+    value_inv_std: np.ndarray | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -238,8 +266,15 @@ class BackgroundModel:
         return self.likelihood_ratio_planes(np.ascontiguousarray(chroma[..., 0], np.float32),
                                             np.ascontiguousarray(chroma[..., 1], np.float32), disparity)
 
-    def likelihood_ratio_planes(self, x: np.ndarray, y: np.ndarray, disparity: np.ndarray | None) -> np.ndarray:
-        """:meth:`likelihood_ratio` from the chroma planes x, y (H, W) float32 of :func:`chroma_planes`."""
+    @property
+    def uses_value(self) -> bool:
+        """True when the model has the brightness option's statistics (module notes)."""
+        return self.value_mean is not None
+
+    def likelihood_ratio_planes(self, x: np.ndarray, y: np.ndarray, disparity: np.ndarray | None,
+                                value: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`likelihood_ratio` from the chroma planes x, y (H, W) float32 of :func:`chroma_planes`
+        (and, for a model with the brightness option, the value plane ``value``, required then)."""
         if x.shape != self.shape or y.shape != self.shape:
             raise ValueError(f"image is {x.shape}, the background model {self.shape}")
         dx = x - self._mx
@@ -274,6 +309,11 @@ class BackgroundModel:
                 p_u = np.where(self.disparity_valid, np.float32(f), np.float32(1.0 - f))
                 dfac *= np.where(measured, (1.0 - p_u) / np.float32(1.0 - q), p_u / np.float32(q))
             ratio *= dfac  # eq. 10
+        if self.value_mean is not None:
+            if value is None:
+                raise ValueError("this background model has the brightness option (value_std): give the value plane")
+            zv = (np.asarray(value, np.float32) - self.value_mean) * self.value_inv_std
+            ratio *= np.exp(np.float32(-0.5) * zv * zv) * (self.value_inv_std * np.float32(1.0 / np.sqrt(2.0 * np.pi)))
         return ratio
 
 
@@ -294,7 +334,9 @@ class BackgroundAccumulator:
 
     def add(self, frame, disparity=None) -> None:
         """Fold in one (H, W, 3|4) uint8 RGB(A) frame and optionally its (H, W) disparity (px)."""
-        c = chroma_image(check_rgb(frame, "background frame"), self.params.blur_sigma).astype(np.float64)
+        hsv = _hsv(check_rgb(frame, "background frame"), self.params.blur_sigma)
+        c = CHROMA_LUT[hsv[..., 0].astype(np.int32) * 256 + hsv[..., 1]].astype(np.float64)
+        v = hsv[..., 2].astype(np.float64) / 255.0
         if self._shape is None:
             self._shape, self._has_disparity = c.shape[:2], disparity is not None
             h, w = self._shape
@@ -303,10 +345,14 @@ class BackgroundAccumulator:
             self._d = np.zeros((h, w))
             self._dd = np.zeros((h, w))
             self._dn = np.zeros((h, w))
+            self._v = np.zeros((h, w))
+            self._vv = np.zeros((h, w))
         if c.shape[:2] != self._shape:
             raise ValueError(f"background frame is {c.shape[:2]}, earlier frames {self._shape}")
         if (disparity is not None) != self._has_disparity:
             raise ValueError("give a disparity image with every background frame or with none")
+        self._v += v
+        self._vv += v * v
         self._c += c
         self._cc += np.stack([c[..., 0] ** 2, c[..., 0] * c[..., 1], c[..., 1] ** 2], axis=-1)
         if disparity is not None:
@@ -353,6 +399,12 @@ class BackgroundAccumulator:
         det = sxx * syy - sxy * sxy
         inv = np.stack([syy / det, -sxy / det, sxx / det], axis=-1)
         scale = COLOUR_DISC_AREA / (2.0 * np.pi * np.sqrt(det))
+        value_mean = value_inv_std = None
+        if p.value_std is not None:
+            vm = self._v / self.count
+            vvar = np.maximum(self._vv / self.count - vm * vm, 0.0)
+            value_mean = vm.astype(np.float32)
+            value_inv_std = (1.0 / np.sqrt(vvar + p.value_std ** 2)).astype(np.float32)
         return BackgroundModel(
             chroma_mean=mean.astype(np.float32),
             chroma_inv_cov=inv.astype(np.float32),
@@ -360,6 +412,8 @@ class BackgroundAccumulator:
             disparity_mean=np.where(d_valid, d_mean, 0.0).astype(np.float32),
             disparity_valid=d_valid,
             params=p,
+            value_mean=value_mean,
+            value_inv_std=value_inv_std,
         )
 
 

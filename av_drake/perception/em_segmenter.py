@@ -229,10 +229,13 @@ def prepare_frame(image, disparity, background: BackgroundModel, hand: HandColou
         raise ValueError(
             f"hand model smoothed with blur_sigma={hand.params.blur_sigma}, background with {blur}"
         )
-    idx, cx, cy = chroma_planes(image, blur)
+    if background.uses_value:
+        idx, cx, cy, v = chroma_planes(image, blur, with_value=True)
+    else:
+        (idx, cx, cy), v = chroma_planes(image, blur), None
     if idx.shape != background.shape:
         raise ValueError(f"image is {idx.shape}, the background model {background.shape}")
-    b = background.likelihood_ratio_planes(cx, cy, disparity).ravel()
+    b = background.likelihood_ratio_planes(cx, cy, disparity, v).ravel()
     hh = None
     if hand is not None:
         hh = hand.likelihood_ratio(idx)
