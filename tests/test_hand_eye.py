@@ -37,14 +37,19 @@ def test_keep_distinct_drops_repeated_samples():
     assert keep_distinct(pts, px, min_world_m=0.02, min_image_px=5).tolist() == [0, 2]
 
 
-def test_pnp_recovers_a_synthetic_camera_exactly():
-    rng = np.random.default_rng(0)
+def _synthetic_points(seed: int, n: int):
+    """A known camera X_WC, its intrinsics K, n world points p_W before it and their pixels."""
+    rng = np.random.default_rng(seed)
     X_WC = RigidTransform(RollPitchYaw(2.0, 0.1, 1.5), [1.2, 0.1, 0.5])
-    p_C = np.c_[rng.uniform(-0.2, 0.2, (30, 2)), rng.uniform(0.4, 0.8, 30)]
+    p_C = np.c_[rng.uniform(-0.2, 0.2, (n, 2)), rng.uniform(0.4, 0.8, n)]
     p_W = np.array([X_WC @ p for p in p_C])
     K = np.array([[290.0, 0, 160], [0, 290.0, 120], [0, 0, 1]])
     px = (K @ p_C.T).T
-    px = px[:, :2] / px[:, 2:]
+    return X_WC, K, p_W, px[:, :2] / px[:, 2:], rng
+
+
+def test_pnp_recovers_a_synthetic_camera_exactly():
+    X_WC, K, p_W, px, _ = _synthetic_points(0, 30)
     px[3] += 40.0  # one outlier
     X_est, inliers, rms = estimate_camera_pose(p_W, px, K)
     rot, trans = pose_errors(X_est, X_WC)
@@ -114,13 +119,7 @@ def test_malformed_observation_fields(text, needle):
 
 
 def test_a_mostly_inconsistent_point_set_is_an_error_not_a_pose():
-    rng = np.random.default_rng(1)
-    X_WC = RigidTransform(RollPitchYaw(2.0, 0.1, 1.5), [1.2, 0.1, 0.5])
-    p_C = np.c_[rng.uniform(-0.2, 0.2, (40, 2)), rng.uniform(0.4, 0.8, 40)]
-    p_W = np.array([X_WC @ p for p in p_C])
-    K = np.array([[290.0, 0, 160], [0, 290.0, 120], [0, 0, 1]])
-    px = (K @ p_C.T).T
-    px = px[:, :2] / px[:, 2:]
+    _, K, p_W, px, rng = _synthetic_points(1, 40)
     px[:25] = rng.uniform([0, 0], [320, 240], (25, 2))  # 25 of 40 detections are something else
     with pytest.raises(ValueError, match="only .* of 40 marker points agree"):
         estimate_camera_pose(p_W, px, K)

@@ -151,43 +151,28 @@ def scan_run_from_args(args) -> dict:
     return summary
 
 
-def _rate_or_off_positive(text: str):
-    """``--value-std``: a positive number, or 'off' (None)."""
-    if text.strip().lower() in ("off", "none"):
-        return None
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number or 'off', got {text!r}") from None
-    if not (v > 0.0 and v != float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a positive number or 'off', got {text!r}")
-    return v
+def _number_or_word(words, ok, expected: str):
+    """An argparse type: one of ``words`` (case-insensitive) -> None, else a float with ``ok(x)``."""
+    def parse(text: str):
+        if text.strip().lower() in words:
+            return None
+        try:
+            x = float(text)
+        except ValueError:
+            x = None
+        if x is None or not (x == x and abs(x) != float("inf") and ok(x)):
+            raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+        return x
+
+    return parse
 
 
-def _weight_or_auto(text: str):
-    """``auto`` -> None, else a weight >= 0 (argparse type)."""
-    if text.strip().lower() == "auto":
-        return None
-    try:
-        w = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 'auto' or a weight >= 0, got {text!r}") from None
-    if not (w == w and w != float("inf") and w >= 0.0):
-        raise argparse.ArgumentTypeError(f"expected 'auto' or a weight >= 0, got {text!r}")
-    return w
-
-
-def _rate_or_off(text: str):
-    """``--invalid-disparity-rate``: a probability in (0, 1), or 'off' (None)."""
-    if text.strip().lower() in ("off", "none"):
-        return None
-    try:
-        q = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a probability in (0, 1) or 'off', got {text!r}") from None
-    if not 0.0 < q < 1.0:
-        raise argparse.ArgumentTypeError(f"expected a probability in (0, 1) or 'off', got {text!r}")
-    return q
+#: ``--value-std``: a positive number, or 'off' (None).
+_rate_or_off_positive = _number_or_word(("off", "none"), lambda v: v > 0.0, "a positive number or 'off'")
+#: ``--colour-weight``: 'auto' (None), else a weight >= 0.
+_weight_or_auto = _number_or_word(("auto",), lambda w: w >= 0.0, "'auto' or a weight >= 0")
+#: ``--invalid-disparity-rate``: a probability in (0, 1), or 'off' (None).
+_rate_or_off = _number_or_word(("off", "none"), lambda q: 0.0 < q < 1.0, "a probability in (0, 1) or 'off'")
 
 
 def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
