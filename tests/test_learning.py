@@ -114,6 +114,28 @@ def test_a_moved_run_folder_resumes(protocol, tmp_path, monkeypatch):
     assert again["rows"] == results["rows"]
 
 
+def test_a_scan_whose_file_was_lost_is_scanned_again(protocol, tmp_path, monkeypatch):
+    import shutil
+
+    out, names, results = protocol
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "scans" / f"{names[1]}_test.npz").unlink()
+    real, ran = learning_protocol.learning_job, []
+
+    def recording(params, **kw):
+        ran.append((params["object"], params["split"]))
+        return real(params, **kw)
+
+    monkeypatch.setattr(learning_protocol, "learning_job", recording)
+    again = learning_protocol.run_learning_protocol(
+        copy, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
+        keep_windows=True, progress=False)
+    assert ran == [(names[1], "test")]
+    assert (copy / "scans" / f"{names[1]}_test.npz").is_file()
+    assert again["rows"] == results["rows"]  # the scans are deterministic
+
+
 def test_corrupt_scan_file_is_named(protocol, tmp_path):
     import shutil
 

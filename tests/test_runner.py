@@ -151,6 +151,17 @@ def test_half_batch_then_full_batch(tmp_path):
     assert len(_lines(path)) == 6
 
 
+def test_finished_run_rejected_by_still_valid_is_rerun(tmp_path):
+    # e.g. a run whose output file beside the results was lost
+    path = tmp_path / "results.jsonl"
+    jobs = _grid(4, tmp_path)
+    run_batch(jobs_mod.square, jobs, path, progress=False)
+    results = run_batch(jobs_mod.square, jobs, path, progress=False, still_valid=lambda line: line["x"] != 2)
+    assert [r["y"] for r in results] == [0, 1, 4, 9]
+    assert _calls(tmp_path / "calls.log") == Counter({0: 1, 1: 1, 2: 2, 3: 1})
+    assert len(_lines(path)) == 5  # the rerun's line appended, the old one kept
+
+
 def test_truncated_last_line_is_cut_and_rerun(tmp_path):
     path = tmp_path / "results.jsonl"
     jobs = _grid(4, tmp_path)

@@ -221,6 +221,7 @@ def run_batch(
     executor: cf.Executor | None = None,
     dask_scheduler: str | None = None,
     progress: bool = True,
+    still_valid: Callable[[Mapping[str, Any]], bool] | None = None,
 ) -> list[dict[str, Any]]:
     """Run every job not yet finished in ``results_path``, appending one line per run.
 
@@ -250,6 +251,10 @@ def run_batch(
         ``distributed.Client(address).get_executor()``.
     progress : bool, default True
         Show a tqdm progress bar with ETA on stderr.
+    still_valid : callable ``(line) -> bool``, optional
+        Checked on each finished line before it counts as done, e.g. that the files a run
+        wrote beside the results are still there; a finished run it rejects is run again
+        (its new line is appended and supersedes the old one).
 
     Returns
     -------
@@ -300,6 +305,8 @@ def run_batch(
         records, truncated_at = _read_results(path)
         _repair_tail(path, truncated_at)
         finished = _finished_records(records, normalised, path)
+        if still_valid is not None:
+            finished = {run_id: line for run_id, line in finished.items() if still_valid(line)}
         todo = [(run_id, params) for run_id, params in normalised if run_id not in finished]
         new: dict[str, dict[str, Any]] = {}
         if todo:

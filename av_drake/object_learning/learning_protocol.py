@@ -102,6 +102,12 @@ def learning_job(params: dict, scans_dir) -> dict:
     return dict(snaps.summary, features_file=str(path.name))
 
 
+def _scan_file_present(scans_dir: Path, line: dict) -> bool:
+    """A finished scan counts as done only while its features file is there (else it is rescanned)."""
+    name = line.get("features_file")
+    return isinstance(name, str) and (scans_dir / name).is_file()
+
+
 def scan_stem(name: str, split: str, lighting: str) -> str:
     """File stem of a scan: ``<object>_test``, ``<object>_train`` (nominal light) or
     ``<object>_train_<lighting>`` (a further training light)."""
@@ -226,7 +232,8 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
                          invalid_disparity_rate=invalid_disparity_rate, blur_sigma=blur_sigma,
                          value_std=value_std)
     job = functools.partial(learning_job, scans_dir=str((out / "scans").resolve()))
-    lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, **batch)
+    lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, still_valid=functools.partial(
+        _scan_file_present, out / "scans"), **batch)
     failed = [ln["run_id"] for ln in lines if ln.get("error")]
     if failed:
         raise RuntimeError(f"{len(failed)} scan(s) failed: {failed}; see {out / 'results.jsonl'} and rerun to retry")
