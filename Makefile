@@ -6,10 +6,12 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test install clean
 
-$(STAMP): pyproject.toml
+# constraints.txt pins the versions the committed results were measured with (a newer
+# OpenCV or scikit-learn trains another recognizer: README, "Reproducing the numbers").
+$(STAMP): pyproject.toml constraints.txt
 	test -d $(VENV) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip
-	$(PY) -m pip install -e ".[test,dask]"
+	$(PY) -m pip install -c constraints.txt -e ".[test,dask]"
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -24,12 +24,13 @@ import time  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
-from av_drake.perception.background_model import learn_background  # noqa: E402
+from av_drake.object_learning.learning_protocol import BLUR_SIGMA, INVALID_DISPARITY_RATE, VALUE_STD  # noqa: E402
+from av_drake.perception.background_model import BackgroundParams, learn_background  # noqa: E402
 from av_drake.perception.em_segmenter import (  # noqa: E402
     EmParams, e_step, initial_estimate, m_step, object_mask, prepare_frame, segment)
 from av_drake.perception.gabor_jets import GaborJets  # noqa: E402
 from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams  # noqa: E402
-from av_drake.perception.hand_model import learn_hand_model  # noqa: E402
+from av_drake.perception.hand_model import HandModelParams, learn_hand_model  # noqa: E402
 
 PAPER_HZ = 30.0
 
@@ -82,10 +83,21 @@ def timed(fn, items, repeat=REPEAT, reset=None):
     return 1e3 * best / len(items), out
 
 
-def bench_em(w, h, n, seed):
+#: The background models timed: eqs. 9-10 as the paper has them (``BackgroundParams()``), and
+#: the learning protocol's (``av_drake.object_learning.learning_protocol``: 1 px smoothing,
+#: the brightness Gaussian and missing disparities as an outcome).
+CONFIGS = {
+    "eqs. 9-10 (BackgroundParams())": BackgroundParams(),
+    "learning protocol's": BackgroundParams(blur_sigma=BLUR_SIGMA, value_std=VALUE_STD,
+                                            invalid_disparity_rate=INVALID_DISPARITY_RATE),
+}
+
+
+def bench_em(w, h, n, seed, background_params=None, label=""):
     background_frames, hand_frames, hand_mask, frames = make_scene(w, h, n, seed)
-    bgm = learn_background([f for f, _ in background_frames], [d for _, d in background_frames])
-    hm = learn_hand_model(hand_frames, hand_mask)
+    bp = background_params or BackgroundParams()
+    bgm = learn_background([f for f, _ in background_frames], [d for _, d in background_frames], bp)
+    hm = learn_hand_model(hand_frames, hand_mask, HandModelParams(blur_sigma=bp.blur_sigma))
     params = EmParams()
     segment(*frames[0], bgm, hm)  # warm-up (lookup tables, caches)
     t_prep, prepared = timed(lambda f: prepare_frame(f[0], f[1], bgm, hm, None, params.hand_spread_px), frames)
@@ -108,7 +120,7 @@ def bench_em(w, h, n, seed):
     t_total, segs = timed(tracked, frames, reset=reset)
     present = np.mean([s.estimate.present for s in segs])
     iters = float(np.mean([sg.estimate.iterations for sg in segs]))
-    print(f"\nEM segmenter at {w}x{h} ({n} frames, one core, fastest of {REPEAT} passes):")
+    print(f"\nEM segmenter at {w}x{h}, {label} background model ({n} frames, one core, fastest of {REPEAT} passes):")
     print(f"  per-frame likelihoods (eqs. 10-11, once per frame): {t_prep:7.2f} ms")
     print(f"  one E-step (eq. 16):                                {t_e:7.2f} ms")
     print(f"  one M-step (eqs. 17-19):                            {t_m:7.2f} ms")
@@ -159,8 +171,14 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     cv2.setNumThreads(1)
+    rates = {}
     for w, h in ((320, 240), (640, 480)):
-        bench_em(w, h, args.frames, args.seed)
+        for label, bp in CONFIGS.items():
+            rates[(w, h, label)] = bench_em(w, h, args.frames, args.seed, bp, label)
+    print("\nWhole frame, frames/s side by side (paper: 30 Hz):")
+    for w, h in ((320, 240), (640, 480)):
+        print(f"  {w}x{h}: " + "; ".join(f"{label} {rates[(w, h, label)]:.1f} ({rates[(w, h, label)] / PAPER_HZ:.1f}x the paper)"
+                                         for label in CONFIGS))
     bench_jets_and_svm(args.seed, args.snapshots, args.classes, args.views)
 
 

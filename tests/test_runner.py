@@ -299,6 +299,17 @@ def test_process_pool_two_workers(tmp_path):
     assert sorted(r["x"] for r in _lines(path)) == list(range(6))
 
 
+def test_process_pool_workers_run_native_libraries_single_threaded(tmp_path, monkeypatch):
+    from av_drake.batch.runner import WORKER_THREAD_VARIABLES
+
+    for var in WORKER_THREAD_VARIABLES:
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")  # the caller's own setting is kept
+    results = run_batch(jobs_mod.thread_env, _grid(2, tmp_path), tmp_path / "r.jsonl", workers=2, progress=False)
+    expected = {var: "1" for var in WORKER_THREAD_VARIABLES} | {"OMP_NUM_THREADS": "3"}
+    assert all(r["env"] == expected for r in results)
+
+
 def test_process_pool_interrupt_leaves_valid_file(tmp_path):
     path = tmp_path / "r.jsonl"
     jobs = _grid(4, tmp_path, stop_at=2)

@@ -22,6 +22,12 @@ loky's reusable process executor for ``workers > 1`` (fresh interpreters, as pyd
 not fork-safe once its threads exist; it restarts workers that die), a Dask cluster with
 ``dask_scheduler=ADDRESS``, or an executor the caller passes in.
 
+Local workers run their native libraries single-threaded (``WORKER_THREAD_VARIABLES``,
+unless the caller's environment sets them): with ``workers`` processes on as many cores,
+OpenBLAS, OpenMP and OpenCV thread pools of their own only compete (OpenBLAS spins while it
+waits), and a recognition batch ran twice as fast with them at one thread, run for run the
+same results (README, "Benchmarks").
+
 A run's result may repeat its job's parameters (a run's summary names its object, ...);
 equal values are dropped from the result, so each line holds a parameter once.
 """
@@ -121,6 +127,17 @@ def _error_record(run_id: str, params: dict[str, Any], exc: BaseException, *,
     """Results line of a failed run."""
     return {"run_id": run_id, **params, "wall_time_s": wall_time_s,
             "error": f"{type(exc).__name__}: {exc}", "traceback": tb}
+
+
+#: Thread-count variables of the native libraries, set to 1 in local worker processes
+#: (the caller's own values are kept).
+WORKER_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                           "OPENCV_FOR_THREADS_NUM")
+
+
+def worker_environment() -> dict[str, str]:
+    """The environment variables given to local worker processes (see the module notes)."""
+    return {var: os.environ.get(var, "1") for var in WORKER_THREAD_VARIABLES}
 
 
 def _ignore_sigint() -> None:
@@ -419,7 +436,7 @@ class _LokyPool:
     def _live(self):
         """The executor, (re)started on first use or after a worker died."""
         self._executor = self._get(max_workers=self._workers, context="loky",
-                                   initializer=_ignore_sigint, timeout=None)
+                                   initializer=_ignore_sigint, timeout=None, env=worker_environment())
         return self._executor
 
     def records(self, run_fn, todo, inflight):
