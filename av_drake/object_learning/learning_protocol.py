@@ -51,8 +51,9 @@ INVALID_DISPARITY_RATE = 0.3
 #: The protocol's smoothing and brightness option of the background model (and the hand
 #: model, which takes the background's smoothing): ``blur_sigma`` 1 px (the library default,
 #: 2 px, is for noisy cameras; the station's renders have no noise) and ``value_std`` 0.05
-#: (the brightness option, not in eq. 9; None: hue and saturation only).  Measured on 20 s
-#: scans of four objects (README): the EM mask's IoU rose by 2-8 points.
+#: (the brightness option, not in eq. 9; None: hue and saturation only).  The whole protocol
+#: with them (README, "Measured"): mean IoU 0.852 / 0.869 / 0.863 on the built-in, distinct and
+#: unseen sets, against 0.828 / 0.845 / 0.841 with 2 px and no brightness (other library versions).
 BLUR_SIGMA = 1.0
 VALUE_STD = 0.05
 SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}
