@@ -25,7 +25,7 @@ not fork-safe once its threads exist; it restarts workers that die), a Dask clus
 Local workers run their native libraries single-threaded (``WORKER_THREAD_VARIABLES``,
 unless the caller's environment sets them): with ``workers`` processes on as many cores,
 OpenBLAS, OpenMP and OpenCV thread pools of their own only compete (OpenBLAS spins while it
-waits), and a recognition batch ran twice as fast with them at one thread, run for run the
+waits), and a recognition batch ran 1.8 times as fast with them at one thread, run for run the
 same results (README, "Benchmarks").
 
 A run's result may repeat its job's parameters (a run's summary names its object, ...);
