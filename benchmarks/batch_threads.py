@@ -21,10 +21,10 @@ from av_drake.batch.runner import WORKER_THREAD_VARIABLES
 KEYS = ("success", "time_to_95", "final_guess", "final_p_best", "steps_past_bound", "sim_time")
 
 
-def batch(out, args, env):
+def batch(out, only, angles, workers, env):
     cmd = [sys.executable, "-m", "av_drake.cli", "experiments", "recognition", "--out", str(out),
-           "--methods", "nn_esc", "--angles", *map(str, args.angles), "--only", *args.only,
-           "--conditions", "no-occlusion", "--workers", str(args.workers), "--no-progress"]
+           "--methods", "nn_esc", "--angles", *map(str, angles), "--only", *only,
+           "--conditions", "no-occlusion", "--workers", str(workers), "--no-progress"]
     t0 = time.perf_counter()
     subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0, {r["run_id"]: r for r in map(json.loads, (out / "results.jsonl").open())}
@@ -39,10 +39,11 @@ def main():
     base = {k: v for k, v in os.environ.items() if k not in WORKER_THREAD_VARIABLES}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        batch(tmp / "warm", argparse.Namespace(**{**vars(args), "only": args.only[:1], "angles": args.angles[:1]}), base)
+        batch(tmp / "warm", args.only[:1], args.angles[:1], args.workers, base)  # loads, caches
         cores = str(os.cpu_count())
-        t_many, many = batch(tmp / "many", args, {**base, **{v: cores for v in WORKER_THREAD_VARIABLES}})
-        t_one, one = batch(tmp / "one", args, base)
+        t_many, many = batch(tmp / "many", args.only, args.angles, args.workers,
+                             {**base, **{v: cores for v in WORKER_THREAD_VARIABLES}})
+        t_one, one = batch(tmp / "one", args.only, args.angles, args.workers, base)
     same = many.keys() == one.keys() and all(all(many[k][x] == one[k][x] for x in KEYS) for k in many)
     print(f"{len(one)} NN-ESC runs, {args.workers} workers, {os.cpu_count()} cores:")
     print(f"  libraries' own thread pools ({cores} threads each): {t_many:6.1f} s wall")

@@ -103,6 +103,13 @@ def signal_self_at(params):
     return square(params)
 
 
+def thread_env(params):
+    """The worker's thread-count variables."""
+    from av_drake.batch.runner import WORKER_THREAD_VARIABLES
+
+    return {"env": {var: os.environ.get(var) for var in WORKER_THREAD_VARIABLES}}
+
+
 if __name__ == "__main__":
     import json
     import signal
@@ -112,11 +119,3 @@ if __name__ == "__main__":
     # KeyboardInterrupt handler; restore what an interactive user's process has.
     signal.signal(signal.SIGINT, signal.default_int_handler)
     main(sys.argv[1], int(sys.argv[2]), json.loads(sys.argv[3]))
-
-
-def thread_env(params):
-    import os
-
-    from av_drake.batch.runner import WORKER_THREAD_VARIABLES
-
-    return {"env": {var: os.environ.get(var) for var in WORKER_THREAD_VARIABLES}}
