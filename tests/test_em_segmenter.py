@@ -279,3 +279,39 @@ def test_a_missing_disparity_before_the_textured_backdrop_counts_against_the_bac
     for bad in ({"invalid_disparity_rate": 1.0}, {"invalid_disparity_rate": 0.0}, {"invalid_disparity_floor": 0.5}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             BackgroundParams(**bad)
+
+
+def test_hand_border_gives_the_mask_the_object_pixels_along_a_finger_in_front(smoothed_scene):
+    """A finger of the hand's colour in front of the object: the spread hand likelihood (3 px
+    here) takes a band of the object's pixels along its edges; ``hand_border_px`` grows the
+    mask back into that band by at most its number of px, never into pixels the hand explains
+    without the spread, and leaves EM's estimate as it was."""
+    bg, background, hand, rng = smoothed_scene
+    om = _ellipse_mask()
+    finger = np.zeros((H, W), bool)
+    finger[10:56, 86:96] = True  # from above to the middle: the object stays one piece
+    img = bg.copy()
+    yy, xx = np.mgrid[0:H, 0:W]
+    img[om] = (np.array([200.0, 60.0, 40.0]) + 40.0 * np.sin(xx / 3.0)[..., None])[om]
+    img[finger] = [40, 160, 60]
+    img = np.clip(img + rng.normal(0.0, 3.0, img.shape), 0, 255).astype(np.uint8)
+    disp = np.where(om | finger, 30.0, 10.0).astype(np.float32)
+    truth = om & ~finger
+    out = {k: segment(img, disp, background, hand, None, params=EmParams(hand_spread_px=3, hand_border_px=k))
+           for k in (0, 1, 2)}
+    along = np.abs(xx - 90.5) < 10
+    missed = {k: int((truth & ~s.object_mask & along).sum()) for k, s in out.items()}
+    print(f"object pixels missed along the finger with hand_border_px 0 / 1 / 2: {missed[0]} / {missed[1]} / {missed[2]}")
+    assert missed[0] > 40 and missed[1] < 0.6 * missed[0] and missed[2] < 0.2 * missed[0]
+    base = out[0].object_mask.astype(np.uint8)
+    for k in (1, 2):
+        grown = out[k].object_mask
+        assert np.all(grown[base > 0])
+        assert not np.any(grown & ~cv2.dilate(base, np.ones((2 * k + 1, 2 * k + 1), np.uint8)).astype(bool))
+        # the finger's inside (2 px from its edges, where the hand model itself explains the colour) stays out
+        inner = cv2.erode(finger.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+        assert not np.any(grown & inner)
+        np.testing.assert_array_equal(out[0].estimate.center, out[k].estimate.center)
+        np.testing.assert_array_equal(out[0].estimate.covariance, out[k].estimate.covariance)
+    with pytest.raises(ValueError, match="hand_border_px"):
+        EmParams(hand_border_px=-1)

@@ -4,6 +4,7 @@ import dataclasses as dc
 import json
 import re
 
+import cv2
 import numpy as np
 import pytest
 
@@ -414,3 +415,23 @@ def test_the_invalid_disparity_rate_option_takes_a_probability_or_off():
     for bad in ("1.5", "0", "many"):
         with pytest.raises(SystemExit):
             parser.parse_args(["--out", "x", "--invalid-disparity-rate", bad])
+
+
+def test_hand_region_keeps_a_plain_finger_face_bordered_by_the_nearer_object(station):
+    """The arm mask gives a region without disparity to its border's majority (the plain lid
+    of an object before the arm); the hand region does not: the object it holds borders the
+    fingers, and its colour model decides there."""
+    st, X_WC, K = station
+    q = st.home_q
+    fb = K[0] * st.scenario.stereo_baseline_m
+    hand = ArmMaskProjector(st, X_WC, K, stereo_fb=fb, dilate_px=5, part="hand")
+    voted = ArmMaskProjector(st, X_WC, K, stereo_fb=fb, dilate_px=5, part="hand", attribute_holes=True)
+    region = hand.mask(q)
+    assert region.sum() > 200
+    inner = cv2.erode(region.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    # no disparity on the hand's inside, a much nearer surface on its border ring
+    disp = np.where(inner, -1.0, 1000.0).astype(np.float32)
+    assert hand.mask(q, disp)[inner].all()
+    assert not voted.mask(q, disp)[inner].any()
+    # the arm keeps the vote by default
+    assert ArmMaskProjector(st, X_WC, K, stereo_fb=fb)._holes and not hand._holes

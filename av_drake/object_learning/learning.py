@@ -67,15 +67,19 @@ class LearningParams:
     disparity : "sgbm" (the stereo pair, default) or "depth" (``f B / Z`` shortcut).
     sgbm : matcher settings; ``num_disparities`` is raised to cover objects ``nearest_m`` from
         the camera (``f B / nearest_m``, a multiple of 16) for the station's camera.  By
-        default cross-checked (left-right consistency, 1 px) and with the search range padded
-        (:class:`~av_drake.perception.stereo.SgbmParams`): the background model and the
-        segmenter get the checked disparity, the arm mask's depth test the left pass.
+        default cross-checked (left-right consistency, 1 px), with the search range padded and
+        the pair's contrast stretched (dim light; :class:`~av_drake.perception.stereo.SgbmParams`):
+        the background model and the segmenter get the checked disparity, the arm mask's
+        depth test the left pass.
     held_object_reach_m : how much nearer to the camera than the grasp point the held object's
         surface may be; the servo keeps the grasp point ``nearest_m + held_object_reach_m``
         from the estimated camera (``ImageJacobianServoParams.min_distance_m``), so the object
         stays in the stereo matcher's range whatever size it shows.
-    background, hand, em : the perception models' parameters (the mask's holes filled: pixels
-        under the arm mask or taken by the hand process inside the object's outline).
+    background, hand, em : the perception models' parameters.  The mask: holes filled (pixels
+        under the arm mask or taken by the hand process inside the object's outline), grown
+        by 1 px into the hand's border band, thresholded at ``P(u | Theta_o) > 0.3`` (a pixel
+        the object process explains best among four need not have half the posterior; the
+        mask only, EM's centre and covariance do not depend on it).
     arm_dilate_px, arm_disparity_margin_px : ``ArmMaskProjector`` settings.
     hand_region_dilate_px : dilation of the hand's projection, the hand process's region.
     hand_out_of_view_fraction : an away posture must keep the hand's projection this far
@@ -94,12 +98,13 @@ class LearningParams:
     background_frames: int = 4
     hand_frames: int = 3
     disparity: str = "sgbm"
-    sgbm: SgbmParams = field(default_factory=lambda: SgbmParams(cross_check_px=1.0, pad_search_range=True))
+    sgbm: SgbmParams = field(default_factory=lambda: SgbmParams(cross_check_px=1.0, pad_search_range=True,
+                                                                stretch_contrast=True))
     nearest_m: float = 0.25
     held_object_reach_m: float = 0.12
     background: BackgroundParams = field(default_factory=BackgroundParams)
     hand: HandModelParams = field(default_factory=HandModelParams)
-    em: EmParams = field(default_factory=lambda: EmParams(fill_holes=True))
+    em: EmParams = field(default_factory=lambda: EmParams(fill_holes=True, hand_border_px=1, mask_threshold=0.3))
     arm_dilate_px: int = 3
     hand_region_dilate_px: int = 5
     arm_disparity_margin_px: float = 2.0

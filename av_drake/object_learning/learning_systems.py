@@ -49,10 +49,18 @@ class ArmMaskProjector(LeafSystem):
     ``robot_position`` (nq); ``disparity``: ImageDepth32F (px, <= 0 invalid), optional (no
     depth test without it); ``arm_mask``: ImageGrey8U, 255 on the arm.  With ``part="hand"``
     the same for the hand's geometry (the hand region of :class:`HandRegionEmSegmenter`).
+
+    ``attribute_holes`` (:func:`~av_drake.object_learning.robot_geometry.depth_arm_mask`):
+    None means True for the arm and False for the hand.  The arm mask removes its pixels
+    from EM outright, so a plain face of the object before the arm (no disparity) must
+    be told apart by its border; the hand region only allows the hand process, whose
+    colour model (eq. 11) then decides, and the hand holds the object: a plain finger face
+    beside it is bordered by the object's nearer surface, and the border vote would take
+    the finger out of the region and give it to the object.
     """
 
     def __init__(self, station, X_WC_estimate, K, *, stereo_fb: float | None, dilate_px: int = 3,
-                 disparity_margin_px: float = 2.0, part: str = "arm"):
+                 disparity_margin_px: float = 2.0, part: str = "arm", attribute_holes: bool | None = None):
         super().__init__()
         self._plant = station.plant
         self._shapes = robot_shapes(station, part=part)
@@ -60,6 +68,7 @@ class ArmMaskProjector(LeafSystem):
         info = station.camera_info
         self._size = (info.width(), info.height())
         self._fb, self._dilate, self._margin = stereo_fb, int(dilate_px), float(disparity_margin_px)
+        self._holes = (part == "arm") if attribute_holes is None else bool(attribute_holes)
         self._q = self.DeclareVectorInputPort("robot_position", self._plant.num_positions())
         self._disp = self.DeclareAbstractInputPort("disparity", Value(ImageDepth32F(*self._size)))
         self._scratch = declare_scratch_plant_context(self, self._plant)
@@ -74,7 +83,7 @@ class ArmMaskProjector(LeafSystem):
     def _mask(self, pc, disparity):
         depth = depth_image(self._plant, pc, self._shapes, self._X_WC, self._K, self._size)
         return depth_arm_mask(depth, disparity, stereo_fb=self._fb, dilate_px=self._dilate,
-                              disparity_margin_px=self._margin)
+                              disparity_margin_px=self._margin, attribute_holes=self._holes)
 
     def _calc(self, context, output):
         q = self._q.Eval(context)

@@ -23,7 +23,10 @@ with ``n`` the number of pixels used.
   the smoothing mixes the hand's border pixels with what lies behind, neither the hand's
   nor the background's model explains them, and left alone they go to the nearby object
   and pull its centre toward the hand (by 5-6 px without the spread, in the tests' scene
-  of a 60 x 32 px ellipse beside a 32 px hand, smoothed by 1 to 3 px).
+  of a 60 x 32 px ellipse beside a 32 px hand, smoothed by 1 to 3 px).  It also takes the
+  object's own pixels along a finger in front of it; with ``hand_border_px = k`` (not in the
+  paper; the learning pipeline sets 1) the mask grows by up to ``k`` steps into the pixels
+  the object would win with the unspread hand likelihood.  Only the mask changes.
 * The object mask (Fig. 4, right) is the largest 8-connected component of
   ``P(u | Theta_o) > mask_threshold`` after a morphological close (OpenCV).  With
   ``fill_holes`` (not in the paper; the learning pipeline sets it) its holes are filled too:
@@ -88,6 +91,8 @@ class EmParams:
     hand_spread_px : int or None
         Radius (px) of the grey dilation of the hand likelihood (see the module notes);
         None: ``ceil(2 blur_sigma)`` of the background model; 0: none.
+    hand_border_px : int
+        Growth (px) of the mask into the hand's border band (module notes; 0: off).
     """
 
     max_iterations: int = 10
@@ -102,6 +107,7 @@ class EmParams:
     fill_holes: bool = False
     min_object_pixels: int = 30
     hand_spread_px: int | None = None
+    hand_border_px: int = 0
 
     def __post_init__(self):
         if self.max_iterations < 1:
@@ -117,6 +123,8 @@ class EmParams:
             raise ValueError(f"mask_threshold must be in (0, 1), got {self.mask_threshold!r}")
         if not 0.0 < self.min_weight < 0.25:
             raise ValueError(f"min_weight must be in (0, 0.25), got {self.min_weight!r}")
+        if not isinstance(self.hand_border_px, (int, np.integer)) or self.hand_border_px < 0:
+            raise ValueError(f"hand_border_px must be an integer >= 0, got {self.hand_border_px!r}")
         if self.min_object_std_px <= 0.0:
             raise ValueError(f"min_object_std_px must be positive, got {self.min_object_std_px!r}")
 
@@ -167,7 +175,8 @@ class FrameLikelihoods:
     """Per-frame constants of EM over the n used pixels.
 
     ``x, y`` (n,) float32 pixel coordinates; ``background``, ``hand`` (n,) float32 likelihood
-    ratios (``hand`` is None without a hand model); ``basis`` (n, 5) float64 of
+    ratios (``hand`` is None without a hand model; ``hand_raw`` the hand's before the spread, kept only
+    for ``hand_border_px`` and when there is a spread, else None); ``basis`` (n, 5) float64 of
     ``(x, y, x^2, xy, y^2)`` for the moments; ``used`` (H, W) bool or None (all pixels).
     """
 
@@ -178,6 +187,7 @@ class FrameLikelihoods:
     background: np.ndarray
     hand: np.ndarray | None
     used: np.ndarray | None
+    hand_raw: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -210,7 +220,7 @@ def initial_estimate(shape, params: EmParams, has_hand: bool = True) -> ObjectEs
 
 
 def prepare_frame(image, disparity, background: BackgroundModel, hand: HandColourModel | None,
-                  arm_mask=None, hand_spread_px: int | None = None) -> FrameLikelihoods:
+                  arm_mask=None, hand_spread_px: int | None = None, keep_unspread: bool = False) -> FrameLikelihoods:
     """Background (eq. 10) and hand (eq. 11) likelihood ratios of a frame, once per frame.
 
     Parameters
@@ -223,6 +233,8 @@ def prepare_frame(image, disparity, background: BackgroundModel, hand: HandColou
         True for pixels to leave out (the arm).
     hand_spread_px : int or None
         See :class:`EmParams`.
+    keep_unspread : bool
+        Also keep the hand's likelihood before the spread (``hand_raw``, for ``hand_border_px``).
     """
     blur = background.params.blur_sigma
     if hand is not None and hand.params.blur_sigma != blur:
@@ -236,12 +248,14 @@ def prepare_frame(image, disparity, background: BackgroundModel, hand: HandColou
     if idx.shape != background.shape:
         raise ValueError(f"image is {idx.shape}, the background model {background.shape}")
     b = background.likelihood_ratio_planes(cx, cy, disparity, v).ravel()
-    hh = None
+    hh = hraw = None
     if hand is not None:
-        hh = hand.likelihood_ratio(idx)
+        hh = hraw = hand.likelihood_ratio(idx)
         r = int(np.ceil(2.0 * blur)) if hand_spread_px is None else int(hand_spread_px)
         if r > 0:
             hh = cv2.dilate(hh, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1,) * 2))
+        # without a spread the likelihood EM used is the raw one
+        hraw = hraw.ravel() if keep_unspread and r > 0 else None
         hh = hh.ravel()
     x, y, basis = _pixel_grid(*idx.shape)
     used = None
@@ -254,7 +268,9 @@ def prepare_frame(image, disparity, background: BackgroundModel, hand: HandColou
             keep = used.ravel()
             x, y, basis, b = x[keep], y[keep], basis[keep], b[keep]
             hh = hh[keep] if hh is not None else None
-    return FrameLikelihoods(shape=idx.shape, x=x, y=y, basis=basis, background=b, hand=hh, used=used)
+            hraw = hraw[keep] if hraw is not None else None
+    return FrameLikelihoods(shape=idx.shape, x=x, y=y, basis=basis, background=b, hand=hh, used=used,
+                            hand_raw=hraw)
 
 
 def e_step(frame: FrameLikelihoods, center, covariance, weights):
@@ -313,8 +329,12 @@ def m_step(frame: FrameLikelihoods, p_o, mass, weights, params: EmParams):
     return np.array([cx, cy]), cov, w
 
 
-def object_mask(posterior: np.ndarray, params: EmParams) -> np.ndarray:
-    """Fig. 4's mask: largest connected component of ``posterior > threshold`` after a close."""
+def object_mask(posterior: np.ndarray, params: EmParams, grow_into: np.ndarray | None = None,
+                grow_px: int = 0) -> np.ndarray:
+    """Fig. 4's mask: largest connected component of ``posterior > threshold`` after a close.
+
+    ``grow_into`` (H, W) bool: the component then grows ``grow_px`` steps into it (before ``fill_holes``).
+    """
     binary = (posterior > params.mask_threshold).astype(np.uint8)
     if params.close_kernel_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (params.close_kernel_px,) * 2)
@@ -324,6 +344,10 @@ def object_mask(posterior: np.ndarray, params: EmParams) -> np.ndarray:
         return np.zeros(posterior.shape, bool)
     largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
     mask = labels == largest
+    if grow_into is not None and grow_px > 0:
+        allowed = grow_into | mask
+        for _ in range(int(grow_px)):  # 8-connected steps
+            mask = (cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0) & allowed
     if params.fill_holes:
         contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         filled = np.zeros(mask.shape, np.uint8)
@@ -351,6 +375,16 @@ def run_em(frame: FrameLikelihoods, start: ObjectEstimate, params: EmParams):
                           present=True, iterations=it), p_o
 
 
+def _image(frame: FrameLikelihoods, values: np.ndarray) -> np.ndarray:
+    """(H, W) float32 image of per-used-pixel values (0 at the left-out pixels)."""
+    out = np.zeros(frame.shape, np.float32)
+    if frame.used is None:
+        out.ravel()[:] = values
+    else:
+        out[frame.used] = values
+    return out
+
+
 def segment(image, disparity, background: BackgroundModel, hand: HandColourModel | None,
             previous: ObjectEstimate | None = None, arm_mask=None,
             params: EmParams | None = None) -> Segmentation:
@@ -359,16 +393,18 @@ def segment(image, disparity, background: BackgroundModel, hand: HandColourModel
     See the module notes for the outputs and the no-object rule.
     """
     p = params or EmParams()
-    frame = prepare_frame(image, disparity, background, hand, arm_mask, p.hand_spread_px)
+    frame = prepare_frame(image, disparity, background, hand, arm_mask, p.hand_spread_px,
+                          keep_unspread=p.hand_border_px > 0)
     init = initial_estimate(frame.shape, p, has_hand=hand is not None)
     start = previous if previous is not None and previous.present else init
     est, p_o = run_em(frame, start, p)
-    posterior = np.zeros(frame.shape, np.float32)
-    if frame.used is None:
-        posterior.ravel()[:] = p_o
-    else:
-        posterior[frame.used] = p_o
-    mask = object_mask(posterior, p) if est is not None else np.zeros(frame.shape, bool)
+    posterior = _image(frame, p_o)
+    grow = None
+    if est is not None and frame.hand_raw is not None:  # kept only for hand_border_px > 0
+        # the pixels the object would take were the hand's likelihood not spread
+        unspread = dataclasses.replace(frame, hand=frame.hand_raw)
+        grow = _image(frame, e_step(unspread, est.center, est.covariance, est.weights)[0]) > p.mask_threshold
+    mask = object_mask(posterior, p, grow, p.hand_border_px) if est is not None else np.zeros(frame.shape, bool)
     if est is None or est.size < p.min_object_pixels or mask.sum() < p.min_object_pixels:
         weights = est.weights if est is not None else init.weights
         est = dataclasses.replace(init, weights=weights, iterations=est.iterations if est else 0)
