@@ -96,3 +96,23 @@ def test_padded_search_range_answers_in_the_first_columns():
     assert np.all((padded <= np.arange(padded.shape[1])[None, :]) | (padded < 0))
     with pytest.raises(ValueError, match="cross_check_px"):
         SgbmParams(cross_check_px=-1.0)
+
+
+
+def test_stretch_contrast_scales_both_images_by_one_gain():
+    from av_drake.perception.stereo import stretch_pair
+
+    left, right, _ = skimage_data.stereo_motorcycle()
+    left, right = (np.asarray(im[..., :3], np.uint8) for im in (left, right))
+    dim_l, dim_r = ((im.astype(np.float64) * 0.25).astype(np.uint8) for im in (left, right))
+    sl, sr = stretch_pair(dim_l, dim_r)
+    assert abs(np.percentile(sl, 99) - 255) <= 1
+    gain = 255.0 / np.percentile(dim_l, 99)
+    np.testing.assert_allclose(sr.astype(float), np.clip(np.round(dim_r * gain), 0, 255), atol=1)
+    # never darkens: a pair whose left image already spans the range is returned as it is
+    bright = np.clip(left.astype(int) * 2, 0, 255).astype(np.uint8)
+    assert stretch_pair(bright, right)[1] is right
+    # the matcher sees the stretched pair
+    p = SgbmParams(num_disparities=64)
+    np.testing.assert_array_equal(compute_disparity(dim_l, dim_r, dc.replace(p, stretch_contrast=True)),
+                                  compute_disparity(sl, sr, p))

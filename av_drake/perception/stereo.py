@@ -48,6 +48,13 @@ class SgbmParams:
         Pad both images by ``num_disparities`` columns (edge replicated) before matching, so
         that the matcher also answers in the first ``num_disparities`` columns, which it
         otherwise leaves invalid (a pixel whose disparity exceeds its column stays invalid).
+    stretch_contrast : bool
+        Scale both images by the one gain that takes the left image's 99th percentile to 255
+        before matching (never darkens; the pair's geometry is unchanged).  The penalties
+        ``P1``, ``P2`` and the speckle filter are in grey levels, chosen on pairs that span
+        the range; the learning protocol's ``low`` light gives frames that span a third of
+        it, and its scans segment better with the stretch (README, Table 1).  On synthetic
+        textured pairs dimming costs SGBM nothing, so how much it matters depends on the scene.
     """
 
     min_disparity: int = 0
@@ -62,6 +69,7 @@ class SgbmParams:
     mode: str = "sgbm_3way"
     cross_check_px: float | None = None
     pad_search_range: bool = False
+    stretch_contrast: bool = False
 
     def __post_init__(self):
         if self.num_disparities <= 0 or self.num_disparities % 16:
@@ -95,6 +103,14 @@ def _check_pair(left, right) -> tuple[np.ndarray, np.ndarray]:
     if ims[0].shape != ims[1].shape:
         raise ValueError(f"left and right images differ in shape: {ims[0].shape} vs {ims[1].shape}")
     return ims[0], ims[1]
+
+
+def stretch_pair(left, right) -> tuple[np.ndarray, np.ndarray]:
+    """Both uint8 images times ``255 / p99(left)`` if that gain exceeds 1 (``SgbmParams.stretch_contrast``)."""
+    gain = 255.0 / max(float(np.percentile(left, 99)), 1.0)
+    if gain <= 1.0:
+        return left, right
+    return cv2.convertScaleAbs(left, alpha=gain), cv2.convertScaleAbs(right, alpha=gain)
 
 
 def _match(left, right, p: SgbmParams) -> np.ndarray:
@@ -145,6 +161,8 @@ def disparity_pair(left, right, params: SgbmParams | None = None) -> tuple[np.nd
     """
     p = params or SgbmParams()
     left, right = _check_pair(left, right)
+    if p.stretch_contrast:
+        left, right = stretch_pair(left, right)
     disp = _match(left, right, p)
     if p.cross_check_px is None:
         return disp, disp
