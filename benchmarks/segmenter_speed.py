@@ -25,6 +25,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from av_drake.object_learning.learning_protocol import BLUR_SIGMA, INVALID_DISPARITY_RATE, VALUE_STD  # noqa: E402
+from av_drake.object_learning.learning import LearningParams  # noqa: E402
 from av_drake.perception.background_model import BackgroundParams, learn_background  # noqa: E402
 from av_drake.perception.em_segmenter import (  # noqa: E402
     EmParams, e_step, initial_estimate, m_step, object_mask, prepare_frame, segment)
@@ -83,24 +84,26 @@ def timed(fn, items, repeat=REPEAT, reset=None):
     return 1e3 * best / len(items), out
 
 
-#: The background models timed: eqs. 9-10 as the paper has them (``BackgroundParams()``), and
-#: the learning protocol's (``av_drake.object_learning.learning_protocol``: 1 px smoothing,
-#: the brightness Gaussian and missing disparities as an outcome).
+#: The models timed: eqs. 9-10 as the paper has them (``BackgroundParams()``, ``EmParams()``),
+#: and the learning protocol's (``av_drake.object_learning.learning_protocol``: 1 px smoothing,
+#: the brightness Gaussian and missing disparities as an outcome; the mask of
+#: ``LearningParams().em``: holes filled, grown into the hand's border band, threshold 0.3).
 CONFIGS = {
-    "eqs. 9-10 (BackgroundParams())": BackgroundParams(),
-    "learning protocol's": BackgroundParams(blur_sigma=BLUR_SIGMA, value_std=VALUE_STD,
-                                            invalid_disparity_rate=INVALID_DISPARITY_RATE),
+    "eqs. 9-10 (BackgroundParams())": (BackgroundParams(), EmParams()),
+    "learning protocol's": (BackgroundParams(blur_sigma=BLUR_SIGMA, value_std=VALUE_STD,
+                                             invalid_disparity_rate=INVALID_DISPARITY_RATE),
+                            LearningParams().em),
 }
 
 
-def bench_em(w, h, n, seed, background_params=None, label=""):
+def bench_em(w, h, n, seed, config=None, label=""):
     background_frames, hand_frames, hand_mask, frames = make_scene(w, h, n, seed)
-    bp = background_params or BackgroundParams()
+    bp, params = config or (BackgroundParams(), EmParams())
     bgm = learn_background([f for f, _ in background_frames], [d for _, d in background_frames], bp)
     hm = learn_hand_model(hand_frames, hand_mask, HandModelParams(blur_sigma=bp.blur_sigma))
-    params = EmParams()
-    segment(*frames[0], bgm, hm)  # warm-up (lookup tables, caches)
-    t_prep, prepared = timed(lambda f: prepare_frame(f[0], f[1], bgm, hm, None, params.hand_spread_px), frames)
+    segment(*frames[0], bgm, hm, params=params)  # warm-up (lookup tables, caches)
+    t_prep, prepared = timed(lambda f: prepare_frame(f[0], f[1], bgm, hm, None, params.hand_spread_px,
+                                                     keep_unspread=params.hand_border_px > 0), frames)
     init = initial_estimate((h, w), params)
     t_e, estep = timed(lambda fr: e_step(fr, init.center, init.covariance, init.weights), prepared)
     t_m, _ = timed(lambda a: m_step(a[0], a[1][0], a[1][1], init.weights, params), list(zip(prepared, estep)))
@@ -173,8 +176,8 @@ def main():
     cv2.setNumThreads(1)
     rates = {}
     for w, h in ((320, 240), (640, 480)):
-        for label, bp in CONFIGS.items():
-            rates[(w, h, label)] = bench_em(w, h, args.frames, args.seed, bp, label)
+        for label, config in CONFIGS.items():
+            rates[(w, h, label)] = bench_em(w, h, args.frames, args.seed, config, label)
     print("\nWhole frame, frames/s side by side (paper: 30 Hz):")
     for w, h in ((320, 240), (640, 480)):
         print(f"  {w}x{h}: " + "; ".join(f"{label} {rates[(w, h, label)]:.1f} ({rates[(w, h, label)] / PAPER_HZ:.1f}x the paper)"
