@@ -237,6 +237,36 @@ def test_holes_in_the_disparity_go_with_their_measured_border():
     assert legacy[18:27, 18:37].all() and not legacy[15:18, 15:40].any()
 
 
+def test_a_plain_arm_face_touching_a_plain_object_face_stays_the_arm():
+    # The object (disparity 30) held before the arm (20): its plain face (no disparity) touches
+    # a plain face of the arm; one hole region, bordered mostly by the object's matched rim.
+    fb = 20.0
+    depth = np.full((40, 80), np.inf, np.float32)
+    depth[2:38, 2:78] = 1.0
+    disp = np.full((40, 80), 5.0, np.float32)
+    disp[2:38, 2:78] = 20.0
+    disp[6:34, 6:50] = 30.0  # the object, matched on a 6 px rim ...
+    disp[12:28, 12:50] = -1.0  # ... around its plain face
+    disp[12:28, 50:60] = -1.0  # the arm's plain face beside it
+    kw = dict(stereo_fb=fb, dilate_px=0, disparity_margin_px=2.0)
+    mask = depth_arm_mask(depth, disp, **kw)
+    assert not mask[6:34, 6:50].any()  # the object and its plain face: not the arm
+    assert mask[12:28, 51:60].all()  # the arm's plain face: the arm (a vote of the whole
+    # hole region by its border, mostly the object's rim, gave it to the object)
+    # Block matching fattens the object by a band of its disparity over the arm's plain face;
+    # front_trim_px takes the band back for the arm (the object keeps its rim's core).
+    fat = disp.copy()
+    fat[12:28, 50:52] = 30.0
+    plain = depth_arm_mask(depth, fat, **kw)
+    trimmed = depth_arm_mask(depth, fat, front_trim_px=2, **kw)
+    assert not plain[12:28, 50:52].any()  # the band and beyond it: not the arm
+    assert trimmed[12:28, 50:60].all()
+    assert not trimmed[8:32, 8:12].any() and not trimmed[8:10, 8:48].any()  # the rim's core
+    assert not trimmed[12:28, 12:30].any()  # the plain face near the rim's core: the object's
+    with pytest.raises(ValueError, match="front_trim_px"):
+        depth_arm_mask(depth, fat, front_trim_px=-1, **kw)
+
+
 def test_shared_panel_views_from_faces_yaml():
     manifest = {"regions": {"front": {"shared": None, "plain": False}, "nutrition": {"shared": "n", "plain": False},
                             "top": {"shared": None, "plain": True}},

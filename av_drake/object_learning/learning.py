@@ -81,6 +81,9 @@ class LearningParams:
         the object process explains best among four need not have half the posterior; the
         mask only, EM's centre and covariance do not depend on it).
     arm_dilate_px, arm_disparity_margin_px : ``ArmMaskProjector`` settings.
+    arm_front_trim_px : the arm mask's ``front_trim_px``
+        (:func:`~av_drake.object_learning.robot_geometry.depth_arm_mask`); None: half the
+        matcher's block (``sgbm.block_size // 2``) with ``disparity="sgbm"``, 0 with ``"depth"``.
     hand_region_dilate_px : dilation of the hand's projection, the hand process's region.
     hand_out_of_view_fraction : an away posture must keep the hand's projection this far
         outside the image (a fraction of the image height).
@@ -108,6 +111,7 @@ class LearningParams:
     arm_dilate_px: int = 3
     hand_region_dilate_px: int = 5
     arm_disparity_margin_px: float = 2.0
+    arm_front_trim_px: int | None = None
     hand_out_of_view_fraction: float = 0.1
     min_label_pixels: int = 30
     gabor: GaborParams = field(default_factory=GaborParams)
@@ -233,8 +237,11 @@ def check_object_found(color, disparity, background, hand, params: EmParams, arm
 def _projector(station, X_WC, K, params: LearningParams, part: str) -> ArmMaskProjector:
     """The arm mask (``part="arm"``) or the hand region (``"hand"``) of the station's robot."""
     dilate = params.arm_dilate_px if part == "arm" else params.hand_region_dilate_px
+    trim = params.arm_front_trim_px
+    if trim is None:  # SGBM fattens a near surface by up to half its block; the depth shortcut does not
+        trim = params.sgbm.block_size // 2 if params.disparity == "sgbm" else 0
     return ArmMaskProjector(station, X_WC, K, stereo_fb=stereo_fb(station), dilate_px=dilate,
-                            disparity_margin_px=params.arm_disparity_margin_px, part=part)
+                            disparity_margin_px=params.arm_disparity_margin_px, part=part, front_trim_px=trim)
 
 
 # ----------------------------------------------------------------------------- the scan

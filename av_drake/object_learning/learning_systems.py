@@ -56,11 +56,13 @@ class ArmMaskProjector(LeafSystem):
     be told apart by its border; the hand region only allows the hand process, whose
     colour model (eq. 11) then decides, and the hand holds the object: a plain finger face
     beside it is bordered by the object's nearer surface, and the border vote would take
-    the finger out of the region and give it to the object.
+    the finger out of the region and give it to the object.  ``front_trim_px``: see
+    ``depth_arm_mask`` (the learning pipeline sets half the stereo matcher's block).
     """
 
     def __init__(self, station, X_WC_estimate, K, *, stereo_fb: float | None, dilate_px: int = 3,
-                 disparity_margin_px: float = 2.0, part: str = "arm", attribute_holes: bool | None = None):
+                 disparity_margin_px: float = 2.0, part: str = "arm", attribute_holes: bool | None = None,
+                 front_trim_px: int = 0):
         super().__init__()
         self._plant = station.plant
         self._shapes = robot_shapes(station, part=part)
@@ -69,6 +71,9 @@ class ArmMaskProjector(LeafSystem):
         self._size = (info.width(), info.height())
         self._fb, self._dilate, self._margin = stereo_fb, int(dilate_px), float(disparity_margin_px)
         self._holes = (part == "arm") if attribute_holes is None else bool(attribute_holes)
+        if int(front_trim_px) != front_trim_px or front_trim_px < 0:
+            raise ValueError(f"front_trim_px must be an integer >= 0, got {front_trim_px!r}")
+        self._trim = int(front_trim_px)
         self._q = self.DeclareVectorInputPort("robot_position", self._plant.num_positions())
         self._disp = self.DeclareAbstractInputPort("disparity", Value(ImageDepth32F(*self._size)))
         self._scratch = declare_scratch_plant_context(self, self._plant)
@@ -83,7 +88,8 @@ class ArmMaskProjector(LeafSystem):
     def _mask(self, pc, disparity):
         depth = depth_image(self._plant, pc, self._shapes, self._X_WC, self._K, self._size)
         return depth_arm_mask(depth, disparity, stereo_fb=self._fb, dilate_px=self._dilate,
-                              disparity_margin_px=self._margin, attribute_holes=self._holes)
+                              disparity_margin_px=self._margin, attribute_holes=self._holes,
+                              front_trim_px=self._trim)
 
     def _calc(self, context, output):
         q = self._q.Eval(context)

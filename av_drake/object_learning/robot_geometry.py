@@ -166,17 +166,29 @@ def depth_image(plant, plant_context, shapes, X_WC, K, size) -> np.ndarray:
 
 
 def depth_arm_mask(depth, disparity=None, *, stereo_fb: float | None = None, dilate_px: int = 3,
-                   disparity_margin_px: float = 2.0, attribute_holes: bool = True) -> np.ndarray:
+                   disparity_margin_px: float = 2.0, attribute_holes: bool = True,
+                   front_trim_px: int = 0) -> np.ndarray:
     """The arm's pixels (H, W) bool from its depth image: hit pixels, dilated, minus those whose
     measured disparity puts them more than ``disparity_margin_px`` in front of the arm.
 
     A pixel without a measured disparity (a textureless face, a half-occlusion) tells nothing
-    by itself.  With ``attribute_holes`` each 4-connected region of such pixels inside the arm's
-    image goes with the majority of the measured pixels on its border (inside the arm's image):
-    in front of the arm (e.g. the plain lid of a can held before the arm, whose edge matches)
-    or not (the arm's own plain surface, bordered by its matched edges and the background).
-    Without it every such pixel stays in the mask.
+    by itself.  With ``attribute_holes`` each such pixel inside the arm's image goes with the
+    nearest measured pixel inside it (``cv2.distanceTransformWithLabels``): in front of the arm
+    (e.g. the plain lid of a can held before the arm, whose edge matches) or not (the arm's own
+    plain surface, bordered by its matched edges).  Without it every such pixel stays in the
+    mask.  (A vote of each 4-connected hole region by its whole border, the earlier rule, gave
+    the arm's plain faces to the object wherever they touched the object's own plain face: one
+    region, its border mostly the object's matched edges.)
+
+    ``front_trim_px = e`` > 0: block matching *fattens* a near surface, its disparity spreads
+    over up to half a block of the farther surface beside it, and the nearest-pixel rule would
+    carry that band on over the arm's plain faces.  The measured in-front pixels are therefore
+    eroded by ``e`` (holes count as not in front) and the eroded-away ones decided like holes.
+    The cost: an in-front structure narrower than ``2 e + 1`` px that borders only holes (a
+    plain face seen through a thin matched rim) is given to the arm.
     """
+    if int(front_trim_px) != front_trim_px or front_trim_px < 0:
+        raise ValueError(f"front_trim_px must be an integer >= 0, got {front_trim_px!r}")
     hit = np.isfinite(depth)
     z = np.where(hit, depth, 1e6).astype(np.float32)
     if dilate_px > 0:
@@ -189,18 +201,20 @@ def depth_arm_mask(depth, disparity=None, *, stereo_fb: float | None = None, dil
     measured = (d > 0) & np.isfinite(d)
     in_front = measured & (d > np.float32(stereo_fb) / z + disparity_margin_px)
     if attribute_holes:
-        holes = hit & ~measured
-        n, labels = cv2.connectedComponents(holes.astype(np.uint8), connectivity=4)
-        if n > 1:
-            cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-            border = (cv2.dilate(holes.astype(np.uint8), cross) > 0) & hit & measured
-            # each border pixel's hole: the largest label among its 4-neighbours
-            owner = cv2.dilate(labels.astype(np.float32), cross)[border].astype(np.int64)
-            front_votes = np.bincount(owner, weights=in_front[border], minlength=n)
-            votes = np.bincount(owner, minlength=n)
-            hole_front = front_votes > 0.5 * votes
-            hole_front[0] = False
-            in_front |= hole_front[labels] & holes
+        known = hit & measured
+        if front_trim_px > 0:
+            e = int(front_trim_px)
+            core = cv2.erode(in_front.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * e + 1,) * 2)) > 0
+            known &= core | ~in_front
+            in_front &= core | ~hit
+        holes = hit & ~known
+        if holes.any() and known.any():
+            # label of each pixel's nearest known pixel (DIST_LABEL_PIXEL: one label per zero pixel)
+            _, nearest = cv2.distanceTransformWithLabels((~known).astype(np.uint8), cv2.DIST_L2, 5,
+                                                         labelType=cv2.DIST_LABEL_PIXEL)
+            front_of = np.zeros(int(nearest.max()) + 1, bool)
+            front_of[nearest[known]] = in_front[known]
+            in_front |= holes & front_of[nearest]
     return hit & ~in_front
 
 
