@@ -168,6 +168,8 @@ def test_arm_mask_from_the_robots_geometry_matches_the_rendered_arm(station):
     arm = ArmMaskProjector(st, X_WC, K, stereo_fb=K[0] * st.scenario.stereo_baseline_m)
     obj = label == st.object_label
     assert (arm.mask(q) & obj).sum() > 3 * (arm.mask(q, disp) & obj).sum()
+    with pytest.raises(ValueError, match="front_trim_px"):  # at build time, not at the first frame
+        ArmMaskProjector(st, X_WC, K, stereo_fb=10.0, front_trim_px=1.5)
 
 
 def test_background_learned_with_the_object_in_view_is_refused(station):

@@ -29,7 +29,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.object_learning.plant_scratch import declare_scratch_plant_context
 from av_drake.object_learning.robot_geometry import (
-    depth_arm_mask, depth_image, posed_shapes, project_shapes, robot_shapes)
+    check_front_trim, depth_arm_mask, depth_image, posed_shapes, project_shapes, robot_shapes)
 from av_drake.perception.em_segmenter import EmSegmenter
 from av_drake.perception.stereo import SgbmParams, disparity_from_depth, disparity_pair
 
@@ -71,9 +71,7 @@ class ArmMaskProjector(LeafSystem):
         self._size = (info.width(), info.height())
         self._fb, self._dilate, self._margin = stereo_fb, int(dilate_px), float(disparity_margin_px)
         self._holes = (part == "arm") if attribute_holes is None else bool(attribute_holes)
-        if int(front_trim_px) != front_trim_px or front_trim_px < 0:
-            raise ValueError(f"front_trim_px must be an integer >= 0, got {front_trim_px!r}")
-        self._trim = int(front_trim_px)
+        self._trim = check_front_trim(front_trim_px)  # at build time, not at the first frame
         self._q = self.DeclareVectorInputPort("robot_position", self._plant.num_positions())
         self._disp = self.DeclareAbstractInputPort("disparity", Value(ImageDepth32F(*self._size)))
         self._scratch = declare_scratch_plant_context(self, self._plant)

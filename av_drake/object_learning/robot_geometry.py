@@ -165,6 +165,13 @@ def depth_image(plant, plant_context, shapes, X_WC, K, size) -> np.ndarray:
     return depth
 
 
+def check_front_trim(front_trim_px) -> int:
+    """``front_trim_px`` of :func:`depth_arm_mask` as an int (ValueError unless an integer >= 0)."""
+    if int(front_trim_px) != front_trim_px or front_trim_px < 0:
+        raise ValueError(f"front_trim_px must be an integer >= 0, got {front_trim_px!r}")
+    return int(front_trim_px)
+
+
 def depth_arm_mask(depth, disparity=None, *, stereo_fb: float | None = None, dilate_px: int = 3,
                    disparity_margin_px: float = 2.0, attribute_holes: bool = True,
                    front_trim_px: int = 0) -> np.ndarray:
@@ -187,8 +194,7 @@ def depth_arm_mask(depth, disparity=None, *, stereo_fb: float | None = None, dil
     The cost: an in-front structure narrower than ``2 e + 1`` px that borders only holes (a
     plain face seen through a thin matched rim) is given to the arm.
     """
-    if int(front_trim_px) != front_trim_px or front_trim_px < 0:
-        raise ValueError(f"front_trim_px must be an integer >= 0, got {front_trim_px!r}")
+    front_trim_px = check_front_trim(front_trim_px)
     hit = np.isfinite(depth)
     z = np.where(hit, depth, 1e6).astype(np.float32)
     if dilate_px > 0:
@@ -203,7 +209,7 @@ def depth_arm_mask(depth, disparity=None, *, stereo_fb: float | None = None, dil
     if attribute_holes:
         known = hit & measured
         if front_trim_px > 0:
-            e = int(front_trim_px)
+            e = front_trim_px
             core = cv2.erode(in_front.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * e + 1,) * 2)) > 0
             known &= core | ~in_front
             in_front &= core | ~hit
