@@ -315,3 +315,24 @@ def test_hand_border_gives_the_mask_the_object_pixels_along_a_finger_in_front(sm
         np.testing.assert_array_equal(out[0].estimate.covariance, out[k].estimate.covariance)
     with pytest.raises(ValueError, match="hand_border_px"):
         EmParams(hand_border_px=-1)
+
+
+def test_boundary_refinement_takes_back_the_smoothing_band(smoothed_scene):
+    """On frames smoothed by 1 px the mask comes out about a pixel too fat (the mixed border
+    pixels fit no background Gaussian); ``boundary_px`` decides the edge band again by the
+    unsmoothed colour: closer to the truth, EM's estimate untouched."""
+    bg, background, hand, rng = smoothed_scene
+    image, disp = _frame(bg, rng)
+    truth = _ellipse_mask()
+    out = {k: segment(image, disp, background, hand, None, params=EmParams(boundary_px=k)) for k in (0, 2)}
+    iou = {k: (s.object_mask & truth).sum() / (s.object_mask | truth).sum() for k, s in out.items()}
+    extra = {k: int((s.object_mask & ~truth).sum()) for k, s in out.items()}
+    print(f"IoU without / with the boundary refinement: {iou[0]:.3f} / {iou[2]:.3f}; extra px {extra[0]} / {extra[2]}")
+    assert iou[2] > iou[0] + 0.02 and iou[2] > 0.93
+    assert extra[2] < 0.5 * extra[0]
+    np.testing.assert_array_equal(out[0].estimate.center, out[2].estimate.center)
+    np.testing.assert_array_equal(out[0].estimate.covariance, out[2].estimate.covariance)
+    with pytest.raises(ValueError, match="boundary window_px"):
+        EmParams(boundary_px=2, boundary_window_px=4)
+    with pytest.raises(ValueError, match="boundary offset_px"):
+        EmParams(boundary_px=-1)

@@ -68,9 +68,8 @@ class LearningParams:
     sgbm : matcher settings; ``num_disparities`` is raised to cover objects ``nearest_m`` from
         the camera (``f B / nearest_m``, a multiple of 16) for the station's camera.  By
         default cross-checked (left-right consistency, 1 px), with the search range padded and
-        the pair's contrast stretched (dim light; :class:`~av_drake.perception.stereo.SgbmParams`):
-        the background model and the segmenter get the checked disparity, the arm mask's
-        depth test the left pass.
+        the pair's contrast stretched (dim light; :class:`~av_drake.perception.stereo.SgbmParams`): the
+        background model and the segmenter get the checked disparity, the arm mask's test the left pass.
     held_object_reach_m : how much nearer to the camera than the grasp point the held object's
         surface may be; the servo keeps the grasp point ``nearest_m + held_object_reach_m``
         from the estimated camera (``ImageJacobianServoParams.min_distance_m``), so the object
@@ -78,8 +77,9 @@ class LearningParams:
     background, hand, em : the perception models' parameters.  The mask: holes filled (pixels
         under the arm mask or taken by the hand process inside the object's outline), grown
         by 1 px into the hand's border band, thresholded at ``P(u | Theta_o) > 0.3`` (a pixel
-        the object process explains best among four need not have half the posterior; the
-        mask only, EM's centre and covariance do not depend on it).
+        the object process explains best among four need not have half the posterior; the mask only,
+        EM's centre and covariance do not depend on it), its 2 px edge band (the 1 px smoothing's
+        reach) decided again by unsmoothed colour (``EmParams.boundary_px``).
     arm_dilate_px, arm_disparity_margin_px : ``ArmMaskProjector`` settings.
     arm_front_trim_px : the arm mask's ``front_trim_px``
         (:func:`~av_drake.object_learning.robot_geometry.depth_arm_mask`); None: half the
@@ -93,8 +93,8 @@ class LearningParams:
         snapshot warped with its ellipse's axes turned by these angles (the sign of the
         major axis is arbitrary, 180; small errors of its direction): more training views of
         the same frames, so that the classifier does not rely on the ellipse's orientation.
-    keep_windows : also keep every snapshot's warped grey window and its inside mask, of
-        both segmentations (diagnostics, offline feature experiments: about 40 kB a view).
+    keep_windows : also keep every snapshot's warped grey window and its inside mask, of both
+        segmentations (diagnostics, offline feature experiments: about 40 kB a view).
     """
 
     away_poses: tuple = ((0.7, -0.9, 0.0, -0.9, 0.0, -0.8, 0.0), (-0.7, -0.9, 0.0, -0.9, 0.0, -0.8, 0.0))
@@ -107,7 +107,7 @@ class LearningParams:
     held_object_reach_m: float = 0.12
     background: BackgroundParams = field(default_factory=BackgroundParams)
     hand: HandModelParams = field(default_factory=HandModelParams)
-    em: EmParams = field(default_factory=lambda: EmParams(fill_holes=True, hand_border_px=1, mask_threshold=0.3))
+    em: EmParams = field(default_factory=lambda: EmParams(fill_holes=True, hand_border_px=1, mask_threshold=0.3, boundary_px=2))
     arm_dilate_px: int = 3
     hand_region_dilate_px: int = 5
     arm_disparity_margin_px: float = 2.0

@@ -55,6 +55,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.perception.background_model import BackgroundModel, chroma_planes
 from av_drake.perception.hand_model import HandColourModel
+from av_drake.perception.mask_boundary import check_refine_params, refine_boundary
 
 PROCESSES = ("background", "hand", "object", "outlier")  # order of the weight vectors
 
@@ -93,6 +94,9 @@ class EmParams:
         None: ``ceil(2 blur_sigma)`` of the background model; 0: none.
     hand_border_px : int
         Growth (px) of the mask into the hand's border band (module notes; 0: off).
+    boundary_px, boundary_window_px, boundary_min_contrast :
+        The mask's pixels within ``boundary_px`` of its edge decided again by their unsmoothed
+        colour (:mod:`~av_drake.perception.mask_boundary`; not in the paper; 0: off).
     """
 
     max_iterations: int = 10
@@ -108,6 +112,9 @@ class EmParams:
     min_object_pixels: int = 30
     hand_spread_px: int | None = None
     hand_border_px: int = 0
+    boundary_px: int = 0
+    boundary_window_px: int = 7
+    boundary_min_contrast: float = 20.0
 
     def __post_init__(self):
         if self.max_iterations < 1:
@@ -125,6 +132,7 @@ class EmParams:
             raise ValueError(f"min_weight must be in (0, 0.25), got {self.min_weight!r}")
         if not isinstance(self.hand_border_px, (int, np.integer)) or self.hand_border_px < 0:
             raise ValueError(f"hand_border_px must be an integer >= 0, got {self.hand_border_px!r}")
+        check_refine_params(self.boundary_px, self.boundary_window_px, self.boundary_min_contrast)
         if self.min_object_std_px <= 0.0:
             raise ValueError(f"min_object_std_px must be positive, got {self.min_object_std_px!r}")
 
@@ -143,8 +151,7 @@ class ObjectEstimate:
         ``(w_b, w_h, w_o, w_t)`` (eq. 19).
     size : float
         Object pixel mass ``sum_u P(u | Theta_o) = n w_o`` (0 when not present).
-    present : bool
-    iterations : int
+    present : bool, iterations : int
     """
 
     center: np.ndarray
@@ -405,6 +412,8 @@ def segment(image, disparity, background: BackgroundModel, hand: HandColourModel
         unspread = dataclasses.replace(frame, hand=frame.hand_raw)
         grow = _image(frame, e_step(unspread, est.center, est.covariance, est.weights)[0]) > p.mask_threshold
     mask = object_mask(posterior, p, grow, p.hand_border_px) if est is not None else np.zeros(frame.shape, bool)
+    if p.boundary_px > 0 and mask.any():
+        mask = refine_boundary(mask, image, p.boundary_px, p.boundary_window_px, p.boundary_min_contrast)
     if est is None or est.size < p.min_object_pixels or mask.sum() < p.min_object_pixels:
         weights = est.weights if est is not None else init.weights
         est = dataclasses.replace(init, weights=weights, iterations=est.iterations if est else 0)
