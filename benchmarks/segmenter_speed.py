@@ -32,6 +32,7 @@ from av_drake.perception.em_segmenter import (  # noqa: E402
 from av_drake.perception.gabor_jets import GaborJets  # noqa: E402
 from av_drake.perception.gabor_recognizer import GaborJetClassifier, SvmParams  # noqa: E402
 from av_drake.perception.hand_model import HandModelParams, learn_hand_model  # noqa: E402
+from av_drake.perception.mask_boundary import refine_boundary  # noqa: E402
 
 PAPER_HZ = 30.0
 
@@ -87,7 +88,8 @@ def timed(fn, items, repeat=REPEAT, reset=None):
 #: The models timed: eqs. 9-10 as the paper has them (``BackgroundParams()``, ``EmParams()``),
 #: and the learning protocol's (``av_drake.object_learning.learning_protocol``: 1 px smoothing,
 #: the brightness Gaussian and missing disparities as an outcome; the mask of
-#: ``LearningParams().em``: holes filled, grown into the hand's border band, threshold 0.3).
+#: ``LearningParams().em``: holes filled, grown into the hand's border band, threshold 0.3, the
+#: edge band decided again by colour).
 CONFIGS = {
     "eqs. 9-10 (BackgroundParams())": (BackgroundParams(), EmParams()),
     "learning protocol's": (BackgroundParams(blur_sigma=BLUR_SIGMA, value_std=VALUE_STD,
@@ -108,7 +110,11 @@ def bench_em(w, h, n, seed, config=None, label=""):
     t_e, estep = timed(lambda fr: e_step(fr, init.center, init.covariance, init.weights), prepared)
     t_m, _ = timed(lambda a: m_step(a[0], a[1][0], a[1][1], init.weights, params), list(zip(prepared, estep)))
     posteriors = [p_o.reshape(h, w) for p_o, _ in estep]
-    t_mask, _ = timed(lambda p: object_mask(p, params), posteriors)
+    t_mask, masks = timed(lambda p: object_mask(p, params), posteriors)
+    t_edge = None
+    if params.boundary_px > 0:
+        t_edge, _ = timed(lambda a: refine_boundary(a[0], a[1][0], params.boundary_px, params.boundary_window_px,
+                                                    params.boundary_min_contrast), list(zip(masks, frames)))
     state = {}
 
     def reset():
@@ -128,6 +134,8 @@ def bench_em(w, h, n, seed, config=None, label=""):
     print(f"  one E-step (eq. 16):                                {t_e:7.2f} ms")
     print(f"  one M-step (eqs. 17-19):                            {t_m:7.2f} ms")
     print(f"  mask (threshold, close, largest component):         {t_mask:7.2f} ms")
+    if t_edge is not None:
+        print(f"  mask's edge band by colour (boundary_px={params.boundary_px}):         {t_edge:7.2f} ms")
     print(f"  whole frame, warm-started ({iters:.1f} iterations on average): {t_total:7.2f} ms"
           f" = {1e3 / t_total:6.1f} frames/s (paper: {PAPER_HZ:.0f} Hz; object found in {present:.0%})")
     return 1e3 / t_total

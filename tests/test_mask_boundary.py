@@ -55,3 +55,20 @@ def test_bad_parameters_and_shapes_are_named():
         refine_boundary(truth, img, min_contrast=float("nan"))
     with pytest.raises(ValueError, match="image is"):
         refine_boundary(truth, img[:10])
+
+
+def test_the_bounding_box_computation_equals_the_whole_image_one():
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, (90, 120, 3)).astype(np.uint8)
+    img[20:60, 30:80] = (200, 60, 40)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    mask = np.zeros((90, 120), bool)
+    mask[19:61, 29:81] = True  # a pixel too fat
+    alpha, decided = unmixing_alpha(mask, img, offset_px=2, window_px=7, min_contrast=20.0)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    band = (cv2.dilate(mask.astype(np.uint8), k) > cv2.erode(mask.astype(np.uint8), k)) & decided
+    expected = mask.copy()
+    expected[band] = alpha[band] > 0.5
+    got = refine_boundary(mask, img, offset_px=2, window_px=7, min_contrast=20.0)
+    np.testing.assert_array_equal(got, expected)
+    assert (got ^ mask).sum() > 50  # and it did change the fat mask
