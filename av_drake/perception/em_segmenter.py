@@ -412,7 +412,7 @@ def segment(image, disparity, background: BackgroundModel, hand: HandColourModel
         unspread = dataclasses.replace(frame, hand=frame.hand_raw)
         grow = _image(frame, e_step(unspread, est.center, est.covariance, est.weights)[0]) > p.mask_threshold
     mask = object_mask(posterior, p, grow, p.hand_border_px) if est is not None else np.zeros(frame.shape, bool)
-    if p.boundary_px > 0 and mask.any():
+    if p.boundary_px > 0:
         mask = refine_boundary(mask, image, p.boundary_px, p.boundary_window_px, p.boundary_min_contrast)
     if est is None or est.size < p.min_object_pixels or mask.sum() < p.min_object_pixels:
         weights = est.weights if est is not None else init.weights

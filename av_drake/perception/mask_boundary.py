@@ -4,7 +4,8 @@ A segmenter that works on smoothed colour (the EM segmenter's likelihoods come f
 smoothed by ``blur_sigma``, Ude et al. 2008, Sec. 3) cannot place an edge more finely than
 the smoothing: the background pixels next to an object take part of the object's colour,
 no longer match the background's model and go to the object, and the mask comes out about
-a pixel too fat all around (on a 60 px wide bottle, some 3% of its area).
+a pixel too fat all around (the learning protocol's water bottle, about 4,500 px in the image:
+some 170 extra pixels a frame on the ring just outside it).
 
 :func:`refine_boundary` decides every pixel of the band within ``offset_px`` of the mask's
 edge again, from the *unsmoothed* image, by linear unmixing: near the edge the colour is
