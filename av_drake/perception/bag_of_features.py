@@ -57,7 +57,9 @@ from typing import Sequence
 import numpy as np
 
 from av_drake.perception.model_files import ModelFormatError  # noqa: F401  (re-exported: load raises it)
-from av_drake.perception.sift import DESCRIPTOR_SIZE, NORMALIZATIONS, SiftDescriber
+from av_drake.perception.bof_encoding import encode
+from av_drake.perception.bof_params import BagOfFeaturesParams  # noqa: F401  (re-exported)
+from av_drake.perception.sift import DESCRIPTOR_SIZE, SiftDescriber
 
 FORMAT_NAME = "av_drake.bag_of_features"
 FORMAT_VERSION = 2  # 2: scores in margin units, softmax of Platt logits
@@ -90,93 +92,6 @@ def platt_softmax(scores, platt_a, platt_b) -> np.ndarray:
     logits = logits - logits.max(axis=-1, keepdims=True)
     p = np.maximum(np.exp(logits), _PROBABILITY_FLOOR)
     return p / p.sum(axis=-1, keepdims=True)
-
-
-@dataclass(frozen=True)
-
-class BagOfFeaturesParams:
-    """Parameters of :class:`BagOfFeatures`.
-
-    Attributes
-    ----------
-    vocabulary_size : int
-        Number of visual words (k-means clusters).
-    max_features : int
-        Cap on the SIFT keypoints kept per image (the strongest by contrast); 0 keeps all.
-    image_scale : float
-        Factor in (0, 1] applied to the image before SIFT (``0.5`` cancels SIFT's own 2x
-        upscaling; faster, coarser).
-    working_width : int or None
-        If set, every image is first resized to this width (aspect ratio kept), so a model
-        sees features at the scale it was trained on whatever the camera resolution
-        (SIFT with a keypoint cap keeps different features at a finer resolution);
-        ``None`` uses images as they come.  ``image_scale`` applies on top.
-    svm_c : float
-        SVM soft-margin penalty ``C``.
-    svm_gamma : float or None
-        RBF width ``gamma`` in ``exp(-gamma ||x - y||^2)``; ``None`` picks scikit-learn's
-        ``"scale"`` rule ``1 / (V var(X))`` at training time and stores the number.
-    balanced : bool
-        Weight the positive and negative class of each one-vs-all SVM inversely to their
-        frequency (one class against K-1 is imbalanced).
-    max_kmeans_descriptors : int
-        At most this many training descriptors (a seeded random subset) feed k-means.
-    seed : int
-        Seed of every random choice in training.
-    normalize : str
-        Illumination normalisation of the grey image before SIFT, one of ``NORMALIZATIONS``
-        (:func:`av_drake.perception.sift.normalize_illumination`); ``"none"`` (the default)
-        leaves images as they come. A model file stores it only when it is not ``"none"``, so
-        models trained without it are byte-identical to those of earlier versions.
-    contrast_threshold : float
-        OpenCV SIFT's ``contrastThreshold`` (> 0): a keypoint's DoG extremum must exceed
-        ``0.5 * contrast_threshold / 3`` of the grey range.  OpenCV's default 0.04 is an
-        absolute contrast: a dim image (grey levels 0..30 on the object) keeps few keypoints
-        (median 17 per held-out dim view against 83 nominal, README "Light").  A small value
-        (``LOW_CONTRAST_THRESHOLD``) makes detection depend on relative contrast: the
-        ``max_features`` strongest are kept whatever the exposure.  Stored in a model file
-        only when not 0.04.
-    """
-
-    vocabulary_size: int = 400
-    max_features: int = 300
-    image_scale: float = 1.0
-    working_width: int | None = None
-    svm_c: float = 10.0
-    svm_gamma: float | None = None
-    balanced: bool = True
-    max_kmeans_descriptors: int = 50_000
-    seed: int = 0
-    normalize: str = "none"
-    contrast_threshold: float = 0.04
-
-    def __post_init__(self):
-        if not (isinstance(self.contrast_threshold, (int, float)) and 0.0 < float(self.contrast_threshold) < 1.0):
-            raise ValueError(f"contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
-        if self.normalize not in NORMALIZATIONS:
-            raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
-        if not (isinstance(self.vocabulary_size, (int, np.integer)) and self.vocabulary_size >= 2):
-            raise ValueError(f"vocabulary_size must be an int >= 2, got {self.vocabulary_size!r}")
-        if not (isinstance(self.max_features, (int, np.integer)) and self.max_features >= 0):
-            raise ValueError(f"max_features must be an int >= 0, got {self.max_features!r}")
-        if not (0.0 < float(self.image_scale) <= 1.0):
-            raise ValueError(f"image_scale must be in (0, 1], got {self.image_scale!r}")
-        if self.working_width is not None and not (
-            isinstance(self.working_width, (int, np.integer)) and self.working_width >= 8
-        ):
-            raise ValueError(f"working_width must be None or an int >= 8, got {self.working_width!r}")
-        if not float(self.svm_c) > 0.0:
-            raise ValueError(f"svm_c must be positive, got {self.svm_c!r}")
-        if self.svm_gamma is not None and not float(self.svm_gamma) > 0.0:
-            raise ValueError(f"svm_gamma must be positive or None, got {self.svm_gamma!r}")
-        if not (
-            isinstance(self.max_kmeans_descriptors, (int, np.integer))
-            and self.max_kmeans_descriptors >= self.vocabulary_size
-        ):
-            raise ValueError(
-                "max_kmeans_descriptors must be an int >= vocabulary_size, got "
-                f"{self.max_kmeans_descriptors!r}"
-            )
 
 
 @dataclass(frozen=True)
@@ -238,6 +153,8 @@ class BagOfFeatures:
         Platt sigmoid parameters per class.
     metadata : dict, optional
         JSON-serialisable information stored with the model (e.g. the object set).
+    soft_sigma2 : float
+        The ``"soft_sqrt"`` encoding's sigma^2 (measured at training; unused by ``"hard"``).
     """
 
     def __init__(
@@ -254,6 +171,7 @@ class BagOfFeatures:
         platt_a: np.ndarray,
         platt_b: np.ndarray,
         metadata: dict | None = None,
+        soft_sigma2: float = 1.0,
     ):
         names = [str(n) for n in class_names]
         k = len(names)
@@ -278,6 +196,9 @@ class BagOfFeatures:
                 )
         if not float(gamma) > 0.0:
             raise ValueError(f"gamma must be positive, got {gamma!r}")
+        if not (np.isfinite(float(soft_sigma2)) and float(soft_sigma2) > 0.0):
+            raise ValueError(f"soft_sigma2 must be finite and positive, got {soft_sigma2!r}")
+        self.soft_sigma2 = float(soft_sigma2)
         self.params = params
         self.class_names = names
         self.vocabulary = np.asarray(vocabulary, np.float32)
@@ -320,17 +241,14 @@ class BagOfFeatures:
     def histogram(self, descriptors: np.ndarray) -> np.ndarray:
         """Normalised visual-word histogram (V,) of descriptors (N, 128); zeros when N = 0.
 
-        Each descriptor votes for its nearest word; the counts are divided by N so the
-        histogram sums to 1 and does not depend on how many features the view shows.
+        ``params.encoding`` (:mod:`av_drake.perception.bof_encoding`): ``"hard"``, each
+        descriptor votes for its nearest word and the counts are divided by N, so the
+        histogram sums to 1 whatever the number of features; ``"soft_sqrt"``, the square root
+        of the kernel-codebook histogram (unit Euclidean norm).
         """
-        d = _check_descriptors(descriptors)
-        v = self.params.vocabulary_size
-        if d.shape[0] == 0:
-            return np.zeros(v)
-        # argmin ||d - w||^2 = argmin (||w||^2 - 2 d.w); the ||d||^2 term is common.
-        words = np.argmin(self._voc_sq[None, :] - 2.0 * (d @ self.vocabulary.T), axis=1)
-        counts = np.bincount(words, minlength=v).astype(float)
-        return counts / d.shape[0]
+        p = self.params
+        return encode(_check_descriptors(descriptors), self.vocabulary, self._voc_sq, p.encoding,
+                      p.soft_neighbours, self.soft_sigma2)
 
     def decision_function(self, histograms: np.ndarray) -> np.ndarray:
         """Signed hyperplane distances (N, K) in margin units of histograms (N, V), or (K,).
@@ -447,7 +365,7 @@ class BagOfFeatures:
                                class_names, params, metadata=metadata)
 
     @classmethod
-    def _vocabulary_only(cls, params, names, vocabulary) -> "BagOfFeatures":
+    def _vocabulary_only(cls, params, names, vocabulary, soft_sigma2=1.0) -> "BagOfFeatures":
         """A model with a real vocabulary and a trivial SVM (used only for histograms)."""
         k, v = len(names), params.vocabulary_size
         return cls(
@@ -461,6 +379,7 @@ class BagOfFeatures:
             w_norm=np.ones(k),
             platt_a=-np.ones(k),
             platt_b=np.zeros(k),
+            soft_sigma2=soft_sigma2,
         )
 
     # ------------------------------------------------------------------ persistence

@@ -17,7 +17,8 @@ from av_drake.perception.model_files import ModelFormatError, read_model_files, 
 
 #: Parameters added after format version 2, written only when they differ from their default
 #: (so a model trained without them is byte-identical to one of the earlier versions).
-_OPTIONAL_PARAMS = {"normalize": "none", "contrast_threshold": 0.04}
+_OPTIONAL_PARAMS = {"normalize": "none", "contrast_threshold": 0.04, "encoding": "hard", "soft_neighbours": 5,
+                    "blur_sigma": 0.0, "gamma_scale": 1.0}
 
 
 def _params_doc(params) -> dict:
@@ -39,6 +40,8 @@ def save_model(model, directory) -> Path:
         "gamma": model.gamma,
         "metadata": model.metadata,
     }
+    if model.params.encoding != "hard":
+        doc["soft_sigma2"] = model.soft_sigma2
     return write_model_files(directory, format_name=FORMAT_NAME, format_version=FORMAT_VERSION, doc=doc,
                              arrays={name: getattr(model, name) for name in _ARRAY_NAMES})
 
@@ -62,6 +65,7 @@ def load_model(directory, *, cls=None):
         names = doc["class_names"]
         gamma = doc["gamma"]
         metadata = doc.get("metadata", {})
+        soft_sigma2 = float(doc.get("soft_sigma2", 1.0))
     except (KeyError, TypeError, ValueError) as err:
         raise ModelFormatError(f"{folder} is corrupt or incompatible: {err}") from err
     declared_v = doc.get("vocabulary_size")
@@ -75,6 +79,7 @@ def load_model(directory, *, cls=None):
             f"{folder}: num_classes={doc.get('num_classes')!r} but {len(names)} class names"
         )
     try:
-        return cls(params=params, class_names=names, gamma=gamma, metadata=metadata, **arrays)
+        return cls(params=params, class_names=names, gamma=gamma, metadata=metadata, soft_sigma2=soft_sigma2,
+                   **arrays)
     except ValueError as err:
         raise ModelFormatError(f"{folder} is incompatible: {err}") from err

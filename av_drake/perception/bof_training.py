@@ -50,14 +50,19 @@ def fit_descriptors(cls, train_descriptors: Sequence[np.ndarray], train_labels: 
             n_clusters=v, random_state=params.seed, n_init=1, batch_size=4096
         ).fit(all_desc)
     vocabulary = kmeans.cluster_centers_.astype(np.float32)
+    soft_sigma2 = 1.0
+    if params.encoding != "hard":
+        from av_drake.perception.bof_encoding import nearest_word_sigma2
+
+        soft_sigma2 = nearest_word_sigma2(all_desc, vocabulary)
 
     # A provisional model with the vocabulary only, to reuse histogram().
-    helper = cls._vocabulary_only(params, names, vocabulary)
+    helper = cls._vocabulary_only(params, names, vocabulary, soft_sigma2)
     x_train = np.stack([helper.histogram(d) for d in train_desc])
     gamma = (
         float(params.svm_gamma)
         if params.svm_gamma is not None
-        else 1.0 / (v * max(float(x_train.var()), 1e-12))
+        else float(params.gamma_scale) / (v * max(float(x_train.var()), 1e-12))
     )
 
     n = x_train.shape[0]
@@ -94,6 +99,7 @@ def fit_descriptors(cls, train_descriptors: Sequence[np.ndarray], train_labels: 
         platt_a=-unit,
         platt_b=0.0 * unit,
         metadata=metadata,
+        soft_sigma2=soft_sigma2,
     )
     calib_scores = model.decision_function(np.stack([model.histogram(d) for d in calib_desc]))
     ab = [fit_platt(calib_scores[:, c], y_calib == c) for c in range(k)]

@@ -66,7 +66,8 @@ class SiftDescriber:
 
     Grey conversion, resizing to ``params.working_width`` (if set) times
     ``params.image_scale``, the illumination normalisation ``params.normalize`` (see
-    :func:`normalize_illumination`; ``"none"`` by default), then OpenCV SIFT keeping the
+    :func:`normalize_illumination`; ``"none"`` by default), the Gaussian blur
+    ``params.blur_sigma`` (0: none), then OpenCV SIFT keeping the
     ``params.max_features`` strongest keypoints above ``params.contrast_threshold``
     (``params`` is a BagOfFeaturesParams).
     """
@@ -75,6 +76,7 @@ class SiftDescriber:
         self.image_scale = float(params.image_scale)
         self.working_width = params.working_width
         self.normalize = getattr(params, "normalize", "none")
+        self.blur_sigma = float(getattr(params, "blur_sigma", 0.0))
         if self.normalize not in NORMALIZATIONS:
             raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
         self._sift = cv2.SIFT_create(nfeatures=int(params.max_features),
@@ -94,6 +96,8 @@ class SiftDescriber:
             gray = cv2.resize(gray, (w, h), interpolation=interpolation)
         if self.normalize != "none":
             gray = normalize_illumination(gray, self.normalize)
+        if self.blur_sigma > 0.0:
+            gray = cv2.GaussianBlur(gray, (0, 0), self.blur_sigma)
         _, desc = self._sift.detectAndCompute(gray, None)
         if desc is None:
             return np.zeros((0, DESCRIPTOR_SIZE), np.float32)

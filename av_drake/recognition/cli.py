@@ -76,6 +76,17 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--noise-frames", type=int, default=d.noise_frames,
                         help="jittered frames per held-out view for the cached recognizer's f_g noise "
                              f"estimate (default {d.noise_frames}; 0: none)")
+    parser.add_argument("--vocabulary-size", type=int, default=d.vocabulary_size,
+                        help=f"visual words of the cached bof recognizer (default {d.vocabulary_size})")
+    parser.add_argument("--max-features", type=int, default=d.max_features,
+                        help=f"SIFT keypoints kept per image by the cached bof recognizer (default {d.max_features})")
+    parser.add_argument("--encoding", default=d.encoding,
+                        help=f"histogram encoding of the cached bof recognizer: hard (the paper's) or soft_sqrt "
+                             f"(default {d.encoding})")
+    parser.add_argument("--blur-sigma", type=float, default=d.blur_sigma,
+                        help=f"Gaussian blur (px) before SIFT of the cached bof recognizer (default {d.blur_sigma}; 0: none)")
+    parser.add_argument("--gamma-scale", type=float, default=d.gamma_scale,
+                        help=f"factor on the RBF width rule of the cached bof recognizer (default {d.gamma_scale})")
 
 
 def run_options_of(args) -> dict:
@@ -90,7 +101,9 @@ def training_options(args):
     from av_drake.recognition.model_cache import TrainingOptions
 
     return TrainingOptions(lighting=tuple(args.train_lighting), normalize=args.normalize,
-                           contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames)
+                           contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames,
+                           vocabulary_size=args.vocabulary_size, max_features=args.max_features,
+                           encoding=args.encoding, blur_sigma=args.blur_sigma, gamma_scale=args.gamma_scale)
 
 
 def check_training_options_for(recognizer, model_dir, options) -> None:
@@ -98,7 +111,8 @@ def check_training_options_for(recognizer, model_dir, options) -> None:
     from av_drake.recognition.model_cache import TrainingOptions
 
     if options != TrainingOptions() and (recognizer != "bof" or model_dir is not None):
-        raise ValueError("--train-lighting, --normalize, --contrast-threshold and --noise-frames train the cached bof recognizer; "
+        raise ValueError("--train-lighting, --normalize, --contrast-threshold, --noise-frames, --vocabulary-size, "
+                         "--max-features, --encoding, --blur-sigma and --gamma-scale train the cached bof recognizer; "
                          "they do not apply with --model or --recognizer gabor")
 
 

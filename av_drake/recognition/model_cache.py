@@ -62,12 +62,23 @@ class TrainingOptions:
     noise_frames : int
         Jittered renders per held-out view for the model's f_g noise estimate (0: none; see
         :mod:`av_drake.recognition.fg_noise`), needed by ``RecognitionParams(fg_scale="noise")``.
+    vocabulary_size, max_features, encoding, blur_sigma, gamma_scale
+        The ``BagOfFeaturesParams`` of those names. The defaults are the low-noise recognizer
+        (README, "The recognizer's noise"): 1000 words, up to 1000 keypoints, the soft
+        square-root encoding, a 1 px blur before SIFT, the RBF width twice the "scale" rule's;
+        ``LEGACY_OPTIONS`` has the paper-like recognizer before them (400 words, 300
+        keypoints, hard votes, no blur, the plain rule).
     """
 
     lighting: tuple = TRAINING_LIGHTING
     normalize: str = "none"
     contrast_threshold: float = LOW_CONTRAST_THRESHOLD
     noise_frames: int = NOISE_FRAMES
+    vocabulary_size: int = 1000
+    max_features: int = 1000
+    encoding: str = "soft_sqrt"
+    blur_sigma: float = 1.0
+    gamma_scale: float = 2.0
 
     def __post_init__(self):
         from av_drake.perception.sift import NORMALIZATIONS
@@ -80,6 +91,18 @@ class TrainingOptions:
             raise ValueError(f"TrainingOptions.contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
         if not (isinstance(self.noise_frames, int) and (self.noise_frames == 0 or self.noise_frames >= 2)):
             raise ValueError(f"TrainingOptions.noise_frames must be 0 or an int >= 2, got {self.noise_frames!r}")
+        try:
+            self.bof_params()
+        except ValueError as err:
+            raise ValueError(f"TrainingOptions: {err}") from None
+
+    def bof_params(self):
+        """The ``BagOfFeaturesParams`` these options train with (ValueError naming a bad one)."""
+        from av_drake.perception.bag_of_features import BagOfFeaturesParams
+
+        return BagOfFeaturesParams(normalize=self.normalize, contrast_threshold=self.contrast_threshold,
+                                   vocabulary_size=self.vocabulary_size, max_features=self.max_features,
+                                   encoding=self.encoding, blur_sigma=self.blur_sigma, gamma_scale=self.gamma_scale)
 
     def non_default(self) -> dict:
         """The options that differ from ``LEGACY_OPTIONS`` (the part of the cache key they add),
@@ -91,7 +114,9 @@ class TrainingOptions:
 
 #: The cached recognizer's options before the lighting-robust defaults (nominal light only,
 #: OpenCV's contrast threshold, no noise estimate).
-LEGACY_OPTIONS = TrainingOptions(lighting=("nominal",), normalize="none", contrast_threshold=0.04, noise_frames=0)
+LEGACY_OPTIONS = TrainingOptions(lighting=("nominal",), normalize="none", contrast_threshold=0.04, noise_frames=0,
+                                 vocabulary_size=400, max_features=300, encoding="hard", blur_sigma=0.0,
+                                 gamma_scale=1.0)
 
 
 def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = TrainingSize(),
@@ -112,7 +137,6 @@ def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = Tra
 def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize = TrainingSize(),
                       options: TrainingOptions = TrainingOptions(), progress=True) -> Path:
     """Return the folder of a trained recognizer for this set, training one if none is cached."""
-    from av_drake.perception.bag_of_features import BagOfFeaturesParams
     from av_drake.recognition.training import ViewSampling, train_recognizer
 
     folder = recognizer_dir(object_set, scenario_camera, radius, size, options)
@@ -125,7 +149,7 @@ def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize
         sampling=ViewSampling(width=scenario_camera.width, height=scenario_camera.height,
                               fov_y_deg=scenario_camera.fov_y_deg, radius=radius,
                               elevation_range_deg=TRAINING_ELEVATIONS_DEG),
-        params=BagOfFeaturesParams(normalize=options.normalize, contrast_threshold=options.contrast_threshold),
+        params=options.bof_params(),
         lighting=options.lighting, test_lighting=TEST_LIGHTING,
         noise_frames=options.noise_frames, progress=progress)
     (tmp / "COMPLETE").write_text(f"held-out accuracy {report.accuracy:.4f}\n")

@@ -56,6 +56,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--contrast-threshold", type=float, default=d.contrast_threshold,
                         help=f"SIFT contrast threshold (default OpenCV's {d.contrast_threshold}; the "
                              "protocol's cached recognizer uses 0.002, README \"Light\")")
+    parser.add_argument("--encoding", default=d.encoding,
+                        help="histogram encoding: hard (the paper's nearest-word counts, default) or soft_sqrt "
+                             "(kernel codebook over --soft-neighbours words, then the square root)")
+    parser.add_argument("--soft-neighbours", type=int, default=d.soft_neighbours)
+    parser.add_argument("--blur-sigma", type=float, default=d.blur_sigma,
+                        help="Gaussian blur (px) of the grey image before SIFT (default 0: none)")
+    parser.add_argument("--gamma-scale", type=float, default=d.gamma_scale,
+                        help="factor on the RBF width's 'scale' rule (default 1)")
     parser.add_argument("--noise-frames", type=int, default=0,
                         help="estimate the f_g noise from this many jittered renders per held-out view "
                              "and store it in the model (>= 2; default 0: no estimate)")
@@ -99,6 +107,10 @@ def run(args: argparse.Namespace) -> int:
             svm_c=args.svm_c if args.svm_c is not None else d.svm_c,
             normalize=args.normalize,
             contrast_threshold=args.contrast_threshold,
+            encoding=args.encoding,
+            soft_neighbours=args.soft_neighbours,
+            blur_sigma=args.blur_sigma,
+            gamma_scale=args.gamma_scale,
         ),
         objects=args.only,
         plot_azimuths=args.plot_grid[0],
