@@ -8,7 +8,8 @@
   ``exp(-(d_j^2 - d_min^2) / (2 sigma^2))`` normalised to sum 1, where ``sigma^2`` is the
   median squared distance of the training descriptors to their nearest word (measured at
   training, stored in the model); the histogram (sum 1) is then square-rooted, so it has
-  unit Euclidean norm and the RBF kernel on it is the Hellinger kernel's.
+  unit Euclidean norm and the Euclidean distance the RBF kernel sees is the Hellinger
+  distance between the histograms (times sqrt 2).
 
 Why: a descriptor near the border of two words flips between them when the camera moves by
 a fraction of a pixel, and with a few hundred features per view each flip moves the hard
