@@ -81,17 +81,12 @@ class TrainingOptions:
     gamma_scale: float = 2.0
 
     def __post_init__(self):
-        from av_drake.perception.sift import NORMALIZATIONS
         from av_drake.recognition.training import check_lighting
 
         object.__setattr__(self, "lighting", check_lighting(self.lighting, "TrainingOptions.lighting"))
-        if self.normalize not in NORMALIZATIONS:
-            raise ValueError(f"TrainingOptions.normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
-        if not (isinstance(self.contrast_threshold, (int, float)) and 0.0 < self.contrast_threshold < 1.0):
-            raise ValueError(f"TrainingOptions.contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
         if not (isinstance(self.noise_frames, int) and (self.noise_frames == 0 or self.noise_frames >= 2)):
             raise ValueError(f"TrainingOptions.noise_frames must be 0 or an int >= 2, got {self.noise_frames!r}")
-        try:
+        try:  # normalize, contrast_threshold and the BoF options: BagOfFeaturesParams' own checks
             self.bof_params()
         except ValueError as err:
             raise ValueError(f"TrainingOptions: {err}") from None
