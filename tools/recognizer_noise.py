@@ -67,40 +67,46 @@ def render(object_set, cache: Path, n_paths: int, n_steps: int, radius: float = 
     size = TrainingSize()
     sampling = ViewSampling(radius=radius, elevation_range_deg=TRAINING_ELEVATIONS_DEG)
     step = STEP_M / radius
-    out = []
-    for label, name in enumerate(names):
-        f = cache / f"{label:03d}_{name}_{n_paths}x{n_steps}.npz"
-        if not f.is_file():
-            views = {s: [] for s in _SPLITS}
-            lights = {s: [] for s in _SPLITS}
-            paths = []
-            gen = training_views(object_set, names, sampling, size.seed,
-                                 dict(zip(_SPLITS, (size.n_train, size.n_calib, size.n_test))),
-                                 (np.zeros(0), np.zeros(0)),
-                                 lighting={"train": TRAINING_LIGHTING, "calib": TRAINING_LIGHTING, "test": TEST_LIGHTING})
-            for split, lab, r, X in gen:
-                if lab != label:
-                    if lab > label:
-                        break
-                    continue
-                views[split].append(cv2.cvtColor(r.render(X), cv2.COLOR_RGBA2GRAY))
-                lights[split].append(r.scenario.lighting)
-                if split == "test" and r.scenario.lighting == "nominal" and len(paths) < n_paths:
-                    rng = np.random.default_rng([label, len(paths), 99])
-                    p = X.translation() - r.object_center
-                    rad = np.linalg.norm(p)
-                    az, el = np.arctan2(p[1], p[0]), np.arcsin(p[2] / rad)
-                    phi = rng.uniform(0.0, 2.0 * np.pi)
-                    paths.append(np.stack([cv2.cvtColor(r.render(r.view_pose(
-                        az + k * step * np.cos(phi) / max(np.cos(el), 0.2), el + k * step * np.sin(phi), rad)),
-                        cv2.COLOR_RGBA2GRAY) for k in range(n_steps)]))
-            tmp = f.with_suffix(".tmp.npz")
-            np.savez_compressed(tmp, **{s: np.stack(views[s]) for s in _SPLITS},
-                                **{s + "_light": np.array(lights[s]) for s in _SPLITS}, paths=np.stack(paths))
-            tmp.replace(f)
-            print(f"rendered {name}", file=sys.stderr, flush=True)
-        out.append(dict(np.load(f)))
+    files = [cache / f"{label:03d}_{name}_{n_paths}x{n_steps}.npz" for label, name in enumerate(names)]
+    missing = [label for label, f in enumerate(files) if not f.is_file()]
+    if missing:  # one pass over the seeded views (streams depend on the label index, not on the subset)
+        gen = training_views(object_set, names, sampling, size.seed,
+                             dict(zip(_SPLITS, (size.n_train, size.n_calib, size.n_test))), (np.zeros(0), np.zeros(0)),
+                             lighting={"train": TRAINING_LIGHTING, "calib": TRAINING_LIGHTING, "test": TEST_LIGHTING})
+        acc = {}  # label -> (views, lights, paths) being rendered
+        for split, label, r, X in gen:
+            if label > missing[-1]:
+                break
+            if label not in missing:
+                continue
+            views, lights, paths = acc.setdefault(label, ({s: [] for s in _SPLITS}, {s: [] for s in _SPLITS}, []))
+            views[split].append(cv2.cvtColor(r.render(X), cv2.COLOR_RGBA2GRAY))
+            lights[split].append(r.scenario.lighting)
+            if split == "test" and r.scenario.lighting == "nominal" and len(paths) < n_paths:
+                rng = np.random.default_rng([label, len(paths), 99])
+                p = X.translation() - r.object_center
+                rad = np.linalg.norm(p)
+                az, el = np.arctan2(p[1], p[0]), np.arcsin(p[2] / rad)
+                phi = rng.uniform(0.0, 2.0 * np.pi)
+                paths.append(np.stack([cv2.cvtColor(r.render(r.view_pose(
+                    az + k * step * np.cos(phi) / max(np.cos(el), 0.2), el + k * step * np.sin(phi), rad)),
+                    cv2.COLOR_RGBA2GRAY) for k in range(n_steps)]))
+            for done in [lab for lab in acc if lab < label]:  # the generator has moved past these
+                _save(files[done], *acc.pop(done))
+                print(f"rendered {names[done]}", file=sys.stderr, flush=True)
+        for done in list(acc):
+            _save(files[done], *acc.pop(done))
+            print(f"rendered {names[done]}", file=sys.stderr, flush=True)
+    out = [dict(np.load(f)) for f in files]
     return names, out
+
+
+def _save(f: Path, views, lights, paths) -> None:
+    """One object's renders, written atomically (an interrupted study keeps finished objects)."""
+    tmp = f.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **{s: np.stack(views[s]) for s in _SPLITS},
+                        **{s + "_light": np.array(lights[s]) for s in _SPLITS}, paths=np.stack(paths))
+    tmp.replace(f)
 
 
 def _grey_to_rgb(g):
