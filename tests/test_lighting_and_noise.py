@@ -17,8 +17,10 @@ from av_drake.paths import builtin_object_set
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams
 from av_drake.perception.sift import normalize_illumination
 from av_drake.recognition import RecognitionParams, build_recognition_loop
+from av_drake.recognition.loop import loop_fg_scale
 from av_drake.recognition.fg_noise import (
-    NOISE_MULTIPLE, fg_noise_of_view, fg_scale, fg_scale_from_noise, fg_std_of_frames, model_noise_std)
+    NOISE_MULTIPLE, fg_noise_of_view, fg_scale, fg_scale_from_noise, fg_std_of_frames, model_noise_std,
+    resolve_fg_scale)
 from av_drake.recognition.model_cache import (
     BOF_FORMAT_VERSION, LEGACY_OPTIONS, TRAINING_ELEVATIONS_DEG, TrainingOptions, TrainingSize, recognizer_dir)
 from av_drake.recognition.training import ViewSampling, object_set_digest, train_recognizer
@@ -181,13 +183,14 @@ def _with_noise(model, std):
     return copy
 
 
-def test_loop_scales_f_g_only_with_the_noise_option(models):
+def test_loop_scales_f_g_by_its_noise_by_default_and_not_in_margin_units(models):
     _, model = models["nominal"]
     model = _with_noise(model, 0.1)
     scenario = Scenario(object=FIRST_THREE[0])
-    plain = build_recognition_loop(scenario, RecognitionParams(), model)
+    plain = build_recognition_loop(scenario, RecognitionParams(fg_scale="margin"), model)
     assert not plain.diagram.HasSubsystemNamed("f_g_scale")
-    scaled = build_recognition_loop(scenario, RecognitionParams(fg_scale="noise"), model)
+    assert RecognitionParams().fg_scale == "auto"  # "noise" for a model with a noise estimate
+    scaled = build_recognition_loop(scenario, RecognitionParams(), model)
     gain = scaled.diagram.GetSubsystemByName("f_g_scale")
     expected = fg_scale_from_noise(0.1, RecognitionParams().nn_esc.delta1)
     context = gain.CreateDefaultContext()
@@ -195,6 +198,19 @@ def test_loop_scales_f_g_only_with_the_noise_option(models):
     assert gain.get_output_port().Eval(context)[0] == pytest.approx(2.0 * expected)
     with pytest.raises(ValueError, match="fg_scale"):
         RecognitionParams(fg_scale="probability")
+
+
+def test_auto_scale_is_margin_units_for_a_model_without_a_noise_estimate(models):
+    _, model = models["nominal"]
+    bare = _with_noise(model, 0.1)
+    del bare.metadata["fg_noise"]
+    scenario = Scenario(object=FIRST_THREE[0])
+    assert resolve_fg_scale("auto", bare) == "margin" and resolve_fg_scale("auto", model) == "noise"
+    assert loop_fg_scale(RecognitionParams(), bare) == 1.0
+    loop = build_recognition_loop(scenario, RecognitionParams(), bare)
+    assert not loop.diagram.HasSubsystemNamed("f_g_scale")
+    with pytest.raises(ValueError, match="has none"):
+        build_recognition_loop(scenario, RecognitionParams(fg_scale="noise"), bare)
 
 
 def test_low_contrast_threshold_keeps_keypoints_on_a_dim_view():

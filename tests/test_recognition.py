@@ -322,7 +322,7 @@ def test_time_arc_sets_eq16_per_cycle_for_the_nn_esc_only():
     from av_drake.recognition.loop import loop_objective_params
 
     model = SimpleNamespace(metadata={"fg_noise": {"std_median": 0.2}})
-    p = rec.RecognitionParams(nn_esc_time_arc_deg=30.0)
+    p = rec.RecognitionParams(nn_esc_time_arc_deg=30.0, fg_scale="margin")
     o = loop_objective_params(p, model)
     assert o.reset_on_cycle and o.improvement_threshold == pytest.approx(3 * 0.2)  # margin units
     assert o.tau_o == pytest.approx(0.35 * math.radians(30.0) / 0.02)

@@ -194,14 +194,23 @@ def test_barrier_turns_the_nn_esc_back_at_each_bound(bound):
 
 def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     from av_drake.paths import builtin_object_set
-    from av_drake.recognition.protocol import check_folder_options, protocol_jobs, recognition_params
+    from av_drake.batch.runner import make_run_id
+    from av_drake.recognition.protocol import (
+        check_folder_options, job_recognition_params, protocol_jobs, recognition_params)
 
     kw = dict(objects=["a"], angles=[0], methods=["nn_esc"])
     (tmp_path / "model.json").write_text('{"arrays_sha256": "' + "0" * 64 + '"}')
     default = protocol_jobs(builtin_object_set(), tmp_path, **kw)
-    assert protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(fg_scale="margin", output_form="nested"),
+    assert protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(fg_scale="auto", output_form="nested"),
                          training={}, **kw) == default
-    assert not {"fg_scale", "output_form", "training"} & set(default[0])
+    # Today's default f_g scale ("auto") is not that of the first versions ("margin"): the default
+    # jobs carry it, the margin jobs do not (their run ids and lines are those of earlier versions).
+    assert default[0]["fg_scale"] == "auto" and not {"output_form", "training"} & set(default[0])
+    margin = protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(fg_scale="margin"), **kw)
+    assert "fg_scale" not in margin[0] and make_run_id(margin[0]) != make_run_id(default[0])
+    assert {**margin[0], "fg_scale": "auto"} == default[0]
+    assert job_recognition_params(margin[0]).fg_scale == "margin"
+    assert job_recognition_params(default[0]).fg_scale == "auto" == RecognitionParams().fg_scale
     changed = protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(output_form="paper"),
                             training={"normalize": "clahe"}, **kw)
     assert changed[0]["output_form"] == "paper" and changed[0]["training"] == {"normalize": "clahe"}
@@ -210,10 +219,13 @@ def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     assert recognition_params("nn_esc").nn_esc == RecognitionParams().nn_esc
     with pytest.raises(ValueError, match="unknown run options"):
         recognition_params("nn_esc", run_options=dict(delta1=0.1))
-    old_lines = [dict(default[0], success=True)]
-    check_folder_options(old_lines, {}, None, tmp_path)  # today's defaults: the old lines fit
+    check_folder_options([dict(default[0], success=True)], {}, None, tmp_path)  # today's defaults fit
+    old_lines = [dict(margin[0], success=True)]  # a line of an earlier version: f_g in margin units
+    check_folder_options(old_lines, dict(fg_scale="margin"), None, tmp_path)
     with pytest.raises(ValueError, match="other options"):
-        check_folder_options(old_lines, dict(output_form="paper"), None, tmp_path)
+        check_folder_options(old_lines, {}, None, tmp_path)
+    with pytest.raises(ValueError, match="other options"):
+        check_folder_options(old_lines, dict(fg_scale="margin", output_form="paper"), None, tmp_path)
     with pytest.raises(ValueError, match="other options"):
         check_folder_options(old_lines, {}, {"normalize": "clahe"}, tmp_path)
     check_folder_options([changed[0]], dict(output_form="paper"), {"normalize": "clahe"}, tmp_path)

@@ -15,7 +15,8 @@ from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import OPTIMIZERS
 from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import (
-    CONDITIONS, METHODS, PLATFORM_ANGLES, check_conditions, recognition_params, run_protocol, write_report)
+    CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, recognition_params, run_protocol,
+    write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
 from av_drake.station import OccluderParams, Scenario, validate_scenario
@@ -43,9 +44,10 @@ def add_run_arguments(parser) -> None:
 
 def add_option_arguments(parser) -> None:
     """Options of the protocol runs (issue #13); the training defaults are TrainingOptions()'s."""
-    parser.add_argument("--fg-scale", default="margin",
-                        help="margin (default: f_g in SVM margin units) or noise (scaled by the model's own "
-                             "f_g noise estimate so that delta_1 = 3 noise stds; needs --noise-frames)")
+    parser.add_argument("--fg-scale", default=RUN_OPTIONS["fg_scale"],
+                        help="auto (default: noise if the model carries an f_g noise estimate, as the cached "
+                             "recognizers do, else margin), noise (f_g scaled by the model's own f_g noise "
+                             "estimate so that delta_1 = 3 noise stds) or margin (f_g in SVM margin units)")
     parser.add_argument("--eq8", default="nested",
                         help="NN-ESC output (eq. 8): nested (default) or paper (u = (u1+u2, u2+u3))")
     parser.add_argument("--fg-filter", type=float, default=0.0, metavar="SEC",

@@ -26,8 +26,10 @@ The f_g scale (``RecognitionParams.fg_scale = "noise"``)::
     s = delta_1 / (NOISE_MULTIPLE * sigma)        (NOISE_MULTIPLE = 3)
 
 so that the scaled success value s f_g has noise standard deviation delta_1 / 3: the
-paper's delta_1 sits three noise standard deviations wide. The default ``"margin"`` keeps
-f_g in SVM-margin units (s = 1).
+paper's delta_1 sits three noise standard deviations wide. ``"margin"`` keeps f_g in
+SVM-margin units (s = 1). ``"auto"`` (the default) is ``"noise"`` for a model that carries
+a noise estimate (every bag-of-features model the cache trains) and ``"margin"`` for one
+that does not (a Gabor-jet classifier); a run's summary records the factor (``f_g_scale``).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ JITTER_POSITION_M = 0.06e-3
 JITTER_ANGLE_DEG = 0.045
 #: delta_1 = NOISE_MULTIPLE noise standard deviations after scaling.
 NOISE_MULTIPLE = 3.0
-FG_SCALES = ("margin", "noise")
+FG_SCALES = ("auto", "noise", "margin")
 
 
 def jittered_poses(X_WC: RigidTransform, n: int, rng: np.random.Generator, *,
@@ -119,15 +121,28 @@ def model_noise_std(model) -> float:
     entry = (getattr(model, "metadata", None) or {}).get("fg_noise")
     if not entry or "std_median" not in entry:
         raise ValueError("fg_scale='noise' needs a model trained with an f_g noise estimate "
-                         "(av-drake train-recognizer --noise-frames N); this model has none")
+                         "(av-drake train-recognizer --noise-frames N); this model has none "
+                         "(--fg-scale auto or margin: f_g in SVM margin units)")
     return float(entry["std_median"])
+
+
+def has_noise_estimate(model) -> bool:
+    """Whether ``model`` carries an f_g noise estimate (metadata ``fg_noise.std_median``)."""
+    return "std_median" in ((getattr(model, "metadata", None) or {}).get("fg_noise") or {})
+
+
+def resolve_fg_scale(kind: str, model) -> str:
+    """``"noise"`` or ``"margin"``: ``kind``, with ``"auto"`` resolved by :func:`has_noise_estimate`."""
+    if kind not in FG_SCALES:
+        raise ValueError(f"fg_scale must be one of {FG_SCALES}, got {kind!r}")
+    if kind == "auto":
+        return "noise" if has_noise_estimate(model) else "margin"
+    return kind
 
 
 def fg_scale(model, kind: str, delta1: float) -> float:
     """The factor applied to f_g: 1 for ``"margin"``, :func:`fg_scale_from_noise` of the model's
-    own estimate for ``"noise"``."""
-    if kind not in FG_SCALES:
-        raise ValueError(f"fg_scale must be one of {FG_SCALES}, got {kind!r}")
-    if kind == "margin":
+    own estimate for ``"noise"`` (``"auto"``: see :func:`resolve_fg_scale`)."""
+    if resolve_fg_scale(kind, model) == "margin":
         return 1.0
     return fg_scale_from_noise(model_noise_std(model), delta1)

@@ -33,7 +33,7 @@ from av_drake.control.objective import (
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
-from av_drake.recognition.fg_noise import FG_SCALES, NOISE_MULTIPLE, fg_scale, model_noise_std
+from av_drake.recognition.fg_noise import FG_SCALES, NOISE_MULTIPLE, fg_scale, model_noise_std, resolve_fg_scale
 from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
 from av_drake.station import MakeStation, Scenario
 
@@ -58,11 +58,13 @@ class RecognitionParams:
     ``recognizer`` names the recognizer kind (:mod:`av_drake.recognition.recognizers`):
     ``bof`` (bag of features, the default) or ``gabor`` (Gabor-jet SVM); the model given
     to :func:`build_recognition_loop` must be of that kind.
-    ``fg_scale``: ``"margin"`` (the default) passes the recognizer's f_g (SVM margin units)
-    to the objective as it is; ``"noise"`` multiplies it by
+    ``fg_scale``: ``"noise"`` multiplies the recognizer's f_g by
     :func:`~av_drake.recognition.fg_noise.fg_scale` of the model's own f_g noise estimate
-    (delta_1 = 3 noise standard deviations; the model must have been trained with
-    ``--noise-frames``). The logged ``f_g`` column is then the scaled value.
+    (delta_1 = 3 noise standard deviations, issue #13 part 3; the model must carry one:
+    ``train-recognizer --noise-frames N``); ``"margin"`` passes f_g in SVM margin units as it
+    is (eq. 14 literally); ``"auto"`` (the default) is ``"noise"`` when the model carries an
+    estimate (the cached bag-of-features recognizers do) and ``"margin"`` when not (Gabor-jet
+    classifiers). The logged ``f_g`` column is the scaled value; :func:`loop_fg_scale` the factor.
     ``nn_esc_time_arc_deg`` (NN-ESC only; 0, the default: off): eq. 16 as the paper words it
     (:func:`loop_objective_params`): the maximum of f_g and tau_p belong to the NN-ESC's
     current cycle, a new maximum must beat the old by three noise standard deviations, and
@@ -87,7 +89,7 @@ class RecognitionParams:
     filter_time_constant: float = 0.5
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
-    fg_scale: str = "margin"
+    fg_scale: str = "auto"
     nn_esc_fg_filter_sec: float = 0.0
     nn_esc_time_arc_deg: float = 0.0
     nn_esc_class_restart: bool = True
@@ -314,7 +316,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         clamp_inset=params.speed / params.motion_hz)
     objective = search.objective
     f_g = recognizer.GetOutputPort("f_g")
-    if params.fg_scale != "margin":
+    if resolve_fg_scale(params.fg_scale, model) != "margin":
         scale = builder.AddNamedSystem("f_g_scale", Gain(loop_fg_scale(params, model), 1))
         builder.Connect(f_g, scale.get_input_port())
         f_g = scale.get_output_port()
@@ -350,7 +352,7 @@ def loop_fg_scale(params: RecognitionParams, model) -> float:
     scale = fg_scale(model, params.fg_scale, params.nn_esc.delta1)
     nn_filter = params.optimizer == "nn_esc" and params.nn_esc_fg_filter_sec > 0
     tau = params.nn_esc_fg_filter_sec if nn_filter else params.objective.fg_time_constant
-    if params.fg_scale == "noise" and tau > 0:
+    if resolve_fg_scale(params.fg_scale, model) == "noise" and tau > 0:
         scale /= filtered_noise_ratio(fg_filter_gain(tau, 1.0 / params.loop_hz))
     return scale
 

@@ -16,6 +16,7 @@ from av_drake.batch.stats import paired_comparisons
 from av_drake.batch.runner import load_results, make_run_id, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.paths import builtin_object_set, display_path
+from av_drake.recognition.fg_noise import model_noise_std
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
 from av_drake.control.nn_esc import NnEscParams
 from av_drake.recognition.model_cache import TrainingOptions, TrainingSize, ensure_recognizer
@@ -62,15 +63,25 @@ def recognition_job(params: dict) -> dict:
                         occluder=OccluderParams(enabled=bool(params["occlusion"])),
                         lighting=params["lighting"], seed=int(params["seed"]))
     kind = params.get("recognizer", "bof")
-    run_params = recognition_params(params["optimizer"], kind, float(params.get("duration_sec", 30.0)),
-                                    {k: params[k] for k in RUN_OPTIONS if k in params})
-    return run_recognition(scenario, run_params, load_recognizer_model(kind, params["model_dir"]))
+    return run_recognition(scenario, job_recognition_params(params), load_recognizer_model(kind, params["model_dir"]))
 
 
-#: Options of a run beyond the grid, with their defaults; a job carries one only when it is
-#: not the default (so the default jobs, hence their run ids, are those of earlier versions).
-RUN_OPTIONS = {"fg_scale": "margin", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
+def job_recognition_params(job) -> RecognitionParams:
+    """The RecognitionParams of a job dict: an option it does not carry has its
+    ``JOB_BASE_OPTIONS`` value (see :func:`non_default_run_options`)."""
+    options = {**JOB_BASE_OPTIONS, **{k: job[k] for k in RUN_OPTIONS if k in job}}
+    return recognition_params(job["optimizer"], job.get("recognizer", "bof"), float(job.get("duration_sec", 30.0)),
+                              options)
+
+
+#: Options of a run beyond the grid, with their defaults.
+RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
                "restart_mode": "initial", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True}
+#: The options a job's dict is relative to: a job carries an option only when it differs from
+#: these, and a job or results line without an option's key was made with this value. They are
+#: the defaults of the first versions (f_g in margin units until the noise scale became the
+#: default, "auto"), so the run ids and results lines of earlier versions keep their meaning.
+JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin"}
 
 
 def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_options=None) -> RecognitionParams:
@@ -89,8 +100,10 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
 
 
 def non_default_run_options(run_options) -> dict:
-    """The entries of ``run_options`` that differ from ``RUN_OPTIONS``' defaults."""
-    return {k: v for k, v in (run_options or {}).items() if RUN_OPTIONS.get(k, object()) != v}
+    """The entries a job carries: those of ``run_options`` (missing keys: ``RUN_OPTIONS``'
+    defaults) that differ from ``JOB_BASE_OPTIONS``."""
+    options = {**RUN_OPTIONS, **(run_options or {})}
+    return {k: v for k, v in options.items() if JOB_BASE_OPTIONS.get(k, object()) != v}
 
 
 #: The name the batch runner called before the job took its dict directly.
@@ -305,6 +318,9 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
         model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
                                       options=training, progress=progress)
     recognition_params("nn_esc", recognizer, duration_sec, run_options)  # checks the options
+    if {**RUN_OPTIONS, **(run_options or {})}["fg_scale"] == "noise":
+        # A model without an f_g noise estimate fails here, before any run, not in every run.
+        model_noise_std(load_recognizer_model(recognizer, model_dir))
     check_conditions(conditions)
     out = make_out_dir(out_dir)
     jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,

@@ -10,7 +10,7 @@ from av_drake.experiment_common import (
     finish_run_folder, logged_trajectory, start_run_folder, timing_and_search_summary, write_summary,
     write_trajectory_csv)
 from av_drake.recognition.loop import (
-    TRAJECTORY_COLUMNS, RecognitionLoop, RecognitionParams, build_recognition_loop)
+    TRAJECTORY_COLUMNS, RecognitionLoop, RecognitionParams, build_recognition_loop, loop_fg_scale)
 from av_drake.spatial import steps_outside_workspace
 from av_drake.station import Scenario
 
@@ -133,6 +133,7 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
         optimizer=params.optimizer,
         recognizer=params.recognizer,
         seed=scenario.seed,
+        f_g_scale=loop_fg_scale(params, model),  # the factor on f_g (params.fg_scale, "auto" resolved)
         **summary,
     )
     finish_run_folder(out, lambda out: _write_run_folder(out, loop, simulator, summary, trajectory), recording, html)
