@@ -89,6 +89,9 @@ def add_option_arguments(parser) -> None:
                         help=f"Gaussian blur (px) before SIFT of the cached bof recognizer (default {d.blur_sigma}; 0: none)")
     parser.add_argument("--gamma-scale", type=float, default=d.gamma_scale,
                         help=f"factor on the RBF width rule of the cached bof recognizer (default {d.gamma_scale})")
+    parser.add_argument("--augment", nargs="*", default=list(d.augment), metavar="NAME",
+                        help="augmentations of the cached bof recognizer's training views: photometric, erase "
+                             f"(default: {' '.join(d.augment) or 'none'}; each adds one copy per view)")
 
 
 def run_options_of(args) -> dict:
@@ -105,7 +108,8 @@ def training_options(args):
     return TrainingOptions(lighting=tuple(args.train_lighting), normalize=args.normalize,
                            contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames,
                            vocabulary_size=args.vocabulary_size, max_features=args.max_features,
-                           encoding=args.encoding, blur_sigma=args.blur_sigma, gamma_scale=args.gamma_scale)
+                           encoding=args.encoding, blur_sigma=args.blur_sigma, gamma_scale=args.gamma_scale,
+                           augment=tuple(args.augment))
 
 
 def check_training_options_for(recognizer, model_dir, options) -> None:
@@ -114,7 +118,7 @@ def check_training_options_for(recognizer, model_dir, options) -> None:
 
     if options != TrainingOptions() and (recognizer != "bof" or model_dir is not None):
         raise ValueError("--train-lighting, --normalize, --contrast-threshold, --noise-frames, --vocabulary-size, "
-                         "--max-features, --encoding, --blur-sigma and --gamma-scale train the cached bof recognizer; "
+                         "--max-features, --encoding, --blur-sigma, --gamma-scale and --augment train the cached bof recognizer; "
                          "they do not apply with --model or --recognizer gabor")
 
 

@@ -68,6 +68,9 @@ class TrainingOptions:
         square-root encoding, a 1 px blur before SIFT, the RBF width twice the "scale" rule's;
         ``LEGACY_OPTIONS`` has the paper-like recognizer before them (400 words, 300
         keypoints, hard votes, no blur, the plain rule).
+    augment : tuple of str
+        Augmentations of the training and calibration views
+        (:data:`~av_drake.perception.augment.AUGMENTATIONS`; each adds one copy per view).
     """
 
     lighting: tuple = TRAINING_LIGHTING
@@ -79,11 +82,14 @@ class TrainingOptions:
     encoding: str = "soft_sqrt"
     blur_sigma: float = 1.0
     gamma_scale: float = 2.0
+    augment: tuple = ()
 
     def __post_init__(self):
+        from av_drake.perception.augment import check_augment
         from av_drake.recognition.training import check_lighting
 
         object.__setattr__(self, "lighting", check_lighting(self.lighting, "TrainingOptions.lighting"))
+        object.__setattr__(self, "augment", check_augment(self.augment, "TrainingOptions.augment"))
         if not (isinstance(self.noise_frames, int) and (self.noise_frames == 0 or self.noise_frames >= 2)):
             raise ValueError(f"TrainingOptions.noise_frames must be 0 or an int >= 2, got {self.noise_frames!r}")
         try:  # normalize, contrast_threshold and the BoF options: BagOfFeaturesParams' own checks
@@ -146,7 +152,7 @@ def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize
                               elevation_range_deg=TRAINING_ELEVATIONS_DEG),
         params=options.bof_params(),
         lighting=options.lighting, test_lighting=TEST_LIGHTING,
-        noise_frames=options.noise_frames, progress=progress)
+        noise_frames=options.noise_frames, augment=options.augment, progress=progress)
     (tmp / "COMPLETE").write_text(f"held-out accuracy {report.accuracy:.4f}\n")
     print(f"held-out accuracy {report.accuracy:.3f} over {len(report.class_names)} classes"
           + "".join(f", {k} light {v:.3f}" for k, v in (report.accuracy_by_lighting or {}).items()), flush=True)

@@ -27,6 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
+from av_drake.perception.augment import AUGMENTATIONS, check_augment
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams, SiftDescriber
 from av_drake.recognition.plots import plot_recognizability
 from av_drake.station.objects import load_object_set
@@ -317,6 +318,7 @@ def train_recognizer(
     test_lighting: Sequence[str] = ("nominal",),
     noise_frames: int = 0,
     noise_views: int = 3,
+    augment: Sequence[str] = (),
 ) -> TrainingReport:
     """Render views of an object set, train a recognizer, test it, save it and plot it.
 
@@ -355,6 +357,10 @@ def train_recognizer(
         at the first ``noise_views`` held-out test viewpoints of each object (nominal light),
         ``noise_frames`` jittered renders each, and store it in the model's metadata
         (``fg_noise``); 0 (the default) estimates nothing and leaves the model as before.
+    augment : sequence of str
+        Names of :data:`~av_drake.perception.augment.AUGMENTATIONS`: each adds one augmented
+        copy of every training and calibration view (seeded by ``seed``, the object's label,
+        the split and the view's index); default none.
 
     Returns
     -------
@@ -383,6 +389,8 @@ def train_recognizer(
     noise_frames_desc = {}  # (label, view index) -> list of per-frame descriptors
     n_grid = plot_azimuths * plot_elevations
     per_object = (n_train + n_calib) * len(lighting) + n_test * len(test_lighting) + n_grid
+    augment = check_augment(augment)
+    augmented = {}  # (split, label) -> index of the view last augmented
     describe = SiftDescriber(params)
     views = {split: [] for split in (*_SPLITS, "grid")}
     bar = tqdm(total=per_object * len(names), desc="rendering views", unit="view", disable=not progress)
@@ -391,8 +399,14 @@ def train_recognizer(
             plot_grid(plot_azimuths, plot_elevations, sampling),
             lighting={"train": lighting, "calib": lighting, "test": test_lighting}):
         # SIFT descriptors are integers in [0, 255]: uint8 keeps them exactly.
-        views[split].append(_View(label, describe(renderer.render(X_WC)).astype(np.uint8),
-                                  renderer.scenario.lighting))
+        image = renderer.render(X_WC)
+        views[split].append(_View(label, describe(image).astype(np.uint8), renderer.scenario.lighting))
+        if augment and split in ("train", "calib"):
+            index = augmented[split, label] = augmented.get((split, label), -1) + 1
+            for k, name in enumerate(augment):
+                rng = np.random.default_rng([int(seed), label, _SPLITS.index(split), index, k, 23])
+                views[split].append(_View(label, describe(AUGMENTATIONS[name](image, rng)).astype(np.uint8),
+                                          renderer.scenario.lighting))
         if noise_frames and split == "test" and renderer.scenario.lighting == "nominal":
             index = sum(1 for key in noise_frames_desc if key[0] == label)
             if index < noise_views:
@@ -406,6 +420,7 @@ def train_recognizer(
 
     metadata = training_metadata(object_set_path, names, sampling, seed, n_train, n_calib, n_test,
                                  lighting=lighting)
+    metadata["training"].update({"augment": list(augment)} if augment else {})
     model = BagOfFeatures.fit_descriptors(
         [v.descriptors for v in views["train"]],
         [v.label for v in views["train"]],

@@ -69,6 +69,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "and store it in the model (>= 2; default 0: no estimate)")
     parser.add_argument("--noise-views", type=int, default=3,
                         help="held-out views per object for the f_g noise estimate")
+    parser.add_argument("--augment", nargs="*", default=[], metavar="NAME",
+                        help="augmentations of the training and calibration views: photometric (random "
+                             "exposure), erase (random erasing); each adds one copy per view (default none)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
@@ -82,6 +85,9 @@ def run(args: argparse.Namespace) -> int:
 
     if check_recognizer(args.recognizer) == "gabor":
         from av_drake.recognition.gabor_training import run_gabor
+
+        if args.augment:
+            raise ValueError("--augment applies to the bof recognizer only, not --recognizer gabor")
 
         return print_report(run_gabor(args))
     d, s = BagOfFeaturesParams(), ViewSampling()
@@ -120,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
         test_lighting=args.test_lighting,
         noise_frames=args.noise_frames,
         noise_views=args.noise_views,
+        augment=args.augment,
     )
     return print_report(report)
 

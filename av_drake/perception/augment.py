@@ -1,0 +1,84 @@
+"""Image augmentations for training views: extra training images, seeded.
+
+Not in the paper (its recognizer was trained on views of the test scene). Each function
+maps an (H, W) or (H, W, C) uint8 image and a ``numpy.random.Generator`` to a new uint8
+image of the same shape; the same generator state gives the same image.
+
+* :func:`photometric`: a global exposure change, ``255 * min(1, gain * (I / 255) ** gamma)``
+  with ``gain`` log-uniform in [1/4, 4] and ``gamma`` log-uniform in [1/2, 2] (the same for
+  every channel). A gain above 1 clips the bright faces to white, as an extreme light does; a
+  gain below 1 darkens the whole view.
+* :func:`random_erase`: random erasing (Zhong et al., "Random Erasing Data Augmentation",
+  AAAI 2020; their defaults): one rectangle of area 2-40% of the image and aspect ratio
+  0.3-3.3 (log-uniform), at a uniform position, filled with one uniform random grey level;
+  a stand-in for an unknown occluder.
+
+``AUGMENTATIONS`` maps the names ``TrainingOptions.augment`` takes to the functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+GAIN_RANGE = (0.25, 4.0)
+GAMMA_RANGE = (0.5, 2.0)
+ERASE_AREA = (0.02, 0.4)
+ERASE_ASPECT = (0.3, 3.3)
+
+
+def _log_uniform(rng, lo, hi) -> float:
+    return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+
+
+def _check(image) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or image.ndim not in (2, 3) or min(image.shape[:2]) < 2:
+        raise ValueError(f"augmentation needs an (H, W) or (H, W, C) uint8 image, got {image.dtype} {image.shape}")
+    return image
+
+
+def photometric(image, rng: np.random.Generator) -> np.ndarray:
+    """The image under a random exposure: gain and gamma as in the module notes. An alpha
+    channel (the fourth of four) is kept as it is."""
+    image = _check(image)
+    gain, gamma = _log_uniform(rng, *GAIN_RANGE), _log_uniform(rng, *GAMMA_RANGE)
+    lut = np.clip(np.round(255.0 * gain * (np.arange(256) / 255.0) ** gamma), 0, 255).astype(np.uint8)
+    out = lut[image]
+    if image.ndim == 3 and image.shape[2] == 4:
+        out[..., 3] = image[..., 3]
+    return out
+
+
+def random_erase(image, rng: np.random.Generator) -> np.ndarray:
+    """The image with one random rectangle filled with a random grey (module notes); after
+    20 draws that do not fit (possible only for tiny images) the image is returned unchanged."""
+    image = _check(image)
+    h, w = image.shape[:2]
+    for _ in range(20):
+        area = rng.uniform(*ERASE_AREA) * h * w
+        aspect = _log_uniform(rng, *ERASE_ASPECT)
+        eh, ew = int(round(np.sqrt(area * aspect))), int(round(np.sqrt(area / aspect)))
+        if 0 < eh < h and 0 < ew < w:
+            y, x = int(rng.integers(0, h - eh)), int(rng.integers(0, w - ew))
+            out = image.copy()
+            grey = int(rng.integers(0, 256))
+            if out.ndim == 3 and out.shape[2] == 4:
+                out[y:y + eh, x:x + ew, :3] = grey
+            else:
+                out[y:y + eh, x:x + ew] = grey
+            return out
+    return image.copy()
+
+
+AUGMENTATIONS = {"photometric": photometric, "erase": random_erase}
+
+
+def check_augment(names, what: str = "augment") -> tuple:
+    """``names`` as a tuple of known augmentation names (ValueError naming a bad one)."""
+    if isinstance(names, str):
+        raise ValueError(f"{what} must be a sequence of names of {sorted(AUGMENTATIONS)}, got the string {names!r}")
+    names = tuple(names)
+    bad = [n for n in names if n not in AUGMENTATIONS]
+    if bad or len(set(names)) != len(names):
+        raise ValueError(f"{what} must be distinct names of {sorted(AUGMENTATIONS)}, got {list(names)}")
+    return names
