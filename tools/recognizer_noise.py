@@ -17,7 +17,16 @@ Then, for each variant (a set of ``BagOfFeaturesParams``, trained with the libra
   change of the correct class's probability and of f_g (the score of the path's most probable
   class): what the optimizers see of the recognizer's noise while the camera moves;
 * ``f_g spread``: over each object's nominal held-out views, the standard deviation of its
-  own class's score (median over objects): how much f_g changes between views.
+  own class's score (median over objects): how much f_g changes between views;
+* with ``--occluded N`` (default 24): the accuracy and the share of views >= 95% on N
+  held-out views per object with the protocol's occluder (``OccluderParams(enabled=True)``),
+  nominal light, camera near the home view (azimuth 140-220 deg, elevation 30-65 deg), each at
+  a seeded platform angle (4 angles per object); rendered once into ``--cache`` too.
+
+A variant may name ``augment`` (:data:`~av_drake.perception.augment.AUGMENTATIONS`): one
+augmented copy of every training and calibration view per name, seeded as
+:func:`~av_drake.recognition.training.train_recognizer` seeds them (the same draws; applied
+to the grey image here and to the RGB render there, so the photometric copies differ slightly).
 
 Example (the variants of README "The recognizer's noise")::
 
@@ -58,6 +67,13 @@ VARIANTS = {
     "+ gamma x2 (the protocol's default)": dict(contrast_threshold=LOW, vocabulary_size=1000, max_features=1000,
                                                 encoding="soft_sqrt", blur_sigma=1.0, gamma_scale=2.0),
 }
+_DEFAULT = VARIANTS["+ gamma x2 (the protocol's default)"]
+#: Augmentation variants: each adds one to the protocol's default (not to one another).
+VARIANTS.update({
+    "default + photometric augmentation": dict(_DEFAULT, augment=("photometric",)),
+    "default + random erasing": dict(_DEFAULT, augment=("erase",)),
+})
+OCCLUDED_ANGLES = 4  # platform angles per object of the occluded views
 
 
 def render(object_set, cache: Path, n_paths: int, n_steps: int, radius: float = 0.35) -> list:
@@ -101,6 +117,47 @@ def render(object_set, cache: Path, n_paths: int, n_steps: int, radius: float = 
     return names, out
 
 
+def render_occluded(object_set, cache: Path, n: int, radius: float = 0.35) -> list:
+    """Per object (label order) ``n`` grey held-out views with the protocol's occluder."""
+    from av_drake.station import OccluderParams
+    from av_drake.station.views import ViewRenderer
+
+    names = list(load_object_set(object_set).names)
+    out = []
+    for label, name in enumerate(names):
+        f = cache / f"{label:03d}_{name}_occluded{n}.npz"
+        if not f.is_file():
+            rng = np.random.default_rng([label, 555])
+            images = []
+            for k in range(OCCLUDED_ANGLES):
+                r = ViewRenderer(object_set=object_set, object_name=name, platform_angle_deg=float(rng.uniform(0, 360)),
+                                 lighting="nominal", occluder=OccluderParams(enabled=True))
+                for _ in range(n // OCCLUDED_ANGLES + (k < n % OCCLUDED_ANGLES)):
+                    az, el = np.deg2rad(180.0 + rng.uniform(-40.0, 40.0)), np.deg2rad(rng.uniform(30.0, 65.0))
+                    images.append(cv2.cvtColor(r.render(r.view_pose(az, el, radius)), cv2.COLOR_RGBA2GRAY))
+            tmp = f.with_suffix(".tmp.npz")
+            np.savez_compressed(tmp, occluded=np.stack(images))
+            tmp.replace(f)
+        out.append(np.load(f)["occluded"])
+    return out
+
+
+def _augmented(data, params, names_: tuple) -> dict:
+    """SIFT descriptors of the augmented copies of the training and calibration views (seeded
+    as train_recognizer seeds them: seed 0, label, split, view index, augmentation index)."""
+    from av_drake.perception.augment import AUGMENTATIONS
+
+    describe = SiftDescriber(params)
+    out = {"train": [], "calib": []}
+    for split in out:
+        for label, z in enumerate(data):
+            for index, g in enumerate(z[split]):
+                for k, name in enumerate(names_):
+                    rng = np.random.default_rng([0, label, _SPLITS.index(split), index, k, 23])
+                    out[split].append((label, describe(_grey_to_rgb(AUGMENTATIONS[name](g, rng)))))
+    return out
+
+
 def _save(f: Path, views, lights, paths) -> None:
     """One object's renders, written atomically (an interrupted study keeps finished objects)."""
     tmp = f.with_suffix(".tmp.npz")
@@ -129,13 +186,20 @@ def _described(data, params):
     return _DESCRIPTORS[key]
 
 
-def study(names, data, overrides: dict, seed: int = 0) -> dict:
+def study(names, data, overrides: dict, seed: int = 0, occluded=None) -> dict:
     """Train one variant on the rendered views and measure it (see the module notes)."""
+    overrides = dict(overrides)
+    augment = tuple(overrides.pop("augment", ()))
     params = BagOfFeaturesParams(seed=seed, working_width=320, **overrides)
     desc, path_desc = _described(data, params)
     labels = {s: [lab for lab, z in enumerate(data) for _ in z[s]] for s in _SPLITS}
     lights = {s: [str(v) for z in data for v in z[s + "_light"]] for s in _SPLITS}
-    model = BagOfFeatures.fit_descriptors(desc["train"], labels["train"], desc["calib"], labels["calib"], names, params)
+    fit = {s: (list(desc[s]), list(labels[s])) for s in ("train", "calib")}
+    if augment:
+        for s, pairs in _augmented(data, params, augment).items():
+            fit[s][0].extend(d for _, d in pairs)
+            fit[s][1].extend(lab for lab, _ in pairs)
+    model = BagOfFeatures.fit_descriptors(*fit["train"], *fit["calib"], names, params)
     scores = model.decision_function(np.stack([model.histogram(d) for d in desc["test"]]))
     p = model.probabilities(scores)
     y, light = np.array(labels["test"]), np.array(lights["test"])
@@ -155,7 +219,16 @@ def study(names, data, overrides: dict, seed: int = 0) -> dict:
     nominal = light == "nominal"
     spread = [np.std(scores[nominal & (y == c), c]) for c in range(len(names))]
     res.update(path_dp_std=float(np.median(dp)), path_dfg_std=float(np.median(dfg)),
-               fg_spread=float(np.median(spread)), params={k: v for k, v in dc.asdict(params).items()})
+               fg_spread=float(np.median(spread)), params={k: v for k, v in dc.asdict(params).items()},
+               augment=list(augment))
+    if occluded is not None:
+        describe = SiftDescriber(params)
+        y_occ = np.array([lab for lab, imgs in enumerate(occluded) for _ in imgs])
+        s_occ = model.decision_function(np.stack([model.histogram(describe(_grey_to_rgb(g)))
+                                                  for imgs in occluded for g in imgs]))
+        p_occ = model.probabilities(s_occ)
+        res["accuracy"]["occluded"] = float(np.mean(p_occ.argmax(1) == y_occ))
+        res["reach_95"]["occluded"] = float(np.mean(p_occ[np.arange(len(y_occ)), y_occ] >= 0.95))
     return res
 
 
@@ -169,27 +242,31 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), metavar="NAME", help="names of VARIANTS")
     ap.add_argument("--paths", type=int, default=6, help="camera paths per object")
     ap.add_argument("--steps", type=int, default=10, help="views per path")
+    ap.add_argument("--occluded", type=int, default=24, help="occluded held-out views per object (0: none)")
     args = ap.parse_args(argv)
     for v in args.variants:
         if v not in VARIANTS:
             raise SystemExit(f"unknown variant {v!r}; choose from {list(VARIANTS)}")
-    if args.paths < 1 or args.steps < 3:
-        raise SystemExit(f"need --paths >= 1 and --steps >= 3, got {args.paths}, {args.steps}")
+    if args.paths < 1 or args.steps < 3 or args.occluded < 0:
+        raise SystemExit(f"need --paths >= 1, --steps >= 3 and --occluded >= 0, got {args.paths}, {args.steps}, "
+                         f"{args.occluded}")
     objects = (args.objects or builtin_object_set()).resolve()
     names, data = render(objects, args.cache, args.paths, args.steps)
+    occluded = render_occluded(objects, args.cache, args.occluded) if args.occluded else None
+    lights = [*TEST_LIGHTING, *(["occluded"] if occluded else [])]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    print("| variant | accuracy nominal / dim / side | p(correct) >= 95%: nominal / dim / side "
+    print(f"| variant | accuracy {' / '.join(lights)} | p(correct) >= 95%: {' / '.join(lights)} "
           "| path: std of p(correct) change | path: std of f_g change | f_g spread over views |")
     print("|---|---|---|---:|---:|---:|")
     for v in args.variants:
         t = time.perf_counter()
-        r = study(names, data, VARIANTS[v])
+        r = study(names, data, VARIANTS[v], occluded=occluded)
         r.update(variant=v, objects=str(objects), seconds=round(time.perf_counter() - t, 1))
         with open(args.out, "a") as f:
             f.write(json.dumps(r) + "\n")
         a, q = r["accuracy"], r["reach_95"]
-        print(f"| {v} | {' / '.join(f'{a[L]:.3f}' for L in TEST_LIGHTING)} | "
-              f"{' / '.join(f'{q[L]:.3f}' for L in TEST_LIGHTING)} | {r['path_dp_std']:.3f} | "
+        print(f"| {v} | {' / '.join(f'{a[L]:.3f}' for L in lights)} | "
+              f"{' / '.join(f'{q[L]:.3f}' for L in lights)} | {r['path_dp_std']:.3f} | "
               f"{r['path_dfg_std']:.3f} | {r['fg_spread']:.3f} |", flush=True)
     return 0
 
