@@ -78,6 +78,10 @@ def test_smoke_run_writes_consistent_run_folder(object_set, model, tmp_path):
                 "correct_final", "viewsphere_center", "viewsphere_radius", "steps_past_bound"):
         assert key in on_disk, key
     assert on_disk["object"] == "rice_box" and on_disk["optimizer"] == "nn_esc"
+    # The default f_g scale ("auto") is the noise scale of a cached model (it carries an estimate).
+    from av_drake.recognition.fg_noise import fg_scale_from_noise, model_noise_std
+
+    assert on_disk["f_g_scale"] == pytest.approx(fg_scale_from_noise(model_noise_std(model), params.nn_esc.delta1))
     assert on_disk["sim_time"] == pytest.approx(1.5)
     with open(tmp_path / "trajectory.csv") as f:
         rows = list(csv.DictReader(f))
