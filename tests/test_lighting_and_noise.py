@@ -213,6 +213,19 @@ def test_auto_scale_is_margin_units_for_a_model_without_a_noise_estimate(models)
         build_recognition_loop(scenario, RecognitionParams(fg_scale="noise"), bare)
 
 
+def test_protocol_names_a_model_without_noise_estimate_before_any_run(models, tmp_path):
+    from av_drake.recognition.protocol import run_protocol
+
+    _, model = models["nominal"]
+    bare = _with_noise(model, 0.1)
+    del bare.metadata["fg_noise"]
+    bare.save(tmp_path / "bare")
+    with pytest.raises(ValueError, match="has none"):
+        run_protocol(tmp_path / "out", model_dir=tmp_path / "bare", objects=FIRST_THREE[:1], methods=["nn_esc"],
+                     angles=[0], conditions=["no-occlusion"], run_options={"fg_scale": "noise"}, progress=False)
+    assert not (tmp_path / "out").exists()
+
+
 def test_low_contrast_threshold_keeps_keypoints_on_a_dim_view():
     """The dim failure is few keypoints under OpenCV's absolute contrast threshold."""
     from av_drake.perception.sift import SiftDescriber
