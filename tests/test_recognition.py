@@ -317,6 +317,12 @@ def test_noise_scale_with_the_fg_filter_uses_the_filtered_noise():
     assert filtered_noise_ratio(a) == pytest.approx(math.sqrt(a / (2 - a)))
     # A baseline sees neither the filter nor its scale; "margin" is never scaled.
     assert loop_fg_scale(dc.replace(p, optimizer="random_walk"), model) == pytest.approx(raw)
+    # "auto" (the default): the noise scale for the NN-ESC, margin units for every baseline
+    # (perturbation ESC's gain was set in margin units; the scale would slow it four times).
+    assert loop_fg_scale(rec.RecognitionParams(), model) == pytest.approx(raw)
+    for optimizer in rec.OPTIMIZERS[1:]:
+        assert loop_fg_scale(rec.RecognitionParams(optimizer=optimizer), model) == 1.0
+        assert loop_fg_scale(rec.RecognitionParams(optimizer=optimizer, fg_scale="noise"), model) == pytest.approx(raw)
     assert loop_fg_scale(dc.replace(p, fg_scale="margin"), model) == 1.0
 
 

@@ -45,9 +45,10 @@ def add_run_arguments(parser) -> None:
 def add_option_arguments(parser) -> None:
     """Options of the protocol runs (issue #13); the training defaults are TrainingOptions()'s."""
     parser.add_argument("--fg-scale", default=RUN_OPTIONS["fg_scale"],
-                        help="auto (default: noise if the model carries an f_g noise estimate, as the cached "
-                             "recognizers do, else margin), noise (f_g scaled by the model's own f_g noise "
-                             "estimate so that delta_1 = 3 noise stds) or margin (f_g in SVM margin units)")
+                        help="auto (default: noise for nn_esc if the model carries an f_g noise estimate, as the "
+                             "cached recognizers do, else margin), noise (f_g scaled by the model's own f_g noise "
+                             "estimate so that delta_1 = 3 noise stds, for every optimizer) or margin (f_g in SVM "
+                             "margin units)")
     parser.add_argument("--eq8", default="nested",
                         help="NN-ESC output (eq. 8): nested (default) or paper (u = (u1+u2, u2+u3))")
     parser.add_argument("--fg-filter", type=float, default=0.0, metavar="SEC",

@@ -29,7 +29,9 @@ so that the scaled success value s f_g has noise standard deviation delta_1 / 3:
 paper's delta_1 sits three noise standard deviations wide. ``"margin"`` keeps f_g in
 SVM-margin units (s = 1). ``"auto"`` (the default) is ``"noise"`` for a model that carries
 a noise estimate (every bag-of-features model the cache trains) and ``"margin"`` for one
-that does not (a Gabor-jet classifier); a run's summary records the factor (``f_g_scale``).
+that does not (a Gabor-jet classifier); the recognition loop applies it to the NN-ESC only
+(``loop_fg_kind``: a baseline keeps margin units); a run's summary records the factor
+(``f_g_scale``).
 """
 
 from __future__ import annotations

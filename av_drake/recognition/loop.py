@@ -62,9 +62,11 @@ class RecognitionParams:
     :func:`~av_drake.recognition.fg_noise.fg_scale` of the model's own f_g noise estimate
     (delta_1 = 3 noise standard deviations, issue #13 part 3; the model must carry one:
     ``train-recognizer --noise-frames N``); ``"margin"`` passes f_g in SVM margin units as it
-    is (eq. 14 literally); ``"auto"`` (the default) is ``"noise"`` when the model carries an
-    estimate (the cached bag-of-features recognizers do) and ``"margin"`` when not (Gabor-jet
-    classifiers). The logged ``f_g`` column is the scaled value; :func:`loop_fg_scale` the factor.
+    is (eq. 14 literally); ``"auto"`` (the default) is ``"noise"`` for the NN-ESC when the model
+    carries an estimate (the cached bag-of-features recognizers do) and ``"margin"`` otherwise
+    (baselines, whose parameters are in margin units; Gabor-jet classifiers, which have no
+    estimate): :func:`loop_fg_kind`. The logged ``f_g`` column is the scaled value;
+    :func:`loop_fg_scale` the factor.
     ``nn_esc_time_arc_deg`` (NN-ESC only; 0, the default: off): eq. 16 as the paper words it
     (:func:`loop_objective_params`): the maximum of f_g and tau_p belong to the NN-ESC's
     current cycle, a new maximum must beat the old by three noise standard deviations, and
@@ -316,7 +318,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         clamp_inset=params.speed / params.motion_hz)
     objective = search.objective
     f_g = recognizer.GetOutputPort("f_g")
-    if resolve_fg_scale(params.fg_scale, model) != "margin":
+    if loop_fg_kind(params, model) != "margin":
         scale = builder.AddNamedSystem("f_g_scale", Gain(loop_fg_scale(params, model), 1))
         builder.Connect(f_g, scale.get_input_port())
         f_g = scale.get_output_port()
@@ -344,15 +346,26 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
                            class_names=names, center=np.asarray(station.object_center))
 
 
+def loop_fg_kind(params: RecognitionParams, model) -> str:
+    """``"noise"`` or ``"margin"``: ``params.fg_scale`` for this run. ``"auto"`` is ``"noise"``
+    for the NN-ESC with a model that carries an f_g noise estimate (the noise scale sets the
+    NN-ESC's hysteresis widths against the noise) and ``"margin"`` otherwise: a baseline keeps
+    f_g in the units its own parameters were set in (perturbation ESC's gain multiplies f)."""
+    if params.fg_scale == "auto" and params.optimizer != "nn_esc":
+        return "margin"
+    return resolve_fg_scale(params.fg_scale, model)
+
+
 def loop_fg_scale(params: RecognitionParams, model) -> float:
     """The factor on f_g (``params.fg_scale``). With ``"noise"`` it puts delta_1 at three noise
     standard deviations of the f_g the optimizer sees: with the NN-ESC's f_g filter that is the
     filtered noise, the model's estimate times :func:`~av_drake.control.objective.filtered_noise_ratio`
     (white noise through the filter), so the factor is divided by that ratio."""
-    scale = fg_scale(model, params.fg_scale, params.nn_esc.delta1)
+    kind = loop_fg_kind(params, model)
+    scale = fg_scale(model, kind, params.nn_esc.delta1)
     nn_filter = params.optimizer == "nn_esc" and params.nn_esc_fg_filter_sec > 0
     tau = params.nn_esc_fg_filter_sec if nn_filter else params.objective.fg_time_constant
-    if resolve_fg_scale(params.fg_scale, model) == "noise" and tau > 0:
+    if kind == "noise" and tau > 0:
         scale /= filtered_noise_ratio(fg_filter_gain(tau, 1.0 / params.loop_hz))
     return scale
 
