@@ -120,12 +120,11 @@ def fg_scale_from_noise(noise_std: float, delta1: float, multiple: float = NOISE
 
 def model_noise_std(model) -> float:
     """The f_g noise estimate a model was trained with (metadata ``fg_noise.std_median``)."""
-    entry = (getattr(model, "metadata", None) or {}).get("fg_noise")
-    if not entry or "std_median" not in entry:
+    if not has_noise_estimate(model):
         raise ValueError("fg_scale='noise' needs a model trained with an f_g noise estimate "
                          "(av-drake train-recognizer --noise-frames N); this model has none "
                          "(--fg-scale auto or margin: f_g in SVM margin units)")
-    return float(entry["std_median"])
+    return float(model.metadata["fg_noise"]["std_median"])
 
 
 def has_noise_estimate(model) -> bool:
