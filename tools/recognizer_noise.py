@@ -144,8 +144,8 @@ def render_occluded(object_set, cache: Path, n: int, radius: float = 0.35) -> li
 
 def _augmented(data, params, names_: tuple) -> dict:
     """SIFT descriptors of the augmented copies of the training and calibration views (seeded
-    as train_recognizer seeds them: seed 0, label, split, view index, augmentation index)."""
-    from av_drake.perception.augment import AUGMENTATIONS
+    as train_recognizer seeds them: ``augmentation_rng``)."""
+    from av_drake.perception.augment import AUGMENTATIONS, augmentation_rng
 
     describe = SiftDescriber(params)
     out = {"train": [], "calib": []}
@@ -153,7 +153,7 @@ def _augmented(data, params, names_: tuple) -> dict:
         for label, z in enumerate(data):
             for index, g in enumerate(z[split]):
                 for k, name in enumerate(names_):
-                    rng = np.random.default_rng([0, label, _SPLITS.index(split), index, k, 23])
+                    rng = augmentation_rng(TrainingSize().seed, label, _SPLITS.index(split), index, k)
                     out[split].append((label, describe(_grey_to_rgb(AUGMENTATIONS[name](g, rng)))))
     return out
 

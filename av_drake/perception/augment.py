@@ -73,6 +73,12 @@ def random_erase(image, rng: np.random.Generator) -> np.ndarray:
 AUGMENTATIONS = {"photometric": photometric, "erase": random_erase}
 
 
+def augmentation_rng(seed, label, split_index, index, k) -> np.random.Generator:
+    """The stream of the ``k``-th augmentation of view ``index`` (of the split numbered
+    ``split_index``) of object ``label``, for a training run seeded ``seed``."""
+    return np.random.default_rng([int(seed), int(label), int(split_index), int(index), int(k), 23])
+
+
 def check_augment(names, what: str = "augment") -> tuple:
     """``names`` as a tuple of known augmentation names (ValueError naming a bad one)."""
     if isinstance(names, str):

@@ -317,8 +317,7 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     if model_dir is None:
         model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
                                       options=training, progress=progress)
-    recognition_params("nn_esc", recognizer, duration_sec, run_options)  # checks the options
-    if {**RUN_OPTIONS, **(run_options or {})}["fg_scale"] == "noise":
+    if recognition_params("nn_esc", recognizer, duration_sec, run_options).fg_scale == "noise":  # checks the options
         # A model without an f_g noise estimate fails here, before any run, not in every run.
         model_noise_std(load_recognizer_model(recognizer, model_dir))
     check_conditions(conditions)

@@ -27,7 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
-from av_drake.perception.augment import AUGMENTATIONS, check_augment
+from av_drake.perception.augment import AUGMENTATIONS, augmentation_rng, check_augment
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams, SiftDescriber
 from av_drake.recognition.plots import plot_recognizability
 from av_drake.station.objects import load_object_set
@@ -404,7 +404,7 @@ def train_recognizer(
         if augment and split in ("train", "calib"):
             index = augmented[split, label] = augmented.get((split, label), -1) + 1
             for k, name in enumerate(augment):
-                rng = np.random.default_rng([int(seed), label, _SPLITS.index(split), index, k, 23])
+                rng = augmentation_rng(seed, label, _SPLITS.index(split), index, k)
                 views[split].append(_View(label, describe(AUGMENTATIONS[name](image, rng)).astype(np.uint8),
                                           renderer.scenario.lighting))
         if noise_frames and split == "test" and renderer.scenario.lighting == "nominal":
