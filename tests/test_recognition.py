@@ -206,6 +206,8 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["experiments", "recognition", "--out", "x", "--fg-filter", "-1"], "nn_esc_fg_filter_sec"),
         (["recognize", "--restart-mode", "sideways"], "restart_mode"),
         (["experiments", "recognition", "--out", "x", "--time-arc", "-1"], "nn_esc_time_arc_deg"),
+        (["experiments", "recognition", "--out", "x", "--class-margin", "1.5"], "class_margin"),
+        (["recognize", "--class-margin", "-0.1"], "class_margin"),
     ],
 )
 def test_bad_cli_input_gives_clear_error(argv, needle, capsys):
@@ -355,6 +357,9 @@ def test_run_options_reach_the_params():
     assert p.nn_esc.restart_mode == "keep" and p.nn_esc_time_arc_deg == 30.0
     with pytest.raises(ValueError, match="restart_mode"):
         recognition_params("nn_esc", run_options={"restart_mode": "sideways"})
+    assert recognition_params("nn_esc", run_options={"class_margin": 0.1}).class_margin == 0.1
+    with pytest.raises(ValueError, match="class_margin"):
+        recognition_params("nn_esc", run_options={"class_margin": 1.5})
 
 
 def test_no_class_restart_disconnects_the_nn_esc_restart_only(object_set, model):

@@ -5,7 +5,8 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgba8U
 
-from av_drake.perception.recognizer import Recognizer, RecognizerParams, filter_probabilities
+from av_drake.perception.recognizer import (
+    Recognizer, RecognizerParams, filter_probabilities, most_probable_class)
 from tests.test_bag_of_features import CLASS_NAMES, make_views, train_synthetic_model
 
 W, H = 160, 120
@@ -159,6 +160,8 @@ def test_filter_probabilities_first_step_is_raw():
         ({"time_constant": -1.0}, "time_constant"),
         ({"width": 320}, "width and height"),
         ({"width": 0, "height": 10}, "positive"),
+        ({"class_margin": -0.1}, "class_margin"),
+        ({"class_margin": 1.0}, "class_margin"),
     ],
 )
 def test_bad_params_raise(kwargs, message):
@@ -169,3 +172,35 @@ def test_bad_params_raise(kwargs, message):
 def test_model_must_be_a_bag_of_features():
     with pytest.raises(ValueError, match="model must be a BagOfFeatures"):
         Recognizer("model.npz")
+
+
+def test_most_probable_class_keeps_the_class_until_a_rival_leads_by_the_margin():
+    p = np.array([0.40, 0.45, 0.15])
+    assert most_probable_class(p, None, 0.1) == 1  # no previous class: the arg-max
+    assert most_probable_class(p, 0, 0.0) == 1  # no margin: the arg-max
+    assert most_probable_class(p, 0, 0.1) == 0  # 0.45 does not lead 0.40 by 0.1
+    assert most_probable_class(np.array([0.30, 0.45, 0.25]), 0, 0.1) == 1
+    assert most_probable_class(np.array([0.02, 0.96, 0.02]), 0, 0.5) == 1  # the stop level wins
+
+
+def test_class_margin_holds_the_best_class_in_the_system(model, views):
+    """A view of class 2 after class 1: with a wide margin the filtered probabilities cross
+    before the best class follows, with none it follows at the crossing."""
+    switch_step = {}
+    for margin in (0.0, 0.3):
+        dut = Recognizer(model, width=W, height=H, time_constant=1.0, class_margin=margin)
+        context = dut.CreateDefaultContext()
+        port = dut.GetInputPort("color_image")
+        port.FixValue(context, to_image(views[1]))
+        step(dut, context)
+        assert outputs(dut, context)["best_class"][0] == 1
+        port.FixValue(context, to_image(views[2]))
+        for k in range(1, 40):
+            step(dut, context)
+            out = outputs(dut, context)
+            if out["best_class"][0] == 2:
+                switch_step[margin] = k
+                p = out["probabilities"]
+                assert p[2] > p[1] + margin
+                break
+    assert switch_step[0.0] < switch_step[0.3]

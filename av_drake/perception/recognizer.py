@@ -18,6 +18,24 @@ from pydrake.systems.sensors import ImageRgba8U
 from av_drake.perception.bag_of_features import BagOfFeatures, RecognitionResult
 
 
+def most_probable_class(filtered, previous: int | None, margin: float = 0.0) -> int:
+    """The most probable class with hysteresis: ``previous`` unless another class's
+    probability exceeds ``filtered[previous]`` by more than ``margin`` (then the arg-max).
+
+    The paper low-pass filters the class probabilities "to avoid rapid switching of the
+    most probable class" (Calli et al. 2018, Sec. III-B2); under occlusion two classes can
+    stay within a few percent of each other for seconds and the arg-max of the filtered
+    probabilities still flips every few frames, each flip restarting the optimizer.  A
+    margin keeps the class until a rival is clearly ahead.  A class at the stop
+    probability p >= 0.95 always becomes the best (the others sum to at most 0.05).
+    """
+    p = np.asarray(filtered, float)
+    best = int(np.argmax(p))
+    if previous is None or margin <= 0.0 or not (0 <= previous < p.size):
+        return best
+    return best if p[best] > p[previous] + margin else int(previous)
+
+
 @dataclass(frozen=True)
 class RecognizerParams:
     """Parameters of :class:`Recognizer`.
@@ -32,14 +50,22 @@ class RecognizerParams:
     width, height : int or None
         Camera image size used for the input port's model value; ``None`` leaves the
         model value empty (0 x 0) and any image size is accepted.
+    class_margin : float
+        Hysteresis of the most probable class (probability units, in [0, 1)): ``best_class``
+        changes only when another class's filtered probability exceeds the current one's by
+        more than this (:func:`most_probable_class`); 0 (the default) is the plain arg-max.
     """
 
     period_sec: float = 1.0 / 7.0
     time_constant: float = 0.5
     width: int | None = None
     height: int | None = None
+    class_margin: float = 0.0
 
     def __post_init__(self):
+        m = self.class_margin
+        if not (isinstance(m, (int, float)) and np.isfinite(m) and 0.0 <= m < 1.0):
+            raise ValueError(f"class_margin must be in [0, 1), got {m!r}")
         if not (np.isfinite(self.period_sec) and self.period_sec > 0.0):
             raise ValueError(f"period_sec must be positive, got {self.period_sec!r}")
         if not (np.isfinite(self.time_constant) and self.time_constant >= 0.0):
@@ -144,9 +170,10 @@ class RecognizerBase(LeafSystem):
     def _recognize(self, context) -> RecognitionResult:
         raise NotImplementedError
 
-    def _state_vector(self, result: RecognitionResult, filtered: np.ndarray, initialised: bool):
+    def _state_vector(self, result: RecognitionResult, filtered: np.ndarray, initialised: bool,
+                      previous_best: int | None = None):
         """Pack a result and the filtered probabilities into the state vector."""
-        best = int(np.argmax(filtered))
+        best = most_probable_class(filtered, previous_best, self.params.class_margin)
         return np.concatenate([
             filtered,
             result.probabilities,
@@ -164,8 +191,9 @@ class RecognizerBase(LeafSystem):
             self.params.filter_gain,
             bool(x[self._initialised_index]),
         )
+        previous = int(x[self._slices["best_class"]][0]) if x[self._initialised_index] else None
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            self._state_vector(result, filtered, True)
+            self._state_vector(result, filtered, True, previous)
         )
 
     def _make_output(self, sl: slice):
@@ -195,7 +223,8 @@ class Recognizer(RecognizerBase):
 
     - ``color_image``: ImageRgba8U (abstract).
     - ``probabilities`` (K): low-pass filtered class probabilities (sum 1).
-    - ``best_class`` (1): index of the arg-max of the filtered probabilities.
+    - ``best_class`` (1): index of the arg-max of the filtered probabilities (with
+      ``class_margin`` > 0: kept until a rival leads by that margin, :func:`most_probable_class`).
     - ``f_g`` (1): success value, the current image's signed hyperplane distance for
       ``best_class`` (the most probable class after filtering, so f_g does not jump when
       a single frame's arg-max flips).

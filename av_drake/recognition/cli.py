@@ -64,6 +64,9 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--no-class-restart", action="store_true",
                         help="NN-ESC only: a best-class change does not restart the NN-ESC and its objective "
                              "(default: it does, as in the paper)")
+    parser.add_argument("--class-margin", type=float, default=RUN_OPTIONS["class_margin"], metavar="P",
+                        help="hysteresis of the most probable class: it changes only when a rival's filtered "
+                             "probability leads by more than P (default 0: the arg-max)")
     from av_drake.recognition.model_cache import TrainingOptions
 
     d = TrainingOptions()
@@ -99,7 +102,7 @@ def run_options_of(args) -> dict:
     """The protocol's run options (``RUN_OPTIONS``) of the parsed options."""
     return dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter,
                 restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc,
-                nn_esc_class_restart=not args.no_class_restart)
+                nn_esc_class_restart=not args.no_class_restart, class_margin=args.class_margin)
 
 
 def training_options(args):

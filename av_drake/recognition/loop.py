@@ -74,6 +74,8 @@ class RecognitionParams:
     ``nn_esc_class_restart`` (NN-ESC only; True, the default, the paper's restart): the
     supervisor's restart on a best-class change reaches the NN-ESC and its objective; False:
     it does not (the time barrier's tau_p then runs across class changes).
+    ``class_margin``: hysteresis of the recognizer's most probable class (probability units;
+    0, the default: the arg-max; :func:`~av_drake.perception.recognizer.most_probable_class`).
     """
 
     optimizer: str = "nn_esc"
@@ -95,8 +97,12 @@ class RecognitionParams:
     nn_esc_fg_filter_sec: float = 0.0
     nn_esc_time_arc_deg: float = 0.0
     nn_esc_class_restart: bool = True
+    class_margin: float = 0.0
 
     def __post_init__(self):
+        m = self.class_margin
+        if not (isinstance(m, (int, float)) and math.isfinite(m) and 0.0 <= m < 1.0):
+            raise ValueError(f"RecognitionParams.class_margin must be in [0, 1), got {m!r}")
         if not isinstance(self.nn_esc_class_restart, bool):
             raise ValueError(f"RecognitionParams.nn_esc_class_restart must be a bool, got {self.nn_esc_class_restart!r}")
         if self.fg_scale not in FG_SCALES:
@@ -290,7 +296,8 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     period = 1.0 / params.loop_hz
 
     recognizer = add_recognizer(builder, station, model, period_sec=period,
-                                time_constant=params.filter_time_constant, radius=params.radius)
+                                time_constant=params.filter_time_constant, radius=params.radius,
+                                class_margin=params.class_margin)
 
     supervisor = builder.AddSystem(RecognitionSupervisor(num_classes=len(names), period_sec=period,
                                                          stop_probability=params.stop_probability))

@@ -129,7 +129,8 @@ def viewsphere_object_region(center_W, viewsphere_radius: float, support_z: floa
                 min_z_W=float(support_z) + SUPPORT_MARGIN_M)
 
 
-def add_recognizer(builder, station, model, *, period_sec: float, time_constant: float, radius: float):
+def add_recognizer(builder, station, model, *, period_sec: float, time_constant: float, radius: float,
+                   class_margin: float = 0.0):
     """Add the recognizer of ``model`` (named ``recognizer``) and wire its inputs from the station.
 
     ``bof``: ``camera.color_image -> Recognizer``.  ``gabor``: also ``camera.depth_image`` and
@@ -141,7 +142,7 @@ def add_recognizer(builder, station, model, *, period_sec: float, time_constant:
     cam = station.scenario.camera
     system = Recognizer if kind == "bof" else GaborJetRecognizer
     recognizer = builder.AddSystem(system(model, period_sec=period_sec, time_constant=time_constant,
-                                          width=cam.width, height=cam.height))
+                                          width=cam.width, height=cam.height, class_margin=class_margin))
     recognizer.set_name("recognizer")
     builder.Connect(station.GetOutputPort("camera.color_image"), recognizer.GetInputPort("color_image"))
     if kind == "gabor":
