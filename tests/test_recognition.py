@@ -374,3 +374,36 @@ def test_no_class_restart_disconnects_the_nn_esc_restart_only(object_set, model)
             assert port.HasValue(system.GetMyContextFromRoot(context)) == connected, (optimizer, name)
     with pytest.raises(ValueError, match="nn_esc_class_restart"):
         rec.RecognitionParams(nn_esc_class_restart="no")
+
+
+def test_landscape_tool_renders_a_grid_resumes_and_reads_results(object_set, model_dir, tmp_path, capsys):
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "recognition_landscape.py"
+    spec = importlib.util.spec_from_file_location("recognition_landscape", path)
+    land = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = land
+    spec.loader.exec_module(land)
+    results = tmp_path / "results.jsonl"
+    results.write_text(json.dumps({"object": "tea_box", "platform_angle_deg": 0, "occlusion": False,
+                                   "lighting": "nominal", "optimizer": "nn_esc", "success": True}) + "\n")
+    argv = ["--out", str(tmp_path / "land"), "--objects", str(object_set), "--model", str(model_dir),
+            "--only", "tea_box", "--angles", "0", "--conditions", "no-occlusion", "--az-step", "170",
+            "--el-step", "35", "--plot", "--results", str(results)]
+    assert land.main(argv) == 0
+    lines = (tmp_path / "land" / "landscape.jsonl").read_text().splitlines()
+    (case,) = [json.loads(s) for s in lines]
+    assert case["azimuths_deg"] == [10.0, 180.0, 350.0] and case["elevations_deg"] == [10.0, 45.0, 80.0]
+    p = np.array(case["p_true"])
+    assert p.shape == (3, 3) and np.all((p >= 0) & (p <= 1)) and case["start_p_true"] == p[1, 1]
+    good = (p >= 0.95) & np.array(case["correct"])
+    assert case["share_95"] == pytest.approx(good.mean())
+    assert (tmp_path / "land" / "no_occlusion_tea_box_0.png").is_file()
+    table = capsys.readouterr().out
+    row = [r for r in table.splitlines() if r.startswith("| no occlusion | nn_esc |")][0].split("|")[3:-1]
+    col = land.distance_bins().index(land.distance_bin(case["nearest_95_deg"]))
+    assert row[col].strip() == "1/1"
+    assert land.main(argv) == 0  # resumes: the finished case is not rendered again
+    assert len((tmp_path / "land" / "landscape.jsonl").read_text().splitlines()) == 1
