@@ -1,9 +1,7 @@
 """Object sets: loader validation, mesh bounds, SDF, textures and the generator."""
 
-import importlib.util
 import math
 import shutil
-import sys
 from pathlib import Path
 
 import cv2
@@ -21,20 +19,9 @@ from av_drake.station.objects import (
     object_body_name,
     object_sdf,
 )
+from tests._tools import load_tool
 
-_TOOL = Path(__file__).resolve().parents[1] / "tools" / "make_objects.py"
-
-
-def _load_tool():
-    spec = importlib.util.spec_from_file_location("make_objects", _TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    # dataclasses look the module up in sys.modules while the file executes.
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-make_objects = _load_tool()
+make_objects = load_tool("make_objects")
 
 # A 0.1 x 0.2 x 0.3 m box with its origin at the bottom centre (x, y, z half sizes below).
 _CUBE_HALF = (0.05, 0.1, 0.3)

@@ -377,15 +377,9 @@ def test_no_class_restart_disconnects_the_nn_esc_restart_only(object_set, model)
 
 
 def test_landscape_tool_renders_a_grid_resumes_and_reads_results(object_set, model_dir, tmp_path, capsys):
-    import importlib.util
-    import sys
-    from pathlib import Path
+    from tests._tools import load_tool
 
-    path = Path(__file__).resolve().parents[1] / "tools" / "recognition_landscape.py"
-    spec = importlib.util.spec_from_file_location("recognition_landscape", path)
-    land = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = land
-    spec.loader.exec_module(land)
+    land = load_tool("recognition_landscape")
     results = tmp_path / "results.jsonl"
     results.write_text(json.dumps({"object": "tea_box", "platform_angle_deg": 0, "occlusion": False,
                                    "lighting": "nominal", "optimizer": "nn_esc", "success": True}) + "\n")

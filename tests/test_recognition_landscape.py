@@ -1,25 +1,11 @@
 """tools/recognition_landscape.py: the grid, the distance to the nearest good view, the report."""
 
-import importlib.util
-import json
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-_TOOL = Path(__file__).resolve().parents[1] / "tools" / "recognition_landscape.py"
+from tests._tools import load_tool
 
-
-def _load_tool():
-    spec = importlib.util.spec_from_file_location("recognition_landscape", _TOOL)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-land = _load_tool()
+land = load_tool("recognition_landscape")
 
 
 def test_great_circle_angles():
