@@ -18,6 +18,13 @@ from pydrake.systems.sensors import ImageRgba8U
 from av_drake.perception.bag_of_features import BagOfFeatures, RecognitionResult
 
 
+def check_class_margin(margin, name: str = "class_margin") -> float:
+    """``margin`` as a float if it is in [0, 1), else a ValueError naming ``name``."""
+    if not (isinstance(margin, (int, float)) and np.isfinite(margin) and 0.0 <= margin < 1.0):
+        raise ValueError(f"{name} must be in [0, 1), got {margin!r}")
+    return float(margin)
+
+
 def most_probable_class(filtered, previous: int | None, margin: float = 0.0) -> int:
     """The most probable class with hysteresis: ``previous`` unless another class's
     probability exceeds ``filtered[previous]`` by more than ``margin`` (then the arg-max).
@@ -63,9 +70,7 @@ class RecognizerParams:
     class_margin: float = 0.0
 
     def __post_init__(self):
-        m = self.class_margin
-        if not (isinstance(m, (int, float)) and np.isfinite(m) and 0.0 <= m < 1.0):
-            raise ValueError(f"class_margin must be in [0, 1), got {m!r}")
+        check_class_margin(self.class_margin)
         if not (np.isfinite(self.period_sec) and self.period_sec > 0.0):
             raise ValueError(f"period_sec must be positive, got {self.period_sec!r}")
         if not (np.isfinite(self.time_constant) and self.time_constant >= 0.0):

@@ -34,6 +34,7 @@ from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscPa
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
 from av_drake.recognition.fg_noise import FG_SCALES, NOISE_MULTIPLE, fg_scale, model_noise_std, resolve_fg_scale
+from av_drake.perception.recognizer import check_class_margin
 from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
 from av_drake.station import MakeStation, Scenario
 
@@ -100,9 +101,7 @@ class RecognitionParams:
     class_margin: float = 0.0
 
     def __post_init__(self):
-        m = self.class_margin
-        if not (isinstance(m, (int, float)) and math.isfinite(m) and 0.0 <= m < 1.0):
-            raise ValueError(f"RecognitionParams.class_margin must be in [0, 1), got {m!r}")
+        check_class_margin(self.class_margin, "RecognitionParams.class_margin")
         if not isinstance(self.nn_esc_class_restart, bool):
             raise ValueError(f"RecognitionParams.nn_esc_class_restart must be a bool, got {self.nn_esc_class_restart!r}")
         if self.fg_scale not in FG_SCALES:
