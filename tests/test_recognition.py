@@ -401,3 +401,13 @@ def test_landscape_tool_renders_a_grid_resumes_and_reads_results(object_set, mod
     assert row[col].strip() == "1/1"
     assert land.main(argv) == 0  # resumes: the finished case is not rendered again
     assert len((tmp_path / "land" / "landscape.jsonl").read_text().splitlines()) == 1
+
+
+def test_condition_settings_invert_condition_name():
+    from av_drake.recognition.protocol import CONDITIONS, condition_name, condition_settings
+
+    for condition in CONDITIONS:
+        assert condition_name(*condition_settings(condition)) == condition
+    assert condition_settings("side light") == (False, "side")
+    with pytest.raises(ValueError, match="fog"):
+        condition_settings("fog")

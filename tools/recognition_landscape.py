@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections import Counter
 import math
 import sys
 from pathlib import Path
@@ -114,12 +115,13 @@ def grid_axes(az_step: float, el_step: float):
 
 def render_case(model, object_set, obj, angle, condition, azimuths, elevations, radius):
     """(p_true, correct, f_g) grids of one case (condition: a protocol ``CONDITIONS`` name)."""
+    from av_drake.recognition.protocol import condition_settings
     from av_drake.station.scenario import OccluderParams
     from av_drake.station.views import ViewRenderer
 
-    lighting = "nominal" if condition in ("no occlusion", "occlusion") else condition.split()[0]
+    occlusion, lighting = condition_settings(condition)
     renderer = ViewRenderer(object_set=object_set, object_name=obj, platform_angle_deg=angle, lighting=lighting,
-                            occluder=OccluderParams(enabled=condition == "occlusion"))
+                            occluder=OccluderParams(enabled=occlusion))
     names = list(model.class_names)
     if obj not in names:
         raise ValueError(f"object {obj!r} is not a class of the model ({names})")
@@ -150,8 +152,7 @@ def report(cases: list, results_path: Path) -> str:
     labels = distance_bins()
     counts = {}
     for c in cases:
-        counts.setdefault(c["condition"], {}).setdefault(distance_bin(c["nearest_95_deg"]), 0)
-        counts[c["condition"]][distance_bin(c["nearest_95_deg"])] += 1
+        counts.setdefault(c["condition"], Counter())[distance_bin(c["nearest_95_deg"])] += 1
     out = ["| condition | method | " + " | ".join(f"nearest 95% view {b}" for b in labels) + " |",
            "|---|---|" + "---|" * len(labels)]
     for cond in sorted(counts):

@@ -39,6 +39,14 @@ def condition_name(occlusion: bool, lighting: str) -> str:
     return ("occlusion" if occlusion else "no occlusion") if lighting == "nominal" else f"{lighting} light"
 
 
+def condition_settings(condition: str) -> tuple:
+    """(occlusion, lighting) of a ``CONDITIONS`` name: the inverse of :func:`condition_name`."""
+    for occlusion, lighting in ((False, "nominal"), (True, "nominal"), (False, "dim"), (False, "side")):
+        if condition_name(occlusion, lighting) == condition:
+            return occlusion, lighting
+    raise ValueError(f"unknown condition {condition!r}; use one of {list(CONDITIONS)}")
+
+
 def check_conditions(conditions) -> list:
     """``conditions`` as a list of ``CONDITIONS`` (ValueError naming an unknown or an empty choice).
 
