@@ -14,6 +14,8 @@ appears up in the image).  For such a camera, moving along +x_C increases the
 azimuth and moving along +y_C decreases the elevation.
 """
 
+import math
+
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
@@ -59,9 +61,14 @@ def look_at(p_WC, target, up=_UP) -> RigidTransform:
 
 
 def viewsphere_pose(center, radius: float, azimuth: float, elevation: float) -> RigidTransform:
-    """Pose X_WC of the upright camera on the viewsphere at (azimuth, elevation)."""
+    """Pose X_WC of the upright camera on the viewsphere at (azimuth, elevation), both in radians."""
     if not radius > 0.0:
         raise ValueError(f"viewsphere radius must be positive, got {radius!r}")
+    if not (math.isfinite(azimuth) and math.isfinite(elevation)):
+        raise ValueError(f"viewsphere azimuth and elevation must be finite, got {azimuth!r}, {elevation!r}")
+    if abs(elevation) > 0.5 * math.pi:
+        raise ValueError(f"viewsphere elevation is in radians, within [-pi/2, pi/2]; got {elevation!r} "
+                         f"(degrees? use math.radians)")
     c = np.asarray(center, float)
     return look_at(c + radius * viewsphere_direction(azimuth, elevation), c)
 

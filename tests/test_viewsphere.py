@@ -263,3 +263,19 @@ def test_margins_are_lengths_along_the_sphere():
     np.testing.assert_allclose(dut.get_output_port().Eval(context), m)
     with pytest.raises(ValueError, match="azimuth_limits"):
         ViewsphereMargins(radius=RADIUS, elevation_limits=el_limits, azimuth_limits=(4.0, 2.0))
+
+
+@pytest.mark.parametrize("azimuth, elevation, match", [
+    (np.pi, 45.0, "elevation is in radians"),
+    (np.pi, -1.6, "elevation is in radians"),
+    (float("nan"), 0.5, "must be finite"),
+    (np.pi, float("inf"), "must be finite"),
+])
+def test_viewsphere_pose_rejects_degrees_and_non_finite_angles(azimuth, elevation, match):
+    with pytest.raises(ValueError, match=match):
+        viewsphere_pose([0.0, 0.0, 0.0], 0.35, azimuth, elevation)
+
+
+def test_viewsphere_pose_accepts_a_high_elevation_in_radians():
+    X = viewsphere_pose([0.0, 0.0, 0.0], 0.35, np.pi, np.radians(80.0))
+    assert np.isclose(np.linalg.norm(X.translation()), 0.35)
