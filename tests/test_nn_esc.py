@@ -368,8 +368,8 @@ def _direction_shares(filter_tau, scale, seed=0, n=700, sigma=0.3):
 
 def test_noise_above_delta_skips_the_middle_directions_and_the_filtered_scaled_f_g_restores_them():
     # Unfiltered noise of 0.3 >> Delta = 0.17: one noisy dip jumps from the first direction to the
-    # fourth (the README's "Why the NN-ESC walks away from good views"), so the second and third
-    # directions are almost never used and the camera drifts along the first + fourth.
+    # fourth (docs/recognition_studies.md, "Why the NN-ESC walks away from good views"), so the
+    # second and third directions are almost never used and the camera drifts along the first + fourth.
     raw = _direction_shares(0.0, 1.0)
     assert raw[1] + raw[2] < 0.1 and raw[0] > 0.5 and raw[3] > 0.2
     # Filtered (tau = 0.5 s) and scaled so that delta_1 is 3 filtered-noise stds: the reversal

@@ -28,7 +28,7 @@ augmented copy of every training and calibration view per name, seeded as
 :func:`~av_drake.recognition.training.train_recognizer` seeds them (the same draws; applied
 to the grey image here and to the RGB render there, so the photometric copies differ slightly).
 
-Example (the variants of README "The recognizer's noise")::
+Example (the variants of docs/recognition_studies.md, "The recognizer's noise")::
 
     python tools/recognizer_noise.py --cache runs/recognizer_noise --out runs/recognizer_noise/table.json
 

@@ -5,7 +5,7 @@ Eq. 4 asks the objective to change slower than the peak detector can follow, |df
 Delta (0.08 ... 0.17) only make sense above the objective's noise. The bag-of-features f_g of
 a moving camera violates both by an order of magnitude (``av-drake recognize --trace``: the
 sample-to-sample change of f_g has a standard deviation of about 0.5, and 70% of the changes
-exceed Delta; the README's "Why the NN-ESC walks away from good views"). With
+exceed Delta; docs/recognition_studies.md, "Why the NN-ESC walks away from good views"). With
 ``ObjectiveParams.fg_time_constant`` = tau > 0, f_g passes a first-order low-pass filter
 (:func:`filter_fg_step`, gain a = 1 - exp(-h / tau): the same discretisation as the
 recognizer's filter on the class probabilities) before eq. 14. The barriers are not filtered

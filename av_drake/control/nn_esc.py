@@ -77,9 +77,9 @@ Known behaviour under noise above Delta: a single dip of more than Delta takes e
 width in one sample, so the output jumps from the first direction to the fourth (and a reset
 starts) and the next rise returns it to the first; the second and third directions are
 skipped and the search becomes a drift along the sum of the first and fourth directions.
-That is what the recognition loop's unfiltered f_g does (README, "Why the NN-ESC walks away
-from good views"); :mod:`av_drake.control.fg_filter` is the optional remedy on the objective
-side (eq. 4 and the widths above the noise), the NN-ESC itself is unchanged.
+That is what the recognition loop's unfiltered f_g does (docs/recognition_studies.md,
+"Why the NN-ESC walks away from good views"); :mod:`av_drake.control.fg_filter` is the
+optional remedy on the objective side (eq. 4 and the widths above the noise), the NN-ESC itself is unchanged.
 
 The first valid measurement initialises the optimizer (f_p = f_r = f, switches (-U, 0, 0),
 W switch off), so the first output is (-U, 0). A non-finite measurement never enters the

@@ -15,8 +15,8 @@ Why: a descriptor near the border of two words flips between them when the camer
 a fraction of a pixel, and with a few hundred features per view each flip moves the hard
 histogram by a whole vote. Splitting the vote removes most of that quantisation noise from
 f_g, and the square root keeps frequent words from dominating the RBF distance. Measured on
-the protocol's training views of the built-in set (README, "The recognizer's noise"): with
-1000 words and the 1 px pre-blur it raised the held-out accuracy and cut the sample-to-sample
+the protocol's training views of the built-in set (docs/recognition_studies.md, "The
+recognizer's noise"): with 1000 words and the 1 px pre-blur it raised the held-out accuracy and cut the sample-to-sample
 change of the correct class's probability along 2.9 mm camera steps.
 """
 

@@ -49,8 +49,8 @@ class BagOfFeaturesParams:
         OpenCV SIFT's ``contrastThreshold`` (> 0): a keypoint's DoG extremum must exceed
         ``0.5 * contrast_threshold / 3`` of the grey range.  OpenCV's default 0.04 is an
         absolute contrast: a dim image (grey levels 0..30 on the object) keeps few keypoints
-        (median 17 per held-out dim view against 83 nominal, README "Light").  A small value
-        (``LOW_CONTRAST_THRESHOLD``) makes detection depend on relative contrast: the
+        (median 17 per held-out dim view against 83 nominal, docs/recognition_studies.md,
+        "Light").  A small value (``LOW_CONTRAST_THRESHOLD``) makes detection depend on relative contrast: the
         ``max_features`` strongest are kept whatever the exposure.  Stored in a model file
         only when not 0.04.
     encoding : str

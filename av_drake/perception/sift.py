@@ -15,7 +15,8 @@ CLAHE_TILES = (8, 8)
 #: A contrast threshold well below the 8-bit quantisation step (0.5 * 0.002 / 3 * 255 = 0.085 grey
 #: level on the difference of Gaussians): keypoints are then ranked by their contrast and capped at
 #: ``max_features``, so a darker exposure of the same view keeps most of its keypoints. Measured on
-#: held-out views of the built-in set (README, "Light"); the recognition protocol's default.
+#: held-out views of the built-in set (docs/recognition_studies.md, "Light"); the recognition
+#: protocol's default.
 LOW_CONTRAST_THRESHOLD = 0.002
 
 

@@ -46,9 +46,9 @@ NOISE_FRAMES = 5
 class TrainingOptions:
     """Options of the cached recognizer's training beyond its size.
 
-    The defaults are the recognition protocol's lighting-robust recognizer (issue #13, README
-    "Light"): training under ``TRAINING_LIGHTING``, SIFT's ``LOW_CONTRAST_THRESHOLD``, and an
-    f_g noise estimate. ``LEGACY_OPTIONS`` are those of the recognizer before them.
+    The defaults are the recognition protocol's lighting-robust recognizer (issue #13,
+    docs/recognition_studies.md, "Light"): training under ``TRAINING_LIGHTING``, SIFT's
+    ``LOW_CONTRAST_THRESHOLD``, and an f_g noise estimate. ``LEGACY_OPTIONS`` are those of the recognizer before them.
 
     Attributes
     ----------
@@ -56,7 +56,8 @@ class TrainingOptions:
         Lighting presets of the training and calibration views.
     normalize : str
         Illumination normalisation before SIFT (``BagOfFeaturesParams.normalize``; default none:
-        it did not beat the low contrast threshold on held-out dim views, README "Light").
+        it did not beat the low contrast threshold on held-out dim views,
+        docs/recognition_studies.md, "Light").
     contrast_threshold : float
         SIFT contrast threshold (``BagOfFeaturesParams.contrast_threshold``).
     noise_frames : int
@@ -64,7 +65,7 @@ class TrainingOptions:
         :mod:`av_drake.recognition.fg_noise`), needed by ``RecognitionParams(fg_scale="noise")``.
     vocabulary_size, max_features, encoding, blur_sigma, gamma_scale
         The ``BagOfFeaturesParams`` of those names. The defaults are the low-noise recognizer
-        (README, "The recognizer's noise"): 1000 words, up to 1000 keypoints, the soft
+        (docs/recognition_studies.md, "The recognizer's noise"): 1000 words, up to 1000 keypoints, the soft
         square-root encoding, a 1 px blur before SIFT, the RBF width twice the "scale" rule's;
         ``LEGACY_OPTIONS`` has the paper-like recognizer before them (400 words, 300
         keypoints, hard votes, no blur, the plain rule).

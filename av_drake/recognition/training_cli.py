@@ -55,7 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "stretch_clahe")
     parser.add_argument("--contrast-threshold", type=float, default=d.contrast_threshold,
                         help=f"SIFT contrast threshold (default OpenCV's {d.contrast_threshold}; the "
-                             "protocol's cached recognizer uses 0.002, README \"Light\")")
+                             "protocol's cached recognizer uses 0.002; docs/recognition_studies.md, "
+                             "\"Light\")")
     parser.add_argument("--encoding", default=d.encoding,
                         help="histogram encoding: hard (the paper's nearest-word counts, default) or soft_sqrt "
                              "(kernel codebook over --soft-neighbours words, then the square root)")
