@@ -52,14 +52,15 @@ INVALID_DISPARITY_RATE = 0.3
 #: model, which takes the background's smoothing): ``blur_sigma`` 1 px (the library default,
 #: 2 px, is for noisy cameras; the station's renders have no noise) and ``value_std`` 0.05
 #: (the brightness option, not in eq. 9; None: hue and saturation only).  The whole protocol
-#: with them (README, "Measured"): mean IoU 0.852 / 0.869 / 0.863 on the built-in, distinct and
-#: unseen sets, against 0.828 / 0.845 / 0.841 with 2 px and no brightness (other library versions).
+#: with them (docs/object_learning_studies.md, commit 4599516): mean IoU 0.852 / 0.869 / 0.863
+#: on the built-in, distinct and unseen sets, against 0.828 / 0.845 / 0.841 with 2 px and no
+#: brightness (other library versions).
 BLUR_SIGMA = 1.0
 VALUE_STD = 0.05
 SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}
 #: The training scans' default lights (never the test light, ``overhead``): the nominal
 #: light and ``low`` (a darker camera light, a weak fill).  Measured on four objects of the
-#: distinct set (README): nominal + low beat nominal alone and nominal + low + grazing (under
+#: distinct set (docs/object_learning_studies.md): nominal + low beat nominal alone and nominal + low + grazing (under
 #: the grazing light the EM segmentation fails on most views).
 TRAIN_LIGHTING = ("nominal", "low")
 #: Candidate weights of the colour block (:mod:`~av_drake.perception.gabor_jets`; 0: the
