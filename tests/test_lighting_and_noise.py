@@ -234,3 +234,25 @@ def test_low_contrast_threshold_keeps_keypoints_on_a_dim_view():
     legacy = SiftDescriber(BagOfFeaturesParams())
     low = SiftDescriber(BagOfFeaturesParams(contrast_threshold=TrainingOptions().contrast_threshold))
     assert len(low(dim)) > 2 * max(len(legacy(dim)), 1)
+
+
+def test_exposure_scales_every_light_and_the_rendered_shading():
+    from av_drake.station.lighting import lighting_parameters
+
+    for preset in ("nominal", "side"):
+        ones, halves = lighting_parameters(preset), lighting_parameters(preset, 0.5)
+        assert [h.intensity for h in halves] == pytest.approx([0.5 * o.intensity for o in ones])
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="exposure"):
+            lighting_parameters("nominal", bad)
+    # Dim light is far from clipping, so a quarter of the exposure darkens the object's pixels
+    # by about a quarter (8-bit rounding aside); the unlit background is not shaded.
+    name = FIRST_THREE[0]
+    images = [ViewRenderer(object_set=builtin_object_set(), object_name=name, lighting="dim", width=160,
+                           height=120, exposure=e) for e in (1.0, 0.25)]
+    rgb = [r.render_view(np.pi, np.radians(45.0), 0.35)[:, :, :3].astype(float) for r in images]
+    label = images[0].render_label(images[0].view_pose(np.pi, np.radians(45.0), 0.35))
+    on_object = (label == images[0].object_label) & (rgb[0].sum(axis=2) > 60)
+    assert on_object.sum() > 100
+    ratio = rgb[1][on_object].sum() / rgb[0][on_object].sum()
+    assert 0.2 < ratio < 0.3, ratio

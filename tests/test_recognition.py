@@ -401,6 +401,12 @@ def test_landscape_tool_renders_a_grid_resumes_and_reads_results(object_set, mod
     assert row[col].strip() == "1/1"
     assert land.main(argv) == 0  # resumes: the finished case is not rendered again
     assert len((tmp_path / "land" / "landscape.jsonl").read_text().splitlines()) == 1
+    assert case["exposure"] == 1.0 and len(case["model_sha256"]) == 64
+    # The same folder refuses another grid or exposure instead of mixing them.
+    for other, needle in ((["--az-step", "85"], "another grid"), (["--exposure", "0.5"], "exposure")):
+        assert land.main(argv + other) == 2
+        assert needle in capsys.readouterr().err
+    assert len((tmp_path / "land" / "landscape.jsonl").read_text().splitlines()) == 1
 
 
 def test_condition_settings_invert_condition_name():

@@ -49,7 +49,24 @@ def test_distance_bins():
     (["--conditions", "fog"], "fog"),
     (["--el-step", "-5"], "--el-step"),
     (["--results", "/nonexistent/results.jsonl"], "/nonexistent/results.jsonl"),
+    (["--exposure", "0"], "--exposure"),
+    (["--exposure", "nan"], "--exposure"),
 ])
 def test_bad_input_names_the_bad_thing(argv, needle, tmp_path, capsys):
     assert land.main(["--out", str(tmp_path / "out")] + argv) == 2
     assert needle in capsys.readouterr().err
+
+
+def test_resume_check_refuses_another_model_grid_or_exposure(tmp_path):
+    az, el = [160.0, 180.0, 200.0], [45.0]
+    case = {"case": "c", "model_sha256": "a" * 64, "azimuths_deg": az, "elevations_deg": el, "exposure": 1.0}
+    log = tmp_path / "landscape.jsonl"
+    land.check_resumable([case], "a" * 64, az, el, 1.0, log)
+    land.check_resumable([{k: v for k, v in case.items() if k not in ("model_sha256", "exposure")}],
+                         "b" * 64, az, el, 1.0, log)  # older lines: no model or exposure recorded
+    with pytest.raises(ValueError, match="model aaaa"):
+        land.check_resumable([case], "b" * 64, az, el, 1.0, log)
+    with pytest.raises(ValueError, match="another grid"):
+        land.check_resumable([case], "a" * 64, az[:2], el, 1.0, log)
+    with pytest.raises(ValueError, match="exposure"):
+        land.check_resumable([case], "a" * 64, az, el, 0.2, log)

@@ -113,15 +113,16 @@ def grid_axes(az_step: float, el_step: float):
     return azimuths, elevations, (a0, e0), p.radius
 
 
-def render_case(model, object_set, obj, angle, condition, azimuths, elevations, radius):
-    """(p_true, correct, f_g) grids of one case (condition: a protocol ``CONDITIONS`` name)."""
+def render_case(model, object_set, obj, angle, condition, azimuths, elevations, radius, exposure=1.0):
+    """(p_true, correct, f_g) grids of one case (condition: a protocol ``CONDITIONS`` name;
+    ``exposure`` scales the condition's lights, a camera exposure)."""
     from av_drake.recognition.protocol import condition_settings
     from av_drake.station.scenario import OccluderParams
     from av_drake.station.views import ViewRenderer
 
     occlusion, lighting = condition_settings(condition)
     renderer = ViewRenderer(object_set=object_set, object_name=obj, platform_angle_deg=angle, lighting=lighting,
-                            occluder=OccluderParams(enabled=occlusion))
+                            occluder=OccluderParams(enabled=occlusion), exposure=exposure)
     names = list(model.class_names)
     if obj not in names:
         raise ValueError(f"object {obj!r} is not a class of the model ({names})")
@@ -133,6 +134,25 @@ def render_case(model, object_set, obj, angle, condition, azimuths, elevations, 
             res = model.predict(renderer.render_view(math.radians(az), math.radians(el), radius))
             p_true[i, j], correct[i, j], f_g[i, j] = res.probabilities[t], res.best_class == t, res.f_g
     return p_true, correct, f_g
+
+
+def check_resumable(cases: list, model_sha256: str, azimuths, elevations, exposure: float, log: Path) -> None:
+    """ValueError unless every case already in ``log`` was made with this model (its content,
+    ``model_identity``), grid and exposure: a folder mixing them would compare unlike grids.
+    Lines without ``exposure`` were made at 1; lines without ``model_sha256`` (older) are not
+    checked for the model."""
+    grid = (np.asarray(azimuths, float), np.asarray(elevations, float))
+    for case in cases:
+        name = case.get("case")
+        if case.get("model_sha256", model_sha256) != model_sha256:
+            raise ValueError(f"{log}: case {name!r} was made with model {case['model_sha256'][:12]}..., "
+                             f"this study's is {model_sha256[:12]}...; use another --out")
+        have = (np.asarray(case.get("azimuths_deg", []), float), np.asarray(case.get("elevations_deg", []), float))
+        if any(h.shape != g.shape or not np.allclose(h, g) for h, g in zip(have, grid)):
+            raise ValueError(f"{log}: case {name!r} has another grid (--az-step / --el-step); use another --out")
+        if not math.isclose(float(case.get("exposure", 1.0)), float(exposure)):
+            raise ValueError(f"{log}: case {name!r} has exposure {case.get('exposure', 1.0)!r}, this study "
+                             f"{exposure!r}; use another --out")
 
 
 def report(cases: list, results_path: Path) -> str:
@@ -166,7 +186,7 @@ def report(cases: list, results_path: Path) -> str:
 
 def main(argv=None) -> int:
     from av_drake.paths import builtin_object_set
-    from av_drake.recognition.protocol import PLATFORM_ANGLES, check_conditions
+    from av_drake.recognition.protocol import PLATFORM_ANGLES, check_conditions, model_identity
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="folder for landscape.jsonl (and plots)")
@@ -178,6 +198,8 @@ def main(argv=None) -> int:
     parser.add_argument("--az-step", type=float, default=15.0, help="grid step in azimuth (deg)")
     parser.add_argument("--el-step", type=float, default=10.0, help="grid step in elevation (deg)")
     parser.add_argument("--results", type=Path, default=None, help="a protocol results.jsonl to read against")
+    parser.add_argument("--exposure", type=float, default=1.0,
+                        help="scale every light of the condition by this, a camera exposure (default 1: as the runs)")
     parser.add_argument("--plot", action="store_true", help="also write one PNG of the grids per case")
     args = parser.parse_args(argv)
     try:
@@ -193,6 +215,8 @@ def main(argv=None) -> int:
         unknown = sorted(set(args.only or []) - set(names))
         if unknown:
             raise ValueError(f"--only: {unknown} not in the set ({names})")
+        if not (math.isfinite(args.exposure) and args.exposure > 0):
+            raise ValueError(f"--exposure must be finite and > 0, got {args.exposure!r}")
         if args.results is not None and not args.results.is_file():
             raise ValueError(f"--results {args.results}: no such file")
         model_dir = args.model or ensure_recognizer(object_set, CameraParams(), radius)
@@ -203,6 +227,11 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "landscape.jsonl"
     cases = [json.loads(s) for s in log.read_text().splitlines()] if log.is_file() else []
+    try:
+        check_resumable(cases, model_identity(model_dir), azimuths, elevations, args.exposure, log)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     done = {c["case"] for c in cases}
     for cond in conditions:
         for obj in (args.only or names):
@@ -210,9 +239,11 @@ def main(argv=None) -> int:
                 key = case_key(obj, angle, cond)
                 if key in done:
                     continue
-                p_true, correct, f_g = render_case(model, object_set, obj, angle, cond, azimuths, elevations, radius)
+                p_true, correct, f_g = render_case(model, object_set, obj, angle, cond, azimuths, elevations, radius,
+                                                   args.exposure)
                 case = {"case": key, "object": obj, "platform_angle_deg": angle, "condition": cond,
-                        "model_dir": str(model_dir), "azimuths_deg": azimuths.tolist(),
+                        "model_dir": str(model_dir), "model_sha256": model_identity(model_dir),
+                        "exposure": args.exposure, "azimuths_deg": azimuths.tolist(),
                         "elevations_deg": elevations.tolist(),
                         "start_p_true": float(p_true[int(np.argmin(abs(elevations - start[1]))),
                                                      int(np.argmin(abs(azimuths - start[0])))]),

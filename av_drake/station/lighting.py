@@ -3,13 +3,28 @@
 ``Scenario.lighting`` names one of ``LIGHTING_PRESETS`` (scenario.py): the nominal light,
 the recognition protocol's dim and extreme side light, two training-only variants (low,
 grazing) and the object-learning scene's second lab light (overhead).
+
+``exposure`` scales every light of a preset: for the renderer's linear shading, clipped to
+8 bits afterwards, that is a camera's exposure (a study knob, e.g. ``tools/
+recognition_landscape.py --exposure``; the scenes use 1).
 """
+
+import math
 
 from pydrake.geometry import LightParameter, Rgba
 
 
-def lighting_parameters(preset: str) -> list:
-    """The RenderEngineVtk lights of a lighting preset (``LIGHTING_PRESETS``)."""
+def lighting_parameters(preset: str, exposure: float = 1.0) -> list:
+    """The RenderEngineVtk lights of a lighting preset (``LIGHTING_PRESETS``), scaled by ``exposure``."""
+    if not (isinstance(exposure, (int, float)) and math.isfinite(exposure) and exposure > 0):
+        raise ValueError(f"exposure must be finite and > 0, got {exposure!r}")
+    lights = _preset_lights(preset)
+    for light in lights:
+        light.intensity = light.intensity * float(exposure)
+    return lights
+
+
+def _preset_lights(preset: str) -> list:
     if preset == "nominal":
         return [
             LightParameter(type="directional", frame="camera", intensity=0.8,

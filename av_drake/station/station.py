@@ -166,12 +166,13 @@ def model_parser(plant):
     return parser
 
 
-def make_scene_graph(builder, lighting: str) -> SceneGraph:
-    """Add a SceneGraph with the headless VTK renderer lit by the ``lighting`` preset."""
+def make_scene_graph(builder, lighting: str, exposure: float = 1.0) -> SceneGraph:
+    """Add a SceneGraph with the headless VTK renderer lit by the ``lighting`` preset
+    (its lights scaled by ``exposure``, see :func:`~av_drake.station.lighting.lighting_parameters`)."""
+    lights = lighting_parameters(lighting, exposure)
     scene_graph = builder.AddSystem(SceneGraph())
     scene_graph.set_name("scene_graph")
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(
-        RenderEngineVtkParams(lights=lighting_parameters(lighting))))
+    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights)))
     return scene_graph
 
 

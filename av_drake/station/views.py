@@ -27,6 +27,7 @@ class ViewRenderer:
     platform_angle_deg, lighting : as in :class:`~av_drake.station.scenario.Scenario`.
     width, height, fov_y_deg : camera intrinsics.
     occluder : optional OccluderParams (enabled ones are added).
+    exposure : every light of the preset scaled by this (1: the scenes' own light).
 
     Attributes
     ----------
@@ -35,7 +36,8 @@ class ViewRenderer:
     """
 
     def __init__(self, *, object_set=None, object_name, platform_angle_deg=0.0,
-                 lighting="nominal", width=320, height=240, fov_y_deg=45.0, occluder=None):
+                 lighting="nominal", width=320, height=240, fov_y_deg=45.0, occluder=None,
+                 exposure=1.0):
         scenario = Scenario(
             object_set=str(object_set) if object_set else "",
             object=object_name,
@@ -47,7 +49,7 @@ class ViewRenderer:
         validate_scenario(scenario)
         self.scenario = scenario
         builder = DiagramBuilder()
-        scene_graph = make_scene_graph(builder, lighting)
+        scene_graph = make_scene_graph(builder, lighting, exposure)
         plant = builder.AddSystem(MultibodyPlant(0.0))
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         info = add_scene(plant, scene_graph, scenario, with_robot=False)
