@@ -417,3 +417,21 @@ def test_condition_settings_invert_condition_name():
     assert condition_settings("side light") == (False, "side")
     with pytest.raises(ValueError, match="fog"):
         condition_settings("fog")
+
+
+def test_protocol_job_builds_its_base_scene(object_set, model_dir):
+    """A job's ``scene`` is the world it runs in: the occluder moved under the table hides
+    nothing, so the occluded run starts as the unoccluded one, unlike the default occluder."""
+    from av_drake.recognition.scene import scene_overrides
+    from av_drake.station.scenario import OccluderParams
+
+    name = SUBSET[2]
+    job = dict(object_set=str(object_set), object=name, platform_angle_deg=0.0, lighting="nominal",
+               optimizer="passive", seed=1, model_dir=str(model_dir), duration_sec=0.1)
+    hidden = scene_overrides(Scenario(occluder=OccluderParams(xyz=[0.0, 0.0, -0.4])))
+    assert hidden == {"occluder": {"xyz": [0.0, 0.0, -0.4]}}
+    p = {key: rec.recognition_job({**job, **extra})["initial_p_true"] for key, extra in (
+        ("clear", {"occlusion": False}), ("occluded", {"occlusion": True}),
+        ("hidden", {"occlusion": True, "scene": hidden}))}
+    assert p["hidden"] == pytest.approx(p["clear"], abs=1e-9)
+    assert abs(p["occluded"] - p["clear"]) > 1e-3, p

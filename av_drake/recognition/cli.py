@@ -11,7 +11,6 @@ from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, finish_batch,
     make_out_dir, resolve_object_set)
-from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import OPTIMIZERS
 from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import (
@@ -19,18 +18,25 @@ from av_drake.recognition.protocol import (
     write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
-from av_drake.station import OccluderParams, Scenario, validate_scenario
+from av_drake.recognition.scene import check_recognition_scene, job_scenario, scene_overrides
+from av_drake.station import Scenario, load_scenario
 
 
 def add_run_arguments(parser) -> None:
     """Options of one active-recognition run."""
-    parser.add_argument("--object", default="", help="object name in the set (default: its first)")
-    add_objects_argument(parser, "built-in set")
-    parser.add_argument("--platform-angle", type=float, default=0.0, help="platform rotation (deg)")
-    parser.add_argument("--occlusion", action="store_true", help="put the occluder in front of the object")
-    parser.add_argument("--lighting", default="nominal", help="nominal, dim or side")
+    add_scenario_argument(parser, "the run's flags override its object, platform angle, occluder.enabled "
+                                  "(--occlusion), lighting and seed")
+    parser.add_argument("--object", default=None, help="object name in the set (default: the scenario's, else the "
+                                                       "set's first)")
+    add_objects_argument(parser, "the scenario's, else the built-in set")
+    parser.add_argument("--platform-angle", type=float, default=None,
+                        help="platform rotation (deg; default: the scenario's, else 0)")
+    parser.add_argument("--occlusion", action="store_true",
+                        help="put the occluder in front of the object (default: the scenario's occluder.enabled)")
+    parser.add_argument("--lighting", default=None, help="nominal, dim or side (default: the scenario's, else nominal)")
     parser.add_argument("--optimizer", default="nn_esc", help=f"one of {', '.join(OPTIMIZERS)}")
-    parser.add_argument("--seed", type=int, default=0, help="seeds the initial velocity direction")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seeds the initial velocity direction (default: the scenario's, else 0)")
     parser.add_argument("--duration", type=float, default=30.0, help="time budget (simulated s)")
     parser.add_argument("--out", type=Path, default=Path("runs/recognition"), help="run folder")
     add_recognizer_arguments(parser)
@@ -40,6 +46,30 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--trace", action="store_true",
                         help="also write optimizer_trace.csv (objective parts, NN-ESC state per loop sample)")
     parser.add_argument("--no-progress", action="store_true")
+
+
+def add_scenario_argument(parser, overrides: str) -> None:
+    """``--scenario FILE``: the base world (:mod:`av_drake.recognition.scene`)."""
+    parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
+                        help=f"scenario YAML: the world (occluder shape and pose, camera, ...); {overrides}")
+
+
+def base_scenario(args) -> Scenario:
+    """The ``--scenario`` file's Scenario (checked: the UR5 cell), or the default world."""
+    return check_recognition_scene(load_scenario(args.scenario) if args.scenario is not None else Scenario())
+
+
+def run_scenario(args) -> Scenario:
+    """The one run's validated Scenario: ``--scenario`` under the flags given."""
+    base = base_scenario(args)
+    object_set = resolve_object_set(args.objects, base.object_set_path())
+    return job_scenario(scene_overrides(base), object_set=object_set,
+                        object=base.object if args.object is None else args.object,
+                        platform_angle_deg=base.platform_angle_deg if args.platform_angle is None
+                        else args.platform_angle,
+                        occlusion=args.occlusion or base.occluder.enabled,
+                        lighting=base.lighting if args.lighting is None else args.lighting,
+                        seed=base.seed if args.seed is None else args.seed)
 
 
 def add_option_arguments(parser) -> None:
@@ -139,11 +169,7 @@ def run_from_args(args) -> dict:
     """Validate the options (clear errors, before any simulation), then run once."""
     from av_drake.diagram_io import start_meshcat
 
-    object_set = resolve_object_set(args.objects, builtin_object_set())
-    scenario = Scenario(object_set=str(object_set), object=args.object,
-                        platform_angle_deg=args.platform_angle, occluder=OccluderParams(enabled=args.occlusion),
-                        lighting=args.lighting, seed=args.seed)
-    validate_scenario(scenario)
+    scenario = run_scenario(args)
     params = recognition_params(args.optimizer, args.recognizer, args.duration,
                                 run_options_of(args))
     model_dir = check_model_dir(params.recognizer, args.model)
@@ -169,7 +195,8 @@ def run_from_args(args) -> dict:
 def add_protocol_arguments(parser) -> None:
     """Options of ``av-drake experiments recognition``."""
     parser.add_argument("--out", type=Path, required=True, help="batch folder (results.jsonl, table.md)")
-    add_objects_argument(parser, "built-in set")
+    add_scenario_argument(parser, "each run sets its object, platform angle, occluder.enabled, lighting and seed")
+    add_objects_argument(parser, "the scenario's, else the built-in set")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), help=f"subset of {' '.join(METHODS)}")
     parser.add_argument("--angles", nargs="+", type=float, default=list(PLATFORM_ANGLES),
@@ -188,7 +215,8 @@ def add_protocol_arguments(parser) -> None:
 def protocol_from_args(args) -> int:
     """Validate the protocol options, run (or resume) the batch, print the table."""
     methods = check_methods(args.methods, METHODS)
-    object_set = resolve_object_set(args.objects, builtin_object_set())
+    base = base_scenario(args)
+    object_set = resolve_object_set(args.objects, base.object_set_path())
     check_object_names(object_set, args.only)
     conditions = check_conditions(args.conditions)
     if args.report_only:
@@ -199,12 +227,14 @@ def protocol_from_args(args) -> int:
     model_dir = check_model_dir(args.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(args.recognizer, model_dir, options)
+    scene = scene_overrides(base)
     for angle in args.angles:
-        validate_scenario(Scenario(object_set=str(object_set), platform_angle_deg=angle))
+        job_scenario(scene, object_set=object_set, object="", platform_angle_deg=angle, occlusion=True,
+                     lighting="nominal", seed=0)
     batch = batch_options(args)
     make_out_dir(args.out)
     results = run_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
                            angles=args.angles, duration_sec=args.duration, base_seed=args.seed,
                            recognizer=args.recognizer, model_dir=model_dir, run_options=run_options,
-                           training=options, conditions=conditions, **batch)
+                           training=options, conditions=conditions, scene=scene, **batch)
     return finish_batch(args.out, results)

@@ -22,8 +22,8 @@ from av_drake.control.nn_esc import NnEscParams
 from av_drake.recognition.model_cache import TrainingOptions, TrainingSize, ensure_recognizer
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
-from av_drake.station import OccluderParams, Scenario, load_object_set
-from av_drake.station.scenario import CameraParams
+from av_drake.recognition.scene import job_scenario
+from av_drake.station import load_object_set
 
 PLATFORM_ANGLES = tuple(range(0, 360, 60))
 METHODS = OPTIMIZERS
@@ -63,13 +63,13 @@ def recognition_job(params: dict) -> dict:
     """One protocol run from its job dict (top-level, so worker processes import it).
 
     Keys: ``object_set, object, platform_angle_deg, occlusion, lighting, optimizer, seed,
-    model_dir`` and optionally ``duration_sec`` and ``recognizer`` (default ``bof``).
+    model_dir`` and optionally ``duration_sec``, ``recognizer`` (default ``bof``) and ``scene``
+    (the base world, :func:`~av_drake.recognition.scene.scene_overrides`; default the default one).
     Returns the run's summary (its ``recognizer`` says which).
     """
-    scenario = Scenario(object_set=params["object_set"], object=params["object"],
-                        platform_angle_deg=float(params["platform_angle_deg"]),
-                        occluder=OccluderParams(enabled=bool(params["occlusion"])),
-                        lighting=params["lighting"], seed=int(params["seed"]))
+    scenario = job_scenario(params.get("scene"), object_set=params["object_set"], object=params["object"],
+                            platform_angle_deg=params["platform_angle_deg"], occlusion=params["occlusion"],
+                            lighting=params["lighting"], seed=params["seed"])
     kind = params.get("recognizer", "bof")
     return run_recognition(scenario, job_recognition_params(params), load_recognizer_model(kind, params["model_dir"]))
 
@@ -135,7 +135,7 @@ def model_identity(model_dir) -> str:
 
 def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
                   lighting_methods=("nn_esc", "passive"), base_seed=0, duration_sec=30.0,
-                  recognizer="bof", run_options=None, training=None, conditions=CONDITIONS) -> list:
+                  recognizer="bof", run_options=None, training=None, conditions=CONDITIONS, scene=None) -> list:
     """The run grid: Table I (occlusion x angle x object) per method, plus a lighting table.
 
     ``conditions``: which of ``CONDITIONS`` to run (default all; the lighting conditions
@@ -172,6 +172,8 @@ def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, an
             jobs[-1].update(non_default_run_options(run_options))
             if training:
                 jobs[-1]["training"] = dict(training)
+            if scene:
+                jobs[-1]["scene"] = dict(scene)
             # The model by its content too: a model retrained in the same folder is another model.
             jobs[-1]["model_sha256"] = model
     # Run the main comparison first (NN-ESC and passive, then the lighting table, then the
@@ -265,14 +267,16 @@ def recognizer_comparison(ok, recognizers, cond_order) -> str:
                                       other_header="recognizer", other_label="nn_esc (that recognizer)"))
 
 
-def check_folder_options(results, run_options, training, out_dir) -> None:
-    """ValueError if a results line was made with other run or training options than these.
+def check_folder_options(results, run_options, training, out_dir, scene=None) -> None:
+    """ValueError if a results line was made with other run or training options or another
+    base scene than these.
 
-    ``training``: the non-default TrainingOptions as a dict (or None/empty). A line without
-    an option's key was made with its default (results of earlier versions).
+    ``training``: the non-default TrainingOptions as a dict (or None/empty); ``scene``: the
+    jobs' ``scene`` (or None/empty). A line without an option's key was made with its default
+    (results of earlier versions).
     """
     wanted = {**{k: None for k in RUN_OPTIONS}, **non_default_run_options(run_options),
-              "training": dict(training) if training else None}
+              "training": dict(training) if training else None, "scene": dict(scene) if scene else None}
     for r in results:
         got = {k: r.get(k) for k in wanted}
         if got != wanted:
@@ -308,7 +312,7 @@ def latest_finished(lines) -> list:
 def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
                  duration_sec=30.0, base_seed=0, size: TrainingSize = TrainingSize(), progress=True,
                  recognizer="bof", model_dir=None, run_options=None,
-                 training: TrainingOptions = TrainingOptions(), conditions=CONDITIONS, **batch) -> list:
+                 training: TrainingOptions = TrainingOptions(), conditions=CONDITIONS, scene=None, **batch) -> list:
     """Run (or resume) the whole protocol into ``out_dir``; write results.jsonl and table.md.
 
     ``recognizer``/``model_dir``: see :func:`~av_drake.recognition.recognizers.check_model_dir`
@@ -317,15 +321,19 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     of one set of options and one model per recognizer. Several recognizers may share a
     folder: each batch writes the table of its own runs beside the folder's runs of the other
     recognizers (one table, a ``recognizer`` column, NN-ESC compared across recognizers on
-    the same conditions). ``conditions``: a subset of ``CONDITIONS``.
+    the same conditions). ``conditions``: a subset of ``CONDITIONS``. ``scene``: the base
+    world (:func:`~av_drake.recognition.scene.scene_overrides` of a Scenario; its camera is
+    also the cached recognizer's); a folder holds the runs of one scene.
     Returns the results lines of every job (see :func:`av_drake.batch.runner.run_batch`).
     """
     object_set = Path(object_set) if object_set else builtin_object_set()
     model_dir = check_model_dir(recognizer, model_dir)
     # Training options describe the cached bof recognizer only, not a model folder given by the user.
     trained = training.non_default() if recognizer == "bof" and model_dir is None else None
+    camera = job_scenario(scene, object_set=object_set, object="", platform_angle_deg=0.0, occlusion=False,
+                          lighting="nominal", seed=0).camera
     if model_dir is None:
-        model_dir = ensure_recognizer(object_set, CameraParams(), RecognitionParams().radius, size=size,
+        model_dir = ensure_recognizer(object_set, camera, RecognitionParams().radius, size=size,
                                       options=training, progress=progress)
     if recognition_params("nn_esc", recognizer, duration_sec, run_options).fg_scale == "noise":  # checks the options
         # A model without an f_g noise estimate fails here, before any run, not in every run.
@@ -334,11 +342,11 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     out = make_out_dir(out_dir)
     jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
                          base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
-                         run_options=run_options, training=trained, conditions=conditions)
+                         run_options=run_options, training=trained, conditions=conditions, scene=scene)
     path = out / "results.jsonl"
     before = load_results(path)
     mine = [r for r in before if r.get("recognizer", "bof") == recognizer]
-    check_folder_options(mine, run_options, trained, out_dir)
+    check_folder_options(mine, run_options, trained, out_dir, scene)
     check_one_model(mine, jobs, out_dir)
     wanted = {make_run_id(j) for j in jobs}
     done_before = len({r["run_id"] for r in before if r.get("error") is None and r["run_id"] in wanted})
