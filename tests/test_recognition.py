@@ -435,3 +435,21 @@ def test_protocol_job_builds_its_base_scene(object_set, model_dir):
         ("hidden", {"occlusion": True, "scene": hidden}))}
     assert p["hidden"] == pytest.approx(p["clear"], abs=1e-9)
     assert abs(p["occluded"] - p["clear"]) > 1e-3, p
+
+
+def test_protocol_folder_resumes_from_another_clone(object_set, model_dir, tmp_path):
+    """The object set's path is not part of what a run is: the same set at another path (a
+    fresh clone) finds the folder's runs finished instead of running them again."""
+    import shutil
+
+    size = rec.TrainingSize(n_train=14, n_calib=8, n_test=6)
+    kw = dict(objects=SUBSET[:1], methods=("passive",), angles=(0,), conditions=("no occlusion",), size=size,
+              progress=False)
+    first = rec.run_protocol(tmp_path / "out", object_set=object_set, **kw)
+    clone = tmp_path / "clone" / object_set.name
+    clone.parent.mkdir()
+    shutil.copy(object_set, clone)
+    again = rec.run_protocol(tmp_path / "out", object_set=clone, **kw)
+    assert [r["run_id"] for r in again] == [r["run_id"] for r in first]
+    assert len(load_results(tmp_path / "out" / "results.jsonl")) == 1
+    assert "Last invocation: 0 runs" in (tmp_path / "out" / "table.md").read_text()

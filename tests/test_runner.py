@@ -162,6 +162,23 @@ def test_finished_run_rejected_by_still_valid_is_rerun(tmp_path):
     assert len(_lines(path)) == 5  # the rerun's line appended, the old one kept
 
 
+def test_relocated_inputs_resume_only_the_same_job(tmp_path):
+    # The same jobs with an input at another path (another clone): finished, not rerun.
+    path = tmp_path / "results.jsonl"
+    run_batch(jobs_mod.square, _grid(4, tmp_path, where="/clone_a/set.yaml"), path, progress=False)
+    moved = _grid(5, tmp_path, where="/clone_b/set.yaml")
+    results = run_batch(jobs_mod.square, moved, path, progress=False, relocatable=("where",))
+    assert [r["y"] for r in results] == [0, 1, 4, 9, 16]
+    assert [r["where"] for r in results] == ["/clone_a/set.yaml"] * 4 + ["/clone_b/set.yaml"]
+    assert _calls(tmp_path / "calls.log") == Counter(range(5))  # only x = 4 ran again
+    assert len(_lines(path)) == 5
+    # Any other parameter differing is another job; without ``relocatable`` the path names it.
+    other = _grid(2, tmp_path, where="/clone_c/set.yaml", size=2)
+    run_batch(jobs_mod.square, other, path, progress=False, relocatable=("where",))
+    run_batch(jobs_mod.square, _grid(1, tmp_path, where="/clone_d/set.yaml"), path, progress=False)
+    assert _calls(tmp_path / "calls.log") == Counter({0: 3, 1: 2, 2: 1, 3: 1, 4: 1})
+
+
 def test_truncated_last_line_is_cut_and_rerun(tmp_path):
     path = tmp_path / "results.jsonl"
     jobs = _grid(4, tmp_path)

@@ -213,6 +213,39 @@ def _finished_records(records: list[dict[str, Any]],
     return finished
 
 
+def _relocated_records(records: list[dict[str, Any]], normalised: list[tuple[str, dict[str, Any]]],
+                       finished: Mapping[str, dict[str, Any]], relocatable) -> dict[str, dict[str, Any]]:
+    """Newest successful line of each job not in ``finished`` that ran the same job at other
+    values of the ``relocatable`` keys (e.g. the object set's path in another clone).
+
+    A line counts only when the job with its values of those keys has exactly the line's run
+    id, i.e. every other parameter is the job's: the run id hashes all of them.
+    """
+    keys = list(relocatable)
+    if not keys:
+        return {}
+    ok = {}
+    for record in records:
+        if record.get("error") is None and isinstance(record.get("run_id"), str):
+            ok[record["run_id"]] = record  # the newest line of an id wins
+    placements = {}
+    for record in ok.values():
+        values = {k: record[k] for k in keys if k in record}
+        placements.setdefault(_dumps(values, sort_keys=True), values)
+    found = {}
+    for run_id, params in normalised:
+        if run_id in finished:
+            continue
+        for values in placements.values():
+            if not set(values) <= set(params):
+                continue
+            candidate = make_run_id({**params, **values})
+            if candidate in ok:
+                found[run_id] = ok[candidate]
+                break
+    return found
+
+
 def _write_line(out, record: dict[str, Any]) -> None:
     """Append one complete line and force it to disk before reporting progress."""
     out.write(_dumps(record) + "\n")

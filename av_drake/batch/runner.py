@@ -45,13 +45,13 @@ import signal
 import threading
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from av_drake.batch.results_log import (
-    RESERVED_KEYS, _dumps, _finished_records, _read_results, _repair_tail, _write_line, expand_grid,
-    load_results, make_run_id, run_seed)
+    RESERVED_KEYS, _dumps, _finished_records, _read_results, _relocated_records, _repair_tail, _write_line,
+    expand_grid, load_results, make_run_id, run_seed)
 
 __all__ = ["RESERVED_KEYS", "BatchInterrupted", "add_batch_arguments", "batch_options", "expand_grid",
            "load_results", "make_run_id", "run_batch", "run_seed"]
@@ -239,6 +239,7 @@ def run_batch(
     dask_scheduler: str | None = None,
     progress: bool = True,
     still_valid: Callable[[Mapping[str, Any]], bool] | None = None,
+    relocatable: Sequence[str] = (),
 ) -> list[dict[str, Any]]:
     """Run every job not yet finished in ``results_path``, appending one line per run.
 
@@ -272,6 +273,12 @@ def run_batch(
         Checked on each finished line before it counts as done, e.g. that the files a run
         wrote beside the results are still there; a finished run it rejects is run again
         (its new line is appended and supersedes the old one).
+    relocatable : sequence of str, optional
+        Parameters that name where an input lies, not what it is (e.g. ``"object_set"``, a
+        path, when another parameter already names its content): a finished line of the
+        same job at other values of these (the folder made in another clone or cache) counts
+        as done, and its line is returned. Only for keys whose content another parameter
+        pins down; the run id of a relocated job is the line's.
 
     Returns
     -------
@@ -322,6 +329,12 @@ def run_batch(
         records, truncated_at = _read_results(path)
         _repair_tail(path, truncated_at)
         finished = _finished_records(records, normalised, path)
+        relocated = _relocated_records(records, normalised, finished, relocatable)
+        if relocated:
+            normalised = [(relocated[run_id]["run_id"],
+                           {**params, **{k: relocated[run_id][k] for k in relocatable if k in params}})
+                          if run_id in relocated else (run_id, params) for run_id, params in normalised]
+            finished.update({line["run_id"]: line for line in relocated.values()})
         if still_valid is not None:
             finished = {run_id: line for run_id, line in finished.items() if still_valid(line)}
         todo = [(run_id, params) for run_id, params in normalised if run_id not in finished]

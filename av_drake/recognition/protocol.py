@@ -13,7 +13,7 @@ from pathlib import Path
 from av_drake.batch.report import (
     markdown_table, mean_of, paired_comparison_table, percent_with_interval_of, summarize, total_of)
 from av_drake.batch.stats import paired_comparisons
-from av_drake.batch.runner import load_results, make_run_id, run_batch, run_seed
+from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import make_out_dir
 from av_drake.paths import builtin_object_set, display_path
 from av_drake.recognition.fg_noise import model_noise_std
@@ -82,6 +82,8 @@ def job_recognition_params(job) -> RecognitionParams:
                               options)
 
 
+#: Job keys that say where an input lies, not what it is (``run_batch``'s ``relocatable``).
+RELOCATABLE_KEYS = ("object_set", "model_dir")
 #: Options of a run beyond the grid, with their defaults.
 RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
                "restart_mode": "initial", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
@@ -348,11 +350,13 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     mine = [r for r in before if r.get("recognizer", "bof") == recognizer]
     check_folder_options(mine, run_options, trained, out_dir, scene)
     check_one_model(mine, jobs, out_dir)
-    wanted = {make_run_id(j) for j in jobs}
-    done_before = len({r["run_id"] for r in before if r.get("error") is None and r["run_id"] in wanted})
+    finished_before = {r["run_id"] for r in before if r.get("error") is None}
     start = time.perf_counter()
-    results = run_batch(recognition_job, jobs, path, progress=progress, **batch)
+    # The paths of the object set and of the model do not name a run (model_sha256 names the
+    # model, and so the set it was trained on): a folder made in another clone or cache resumes.
+    results = run_batch(recognition_job, jobs, path, progress=progress, relocatable=RELOCATABLE_KEYS, **batch)
     wall = time.perf_counter() - start
+    done_before = sum(r["run_id"] in finished_before for r in results)
     # The table shows this batch's runs and, beside them, those of the folder's other recognizers.
     others = latest_finished([r for r in before if r.get("recognizer", "bof") != recognizer])
     table = protocol_table([dict(r) for r in [*results, *others]])
