@@ -155,6 +155,10 @@ def _parse_entry(entry, index: int, base: Path, path: Path) -> ObjectSpec:
         raise ValueError(f"{where}: mesh must be an .obj file, got {mesh_path}")
     if not mesh_path.is_file():
         raise ValueError(f"{where}: mesh file {mesh_path} does not exist")
+    try:
+        mesh_files(mesh_path)
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{where}: {e}") from None
     kwargs = {}
     for key in ("scale", "mass", "friction"):
         if key in entry:
@@ -191,7 +195,8 @@ def load_object_set(path) -> ObjectSet:
         Naming the file and the bad entry or field: unreadable or malformed YAML,
         missing or empty ``objects``, an entry that is not a mapping, a missing
         ``name`` or ``mesh``, duplicate names, unknown keys, a missing or non-OBJ
-        mesh file, a non-positive or non-finite ``scale``/``mass``/``friction``.
+        mesh file, a material or texture the mesh names that is missing
+        (:func:`mesh_files`), a non-positive or non-finite ``scale``/``mass``/``friction``.
     """
     path = Path(path).resolve()
     try:
@@ -229,6 +234,40 @@ def load_object_set(path) -> ObjectSet:
         specs.append(spec)
     _LOADED[key] = ObjectSet(path=path, objects=tuple(specs))
     return _LOADED[key]
+
+
+#: MTL statements that name a texture file (its path is the statement's last token).
+_MTL_MAPS = ("map_", "bump", "disp", "decal", "norm", "refl")
+
+
+def mesh_files(mesh) -> list:
+    """The files an OBJ mesh reads besides itself: its ``mtllib`` materials and the textures
+    they name (``map_Kd`` ...), resolved, in order of appearance, without repeats.
+
+    Raises ValueError naming the mesh, the statement and the file when a file is missing
+    (Drake would render the object without it and only log a warning per view).
+    """
+    mesh = Path(mesh)
+    files = []
+
+    def add(base: Path, token: str, where: str):
+        f = (base / token).resolve()
+        if not f.is_file():
+            raise ValueError(f"mesh {mesh}: {where} names {token!r}, and {f} does not exist")
+        if f not in files:
+            files.append(f)
+        return f
+
+    with open(mesh, errors="replace") as lines:
+        materials = [add(mesh.parent, name, "mtllib") for line in lines if line.startswith("mtllib ")
+                     for name in line.split()[1:]]
+    for mtl in materials:
+        with open(mtl, errors="replace") as lines:
+            for line in lines:
+                words = line.split()
+                if len(words) >= 2 and words[0].lower().startswith(_MTL_MAPS):
+                    add(mtl.parent, words[-1], f"material {mtl.name}: {words[0]}")
+    return files
 
 
 def _obj_vertices(mesh: Path) -> np.ndarray:
