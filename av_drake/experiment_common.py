@@ -41,9 +41,21 @@ def resolve_object_set(path, default) -> Path:
     return object_set.resolve()
 
 
+def check_unique(flag: str, values) -> list:
+    """``values`` as a list; ValueError naming ``flag`` and the values it lists twice
+    (a batch would run them once, so asking twice is a mistake worth saying)."""
+    values = list(values)
+    twice = sorted({str(v) for v in values if values.count(v) > 1})
+    if twice:
+        raise ValueError(f"{flag} lists {', '.join(twice)} more than once")
+    return values
+
+
 def check_object_names(object_set, names) -> None:
-    """Raise ValueError naming the first of ``names`` that is not in the object set."""
+    """Raise ValueError naming the first of ``names`` that is not in the object set, or
+    one listed twice (``--only``)."""
     if names:
+        check_unique("--only", names)
         from av_drake.station import load_object_set
 
         known = load_object_set(object_set)
@@ -58,7 +70,7 @@ def check_methods(methods, known, *, aliases=None) -> list:
     bad = [m for m in methods if m not in known]
     if bad:
         raise ValueError(f"unknown method(s) {bad}; use {list(known)}")
-    return methods
+    return check_unique("--methods", methods)
 
 
 def check_positive_seconds(flag: str, value) -> float:

@@ -208,6 +208,14 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["experiments", "recognition", "--out", "x", "--time-arc", "-1"], "nn_esc_time_arc_deg"),
         (["experiments", "recognition", "--out", "x", "--class-margin", "1.5"], "class_margin"),
         (["recognize", "--class-margin", "-0.1"], "class_margin"),
+        (["recognize", "--seed", "-1"], "seed"),
+        (["recognize", "--optimizer", "random_walk", "--fg-filter", "1"], "--fg-filter"),
+        (["recognize", "--optimizer", "passive", "--no-class-restart"], "--no-class-restart"),
+        (["experiments", "recognition", "--out", "x", "--methods", "passive", "passive"], "passive"),
+        (["experiments", "recognition", "--out", "x", "--angles", "0", "0"], "--angles"),
+        (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
+        (["experiments", "recognition", "--out", "x", "--methods", "random_walk", "--conditions", "dim-light"],
+         "run only nn_esc and passive"),
     ],
 )
 def test_bad_cli_input_gives_clear_error(argv, needle, capsys):
@@ -453,3 +461,14 @@ def test_protocol_folder_resumes_from_another_clone(object_set, model_dir, tmp_p
     assert [r["run_id"] for r in again] == [r["run_id"] for r in first]
     assert len(load_results(tmp_path / "out" / "results.jsonl")) == 1
     assert "Last invocation: 0 runs" in (tmp_path / "out" / "table.md").read_text()
+
+
+def test_summary_line_of_an_object_the_model_does_not_know():
+    from av_drake.recognition.cli import summary_line
+
+    summary = dict(object="tin_7", recognizer="bof", initial_guess="mug", initial_p_true=None, final_guess="mug",
+                   correct_final=False, stopped_at_95=False, time_to_95=None, sim_time=3.0, wall_time=2.0,
+                   steps_past_bound=0)
+    line = summary_line(summary)
+    assert "not a class of the model" in line and "None" not in line.split("t = ")[0]
+    assert "p_true 0.42" in summary_line({**summary, "initial_p_true": 0.42})

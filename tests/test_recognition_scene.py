@@ -108,3 +108,33 @@ def test_protocol_jobs_carry_the_scene_and_the_default_carries_none(tmp_path):
     check_folder_options([{**j, "run_id": make_run_id(j)} for j in moved], None, None, tmp_path, scene)
     with pytest.raises(ValueError, match="other options"):
         check_folder_options([{**j, "run_id": make_run_id(j)} for j in moved], None, None, tmp_path, None)
+
+
+def test_lighting_conditions_name_the_methods_they_leave_out():
+    from av_drake.recognition.protocol import check_lighting_methods
+
+    assert check_lighting_methods(["nn_esc", "viewpoint_sweep"], ["no occlusion"]) == ""
+    note = check_lighting_methods(["nn_esc", "viewpoint_sweep"], ["occlusion", "side light"])
+    assert "viewpoint_sweep" in note and "side light" in note
+    with pytest.raises(ValueError, match="no run to do"):
+        check_lighting_methods(["random_walk"], ["dim light", "side light"])
+
+
+def test_a_folder_holds_one_time_budget_and_a_pooled_report_says_so(tmp_path):
+    import json
+    from pathlib import Path
+
+    from av_drake.recognition.protocol import write_report
+
+    committed = Path(__file__).resolve().parents[1] / "results" / "recognition" / "results.jsonl"
+    lines = [json.loads(s) for s in committed.read_text().splitlines()[:2]]
+    with pytest.raises(ValueError, match="time budget of 30.0 s"):
+        check_folder_options(lines, {"fg_scale": "auto"}, lines[0].get("training"), tmp_path, None, 10.0)
+    check_folder_options(lines, {"fg_scale": "auto"}, lines[0].get("training"), tmp_path, None, 30.0)
+    (tmp_path / "results.jsonl").write_text("\n".join(json.dumps(r) for r in lines) + "\n")
+    write_report(tmp_path)
+    assert "time budget 30 s per run" in (tmp_path / "table.md").read_text()
+    lines[1]["duration_sec"] = 10.0
+    (tmp_path / "results.jsonl").write_text("\n".join(json.dumps(r) for r in lines) + "\n")
+    write_report(tmp_path)
+    assert "WARNING: runs of several time budgets (10, 30 s)" in (tmp_path / "table.md").read_text()

@@ -5,17 +5,18 @@ Options are checked before anything is trained or simulated, each error naming t
 option; the numeric checks are the parameters' own (``RecognitionParams``).
 """
 
+import sys
 from pathlib import Path
 
 from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
-    add_objects_argument, check_methods, check_object_names, finish_batch,
+    add_objects_argument, check_methods, check_object_names, check_unique, finish_batch,
     make_out_dir, resolve_object_set)
 from av_drake.recognition.loop import OPTIMIZERS
 from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import (
-    CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, recognition_params, run_protocol,
-    write_report)
+    CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
+    recognition_params, run_protocol, write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
 from av_drake.recognition.scene import check_recognition_scene, job_scenario, scene_overrides
@@ -172,6 +173,7 @@ def run_from_args(args) -> dict:
     scenario = run_scenario(args)
     params = recognition_params(args.optimizer, args.recognizer, args.duration,
                                 run_options_of(args))
+    check_nn_esc_only_options(args)
     model_dir = check_model_dir(params.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
@@ -183,13 +185,39 @@ def run_from_args(args) -> dict:
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html,
                               trace=args.trace)
-    print(f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} (p_true {summary['initial_p_true']:.2f}), "
-          f"final guess {summary['final_guess']} ({'correct' if summary['correct_final'] else 'wrong'}), "
-          f"95% reached: {summary['stopped_at_95']} at t = {summary['time_to_95']}, "
-          f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s, "
-          f"steps past a workspace bound: {summary['steps_past_bound']}")
+    print(summary_line(summary))
     print(f"results in {args.out}/")
     return summary
+
+
+#: The flags that change only the NN-ESC (and their values that leave it as it is).
+NN_ESC_ONLY_FLAGS = {"eq8": ("--eq8", "nested"), "fg_filter": ("--fg-filter", 0.0),
+                     "restart_mode": ("--restart-mode", "initial"), "time_arc": ("--time-arc", 0.0),
+                     "no_class_restart": ("--no-class-restart", False)}
+
+
+def check_nn_esc_only_options(args) -> None:
+    """ValueError naming an NN-ESC-only flag given to a run of another optimizer (it would
+    change nothing). In a protocol batch they apply to its NN-ESC runs, so only one run is checked."""
+    if args.optimizer == "nn_esc":
+        return
+    given = [flag for key, (flag, default) in NN_ESC_ONLY_FLAGS.items() if getattr(args, key) != default]
+    if given:
+        raise ValueError(f"{', '.join(given)} change only the NN-ESC, not --optimizer {args.optimizer}")
+
+
+def summary_line(summary) -> str:
+    """The console line of one run. An object the model has no class for has no p_true and
+    no correct guess: the line says so instead of printing a number."""
+    p_true = summary.get("initial_p_true")
+    known = p_true is not None
+    initial = f"p_true {p_true:.2f}" if known else "not a class of the model"
+    verdict = ("correct" if summary["correct_final"] else "wrong") if known else "the object is not a class"
+    return (f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} "
+            f"({initial}), final guess {summary['final_guess']} ({verdict}), "
+            f"95% reached: {summary['stopped_at_95']} at t = {summary['time_to_95']}, "
+            f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s, "
+            f"steps past a workspace bound: {summary['steps_past_bound']}")
 
 
 def add_protocol_arguments(parser) -> None:
@@ -219,6 +247,10 @@ def protocol_from_args(args) -> int:
     object_set = resolve_object_set(args.objects, base.object_set_path())
     check_object_names(object_set, args.only)
     conditions = check_conditions(args.conditions)
+    check_unique("--angles", args.angles)
+    note = check_lighting_methods(methods, conditions)
+    if note:
+        print(note, file=sys.stderr)
     if args.report_only:
         print(write_report(args.out))
         return 0

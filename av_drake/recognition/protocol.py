@@ -7,6 +7,7 @@ the passive baseline. ``run_protocol`` writes ``results.jsonl`` (one line per ru
 """
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -135,8 +136,28 @@ def model_identity(model_dir) -> str:
         raise ValueError(f"model folder {model_dir}: no readable arrays_sha256 in model.json ({err})") from err
 
 
+#: The methods of the lighting table (dim and side light): NN-ESC and its passive pair.
+LIGHTING_METHODS = ("nn_esc", "passive")
+
+
+def check_lighting_methods(methods, conditions) -> str:
+    """ValueError if ``methods`` x ``conditions`` is no run at all because the lighting
+    conditions run only ``LIGHTING_METHODS``; otherwise a note naming the methods those
+    conditions leave out ("" if none)."""
+    lighting = [c for c in conditions if condition_settings(c)[1] != "nominal"]
+    left_out = [m for m in methods if m not in LIGHTING_METHODS]
+    if lighting and len(lighting) == len(conditions) and len(left_out) == len(methods):
+        raise ValueError(f"--conditions {' '.join(c.replace(' ', '-') for c in lighting)} run only "
+                         f"{' and '.join(LIGHTING_METHODS)} (the lighting table), and --methods "
+                         f"{' '.join(methods)} has neither: no run to do")
+    if lighting and left_out:
+        return (f"note: {', '.join(lighting)} run only {' and '.join(LIGHTING_METHODS)}; "
+                f"{' '.join(left_out)} run in the nominal conditions only")
+    return ""
+
+
 def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
-                  lighting_methods=("nn_esc", "passive"), base_seed=0, duration_sec=30.0,
+                  lighting_methods=LIGHTING_METHODS, base_seed=0, duration_sec=30.0,
                   recognizer="bof", run_options=None, training=None, conditions=CONDITIONS, scene=None) -> list:
     """The run grid: Table I (occlusion x angle x object) per method, plus a lighting table.
 
@@ -269,18 +290,22 @@ def recognizer_comparison(ok, recognizers, cond_order) -> str:
                                       other_header="recognizer", other_label="nn_esc (that recognizer)"))
 
 
-def check_folder_options(results, run_options, training, out_dir, scene=None) -> None:
+def check_folder_options(results, run_options, training, out_dir, scene=None, duration_sec=None) -> None:
     """ValueError if a results line was made with other run or training options or another
     base scene than these.
 
     ``training``: the non-default TrainingOptions as a dict (or None/empty); ``scene``: the
-    jobs' ``scene`` (or None/empty). A line without an option's key was made with its default
-    (results of earlier versions).
+    jobs' ``scene`` (or None/empty); ``duration_sec``: the time budget (None: not checked), so
+    a table never pools runs of two budgets. A line without an option's key was made with its
+    default (results of earlier versions).
     """
     wanted = {**{k: None for k in RUN_OPTIONS}, **non_default_run_options(run_options),
               "training": dict(training) if training else None, "scene": dict(scene) if scene else None}
     for r in results:
         got = {k: r.get(k) for k in wanted}
+        if duration_sec is not None and float(r.get("duration_sec", 30.0)) != float(duration_sec):
+            raise ValueError(f"--out {out_dir} holds runs with a time budget of {r.get('duration_sec', 30.0)} s "
+                             f"(this batch: --duration {duration_sec:g}): give each budget its own folder")
         if got != wanted:
             raise ValueError(f"--out {out_dir} holds runs made with other options ({got}; this batch: {wanted}): "
                              f"give these options their own folder")
@@ -348,7 +373,7 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     path = out / "results.jsonl"
     before = load_results(path)
     mine = [r for r in before if r.get("recognizer", "bof") == recognizer]
-    check_folder_options(mine, run_options, trained, out_dir, scene)
+    check_folder_options(mine, run_options, trained, out_dir, scene, duration_sec)
     check_one_model(mine, jobs, out_dir)
     finished_before = {r["run_id"] for r in before if r.get("error") is None}
     start = time.perf_counter()
@@ -379,6 +404,16 @@ def write_report(out_dir) -> str:
     path = Path(out_dir) / "results.jsonl"
     if not path.is_file():
         raise ValueError(f"--report-only: {path} does not exist")
-    table = protocol_table(latest_finished(load_results(path)))
-    (Path(out_dir) / "table.md").write_text(TABLE_TITLE + "(report of the runs finished so far)\n\n" + table + "\n")
+    lines = latest_finished(load_results(path))
+    budgets = sorted({float(r.get("duration_sec", 30.0)) for r in lines})
+    if len(budgets) > 1:
+        budget = ("WARNING: runs of several time budgets (" + ", ".join(f"{b:g}" for b in budgets)
+                  + " s) are pooled in this table; give each budget its own folder")
+    else:
+        budget = f"time budget {budgets[0]:g} s per run" if budgets else "no finished runs"
+    table = protocol_table(lines)
+    (Path(out_dir) / "table.md").write_text(TABLE_TITLE + f"(report of the runs finished so far; {budget})\n\n"
+                                            + table + "\n")
+    if len(budgets) > 1:
+        print(budget, file=sys.stderr)
     return table

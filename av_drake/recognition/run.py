@@ -1,5 +1,6 @@
 """One active-recognition run: simulate the loop, summarise it, write its run folder."""
 
+import dataclasses as dc
 import time
 
 import numpy as np
@@ -136,7 +137,11 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
         f_g_scale=loop_fg_scale(params, model),  # the factor on f_g (params.fg_scale, "auto" resolved)
         **summary,
     )
-    finish_run_folder(out, lambda out: _write_run_folder(out, loop, simulator, summary, trajectory), recording, html)
+    # The run folder's summary.json also records every setting of the run (the returned summary,
+    # a batch's results line, does not: a batch line carries its job's options already).
+    settings = {"params": dc.asdict(params), "scenario": dc.asdict(scenario)}
+    finish_run_folder(out, lambda out: _write_run_folder(out, loop, simulator, {**summary, "settings": settings},
+                                                         trajectory), recording, html)
     if out is not None and recorder is not None:
         from av_drake.recognition.trace import write_trace_csv
 

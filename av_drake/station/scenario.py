@@ -176,6 +176,8 @@ def validate_scenario(scenario: Scenario) -> None:
             f"scenario field lighting={scenario.lighting!r} is not one of {LIGHTING_PRESETS}"
         )
     _finite("platform_angle_deg", scenario.platform_angle_deg)
+    if isinstance(scenario.seed, bool) or not isinstance(scenario.seed, int) or scenario.seed < 0:
+        raise ValueError(f"scenario field seed must be a non-negative int (--seed), got {scenario.seed!r}")
     _finite("time_step", scenario.time_step, positive=True)
     cam = scenario.camera
     for name in ("width", "height"):
