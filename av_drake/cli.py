@@ -17,14 +17,19 @@ import sys
 
 
 def _check_objects(args) -> int:
-    from av_drake.station.objects import load_object_set, mesh_bounds
+    from av_drake.station.objects import load_object_set, mesh_bounds, object_set_warnings
 
     object_set = load_object_set(args.file)
-    print(f"{args.file}: {len(object_set)} objects")
-    for spec in object_set:
+    rows = []
+    for spec in object_set:  # every mesh is read before anything is printed
         lo, hi = mesh_bounds(spec)
-        size = " x ".join(f"{v:.3f}" for v in (hi - lo))
-        print(f"  {spec.name:<20} {size} m  mass {spec.mass:g} kg  {spec.mesh}")
+        rows.append(f"  {spec.name:<20} {' x '.join(f'{v:.3f}' for v in (hi - lo))} m  mass {spec.mass:g} kg  "
+                    f"{spec.mesh}")
+    warnings = object_set_warnings(object_set)
+    print(f"{args.file}: {len(object_set)} object{'s' if len(object_set) != 1 else ''}")
+    print("\n".join(rows))
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     return 0
 
 

@@ -53,3 +53,38 @@ def test_digest_sees_a_texture_in_a_subfolder(tmp_path):
     assert object_set_digest(path) == before
     (tmp_path / "cube" / "tex" / "skin.png").write_bytes(b"\x89PNG two")
     assert object_set_digest(path) != before
+
+
+def test_warnings_name_twins_unit_slips_and_an_off_centre_origin(tmp_path):
+    from av_drake.paths import builtin_object_set
+    from av_drake.station.objects import object_set_warnings
+
+    assert object_set_warnings(load_object_set(builtin_object_set())) == []
+    path = _set(tmp_path)  # cube and cube_b: one mesh, one scale; 5 cm, bottom corner at the origin
+    (twins,) = [w for w in object_set_warnings(load_object_set(path)) if "same mesh" in w]
+    assert "cube and cube_b" in twins
+    path.write_text("objects:\n  - {name: tiny, mesh: cube/cube.obj, scale: 0.01}\n"
+                    "  - {name: huge, mesh: cube/cube.obj, scale: 20}\n")
+    warnings = object_set_warnings(load_object_set(path))
+    assert any(w.startswith("tiny is 0.001 x") for w in warnings)
+    assert any(w.startswith("huge is 1.000 x") for w in warnings)
+    centred = tmp_path / "cube" / "cube.obj"
+    centred.write_text(OBJ.replace("v 0 0 0\n", "v 0 0 -0.05\n"))
+    path.write_text("objects:\n  - {name: sunk, mesh: cube/cube.obj}\n")
+    (w,) = object_set_warnings(load_object_set(path))
+    assert w.startswith("sunk: the mesh's bottom centre") and "-0.050" in w
+
+
+def test_check_objects_prints_nothing_before_a_bad_mesh(tmp_path, capsys):
+    from av_drake import cli
+
+    path = _set(tmp_path)
+    (tmp_path / "cube" / "cube.obj").write_text("mtllib cube.mtl\n")  # no vertices
+    with pytest.raises(SystemExit):
+        cli.main(["check-objects", str(path)])
+    out = capsys.readouterr()
+    assert "objects" not in out.out and "no 'v' vertex lines" in out.err
+    _set(tmp_path)
+    assert cli.main(["check-objects", str(path)]) == 0
+    out = capsys.readouterr()
+    assert "2 objects" in out.out and "warning: cube and cube_b" in out.err

@@ -10,6 +10,7 @@ import hashlib
 import json
 import os
 import shutil
+import sys
 from pathlib import Path
 
 from av_drake.experiment_common import cache_dir
@@ -140,11 +141,14 @@ def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize
                       options: TrainingOptions = TrainingOptions(), progress=True) -> Path:
     """Return the folder of a trained recognizer for this set, training one if none is cached."""
     from av_drake.recognition.training import ViewSampling, train_recognizer
+    from av_drake.station.objects import load_object_set, object_set_warnings
 
     folder = recognizer_dir(object_set, scenario_camera, radius, size, options)
     if (folder / "COMPLETE").is_file():
         return folder
     print(f"training a recognizer for {object_set} (cached in {folder}) ...", flush=True)
+    for warning in object_set_warnings(load_object_set(object_set)):
+        print(f"warning: {warning}", file=sys.stderr, flush=True)
     tmp = folder.with_name(folder.name + f".tmp{os.getpid()}")
     report = train_recognizer(
         object_set, tmp, n_train=size.n_train, n_calib=size.n_calib, n_test=size.n_test, seed=size.seed,

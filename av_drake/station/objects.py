@@ -302,6 +302,39 @@ def mesh_bounds(spec: ObjectSpec) -> tuple:
     return v.min(axis=0), v.max(axis=0)
 
 
+#: The object sizes the cells are built for (largest extent, m): the recognition viewsphere
+#: is 0.35 m and the grippers open to about 0.1 m.
+PLAUSIBLE_SIZE_M = (0.02, 0.5)
+
+
+def object_set_warnings(object_set: ObjectSet) -> list:
+    """What is legal but probably a mistake in an object set, one sentence each: two objects
+    with the same mesh and scale (no recognizer can tell them apart), a largest extent outside
+    ``PLAUSIBLE_SIZE_M`` (a unit slip in ``scale``), a mesh whose origin is not at its bottom
+    centre (the objects stand on their frame's origin)."""
+    warnings = []
+    seen = {}
+    for spec in object_set:
+        key = (Path(spec.mesh), float(spec.scale))
+        if key in seen:
+            warnings.append(f"{seen[key]} and {spec.name} use the same mesh {spec.mesh} at the same scale: "
+                            "no recognizer can tell them apart")
+        seen.setdefault(key, spec.name)
+        lo, hi = mesh_bounds(spec)
+        size = hi - lo
+        extent = float(size.max())
+        if not PLAUSIBLE_SIZE_M[0] <= extent <= PLAUSIBLE_SIZE_M[1]:
+            warnings.append(f"{spec.name} is {' x '.join(f'{v:.3f}' for v in size)} m, its largest extent outside "
+                            f"the {PLAUSIBLE_SIZE_M[0]:g}-{PLAUSIBLE_SIZE_M[1]:g} m the cells are built for "
+                            f"(scale {spec.scale:g}: metres expected)")
+        tolerance = max(0.005, 0.1 * extent)
+        centre = 0.5 * (lo[:2] + hi[:2])
+        if abs(lo[2]) > tolerance or np.abs(centre).max() > tolerance:
+            warnings.append(f"{spec.name}: the mesh's bottom centre is at ({centre[0]:.3f}, {centre[1]:.3f}, "
+                            f"{lo[2]:.3f}) m, not at its origin: it will stand that far off its support")
+    return warnings
+
+
 def object_body_name(spec: ObjectSpec) -> str:
     """Name of the single body of ``object_sdf(spec)``: ``"<name>_body"``."""
     return f"{spec.name}_body"
