@@ -9,7 +9,8 @@ depth camera -> EFD grasp scorer -> objective -> NN-ESC -> viewsphere -> grasp e
 After one NN-ESC cycle the camera returns to the best view seen, the gripper aligns
 with the synthesised grasp, approaches along the camera axis, closes, lifts 10 cm and
 holds 2 s.  Writes summary.json, trajectory.csv, quality_velocity.png,
-initial/final_silhouette.png and diagram.dot into --out.
+initial/final_silhouette.png (the final one: the decided grasp, of quality final_quality,
+on the depth image it was decided on) and diagram.dot into --out.
 """
 
 import argparse

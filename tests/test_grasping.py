@@ -14,6 +14,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from av_drake import grasping as gr
 from av_drake.grasping import cli as gr_cli
+from av_drake.grasping import run as gr_run
 from av_drake.station import Scenario
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "grasp_diagram.py"
@@ -117,11 +118,20 @@ def test_box_grasp_from_good_view_succeeds():
     assert summary["hold_slip"] < 0.02
 
 
-def test_example_writes_consistent_run_folder(tmp_path):
+def test_example_writes_consistent_run_folder(tmp_path, monkeypatch):
     spec = importlib.util.spec_from_file_location("grasp_diagram", EXAMPLE)
     example = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(example)
     out = tmp_path / "run"
+    drawn, draw = {}, gr_run.write_silhouette_figure
+
+    def record(path, depth, camera_info, X_WC, scorer_params, **kw):
+        grasp = draw(path, depth, camera_info, X_WC, scorer_params, **kw)
+        rescored = gr_run.score_depth_image(depth, camera_info, X_WC, scorer_params)
+        drawn[Path(path).name] = (grasp, rescored)
+        return grasp
+
+    monkeypatch.setattr(gr_run, "write_silhouette_figure", record)
     assert example.main(["--out", str(out), "--object", "box", "--budget", "1.0", "--seed", "3"]) == 0
     for name in ("summary.json", "trajectory.csv", "quality_velocity.png", "initial_silhouette.png",
                  "final_silhouette.png", "diagram.dot"):
@@ -144,6 +154,14 @@ def test_example_writes_consistent_run_folder(tmp_path):
     points = np.asarray(summary["grasp_points"])
     assert points.shape == (2, 2) and np.all((points >= 0) & (points < [320, 240]))
     assert "grasp_executor" in (out / "diagram.dot").read_text()
+    # The silhouettes show the summary's grasps: the final one the decided grasp, on the image
+    # it was decided on (rescoring that image finds it again), the initial one t = 0's.
+    final, rescored = drawn["final_silhouette.png"]
+    assert final.quality == summary["final_quality"] and rescored.quality == summary["final_quality"]
+    np.testing.assert_allclose(final.points, summary["grasp_points"])
+    initial, _ = drawn["initial_silhouette.png"]
+    assert initial.quality == summary["initial_quality"]
+    np.testing.assert_allclose(initial.points, summary["initial_grasp_points"])
 
 
 # --- protocol --------------------------------------------------------------------------

@@ -55,13 +55,35 @@ def run_from_args(args) -> dict:
     make_out_dir(args.out)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_grasping(scenario, params, out_dir=args.out, meshcat=meshcat, html=args.html)
-    print(f"{summary['object']}: {'grasped' if summary['success'] else 'not grasped'} "
-          f"(lift {summary['object_lift']:.3f} m, final phase {summary['final_phase']}); "
-          f"grasp quality {summary['initial_quality']:.3f} -> {summary['final_quality']:.3f} after "
-          f"{summary['cycles']} NN-ESC cycle(s) at t = {summary['decision_time']:.1f} s; "
-          f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s")
+    print(run_summary_line(summary))
     print(f"results in {args.out}/")
     return summary
+
+
+def run_summary_line(summary: dict) -> str:
+    """The one-line account of a run that ``av-drake grasp`` prints.
+
+    A run without a decision (``decision_time`` None, or the executor's -1 of older summaries)
+    says so in words; a dropped object and a diverged contact solve are named, with their time.
+    """
+    cycles = summary.get("cycles", 0)
+    cycles_text = f"{cycles} NN-ESC cycle(s)" if summary.get("optimizer", "nn_esc") == "nn_esc" else \
+        f"{cycles} cycle(s) of {summary.get('optimizer')}"
+    decision = summary.get("decision_time")
+    if decision is not None and decision >= 0:
+        search = (f"grasp quality {summary['initial_quality']:.3f} -> {summary['final_quality']:.3f}, "
+                  f"decided at t = {decision:.2f} s after {cycles_text}")
+    else:
+        search = (f"initial grasp quality {summary['initial_quality']:.3f}; no grasp decided "
+                  f"(after {cycles_text})")
+    parts = [f"{summary['object']}: {'grasped' if summary['success'] else 'not grasped'} "
+             f"(lift {summary['object_lift']:.3f} m, final phase {summary['final_phase']})", search]
+    if summary.get("dropped_time") is not None:
+        parts.append(f"object dropped at t = {summary['dropped_time']:.2f} s (run stopped)")
+    if summary.get("physics_error"):
+        parts.append(f"stopped by the contact solver: {summary['physics_error']}")
+    parts.append(f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s")
+    return "; ".join(parts)
 
 
 def _params_from_args(optimizer, initial_pose, budget) -> GraspingParams:

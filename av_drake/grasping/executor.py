@@ -148,6 +148,12 @@ class ExecutorState:
     best_quality: float = -math.inf
     X_best: np.ndarray = dc.field(default_factory=lambda: np.eye(4))
     retries: int = 0
+    # What the decision saw: its depth image (h, w) and camera pose (4x4), None before it.
+    # The run folder's final silhouette is drawn from these, so it shows the decided grasp
+    # itself (re-rendering the view later would not: the object has settled since, and a
+    # single silhouette pixel can change the grasp and its quality).
+    decision_depth: np.ndarray | None = None
+    decision_X_WC: np.ndarray | None = None
 
 
 def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, X_WC: RigidTransform,
@@ -364,6 +370,9 @@ class GraspExecutor(LeafSystem):
                 contacts = grasp_in_world(grasp, depth, self._info, X_WC)
             except ValueError:
                 contacts = None
-        return plan_grasp(x, t, grasp=grasp, contacts=contacts, X_WC=X_WC, q=self._q.Eval(context),
-                          cycles=float(self._cycles.Eval(context)[0]), params=self._p, X_CG=self._X_CG,
-                          support_z=self._support_z, tip_offset=self._tip_offset)
+        decided = plan_grasp(x, t, grasp=grasp, contacts=contacts, X_WC=X_WC, q=self._q.Eval(context),
+                             cycles=float(self._cycles.Eval(context)[0]), params=self._p, X_CG=self._X_CG,
+                             support_z=self._support_z, tip_offset=self._tip_offset)
+        depth = depth.reshape(depth.shape[:2])
+        depth.flags.writeable = False  # shared by the states that follow (replaced, never mutated)
+        return dc.replace(decided, decision_depth=depth, decision_X_WC=X_WC.GetAsMatrix4())

@@ -1,10 +1,12 @@
 """One active-grasping run: simulate the loop, check the grasp, write its run folder."""
 
+import dataclasses as dc
 import math
 import time
 from pathlib import Path
 
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
@@ -15,7 +17,7 @@ from av_drake.grasping.executor import DONE, FAILED, HOLD, PHASE_NAMES, Executor
 from av_drake.grasping.loop import (
     TRAJECTORY_COLUMNS, GraspingLoop, build_grasping_loop, compress_quality, grasp_success)
 from av_drake.grasping.params import GraspingParams
-from av_drake.perception.efd_grasp import Grasp
+from av_drake.perception.efd_grasp import Grasp, GraspStatus
 from av_drake.perception.efd_grasp_system import EfdGraspScorerParams, score_depth_image
 from av_drake.station import Scenario
 
@@ -108,7 +110,8 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
         grasp_width_m=decision.get("width_m"),
         grasp_contacts_W=decision.get("contacts_W"),
         alignment_angle=decision.get("alignment_angle"),
-        decision_time=float(x.decision_time),
+        # None when no grasp was decided (the object fell, the run was cut first).
+        decision_time=float(x.decision_time) if x.decision_time >= 0 else None,
         search_retries=int(x.retries),
         cycles=int(cycles if x.decision_time < 0 else x.decision_cycles),
         **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
@@ -179,31 +182,55 @@ def _write_run_folder(out, loop, summary, trajectory, x: ExecutorState):
     write_trajectory_csv(out, TRAJECTORY_COLUMNS, trajectory, labels={"phase": PHASE_NAMES})
     if len(trajectory):
         plot_grasping_run(out, trajectory, summary)
+    for name, view in silhouette_views(loop, x).items():
+        write_silhouette_figure(out / f"{name}_silhouette.png", view["depth"], loop.station.camera_info,
+                                view["X_WC"], loop.scorer_params, title=view["title"], grasp=view["grasp"])
+
+
+def silhouette_views(loop, x: ExecutorState) -> dict:
+    """What ``initial_silhouette.png`` and ``final_silhouette.png`` draw: depth, X_WC, grasp, title.
+
+    ``initial``: the view at t = 0 (the simulation starts from the station's default context at
+    ``q0``, so re-rendering it gives the image ``initial_quality`` was scored on), rescored.
+    ``final`` (only when a grasp was decided): the depth image and camera pose the executor
+    decided on, with the decided grasp itself (``summary["final_quality"]``).  It is not
+    re-rendered from ``decision_q``: a fresh context has the object at its initial pose, not
+    where it had settled by the decision, and a single silhouette pixel can move the grasp.
+    """
     station = loop.station
-    views = [("initial", loop.q0)]
-    if x.decision_q:
-        views.append(("final", np.asarray(x.decision_q)))
-    for name, q in views:
-        ctx = station.CreateDefaultContext()
-        station.set_joint_positions(ctx, q)
-        depth = np.array(station.GetOutputPort("camera.depth_image").Eval(ctx).data, copy=True)
-        X_WC = station.GetOutputPort("camera.body_pose_in_world").Eval(ctx)
-        write_silhouette_figure(out / f"{name}_silhouette.png", depth, station.camera_info, X_WC,
-                                loop.scorer_params, title=f"{name} view")
+    ctx = station.CreateDefaultContext()
+    station.set_joint_positions(ctx, loop.q0)
+    views = dict(initial=dict(
+        depth=np.array(station.GetOutputPort("camera.depth_image").Eval(ctx).data, copy=True),
+        X_WC=station.GetOutputPort("camera.body_pose_in_world").Eval(ctx), grasp=None,
+        title="initial view (t = 0 s)"))
+    if x.decision_depth is not None and x.decision_X_WC is not None:
+        grasp = _grasp_from_dict(x.grasp, loop.scorer_params.grasp.invalid_quality)
+        views["final"] = dict(depth=x.decision_depth, X_WC=RigidTransform(x.decision_X_WC), grasp=grasp,
+                              title=f"final view (grasp decided at t = {x.decision_time:.2f} s)")
+    return views
+
+
+def _grasp_from_dict(d: dict, invalid_quality: float) -> Grasp:
+    """The decided grasp (``ExecutorState.grasp``, a Grasp's dict plus the executor's keys)."""
+    names = {f.name for f in dc.fields(Grasp)}
+    return Grasp(**dict(dict(quality=invalid_quality), **{k: v for k, v in d.items() if k in names}))
 
 
 def write_silhouette_figure(path, depth, camera_info, X_WC, scorer_params: EfdGraspScorerParams, *,
-                            title="") -> Grasp:
+                            title="", grasp: Grasp | None = None) -> Grasp:
     """Draw the depth silhouette, its EFD contour and the grasp points (like the paper's Fig. 14).
 
-    Returns the grasp found on this view.
+    ``grasp``: the grasp to draw (and whose quality the title gives); None: the grasp
+    :func:`score_depth_image` finds on this view.  Returns the grasp drawn.
     """
     from av_drake.perception import efd
     from av_drake.perception.silhouette import depth_silhouette, outer_contour
 
     d = np.asarray(depth, np.float32).reshape(np.shape(depth)[:2])
     mask = depth_silhouette(d, camera_info, X_WC, scorer_params.silhouette)
-    grasp = score_depth_image(d, camera_info, X_WC, scorer_params)
+    if grasp is None:
+        grasp = score_depth_image(d, camera_info, X_WC, scorer_params)
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(4.8, 3.8))
     ax.imshow(mask, cmap="gray", vmin=0, vmax=1.6)
@@ -215,8 +242,8 @@ def write_silhouette_figure(path, depth, camera_info, X_WC, scorer_params: EfdGr
             ax.plot(curve[:, 0], curve[:, 1], "c-", lw=1.2, label=f"EFD contour (order {scorer_params.grasp.order})")
     if grasp.valid:
         ax.plot(grasp.points[:, 0], grasp.points[:, 1], "r-o", ms=6, lw=1.5, label="grasp points")
-    ax.set_title(f"{title}: quality {grasp.quality:.3g}" + ("" if grasp.valid else f" ({grasp.status})"),
-                 fontsize=9)
+    ok = grasp.valid and grasp.status == GraspStatus.OK
+    ax.set_title(f"{title}: quality {grasp.quality:.3g}" + ("" if ok else f" ({grasp.status})"), fontsize=9)
     ax.set_axis_off()
     ax.legend(loc="lower right", fontsize=7)
     fig.tight_layout()
