@@ -189,7 +189,7 @@ def test_protocol_jobs_and_results_carry_the_recognizer(names, gabor_dir, bof_di
     from av_drake.batch.runner import load_results, run_batch
 
     jobs = rec.protocol_jobs(builtin_object_set(), gabor_dir, objects=names[:1], methods=("passive",),
-                             angles=(0,), recognizer="gabor")
+                             angles=(0,), recognizer="gabor", duration_sec=2.0)  # the folder's one time budget
     assert jobs and all(j["recognizer"] == "gabor" and j["model_dir"] == str(gabor_dir) for j in jobs)
     bof_jobs = rec.protocol_jobs(builtin_object_set(), bof_dir, objects=names[:1], methods=("passive",), angles=(0,))
     assert all("recognizer" not in j for j in bof_jobs)  # a bof job's dict (its run id) is unchanged

@@ -72,7 +72,10 @@ def test_smoke_run_writes_consistent_run_folder(object_set, model, tmp_path):
                  "first_image.png", "last_image.png", "diagram.dot"):
         assert (tmp_path / name).is_file(), name
     on_disk = json.loads((tmp_path / "summary.json").read_text())
+    settings = on_disk.pop("settings")  # the folder's summary also records every setting of the run
     assert on_disk == json.loads(json.dumps(summary))
+    assert settings["params"]["duration_sec"] == 1.5 and settings["params"]["nn_esc"]["delta1"] == 0.08
+    assert settings["scenario"]["object"] == "rice_box" and settings["scenario"]["seed"] == 3
     for key in ("object", "platform_angle_deg", "occlusion", "lighting", "optimizer", "seed",
                 "initial_p_true", "initial_success", "success", "time_to_95", "final_guess",
                 "correct_final", "viewsphere_center", "viewsphere_radius", "steps_past_bound"):

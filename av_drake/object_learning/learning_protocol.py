@@ -52,9 +52,8 @@ INVALID_DISPARITY_RATE = 0.3
 #: model, which takes the background's smoothing): ``blur_sigma`` 1 px (the library default,
 #: 2 px, is for noisy cameras; the station's renders have no noise) and ``value_std`` 0.05
 #: (the brightness option, not in eq. 9; None: hue and saturation only).  The whole protocol
-#: with them (docs/object_learning_studies.md, commit 4599516): mean IoU 0.852 / 0.869 / 0.863
-#: on the built-in, distinct and unseen sets, against 0.828 / 0.845 / 0.841 with 2 px and no
-#: brightness (other library versions).
+#: with them (docs/object_learning_studies.md, 4599516): IoU 0.852 / 0.869 / 0.863 on the built-in,
+#: distinct, unseen sets, against 0.828 / 0.845 / 0.841 with 2 px, no brightness (other libraries).
 BLUR_SIGMA = 1.0
 VALUE_STD = 0.05
 SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}

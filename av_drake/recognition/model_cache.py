@@ -129,7 +129,7 @@ def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = Tra
     ``options`` enter the key only where they differ from ``LEGACY_OPTIONS``, so the legacy
     recognizer keeps the folder (and the trained model) of earlier versions.
     """
-    from av_drake.recognition.training import object_set_digest
+    from av_drake.station.objects import object_set_digest
 
     key = json.dumps(dict(set=object_set_digest(object_set), w=scenario_camera.width, h=scenario_camera.height,
                           fov=scenario_camera.fov_y_deg, r=radius, el=TRAINING_ELEVATIONS_DEG,

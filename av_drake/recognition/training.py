@@ -18,9 +18,7 @@ Command line: ``av-drake train-recognizer --objects FILE --out DIR [--seed S ...
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
-import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +29,7 @@ import numpy as np
 from av_drake.perception.augment import AUGMENTATIONS, augmentation_rng, check_augment
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams, SiftDescriber
 from av_drake.recognition.plots import plot_recognizability
-from av_drake.station.objects import load_object_set, mesh_files
+from av_drake.station.objects import load_object_set, object_set_digest  # noqa: F401  (re-exported)
 
 _SPLITS = ("train", "calib", "test")
 REPORT_FILE = "training_report.json"
@@ -136,34 +134,6 @@ class _View:
     label: int
     descriptors: np.ndarray
     lighting: str = "nominal"
-
-
-def object_set_digest(object_set_path) -> str:
-    """SHA-256 over the object-set YAML and every file beside each of its meshes.
-
-    Changes whenever the set's listing, a mesh, a material or a texture changes, so a
-    model can tell which object set (version) it was trained on.
-    """
-    path = Path(object_set_path)
-    digest = hashlib.sha256(path.read_bytes())
-    specs = list(load_object_set(path))
-    folders = sorted({spec.mesh.parent for spec in specs})
-    for folder in folders:
-        for f in sorted(p for p in folder.iterdir() if p.is_file()):
-            digest.update(f.name.encode())
-            digest.update(f.read_bytes())
-    # Materials and textures a mesh names outside its own folder (e.g. tex/mug.png): their
-    # path relative to the mesh's folder and their bytes. A set of flat mesh folders has
-    # none, so its digest (and cached recognizer) is that of earlier versions.
-    extra = {}
-    for spec in specs:
-        for f in mesh_files(spec.mesh):
-            if f.parent not in folders:
-                extra.setdefault(f, os.path.relpath(f, spec.mesh.parent).replace(os.sep, "/"))
-    for f, name in sorted(extra.items()):
-        digest.update(name.encode())
-        digest.update(f.read_bytes())
-    return digest.hexdigest()
 
 
 def _sample_viewpoints(rng: np.random.Generator, n: int, sampling: ViewSampling):

@@ -24,7 +24,9 @@ Each object becomes one SDF model named ``spec.name`` holding a single body name
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 import re
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -38,8 +40,11 @@ __all__ = [
     "ObjectSet",
     "load_object_set",
     "mesh_bounds",
+    "mesh_files",
     "object_body_name",
     "object_sdf",
+    "object_set_digest",
+    "object_set_warnings",
 ]
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
@@ -268,6 +273,34 @@ def mesh_files(mesh) -> list:
                 if len(words) >= 2 and words[0].lower().startswith(_MTL_MAPS):
                     add(mtl.parent, words[-1], f"material {mtl.name}: {words[0]}")
     return files
+
+
+def object_set_digest(object_set_path) -> str:
+    """SHA-256 over the object-set YAML and every file beside each of its meshes.
+
+    Changes whenever the set's listing, a mesh, a material or a texture changes, so a
+    model can tell which object set (version) it was trained on.
+    """
+    path = Path(object_set_path)
+    digest = hashlib.sha256(path.read_bytes())
+    specs = list(load_object_set(path))
+    folders = sorted({spec.mesh.parent for spec in specs})
+    for folder in folders:
+        for f in sorted(p for p in folder.iterdir() if p.is_file()):
+            digest.update(f.name.encode())
+            digest.update(f.read_bytes())
+    # Materials and textures a mesh names outside its own folder (e.g. tex/mug.png): their
+    # path relative to the mesh's folder and their bytes. A set of flat mesh folders has
+    # none, so its digest (and cached recognizer) is that of earlier versions.
+    extra = {}
+    for spec in specs:
+        for f in mesh_files(spec.mesh):
+            if f.parent not in folders:
+                extra.setdefault(f, os.path.relpath(f, spec.mesh.parent).replace(os.sep, "/"))
+    for f, name in sorted(extra.items()):
+        digest.update(name.encode())
+        digest.update(f.read_bytes())
+    return digest.hexdigest()
 
 
 def _obj_vertices(mesh: Path) -> np.ndarray:
