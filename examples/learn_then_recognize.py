@@ -27,7 +27,8 @@ example ends in minutes; raise ``--train-views``, ``--test-views``, ``--scan-sec
 
     learning/          the learning protocol's folder (results.jsonl, table.md, classifier_em/, ...)
     recognition/NAME/  one recognition run folder per object (summary.json, trajectory.csv, plots)
-    summary.json, summary.md   per object: learned snapshots, learning accuracy, accuracy on
+    summary.json, summary.md   per object: learned snapshots (of its training scans' views,
+                               all training lights), learning accuracy, accuracy on
                                rendered UR5 views, initial, final and highest correct-class
                                probability, reached 95%, final guess
 
@@ -50,7 +51,7 @@ import numpy as np
 
 from av_drake.experiment_common import (
     check_object_names, make_out_dir, positive_float, positive_int, resolve_object_set)
-from av_drake.object_learning.learning_protocol import run_learning_protocol
+from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, run_learning_protocol
 from av_drake.paths import builtin_object_set
 from av_drake.recognition.protocol import recognition_params
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
@@ -150,14 +151,30 @@ def _p_true_column(run_dir: Path) -> np.ndarray:
     return np.array([float(r["p_true"]) for r in rows if r["p_true"] not in ("", "nan")], float)
 
 
-def _train_lines(learning_dir: Path) -> dict:
+def train_counts(learning_dir: Path, train_lighting=TRAIN_LIGHTING) -> dict:
+    """Per object ``{"snapshots", "views"}`` summed over its training scans (one per light of
+    ``train_lighting``) from the learning's ``results.jsonl``.
+
+    ``views`` is a scan's snapshots taken (what the learning table's ``train [N]`` counts, N per
+    object over all its training lights); ``snapshots`` (the lines' ``em_views``) those where the
+    EM segmenter found the object, the snapshots the classifier learned from.  A later line of
+    the same object and light supersedes an earlier one (a rescan appends a new line).
+    """
     lines = [json.loads(x) for x in (learning_dir / "results.jsonl").read_text().splitlines() if x.strip()]
-    return {ln["object"]: ln for ln in lines if ln.get("split") == "train" and not ln.get("error")}
+    lights = set(train_lighting)
+    scans = {(ln["object"], ln.get("lighting", "nominal")): ln for ln in lines
+             if ln.get("split") == "train" and not ln.get("error") and ln.get("lighting", "nominal") in lights}
+    counts = {}
+    for (name, _), ln in scans.items():
+        c = counts.setdefault(name, {"snapshots": 0, "views": 0})
+        c["snapshots"] += int(ln["em_views"])
+        c["views"] += int(ln["views"])
+    return counts
 
 
 def object_rows(names, learning: dict, learning_dir: Path, runs: dict, recognition_dir: Path) -> list:
     """One summary row per object from the learning results and its recognition run."""
-    train = _train_lines(learning_dir)
+    train = train_counts(learning_dir, learning.get("train_lighting", TRAIN_LIGHTING))
     per_object = learning.get("per_object_rate", {})
     rows = []
     for name in names:
@@ -165,7 +182,8 @@ def object_rows(names, learning: dict, learning_dir: Path, runs: dict, recogniti
         p = _p_true_column(recognition_dir / name)
         rows.append({
             "object": name,
-            "learned_snapshots": int(train[name]["em_views"]) if name in train else None,
+            "learned_snapshots": train[name]["snapshots"] if name in train else None,
+            "train_views": train[name]["views"] if name in train else None,
             "learning_accuracy": per_object.get(name, {}).get("em"),
             "platform_angle_deg": run["platform_angle_deg"],
             "initial_p_true": run["initial_p_true"],
@@ -207,7 +225,10 @@ def format_summary(summary: dict) -> str:
              "| p_true final | p_true max | reached 95% | final guess |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in summary["objects"]:
-        lines.append(f"| {r['object']} | {_fmt(r['learned_snapshots'], '{}')} | "
+        learned = _fmt(r["learned_snapshots"], "{}")
+        if r.get("train_views") is not None:
+            learned += f" of {r['train_views']}"
+        lines.append(f"| {r['object']} | {learned} | "
                      f"{_fmt(r['learning_accuracy'], '{:.2f}')} | {_fmt(r.get('transfer_accuracy'), '{:.2f}')} | "
                      f"{r['platform_angle_deg']:.0f} | "
                      f"{_fmt(r['initial_p_true'])} | {_fmt(r['final_p_true'])} | {_fmt(r['max_p_true'])} | "

@@ -1,13 +1,16 @@
 """Build the station, sweep the wrist camera over part of the viewsphere, save what it sees.
 
     python examples/station_demo.py --out runs/station_demo [--meshcat] [--html FILE]
-        [--scenario FILE] [--duration 6]
+        [--scenario FILE] [--objects FILE] [--object NAME] [--duration 6]
+
+``--objects`` and ``--object`` override the scenario's ``object_set`` and ``object``.
 
 Writes camera images at a few instants, ``diagram.dot`` (+ ``diagram.svg`` when
 graphviz's ``dot`` exists) and, with ``--html``, a standalone Meshcat recording.
 """
 
 import argparse
+import dataclasses as dc
 import sys
 from pathlib import Path
 
@@ -17,7 +20,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from av_drake.diagram_io import MeshcatRecording, start_meshcat, write_graphviz
-from av_drake.station import MakeStation, Scenario, load_scenario
+from av_drake.experiment_common import add_objects_argument, positive_float, resolve_object_set
+from av_drake.station import MakeStation, Scenario, load_scenario, validate_scenario
 from av_drake.station.sweep import JointSweep
 
 
@@ -57,19 +61,36 @@ def run(*, scenario: Scenario, out: Path, duration=6.0, meshcat=None, html=None,
     return {"images": image_paths, **files}
 
 
-def main(argv=None) -> int:
+def demo_scenario(args) -> Scenario:
+    """The ``--scenario`` file's Scenario (else the defaults) with ``--objects`` and ``--object``
+    applied, validated; ValueError naming a missing file or an unknown object."""
+    scenario = load_scenario(args.scenario) if args.scenario else Scenario()
+    if args.objects is not None:
+        scenario = dc.replace(scenario, object_set=str(resolve_object_set(args.objects, None)))
+    if args.object is not None:
+        scenario = dc.replace(scenario, object=args.object)
+    validate_scenario(scenario)
+    return scenario
+
+
+def make_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", type=Path, help="scenario YAML (default: built-in defaults)")
+    add_objects_argument(parser, "the scenario's object_set, else the built-in set")
+    parser.add_argument("--object", default=None,
+                        help="object name in the set (default: the scenario's object, else the set's first)")
     parser.add_argument("--out", type=Path, default=Path("runs/station_demo"))
-    parser.add_argument("--duration", type=float, default=6.0, help="simulated seconds")
+    parser.add_argument("--duration", type=positive_float, default=6.0, help="simulated seconds")
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, help="save a standalone Meshcat recording here")
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = make_parser()
     args = parser.parse_args(argv)
     try:
-        scenario = load_scenario(args.scenario) if args.scenario else Scenario()
-        from av_drake.station.scenario import validate_scenario
-
-        validate_scenario(scenario)
+        scenario = demo_scenario(args)
     except ValueError as e:
         parser.error(str(e))
     meshcat = start_meshcat() if (args.meshcat or args.html) else None

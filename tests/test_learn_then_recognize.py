@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, load_split
 from av_drake.paths import builtin_object_set
 from av_drake.recognition.loop import TRAJECTORY_COLUMNS, RecognitionParams, build_recognition_loop
 from av_drake.recognition.recognizers import load_recognizer_model
@@ -57,15 +58,22 @@ def test_both_run_folders_and_the_summary_are_written(result, names):
     for f in ("results.jsonl", "table.md", "results.json", "classifier_em/model.json"):
         assert (out / "learning" / f).is_file(), f
     assert [r["object"] for r in summary["objects"]] == names
+    learning = json.loads((out / "learning" / "results.json").read_text())
     for row in summary["objects"]:
         assert ROW_KEYS <= set(row), ROW_KEYS - set(row)
         run_dir = out / "recognition" / row["object"]
         for f in ("summary.json", "trajectory.csv", "probability.png", "diagram.dot"):
             assert (run_dir / f).is_file(), (row["object"], f)
         assert row["learned_snapshots"] > 0 and 0.0 <= row["learning_accuracy"] <= 1.0
+        # over every training light's scan: the views the learning table counts, and of them
+        # the EM-segmented snapshots the classifier was trained on
+        assert row["train_views"] == 24 * len(TRAIN_LIGHTING) == learning["views"]["train"][row["object"]]
+        train = load_split(out / "learning", row["object"], "train", TRAIN_LIGHTING)
+        assert row["learned_snapshots"] == int(train["em_valid"].sum()) <= row["train_views"]
         assert 0.0 <= row["initial_p_true"] <= 1.0 and 0.0 <= row["final_p_true"] <= 1.0
         assert row["max_p_true"] >= max(row["initial_p_true"], row["final_p_true"]) - 1e-9
-        assert row["object"] in (out / "summary.md").read_text()
+        assert (f"| {row['object']} | {row['learned_snapshots']} of {row['train_views']} |"
+                in (out / "summary.md").read_text())
     em = summary["learning"]["em"]
     assert em["correct"] + em["errors"] > 0 and em["rate"] is not None
     transfer = summary["transfer"]
@@ -144,6 +152,24 @@ def test_the_learned_classifier_drives_nn_esc_up_from_a_poor_view(result, names)
     # depends on the landscape the classifier makes, hence the protocol's whole 30 s budget.
     late = f_g[len(f_g) // 2:].mean()
     assert f_g.max() > f_g[0] + base.nn_esc.delta1 and late > f_g[0], (name, angle, f_g[0], f_g.max(), late)
+
+
+def test_learned_snapshots_sum_over_every_training_scan(example, tmp_path):
+    # Two training scans per object (lights nominal and low), a test scan, a failed line and a
+    # superseded rescan: the counts are the sums over the object's current training scans.
+    def line(name, split, lighting, views, em_views, **extra):
+        return dict(run_id=f"{name}_{split}_{lighting}_{len(extra)}", object=name, split=split, lighting=lighting,
+                    views=views, em_views=em_views, error=None, **extra)
+
+    lines = [line("a", "train", "nominal", 8, 2, old=1),  # superseded by the rescan below
+             line("a", "train", "nominal", 8, 7), line("a", "train", "low", 8, 6), line("a", "test", "overhead", 8, 5),
+             line("b", "train", "nominal", 8, 8), line("b", "train", "low", 8, 0),
+             line("b", "train", "grazing", 8, 8),  # not a training light of this run
+             dict(line("c", "train", "nominal", 8, 8), error="boom")]
+    (tmp_path / "results.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    counts = example.train_counts(tmp_path, ("nominal", "low"))
+    assert counts == {"a": {"snapshots": 13, "views": 16}, "b": {"snapshots": 8, "views": 16}}
+    assert example.train_counts(tmp_path, ("nominal",))["a"] == {"snapshots": 7, "views": 8}
 
 
 @pytest.mark.parametrize("argv, message", [

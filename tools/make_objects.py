@@ -940,9 +940,11 @@ def main(argv=None) -> int:
                         help="textured recognition library (default), plain grasping objects, or a library "
                              "whose objects differ from every side (no shared panels; random shapes from --seed)")
     parser.add_argument("--count", type=int, default=12, help="objects of the distinct set (default 12)")
-    parser.add_argument("--seed", type=int, default=0, help="library seed (default 0; textured set only)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="library seed (default 0): textured set: the hues, artwork and shared panels; "
+                             "distinct set: the names, sizes, hues and artwork; the grasp set ignores it")
     parser.add_argument("--out", type=Path, default=None,
-                        help="output folder (default models/objects or models/grasp_objects)")
+                        help="output folder (default models/objects, models/grasp_objects or models/distinct_objects)")
     parser.add_argument("--only", nargs="*", default=None, help="generate only these catalogue names")
     args = parser.parse_args(argv)
     if args.set == "distinct":

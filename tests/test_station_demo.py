@@ -1,0 +1,56 @@
+"""examples/station_demo.py: --objects FILE and --object NAME override the scenario's object set and object."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DISTINCT = ROOT / "models" / "distinct_objects" / "objects.yaml"
+
+
+@pytest.fixture(scope="module")
+def demo():
+    spec = importlib.util.spec_from_file_location("station_demo", ROOT / "examples" / "station_demo.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _names(path):
+    from av_drake.station import load_object_set
+
+    return [s.name for s in load_object_set(path)]
+
+
+def test_objects_and_object_override_the_scenario(demo, tmp_path):
+    names = _names(DISTINCT)
+    scenario_file = tmp_path / "scenario.yaml"
+    scenario_file.write_text("object: tea_box\nplatform_angle_deg: 30\n")  # of the built-in set
+    parse = demo.make_parser().parse_args
+    s = demo.demo_scenario(parse(["--objects", str(DISTINCT)]))
+    assert Path(s.object_set) == DISTINCT.resolve() and s.object == ""  # the set's first
+    s = demo.demo_scenario(parse(["--scenario", str(scenario_file), "--objects", str(DISTINCT),
+                                  "--object", names[1]]))
+    assert (Path(s.object_set), s.object, s.platform_angle_deg) == (DISTINCT.resolve(), names[1], 30.0)
+    assert demo.demo_scenario(parse(["--scenario", str(scenario_file)])).object == "tea_box"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--objects", "/nonexistent/set.yaml"], "--objects /nonexistent/set.yaml: no such object-set file"),
+    (["--objects", str(DISTINCT), "--object", "no_such_object"], "no_such_object"),
+    (["--duration", "0"], "--duration"),
+])
+def test_bad_options_are_named_before_anything_runs(demo, tmp_path, capsys, argv, message):
+    with pytest.raises(SystemExit) as e:
+        demo.main(argv + ["--out", str(tmp_path / "out")])
+    assert e.value.code == 2 and message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_short_sweep_shows_an_object_of_the_given_set(demo, tmp_path, capsys):
+    names = _names(DISTINCT)
+    assert demo.main(["--objects", str(DISTINCT), "--object", names[2], "--duration", "0.5",
+                      "--out", str(tmp_path / "out")]) == 0
+    assert f"object {names[2]!r}" in capsys.readouterr().out
+    assert len(list((tmp_path / "out").glob("camera_*.png"))) == 4 and (tmp_path / "out" / "diagram.dot").is_file()
