@@ -145,6 +145,7 @@ def test_cli_trains_on_a_user_object_set_and_prints_accuracy(tmp_path, capsys):
     "kwargs, message",
     [
         ({"objects": ["no_such_object", "other"]}, "unknown object 'no_such_object'"),
+        ({"objects": ["no_such_object"]}, "unknown object 'no_such_object'"),  # named before the count
         ({"objects": []}, "at least 2 objects"),
         ({"n_train": 0}, "n_train"),
         ({"plot_azimuths": -1}, "plot grid"),

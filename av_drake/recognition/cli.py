@@ -34,7 +34,9 @@ def add_run_arguments(parser) -> None:
                         help="platform rotation (deg; default: the scenario's, else 0)")
     parser.add_argument("--occlusion", action="store_true",
                         help="put the occluder in front of the object (default: the scenario's occluder.enabled)")
-    parser.add_argument("--lighting", default=None, help="nominal, dim or side (default: the scenario's, else nominal)")
+    parser.add_argument("--lighting", default=None,
+                        help="a lighting preset: nominal, dim, side (the protocol's), low, grazing, overhead "
+                             "(default: the scenario's, else nominal)")
     parser.add_argument("--optimizer", default="nn_esc", help=f"one of {', '.join(OPTIMIZERS)}")
     parser.add_argument("--seed", type=int, default=None,
                         help="seeds the initial velocity direction (default: the scenario's, else 0)")
@@ -103,7 +105,8 @@ def add_option_arguments(parser) -> None:
     d = TrainingOptions()
     parser.add_argument("--train-lighting", nargs="+", default=list(d.lighting), metavar="PRESET",
                         help="lighting presets of the cached bof recognizer's training views "
-                             f"(default {' '.join(d.lighting)}; never the test lights dim, side)")
+                             f"(default {' '.join(d.lighting)}, which leaves out the protocol's test lights dim "
+                             "and side; training on a test light makes that row no longer a test of unseen light)")
     parser.add_argument("--normalize", default=d.normalize,
                         help="illumination normalisation before SIFT of the cached bof recognizer: none "
                              f"stretch, clahe, stretch_clahe (default {d.normalize})")

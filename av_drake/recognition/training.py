@@ -225,10 +225,10 @@ def training_views(object_set_path, names, sampling: ViewSampling, seed: int, co
 def check_training_objects(object_set, objects) -> list:
     """The object names to train on (default: all, in file order); ValueError if bad."""
     names = list(objects) if objects is not None else list(object_set.names)
+    for name in names:
+        object_set.get(name)  # ValueError naming the unknown object (before counting them)
     if len(names) < 2:
         raise ValueError(f"need at least 2 objects to train a recognizer, got {names!r}")
-    for name in names:
-        object_set.get(name)  # ValueError naming the unknown object
     if len(set(names)) != len(names):
         raise ValueError(f"objects must be distinct, got {names!r}")
     return names
