@@ -97,6 +97,9 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--no-class-restart", action="store_true",
                         help="NN-ESC only: a best-class change does not restart the NN-ESC and its objective "
                              "(default: it does, as in the paper)")
+    parser.add_argument("--evidence", type=float, default=RUN_OPTIONS["nn_esc_evidence"], metavar="K",
+                        help="NN-ESC only: add K delta_1 per doubling of the image's local features to f_g "
+                             "(the evidence f_g rests on; default 0: off, eq. 14)")
     parser.add_argument("--class-margin", type=float, default=RUN_OPTIONS["class_margin"], metavar="P",
                         help="hysteresis of the most probable class: it changes only when a rival's filtered "
                              "probability leads by more than P (default 0: the arg-max)")
@@ -136,7 +139,8 @@ def run_options_of(args) -> dict:
     """The protocol's run options (``RUN_OPTIONS``) of the parsed options."""
     return dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter,
                 restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc,
-                nn_esc_class_restart=not args.no_class_restart, class_margin=args.class_margin)
+                nn_esc_class_restart=not args.no_class_restart, class_margin=args.class_margin,
+                nn_esc_evidence=args.evidence)
 
 
 def training_options(args):
@@ -196,7 +200,7 @@ def run_from_args(args) -> dict:
 #: The flags that change only the NN-ESC (and their values that leave it as it is).
 NN_ESC_ONLY_FLAGS = {"eq8": ("--eq8", "nested"), "fg_filter": ("--fg-filter", 0.0),
                      "restart_mode": ("--restart-mode", "initial"), "time_arc": ("--time-arc", 0.0),
-                     "no_class_restart": ("--no-class-restart", False)}
+                     "no_class_restart": ("--no-class-restart", False), "evidence": ("--evidence", 0.0)}
 
 
 def check_nn_esc_only_options(args) -> None:

@@ -77,6 +77,9 @@ class RecognitionParams:
     it does not (the time barrier's tau_p then runs across class changes).
     ``class_margin``: hysteresis of the recognizer's most probable class (probability units;
     0, the default: the arg-max; :func:`~av_drake.perception.recognizer.most_probable_class`).
+    ``nn_esc_evidence`` (NN-ESC only; 0, the default: off, eq. 14): K > 0 adds
+    K * delta_1 * log2(n) to the f_g the objective sees, n the image's local features
+    (:class:`EvidenceTerm`): a doubling of the evidence counts as K hysteresis widths.
     """
 
     optimizer: str = "nn_esc"
@@ -99,9 +102,13 @@ class RecognitionParams:
     nn_esc_time_arc_deg: float = 0.0
     nn_esc_class_restart: bool = True
     class_margin: float = 0.0
+    nn_esc_evidence: float = 0.0
 
     def __post_init__(self):
         check_class_margin(self.class_margin, "RecognitionParams.class_margin")
+        k = self.nn_esc_evidence
+        if not (isinstance(k, (int, float)) and math.isfinite(k) and k >= 0):
+            raise ValueError(f"RecognitionParams.nn_esc_evidence must be finite and >= 0, got {k!r}")
         if not isinstance(self.nn_esc_class_restart, bool):
             raise ValueError(f"RecognitionParams.nn_esc_class_restart must be a bool, got {self.nn_esc_class_restart!r}")
         if self.fg_scale not in FG_SCALES:
@@ -328,7 +335,13 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         scale = builder.AddNamedSystem("f_g_scale", Gain(loop_fg_scale(params, model), 1))
         builder.Connect(f_g, scale.get_input_port())
         f_g = scale.get_output_port()
-    builder.Connect(f_g, objective.GetInputPort("f_g"))
+    if params.optimizer == "nn_esc" and params.nn_esc_evidence > 0:
+        evidence = builder.AddNamedSystem("evidence", EvidenceTerm(params.nn_esc_evidence * params.nn_esc.delta1))
+        builder.Connect(f_g, evidence.GetInputPort("f_g"))
+        builder.Connect(recognizer.GetOutputPort("num_features"), evidence.GetInputPort("num_features"))
+        builder.Connect(evidence.GetOutputPort("f"), objective.GetInputPort("f_g"))
+    else:
+        builder.Connect(f_g, objective.GetInputPort("f_g"))
     if params.optimizer != "nn_esc" or params.nn_esc_class_restart:
         builder.Connect(supervisor.GetOutputPort("restart"), objective.GetInputPort("restart"))
         builder.Connect(supervisor.GetOutputPort("restart"), optimizer.GetInputPort("restart"))
@@ -350,6 +363,24 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     return RecognitionLoop(diagram=diagram, station=station, recognizer=recognizer, supervisor=supervisor,
                            viewsphere=search.viewsphere, log=log, q0=search.q0, true_class=true_class,
                            class_names=names, center=np.asarray(station.object_center))
+
+
+class EvidenceTerm(LeafSystem):
+    """f_g + weight * log2(max(n, 1)), n the recognizer's local features in the image: the
+    success value with the amount of evidence it rests on (``nn_esc_evidence``, not in the
+    paper). A view that shows more of the object (less occluded, larger, better lit) scores
+    higher even where f_g alone is flat; each doubling of n counts as ``weight``."""
+
+    def __init__(self, weight: float):
+        super().__init__()
+        self._weight = float(weight)
+        self._fg = self.DeclareVectorInputPort("f_g", 1)
+        self._n = self.DeclareVectorInputPort("num_features", 1)
+        self.DeclareVectorOutputPort("f", 1, self._calc)
+
+    def _calc(self, context, output):
+        n = float(self._n.Eval(context)[0])
+        output.SetAtIndex(0, float(self._fg.Eval(context)[0]) + self._weight * math.log2(max(n, 1.0)))
 
 
 def loop_fg_kind(params: RecognitionParams, model) -> str:

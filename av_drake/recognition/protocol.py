@@ -88,7 +88,7 @@ RELOCATABLE_KEYS = ("object_set", "model_dir")
 #: Options of a run beyond the grid, with their defaults.
 RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
                "restart_mode": "initial", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
-               "class_margin": 0.0}
+               "class_margin": 0.0, "nn_esc_evidence": 0.0}
 #: The options a job's dict is relative to: a job carries an option only when it differs from
 #: these, and a job or results line without an option's key was made with this value. They are
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
@@ -109,7 +109,8 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
                              nn_esc_fg_filter_sec=float(options["nn_esc_fg_filter_sec"]),
                              nn_esc_time_arc_deg=float(options["nn_esc_time_arc_deg"]),
                              nn_esc_class_restart=bool(options["nn_esc_class_restart"]),
-                             class_margin=float(options["class_margin"]))
+                             class_margin=float(options["class_margin"]),
+                             nn_esc_evidence=float(options["nn_esc_evidence"]))
 
 
 def non_default_run_options(run_options) -> dict:
