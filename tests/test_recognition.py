@@ -214,6 +214,8 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["recognize", "--seed", "-1"], "seed"),
         (["recognize", "--optimizer", "random_walk", "--fg-filter", "1"], "--fg-filter"),
         (["recognize", "--optimizer", "passive", "--no-class-restart"], "--no-class-restart"),
+        (["recognize", "--evidence", "-1"], "nn_esc_evidence"),
+        (["recognize", "--optimizer", "viewpoint_sweep", "--evidence", "1"], "--evidence"),
         (["experiments", "recognition", "--out", "x", "--methods", "passive", "passive"], "passive"),
         (["experiments", "recognition", "--out", "x", "--angles", "0", "0"], "--angles"),
         (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
@@ -371,6 +373,27 @@ def test_run_options_reach_the_params():
     assert recognition_params("nn_esc", run_options={"class_margin": 0.1}).class_margin == 0.1
     with pytest.raises(ValueError, match="class_margin"):
         recognition_params("nn_esc", run_options={"class_margin": 1.5})
+
+
+def test_evidence_term_adds_its_weight_per_doubling_of_the_features(object_set, model):
+    from av_drake.recognition.loop import EvidenceTerm
+
+    term = EvidenceTerm(0.08)
+    context = term.CreateDefaultContext()
+    values = []
+    for n in (0.0, 1.0, 100.0, 200.0):
+        term.GetInputPort("f_g").FixValue(context, [0.5])
+        term.GetInputPort("num_features").FixValue(context, [n])
+        values.append(term.GetOutputPort("f").Eval(context)[0])
+    assert values[0] == values[1] == 0.5  # no feature: log2 of 1, never -inf
+    assert values[3] - values[2] == pytest.approx(0.08)
+    # Wired for the NN-ESC only, and only when asked for.
+    for optimizer, k, wired in (("nn_esc", 0.0, False), ("nn_esc", 1.0, True), ("random_walk", 1.0, False)):
+        params = rec.RecognitionParams(optimizer=optimizer, nn_esc_evidence=k)
+        loop = rec.build_recognition_loop(_scenario(object_set, object="tea_box"), params, model)
+        assert loop.diagram.HasSubsystemNamed("evidence") == wired, (optimizer, k)
+    with pytest.raises(ValueError, match="nn_esc_evidence"):
+        rec.RecognitionParams(nn_esc_evidence=-1.0)
 
 
 def test_no_class_restart_disconnects_the_nn_esc_restart_only(object_set, model):
