@@ -1,6 +1,5 @@
 """examples/station_demo.py: --objects FILE and --object NAME override the scenario's object set and object."""
 
-import importlib.util
 from pathlib import Path
 
 import pytest
@@ -11,10 +10,9 @@ DISTINCT = ROOT / "models" / "distinct_objects" / "objects.yaml"
 
 @pytest.fixture(scope="module")
 def demo():
-    spec = importlib.util.spec_from_file_location("station_demo", ROOT / "examples" / "station_demo.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    from tests._tools import load_example
+
+    return load_example("station_demo")
 
 
 def _names(path):
