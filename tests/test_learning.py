@@ -137,6 +137,29 @@ def test_a_scan_whose_file_was_lost_is_scanned_again(protocol, tmp_path, monkeyp
     assert again["rows"] == results["rows"]  # the scans are deterministic
 
 
+def test_a_scan_file_rewritten_by_other_settings_is_scanned_again(protocol, tmp_path, monkeypatch):
+    """A scan of other settings into the same folder rewrites the file a finished line names: that
+    line must not count as done (its features are no longer its scan's)."""
+    import shutil
+
+    out, names, results = protocol
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    shutil.copyfile(copy / "scans" / f"{names[1]}_test.npz", copy / "scans" / f"{names[0]}_test.npz")
+    real, ran = learning_protocol.learning_job, []
+
+    def recording(params, **kw):
+        ran.append((params["object"], params["split"]))
+        return real(params, **kw)
+
+    monkeypatch.setattr(learning_protocol, "learning_job", recording)
+    again = learning_protocol.run_learning_protocol(
+        copy, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
+        keep_windows=True, progress=False)
+    assert ran == [(names[0], "test")]
+    assert again["rows"] == results["rows"]
+
+
 def test_corrupt_scan_file_is_named(protocol, tmp_path):
     import shutil
 

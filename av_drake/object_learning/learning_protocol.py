@@ -38,29 +38,26 @@ import yaml
 from av_drake.batch.runner import run_batch
 from av_drake.batch.stats import wilson_interval
 from av_drake.object_learning.learning_report import PAPER_ROWS, ROWS, format_table, plot_fig4, plot_fig6  # noqa: F401
+from av_drake.perception.model_files import sha256_of
 from av_drake.station.objects import load_object_set
 from av_drake.station.scenario import CameraParams, Scenario
 
-#: The protocol's background model takes a missing disparity as evidence (the other processes
-#: give none with this probability; :class:`~av_drake.perception.background_model.BackgroundParams`,
-#: module notes of ``background_model.py``); None is eq. 10 alone (the paper). A modelling
-#: value (the chance that a pixel of the object or the hand has no disparity), set before it
-#: was measured, not fitted: a textureless face before the textured wall gives no disparity
-#: where the wall had one.
+#: The background model takes a missing disparity as evidence: the other processes give none with
+#: this probability (``BackgroundParams``, notes of ``background_model.py``; None: eq. 10 alone, the
+#: paper). A modelling value set before it was measured, not fitted: a textureless face before the
+#: textured wall gives no disparity where the wall had one.
 INVALID_DISPARITY_RATE = 0.3
-#: The protocol's smoothing and brightness option of the background model (and the hand
-#: model, which takes the background's smoothing): ``blur_sigma`` 1 px (the library default,
-#: 2 px, is for noisy cameras; the station's renders have no noise) and ``value_std`` 0.05
-#: (the brightness option, not in eq. 9; None: hue and saturation only).  The whole protocol
-#: with them (docs/object_learning_studies.md, 4599516): IoU 0.852 / 0.869 / 0.863 on the built-in,
-#: distinct, unseen sets, against 0.828 / 0.845 / 0.841 with 2 px, no brightness (other libraries).
+#: The background model's smoothing (the hand model takes it too), ``blur_sigma`` 1 px (the library's
+#: 2 px is for noisy cameras; renders have none), and brightness option ``value_std`` 0.05 (not in
+#: eq. 9; None: hue and saturation only). The protocol with them (docs/object_learning_studies.md,
+#: 4599516): IoU 0.852 / 0.869 / 0.863 (built-in, distinct, unseen); 2 px, no brightness: 0.828 / 0.845 / 0.841.
 BLUR_SIGMA = 1.0
 VALUE_STD = 0.05
 SPLITS = {"train": {"lighting": "nominal", "seed_offset": 0}, "test": {"lighting": "overhead", "seed_offset": 1}}
 #: The training scans' default lights (never the test light, ``overhead``): the nominal
 #: light and ``low`` (a darker camera light, a weak fill).  Measured on four objects of the
-#: distinct set (docs/object_learning_studies.md): nominal + low beat nominal alone and nominal + low + grazing (under
-#: the grazing light the EM segmentation fails on most views).
+#: distinct set (docs/object_learning_studies.md): nominal + low beat nominal alone and nominal +
+#: low + grazing (under the grazing light the EM segmentation fails on most views).
 TRAIN_LIGHTING = ("nominal", "low")
 #: Candidate weights of the colour block (:mod:`~av_drake.perception.gabor_jets`; 0: the
 #: paper's grey jets alone).  With ``colour_weight=None`` (the default) the protocol picks one
@@ -100,13 +97,16 @@ def learning_job(params: dict, scans_dir) -> dict:
                        work_dir=scans / stem, augment=p["split"] == "train",
                        view_phase=float(p.get("view_phase", 0.0)))
     path = snaps.save(scans / f"{stem}.npz")
-    return dict(snaps.summary, features_file=str(path.name))
+    return dict(snaps.summary, features_file=str(path.name), features_sha256=sha256_of(path))
 
 
 def _scan_file_present(scans_dir: Path, line: dict) -> bool:
-    """A finished scan counts as done only while its features file is there (else it is rescanned)."""
+    """A finished scan is done only while its features file holds what its line recorded (a scan of
+    other settings into the folder rewrites it; lines without ``features_sha256`` need the file)."""
     name = line.get("features_file")
-    return isinstance(name, str) and (scans_dir / name).is_file()
+    if not (isinstance(name, str) and (scans_dir / name).is_file()):
+        return False
+    return line.get("features_sha256") in (None, sha256_of(scans_dir / name))
 
 
 def scan_stem(name: str, split: str, lighting: str) -> str:
