@@ -115,13 +115,8 @@ def test_a_moved_run_folder_resumes(protocol, tmp_path, monkeypatch):
     assert again["rows"] == results["rows"]
 
 
-def test_a_scan_whose_file_was_lost_is_scanned_again(protocol, tmp_path, monkeypatch):
-    import shutil
-
-    out, names, results = protocol
-    copy = tmp_path / "copy"
-    shutil.copytree(out, copy)
-    (copy / "scans" / f"{names[1]}_test.npz").unlink()
+def _rerun_recording_scans(folder, names, monkeypatch):
+    """Rerun the fixture's protocol in ``folder``; ((object, split) of each scan run, results)."""
     real, ran = learning_protocol.learning_job, []
 
     def recording(params, **kw):
@@ -130,8 +125,19 @@ def test_a_scan_whose_file_was_lost_is_scanned_again(protocol, tmp_path, monkeyp
 
     monkeypatch.setattr(learning_protocol, "learning_job", recording)
     again = learning_protocol.run_learning_protocol(
-        copy, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
+        folder, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
         keep_windows=True, progress=False)
+    return ran, again
+
+
+def test_a_scan_whose_file_was_lost_is_scanned_again(protocol, tmp_path, monkeypatch):
+    import shutil
+
+    out, names, results = protocol
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "scans" / f"{names[1]}_test.npz").unlink()
+    ran, again = _rerun_recording_scans(copy, names, monkeypatch)
     assert ran == [(names[1], "test")]
     assert (copy / "scans" / f"{names[1]}_test.npz").is_file()
     assert again["rows"] == results["rows"]  # the scans are deterministic
@@ -146,16 +152,7 @@ def test_a_scan_file_rewritten_by_other_settings_is_scanned_again(protocol, tmp_
     copy = tmp_path / "copy"
     shutil.copytree(out, copy)
     shutil.copyfile(copy / "scans" / f"{names[1]}_test.npz", copy / "scans" / f"{names[0]}_test.npz")
-    real, ran = learning_protocol.learning_job, []
-
-    def recording(params, **kw):
-        ran.append((params["object"], params["split"]))
-        return real(params, **kw)
-
-    monkeypatch.setattr(learning_protocol, "learning_job", recording)
-    again = learning_protocol.run_learning_protocol(
-        copy, only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
-        keep_windows=True, progress=False)
+    ran, again = _rerun_recording_scans(copy, names, monkeypatch)
     assert ran == [(names[0], "test")]
     assert again["rows"] == results["rows"]
 
