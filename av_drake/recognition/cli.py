@@ -197,18 +197,20 @@ def run_from_args(args) -> dict:
     return summary
 
 
-#: The flags that change only the NN-ESC (and their values that leave it as it is).
-NN_ESC_ONLY_FLAGS = {"eq8": ("--eq8", "nested"), "fg_filter": ("--fg-filter", 0.0),
-                     "restart_mode": ("--restart-mode", "initial"), "time_arc": ("--time-arc", 0.0),
-                     "no_class_restart": ("--no-class-restart", False), "evidence": ("--evidence", 0.0)}
+#: The run options (``RUN_OPTIONS``) that change only the NN-ESC, and their flags.
+NN_ESC_ONLY_FLAGS = {"output_form": "--eq8", "nn_esc_fg_filter_sec": "--fg-filter", "restart_mode": "--restart-mode",
+                     "nn_esc_time_arc_deg": "--time-arc", "nn_esc_class_restart": "--no-class-restart",
+                     "nn_esc_evidence": "--evidence"}
 
 
 def check_nn_esc_only_options(args) -> None:
     """ValueError naming an NN-ESC-only flag given to a run of another optimizer (it would
-    change nothing). In a protocol batch they apply to its NN-ESC runs, so only one run is checked."""
+    change nothing): an option off its ``RUN_OPTIONS`` default. In a protocol batch they
+    apply to its NN-ESC runs, so only one run is checked."""
     if args.optimizer == "nn_esc":
         return
-    given = [flag for key, (flag, default) in NN_ESC_ONLY_FLAGS.items() if getattr(args, key) != default]
+    options = run_options_of(args)
+    given = [flag for key, flag in NN_ESC_ONLY_FLAGS.items() if options[key] != RUN_OPTIONS[key]]
     if given:
         raise ValueError(f"{', '.join(given)} change only the NN-ESC, not --optimizer {args.optimizer}")
 

@@ -179,10 +179,7 @@ def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, an
     names = list(objects) if objects else list(load_object_set(object_set).names)
     model = model_identity(model_dir)
     wanted = check_conditions(conditions)
-    conditions = [(o, a, occ, "nominal") for occ in (False, True) if condition_name(occ, "nominal") in wanted
-                  for a in angles for o in names]
-    conditions += [(o, a, False, light) for light in ("dim", "side") if condition_name(False, light) in wanted
-                   for a in angles for o in names]
+    conditions = [(o, a, *condition_settings(c)) for c in CONDITIONS if c in wanted for a in angles for o in names]
     jobs = []
     for obj, angle, occ, light in conditions:
         seed = run_seed(base_seed, dict(object=obj, platform_angle_deg=float(angle), occlusion=bool(occ),

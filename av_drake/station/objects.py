@@ -276,7 +276,8 @@ def mesh_files(mesh) -> list:
 
 
 def object_set_digest(object_set_path) -> str:
-    """SHA-256 over the object-set YAML and every file beside each of its meshes.
+    """SHA-256 over the object-set YAML, every file beside each of its meshes and the
+    materials and textures a mesh names elsewhere (:func:`mesh_files`).
 
     Changes whenever the set's listing, a mesh, a material or a texture changes, so a
     model can tell which object set (version) it was trained on.
