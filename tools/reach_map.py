@@ -93,7 +93,8 @@ class Cell:
     home_az: float | None = None  # None: towards the robot base (the near side)
     home_el: float = 45.0
     home_q: tuple = GRASP_ROBOT_SPECS["ur5"].home_q
-    object: str = ""  # name in the built-in set; "" = its first object (as Scenario)
+    object: str = ""  # name in the object set; "" = its first object (as Scenario)
+    objects: str = ""  # object-set YAML; "" = the built-in set
     occluder: tuple = ()  # (x, y, yaw deg[, z]) of the scenario's panel occluder; () = none
 
 
@@ -142,7 +143,7 @@ class CellModel:
         (platform,) = parser.AddModels(str(models_dir() / "scene" / "platform.sdf"))
         X_WP = RigidTransform([cell.platform_xy[0], cell.platform_xy[1], cell.platform_z])
         plant.WeldFrames(world, plant.GetFrameByName("__model__", platform), X_WP)
-        objects = load_object_set(builtin_object_set())
+        objects = load_object_set(cell.objects or builtin_object_set())
         spec = objects.get(cell.object) if cell.object else objects.objects[0]
         lo, hi = mesh_bounds(spec)
         (obj,) = parser.AddModelsFromString(object_sdf(spec), "sdf")
@@ -643,7 +644,8 @@ def add_cell_arguments(parser):
     parser.add_argument("--home-az", type=float, default=None, help="home azimuth (deg); default towards the base")
     parser.add_argument("--home-el", type=float, default=d.home_el, help="home elevation (deg)")
     parser.add_argument("--home-q", default=",".join(map(str, d.home_q)), help="IK seed of the home view (6 rad)")
-    parser.add_argument("--object", default="", help="object of the built-in set (default: its first)")
+    parser.add_argument("--objects", default="", help="object-set YAML (default: the built-in set)")
+    parser.add_argument("--object", default="", help="object of that set (default: its first)")
     parser.add_argument("--occluder", default="", help="panel occluder x,y,yaw[,z] (m, m, deg, m; z default 0); default none")
 
 
@@ -652,7 +654,7 @@ def cell_from_args(a) -> Cell:
                 base_xyz=_floats(a.base_xyz, 3, "--base-xyz"), base_rpy=_floats(a.base_rpy, 3, "--base-rpy"),
                 mount_xyz=_floats(a.mount_xyz, 3, "--mount-xyz"), mount_rpy=_floats(a.mount_rpy, 3, "--mount-rpy"),
                 radius=a.radius, home_az=a.home_az, home_el=a.home_el, home_q=_floats(a.home_q, 6, "--home-q"),
-                object=a.object, occluder=_floats(a.occluder, len(a.occluder.split(",")) if a.occluder.count(",") == 3 else 3, "--occluder")
+                object=a.object, objects=a.objects, occluder=_floats(a.occluder, len(a.occluder.split(",")) if a.occluder.count(",") == 3 else 3, "--occluder")
                 if a.occluder else ())
 
 
