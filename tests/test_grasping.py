@@ -15,6 +15,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from av_drake import grasping as gr
 from av_drake.grasping import cli as gr_cli
 from av_drake.grasping import run as gr_run
+from av_drake.grasping import protocol as gr_protocol
 from av_drake.station import Scenario
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "grasp_diagram.py"
@@ -290,3 +291,18 @@ def test_report_only_rewrites_the_table_with_intervals_and_the_paired_test(tmp_p
     # 2 runs only NN-ESC grasped, none only the baseline: p = 2 / 4.
     assert "| all objects | passive  |           4 |" in table and "| 0.5" in table
     assert table in capsys.readouterr().out + "\n"
+
+
+def test_report_only_counts_a_run_once_when_its_folder_was_resumed_from_another_clone(tmp_path):
+    # The same two runs, made with the object set at two paths (another clone), and one more.
+    common = dict(object="box", orientation_deg=0.0, optimize_budget_sec=40.0, initial_views="hard",
+                  final_valid=True, final_quality=1.0, physics_error=None, error=None)
+    lines = [dict(common, run_id=f"{where}-{pose}", object_set=f"/{where}/models/grasp_objects/objects.yaml",
+                  initial_pose=pose, optimizer="nn_esc", seed=pose, success=(where == "b"))
+             for where in ("a", "b") for pose in (0, 1)]
+    lines.append(dict(common, run_id="b-other-seed", object_set="/b/models/grasp_objects/objects.yaml",
+                      initial_pose=0, optimizer="nn_esc", seed=7, success=False))
+    (tmp_path / "results.jsonl").write_text("".join(json.dumps(ln) + "\n" for ln in lines))
+    text = gr_protocol.write_report(tmp_path)
+    # 3 runs (the newest line of each: clone b's), not 5.
+    assert "3 runs" in text and "2/3" in text, text

@@ -6,6 +6,7 @@ initial view and against a random walk at NN-ESC's speed for the same budget. ``
 ``results.jsonl`` (one line per run) and ``table.md``.
 """
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -182,6 +183,17 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
     return results
 
 
+#: The keys of a protocol job (grasp_protocol_jobs) besides the object set's path.
+JOB_KEYS = ("object", "orientation_deg", "initial_pose", "optimizer", "seed", "optimize_budget_sec",
+            "initial_views", "initial_view")
+
+
+def _placement_free_key(line) -> str:
+    """A results line's run, whatever folder its object set lay in (see write_report)."""
+    return json.dumps([OPTIMIZER_ALIASES.get(line[k], line[k]) if k == "optimizer" else line.get(k)
+                       for k in JOB_KEYS])
+
+
 def write_report(out_dir) -> str:
     """Rewrite ``table.md`` from the runs already in ``results.jsonl``; return its text."""
     path = Path(out_dir) / "results.jsonl"
@@ -190,7 +202,10 @@ def write_report(out_dir) -> str:
     results = [r for r in load_results(path) if r.get("error") is None]
     if not results:
         raise ValueError(f"--report-only: {path} has no finished run")
-    latest = {r["run_id"]: r for r in results}  # the newest line of each run counts
+    # The newest line of each run counts; a run is its job without the object set's path, so
+    # the same folder resumed from another clone (its lines name the other clone's path) is
+    # not counted twice.
+    latest = {_placement_free_key(r): r for r in results}
     results = list(latest.values())
     return _write_table(Path(out_dir), results, object_set=results[0]["object_set"], n_runs=len(results),
                         orientations=sorted({r["orientation_deg"] for r in results}),
