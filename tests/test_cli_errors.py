@@ -12,6 +12,9 @@ UNWRITABLE = "/proc/av_drake_cannot_be_here/run"
     ["experiments", "grasping", "--out", UNWRITABLE, "--only", "box"],
     ["recognize", "--out", UNWRITABLE],
     ["experiments", "recognition", "--out", UNWRITABLE, "--only", "tea_box"],
+    ["calibrate-hand-eye", "--out", UNWRITABLE],
+    ["experiments", "scanning", "--out", UNWRITABLE],
+    ["experiments", "learning", "--out", UNWRITABLE, "--only", "tea_box", "cereal_box"],
 ])
 def test_out_folder_that_cannot_be_created_is_named(argv, capsys):
     with pytest.raises(SystemExit) as exit_info:
@@ -68,3 +71,26 @@ def test_interrupted_protocol_exits_with_the_signal_status_and_the_resume_comman
     err = capsys.readouterr().err
     assert "1 of 3 runs done" in err and "Traceback" not in err
     assert f"resume with: av-drake experiments grasping --out {tmp_path} --only box --no-progress" in err
+
+
+@pytest.mark.parametrize("argv", [
+    ["calibrate-hand-eye"], ["experiments", "scanning"], ["experiments", "learning"],
+])
+def test_out_that_is_a_file_is_named(argv, tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv + ["--out", str(afile)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"--out {afile}: cannot create the folder" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("flag", ["--rate", "--scan-sec"])
+@pytest.mark.parametrize("value", ["inf", "nan", "0"])
+def test_learning_rate_and_scan_time_must_be_finite_and_positive(flag, value, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["experiments", "learning", "--out", str(tmp_path / "out"), flag, value])
+    assert exit_info.value.code == 2
+    assert "--rate and --scan-sec must be finite and positive" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # refused before anything was made

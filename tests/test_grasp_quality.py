@@ -113,3 +113,43 @@ def test_quality_ranking_agrees_with_the_physics_on_fixed_grasps():
     assert low["final_phase"] == "failed" and low["object_lift"] < 0.01  # never executed
     assert high["final_valid"] and high["final_quality"] > 0.5
     assert high["success"] and not low["success"]
+
+
+def _lines(jobs, **result):
+    import json
+    return "".join(json.dumps(dict(j, run_id=f"r{i}", success=True, final_valid=True, final_phase="done",
+                                   final_quality=1.0, physics_error=None, error=None, **result)) + "\n"
+                   for i, j in enumerate(jobs))
+
+
+def test_a_quality_folder_holds_one_study(tmp_path):
+    from av_drake.grasping import quality_study as qs
+
+    path = default_grasp_object_set()
+    (tmp_path / "results.jsonl").write_text(_lines(quality_study_jobs(path, 6, 3)))
+    # The same study, fewer or more grasps: fine (a study's first grasps are a longer one's).
+    qs.check_folder_study(tmp_path, path, lambda n: quality_study_jobs(path, max(n, 2), 3))
+    qs.check_folder_study(tmp_path, path, lambda n: quality_study_jobs(path, max(n, 9), 3))
+    # Its lines made in another clone (another path): the same study.
+    moved = [dict(j, object_set="/elsewhere/models/grasp_objects/objects.yaml") for j in quality_study_jobs(path, 6, 3)]
+    (tmp_path / "results.jsonl").write_text(_lines(moved))
+    qs.check_folder_study(tmp_path, path, lambda n: quality_study_jobs(path, max(n, 6), 3))
+    # Another seed: refused, before anything runs.
+    with pytest.raises(ValueError, match="another study"):
+        qs.check_folder_study(tmp_path, path, lambda n: quality_study_jobs(path, max(n, 2), 4))
+    with pytest.raises(ValueError, match="another study"):
+        qs.run_quality_study(tmp_path, grasps=2, seed=4)
+
+
+def test_quality_report_only_counts_each_grasp_once_and_names_the_study(tmp_path):
+    from av_drake.grasping import quality_study as qs
+
+    path = default_grasp_object_set()
+    jobs = quality_study_jobs(path, 4, 0)
+    # The first two again, from another clone (other run ids): counted once.
+    again = [dict(j, object_set="/elsewhere/models/grasp_objects/objects.yaml") for j in jobs[:2]]
+    (tmp_path / "results.jsonl").write_text(_lines(jobs) + _lines(again).replace('"r', '"s'))
+    (tmp_path / "study.json").write_text('{"object_set": "models/grasp_objects/objects.yaml", "seed": 0, "grasps": 4}')
+    text = qs.write_quality_report(tmp_path)
+    assert "4 grasps from random views" in text
+    assert "`--grasps 4 --seed 0`" in text and "models/grasp_objects/objects.yaml" in text

@@ -188,11 +188,16 @@ def test_protocol_grid_and_table():
     overall = next(line for line in lines if line.startswith("| overall"))
     assert "1/2" in box and "0/1" in box and "1.5" in box
     assert "1/2" in overall and "1/2" in overall.split("|", 3)[3]
-    assert overall.rstrip(" |").endswith("19/24")  # the paper's overall beside its box
-    # A set without the paper's objects: no paper figure beside its overall row.
-    mine = [dict(r, object="my_mug") for r in results]
-    overall = next(line for line in gr.grasp_protocol_table(mine).splitlines() if line.startswith("| overall"))
-    assert "19/24" not in overall
+    assert box.rstrip(" |").endswith("6/6")  # the paper's figure beside its box
+    # Not every paper object in the table: no paper figure beside the overall row.
+    assert not overall.rstrip(" |").endswith("19/24")
+    every = results + [dict(object=o, optimizer="nn_esc", success=True, final_valid=True, final_quality=1.0)
+                       for o in gr_protocol.PAPER_TABLE_II if o != "overall"]
+    overall = next(line for line in gr.grasp_protocol_table(every).splitlines() if line.startswith("| overall"))
+    assert overall.rstrip(" |").endswith("19/24")
+    # Another object set (a user's object that happens to be called box): no paper figures.
+    lines = gr.grasp_protocol_table(every, paper=False).splitlines()
+    assert not any(line.rstrip(" |").endswith(("6/6", "19/24")) for line in lines if line.startswith("| "))
 
 
 # --- command-line errors -----------------------------------------------------------------
@@ -306,3 +311,50 @@ def test_report_only_counts_a_run_once_when_its_folder_was_resumed_from_another_
     text = gr_protocol.write_report(tmp_path)
     # 3 runs (the newest line of each: clone b's), not 5.
     assert "3 runs" in text and "2/3" in text, text
+
+
+def _set_of_one(folder, mesh_src):
+    """An object set of one object ``thing`` with the mesh of ``mesh_src`` (a built-in grasp object)."""
+    import shutil
+    folder.mkdir()
+    spec = next(s for s in gr_protocol.load_object_set(gr.default_grasp_object_set()) if s.name == mesh_src)
+    for f in spec.mesh.parent.iterdir():
+        shutil.copy(f, folder / f.name)
+    (folder / "objects.yaml").write_text(f"objects:\n  - name: thing\n    mesh: {spec.mesh.name}\n")
+    return folder / "objects.yaml"
+
+
+def test_a_grasping_folder_holds_the_runs_of_one_object_set(tmp_path):
+    set_a = _set_of_one(tmp_path / "setA", "box")
+    set_b = _set_of_one(tmp_path / "setB", "spray_bottle")
+    out = tmp_path / "out"
+    out.mkdir()
+    line = dict(run_id="a", object_set=str(set_a), object="thing", orientation_deg=0.0, initial_pose=0,
+                optimizer="passive", seed=1, optimize_budget_sec=40.0, initial_views="fixed", success=False,
+                final_valid=True, final_quality=1.0, physics_error=None, error=None,
+                object_set_sha256=gr_protocol.object_set_digest(set_a))
+    (out / "results.jsonl").write_text(json.dumps(line) + "\n")
+    gr_protocol.check_folder_object_set(out, set_a)  # the same set: fine
+    with pytest.raises(ValueError, match="setA/objects.yaml, not .*setB"):
+        gr_protocol.check_folder_object_set(out, set_b)
+    # The same file, edited (another mesh for thing): named as edited.
+    (set_a.parent / "objects.yaml").write_text("objects:\n  - name: thing\n    mesh: box.obj\n    scale: 1.1\n")
+    with pytest.raises(ValueError, match="other content"):
+        gr_protocol.check_folder_object_set(out, set_a)
+    # The protocol refuses before running anything.
+    with pytest.raises(ValueError, match="setA/objects.yaml, not"):
+        gr.run_grasp_protocol(out, object_set=set_b, methods=["passive"], orientations=[0.0], initial_poses=[0])
+    # A folder that holds runs of both: --report-only refuses instead of mixing them.
+    other = dict(line, run_id="b", object_set=str(set_b), object_set_sha256=gr_protocol.object_set_digest(set_b))
+    (out / "results.jsonl").write_text(json.dumps(line) + "\n" + json.dumps(other) + "\n")
+    with pytest.raises(ValueError, match="more than one object set"):
+        gr_protocol.write_report(out)
+
+
+def test_a_folder_resumed_from_another_clone_is_one_object_set(tmp_path):
+    # Lines of earlier versions have no content hash: the path's last two parts decide.
+    line = dict(object_set="/old/clone/models/grasp_objects/objects.yaml", object="box")
+    assert gr_protocol.folder_object_set([line], tmp_path) == (line["object_set"], None)
+    gr_protocol.folder_object_set([line, dict(line, object_set=str(gr.default_grasp_object_set()))], tmp_path)
+    with pytest.raises(ValueError, match="more than one object set"):
+        gr_protocol.folder_object_set([line, dict(line, object_set="/mine/objects.yaml")], tmp_path)

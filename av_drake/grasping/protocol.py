@@ -20,6 +20,7 @@ from av_drake.grasping.params import (
 from av_drake.grasping.run import run_grasping
 from av_drake.paths import default_grasp_object_set, display_path
 from av_drake.station import Scenario, load_object_set
+from av_drake.station.objects import object_set_digest
 
 ORIENTATIONS_DEG = (0.0, 120.0, 240.0)
 METHODS = OPTIMIZERS
@@ -64,7 +65,9 @@ def grasping_job(params: dict) -> dict:
                                   count=len(INITIAL_POSES_DEG))[int(params["initial_pose"])]
     if view is not None:
         kw["initial_view"] = (float(view[0]), float(view[1]))
-    return run_grasping(scenario, GraspingParams(**kw))
+    # The set's content beside its path (not a job key, so the run ids stay those of earlier
+    # versions): a folder holds the runs of one object set (check_folder_object_set).
+    return dict(run_grasping(scenario, GraspingParams(**kw)), object_set_sha256=object_set_digest(params["object_set"]))
 
 
 #: The name the batch runner called before the job took its dict directly.
@@ -96,9 +99,15 @@ def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientatio
     return jobs
 
 
-def grasp_protocol_table(results) -> str:
+def grasp_protocol_table(results, paper=True) -> str:
     """Markdown tables: successes per object with 95% Wilson intervals, active and baseline
-    side by side, and overall; then NN-ESC against the baseline on the same runs (McNemar)."""
+    side by side, and overall; then NN-ESC against the baseline on the same runs (McNemar).
+
+    ``paper``: whether the runs are of the paper's objects (the built-in grasp set), so that
+    the paper's Table II figure goes beside each of them, and its overall figure beside the
+    overall row when every one of them is in the table; False: no paper column figures (a
+    user's object named ``box`` is not the paper's box).
+    """
     # Runs made before the passive baseline had its name say "none".
     ok = [dict(r, optimizer=OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]))
           for r in results if r.get("error") is None]
@@ -118,8 +127,9 @@ def grasp_protocol_table(results) -> str:
             q = [r["final_quality"] for r in runs if r.get("final_valid")]
             row[f"{m}_q"] = float(np.mean(q)) if q else None
         # The paper's overall figure only beside (some of) the paper's objects.
-        paper_objects = any(o in PAPER_TABLE_II for o in objects)
-        row["paper"] = PAPER_TABLE_II.get(name, "–") if name != "overall" or paper_objects else "–"
+        every_paper_object = all(o in objects for o in PAPER_TABLE_II if o != "overall")
+        row["paper"] = (PAPER_TABLE_II.get(name, "–") if paper and (name != "overall" or every_paper_object)
+                        else "–")
         rows.append(row)
     columns = ["object"] + [c for m in methods for c in (m, f"{m}_q")] + ["paper"]
     headers = ["object"] + [h for m in methods for h in (f"{METHOD_LABELS[m]}: grasped [95% CI]",
@@ -139,7 +149,9 @@ def grasp_protocol_table(results) -> str:
 
 def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget, methods, initial_views) -> str:
     """Write ``table.md`` (header, tables, diverged contact solves, wall time); return it."""
-    table = grasp_protocol_table([dict(r) for r in results])
+    digests = {r.get("object_set_sha256") for r in results} - {None}
+    table = grasp_protocol_table([dict(r) for r in results],
+                                 paper=_is_builtin_set(object_set, digests.pop() if len(digests) == 1 else None))
     ok = [dict(r, optimizer=OPTIMIZER_ALIASES.get(r.get("optimizer"), r.get("optimizer"))) for r in results]
     diverged = {m: sum(1 for r in ok if r.get("optimizer") == m and r.get("physics_error")) for m in methods}
     notes = "Runs ended by a diverged contact solve (counted as failures): " + ", ".join(
@@ -173,6 +185,7 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
     """
     object_set = Path(object_set) if object_set else default_grasp_object_set()
     out = make_out_dir(out_dir)
+    check_folder_object_set(out, object_set)
     jobs = grasp_protocol_jobs(object_set, objects=objects, methods=methods, orientations=orientations,
                                initial_poses=initial_poses, base_seed=base_seed,
                                optimize_budget_sec=optimize_budget_sec, initial_views=initial_views)
@@ -181,6 +194,53 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
                  budget=optimize_budget_sec, methods=[OPTIMIZER_ALIASES.get(m, m) for m in methods],
                  initial_views=initial_views)
     return results
+
+
+def _set_tail(path) -> str:
+    """The object-set file and its folder's name (``grasp_objects/objects.yaml``): what a
+    line made in another clone has in common with this one's path."""
+    p = Path(path)
+    return f"{p.parent.name}/{p.name}"
+
+
+def folder_object_set(lines, out_dir):
+    """The (path, SHA-256 or None) of the one object set a folder's lines were run on.
+
+    Lines of earlier versions have no ``object_set_sha256``; they are told apart by their
+    path's last two parts (:func:`_set_tail`), so the same folder resumed from another clone
+    is one set. ValueError if the lines name more than one.
+    """
+    tails = sorted({_set_tail(r["object_set"]) for r in lines})
+    digests = sorted({r["object_set_sha256"] for r in lines if r.get("object_set_sha256")})
+    if len(tails) > 1 or len(digests) > 1:
+        raise ValueError(f"--out {out_dir} holds runs of more than one object set ({', '.join(tails)}; "
+                         f"{len(digests)} contents): use one folder per object set")
+    return lines[-1]["object_set"], (digests[0] if digests else None)
+
+
+def check_folder_object_set(out_dir, object_set) -> None:
+    """ValueError if ``out_dir``'s finished runs were made on another object set than
+    ``object_set`` (another file, or the same file with other content: an edited mesh)."""
+    path = Path(out_dir) / "results.jsonl"
+    lines = [r for r in load_results(path) if r.get("error") is None] if path.is_file() else []
+    if not lines:
+        return
+    theirs, digest = folder_object_set(lines, out_dir)
+    if _set_tail(theirs) != _set_tail(object_set):
+        raise ValueError(f"--out {out_dir} holds runs of the object set {theirs}, not {object_set}: "
+                         "use another --out")
+    if digest is not None and digest != object_set_digest(object_set):
+        raise ValueError(f"--out {out_dir} holds runs of {theirs} with other content (SHA-256 {digest[:12]}...; "
+                         f"{object_set} now: {object_set_digest(object_set)[:12]}...): the set was edited; "
+                         "use another --out")
+
+
+def _is_builtin_set(object_set, digest) -> bool:
+    """Whether the runs are of the built-in grasp set (the paper's figures go beside only it)."""
+    builtin = default_grasp_object_set()
+    if digest is not None:
+        return digest == object_set_digest(builtin)
+    return _set_tail(object_set) == _set_tail(builtin)
 
 
 #: The keys of a protocol job (grasp_protocol_jobs) besides the object set's path.
@@ -205,9 +265,10 @@ def write_report(out_dir) -> str:
     # The newest line of each run counts; a run is its job without the object set's path, so
     # the same folder resumed from another clone (its lines name the other clone's path) is
     # not counted twice.
+    object_set, _ = folder_object_set(results, out_dir)
     latest = {_placement_free_key(r): r for r in results}
     results = list(latest.values())
-    return _write_table(Path(out_dir), results, object_set=results[0]["object_set"], n_runs=len(results),
+    return _write_table(Path(out_dir), results, object_set=object_set, n_runs=len(results),
                         orientations=sorted({r["orientation_deg"] for r in results}),
                         budget=results[0].get("optimize_budget_sec", 40.0),
                         methods=[m for m in METHODS if any(OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]) == m

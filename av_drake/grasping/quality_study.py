@@ -12,6 +12,7 @@ dropped one; 0.5 is chance), the AUC of each of the quality's terms, and how man
 quality rejected (never executed) and how many runs ended in a diverged contact solve.
 """
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -94,25 +95,74 @@ def quality_report(results, bins: int = 10) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: What makes a grasp of the study, whatever folder its object set lay in.
+GRASP_KEYS = ("object", "orientation_deg", "initial_view", "seed")
+
+
+def _grasp_key(line) -> str:
+    return json.dumps([line.get(k) for k in GRASP_KEYS])
+
+
+def check_folder_study(out_dir, object_set, jobs_of) -> None:
+    """ValueError if ``out_dir`` holds grasps of another study than this one.
+
+    ``jobs_of(n)``: this study's first ``n`` jobs. A folder holds one study (one object set,
+    object list and ``--seed``; any ``--grasps``: a study's first grasps are those of a longer
+    one), compared by each grasp's object, orientation, initial view and seed, so a folder
+    resumed from another clone (other paths) is the same study.
+    """
+    from av_drake.grasping.protocol import check_folder_object_set
+
+    path = Path(out_dir) / "results.jsonl"
+    lines = load_results(path) if path.is_file() else []
+    if not lines:
+        return
+    check_folder_object_set(out_dir, object_set)
+    theirs = {_grasp_key(r) for r in lines}
+    mine = {_grasp_key(j) for j in jobs_of(len(theirs))}
+    if not theirs <= mine:
+        raise ValueError(f"--out {out_dir} holds grasps of another study (another --seed or object list): "
+                         "use another --out")
+
+
+def _header(object_set, grasps, seed) -> str:
+    return (f"# Grasp quality vs physical hold\n\nObject set: `{display_path(object_set)}`; "
+            f"`--grasps {grasps} --seed {seed}`.\n\n")
+
+
 def run_quality_study(out_dir, *, grasps: int, seed: int = 0, object_set=None, objects=None, bins: int = 10,
                       progress=True, **batch) -> str:
-    """Run (or resume) the study into ``out_dir``; write results.jsonl and quality.md; return it."""
+    """Run (or resume) the study into ``out_dir``; write results.jsonl, study.json and quality.md; return it.
+
+    A folder holds one study (:func:`check_folder_study`); ``study.json`` records its object
+    set, ``--seed`` and the largest ``--grasps`` run into it, for ``--report-only``.
+    """
     object_set = Path(object_set) if object_set else default_grasp_object_set()
-    out = make_out_dir(out_dir)
     jobs = quality_study_jobs(object_set, grasps, seed, objects=objects)
+    out = make_out_dir(out_dir)
+    check_folder_study(out, object_set, lambda n: quality_study_jobs(object_set, max(n, grasps), seed, objects=objects))
+    study = out / "study.json"
+    before = json.loads(study.read_text()) if study.is_file() else {}
+    study.write_text(json.dumps(dict(object_set=display_path(object_set), seed=int(seed),
+                                     grasps=max(int(grasps), int(before.get("grasps", 0)))), indent=1) + "\n")
     results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, **batch)
-    text = (f"# Grasp quality vs physical hold\n\nObject set: `{display_path(object_set)}`; `--grasps {grasps} --seed {seed}`.\n\n"
-            + quality_report(results, bins))
+    text = _header(object_set, grasps, seed) + quality_report(results, bins)
     (out / "quality.md").write_text(text)
     return text
 
 
 def write_quality_report(out_dir, bins: int = 10) -> str:
-    """Rewrite ``quality.md`` from the runs already in ``results.jsonl``."""
+    """Rewrite ``quality.md`` from the grasps already in ``results.jsonl`` (the newest line of each)."""
     path = Path(out_dir) / "results.jsonl"
     if not path.is_file():
         raise ValueError(f"--report-only: {path} does not exist")
-    results = list({r["run_id"]: r for r in load_results(path)}.values())
-    text = "# Grasp quality vs physical hold\n\n" + quality_report(results, bins)
+    results = list({_grasp_key(r): r for r in load_results(path)}.values())
+    study = Path(out_dir) / "study.json"
+    if study.is_file():
+        s = json.loads(study.read_text())
+        header = _header(s["object_set"], s["grasps"], s["seed"])
+    else:  # a folder of an earlier version
+        header = "# Grasp quality vs physical hold\n\n"
+    text = header + quality_report(results, bins)
     (Path(out_dir) / "quality.md").write_text(text)
     return text

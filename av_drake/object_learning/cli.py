@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
-from av_drake.experiment_common import non_negative_int, positive_int
+from av_drake.experiment_common import make_out_dir, non_negative_int, positive_int
 from av_drake.station.scenario import CameraParams, Scenario, validate_scenario
 
 
@@ -45,6 +46,7 @@ def calibrate_from_args(args) -> int:
 
     if args.samples < 6:
         raise ValueError(f"--samples must be >= 6, got {args.samples}")
+    make_out_dir(args.out)
     result = calibrate_hand_eye_empty(_scenario(args), Path(args.out) / "hand_eye_empty_hand", seed=args.seed,
                                       num_samples=args.samples)
     path = result.write(Path(args.out) / "hand_eye.json")
@@ -69,6 +71,7 @@ def scanning_from_args(args) -> int:
     from av_drake.object_learning.protocol import run_scanning_protocol
     from av_drake.object_learning.scanning import ScanParams
 
+    make_out_dir(args.out)
     results = run_scanning_protocol(args.out, scenario=_scenario(args), feature=args.feature,
                                     scan=ScanParams(max_duration_sec=args.max_duration, stall_sec=args.stall))
     print((Path(args.out) / "table.md").read_text())
@@ -106,8 +109,7 @@ def scan_run_from_args(args) -> dict:
         raise ValueError(f"--images must be >= 0, got {args.images}")
     scan = ScanParams(max_duration_sec=args.max_duration, stall_sec=args.stall)
     scenario = _scenario(args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_out_dir(args.out)
     hand_eye = calibrate_hand_eye_empty(scenario, out / "hand_eye_empty_hand", seed=args.seed)
     hand_eye.write(out / "hand_eye.json")
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
@@ -226,7 +228,8 @@ def learning_from_args(args) -> int:
     from av_drake.object_learning.learning_protocol import run_learning_protocol
 
     if args.objects is not None and not Path(args.objects).is_file():
-        raise ValueError(f"--objects {args.objects}: no such object-set file")
+        raise ValueError(f"--objects {args.objects}: not an object-set file"
+                         + (" (a folder)" if Path(args.objects).is_dir() else " (no such file)"))
     from av_drake.station.scenario import LIGHTING_PRESETS
 
     if args.test_lighting not in LIGHTING_PRESETS:
@@ -237,8 +240,9 @@ def learning_from_args(args) -> int:
     if args.test_lighting in args.train_lighting or len(set(args.train_lighting)) != len(args.train_lighting):
         raise ValueError(f"--train-lighting must be distinct presets other than the test lighting "
                          f"{args.test_lighting!r}, got {args.train_lighting}")
-    if not args.rate > 0 or not args.scan_sec > 0:
-        raise ValueError(f"--rate and --scan-sec must be positive, got {args.rate}, {args.scan_sec}")
+    if not (math.isfinite(args.rate) and args.rate > 0 and math.isfinite(args.scan_sec) and args.scan_sec > 0):
+        raise ValueError(f"--rate and --scan-sec must be finite and positive, got {args.rate}, {args.scan_sec}")
+    make_out_dir(args.out)
     start = time.perf_counter()
     run_learning_protocol(args.out, object_set=args.objects, only=args.only, seed=args.seed,
                           train_views=args.train_views, test_views=args.test_views, width=args.width,
