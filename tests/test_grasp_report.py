@@ -36,6 +36,14 @@ def test_line_of_a_decided_grasp():
     assert "dropped" not in line and "no grasp decided" not in line
 
 
+def test_line_of_a_decided_grasp_that_was_not_executed_says_why():
+    line = run_summary_line(dict(BASE, final_phase="failed", final_quality=-20.0, decision_time=12.1,
+                                 grasp_status="touches_border"))
+    assert "not executed: touches_border" in line and "image border" in line, line
+    ok = run_summary_line(dict(BASE, success=True, final_phase="done", decision_time=4.1, grasp_status="ok"))
+    assert "not executed" not in ok
+
+
 def test_line_names_the_optimizer_and_a_diverged_solve():
     line = run_summary_line(dict(BASE, optimizer="passive", decision_time=0.0, final_phase="close",
                                  physics_error="failed to converge"))

@@ -59,7 +59,18 @@ def test_warnings_name_twins_unit_slips_and_an_off_centre_origin(tmp_path):
     from av_drake.paths import builtin_object_set
     from av_drake.station.objects import object_set_warnings
 
+    from av_drake.grasping.params import GraspingParams
+    from av_drake.paths import default_grasp_object_set
+    from av_drake.recognition.loop import RecognitionParams
+    from av_drake.station.scenario import CameraParams
+
     assert object_set_warnings(load_object_set(builtin_object_set())) == []
+    assert object_set_warnings(load_object_set(default_grasp_object_set())) == []
+    # The field-of-view warning's defaults are the cells' own.
+    import inspect
+    defaults = {k: v.default for k, v in inspect.signature(object_set_warnings).parameters.items()}
+    assert defaults["radius"] == GraspingParams().radius == RecognitionParams().radius
+    assert defaults["fov_y_deg"] == CameraParams().fov_y_deg
     path = _set(tmp_path)  # cube and cube_b: one mesh, one scale; 5 cm, bottom corner at the origin
     (twins,) = [w for w in object_set_warnings(load_object_set(path)) if "same mesh" in w]
     assert "cube and cube_b" in twins
@@ -68,6 +79,11 @@ def test_warnings_name_twins_unit_slips_and_an_off_centre_origin(tmp_path):
     warnings = object_set_warnings(load_object_set(path))
     assert any(w.startswith("tiny is 0.001 x") for w in warnings)
     assert any(w.startswith("huge is 1.000 x") for w in warnings)
+    # 0.4 m: plausible, but more than the camera sees at the cells' radius.
+    path.write_text("objects:\n  - {name: big, mesh: cube/cube.obj, scale: 8}\n")
+    (w,) = [w for w in object_set_warnings(load_object_set(path)) if "across" in w]
+    assert w.startswith("big is 0.400 m across, more than the 0.29 m the camera sees"), w
+    assert not [w for w in object_set_warnings(load_object_set(path), radius=1.0) if "across" in w]
     centred = tmp_path / "cube" / "cube.obj"
     centred.write_text(OBJ.replace("v 0 0 0\n", "v 0 0 -0.05\n"))
     path.write_text("objects:\n  - {name: sunk, mesh: cube/cube.obj}\n")

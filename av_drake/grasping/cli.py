@@ -60,6 +60,17 @@ def run_from_args(args) -> dict:
     return summary
 
 
+#: Why a decided grasp was not executed, in words (``grasp_status`` of the summary).
+REJECTION_HINTS = {
+    "touches_border": " (the silhouette touches the image border: is the object larger than the camera's "
+                      "view at the search's radius?)",
+    "empty": " (no object pixels in the image)",
+    "too_wide": " (wider than the gripper opens)",
+    "too_narrow": " (narrower than the gripper closes)",
+    "no_clearance": " (the fingers would hit the turntable)",
+}
+
+
 def run_summary_line(summary: dict) -> str:
     """The one-line account of a run that ``av-drake grasp`` prints.
 
@@ -78,6 +89,9 @@ def run_summary_line(summary: dict) -> str:
                   f"(after {cycles_text})")
     parts = [f"{summary['object']}: {'grasped' if summary['success'] else 'not grasped'} "
              f"(lift {summary['object_lift']:.3f} m, final phase {summary['final_phase']})", search]
+    status = summary.get("grasp_status")
+    if decision is not None and decision >= 0 and status not in (None, "ok"):
+        parts.append(f"the decided grasp was not executed: {status}" + REJECTION_HINTS.get(status, ""))
     if summary.get("dropped_time") is not None:
         parts.append(f"object dropped at t = {summary['dropped_time']:.2f} s (run stopped)")
     if summary.get("physics_error"):

@@ -341,11 +341,14 @@ def mesh_bounds(spec: ObjectSpec) -> tuple:
 PLAUSIBLE_SIZE_M = (0.02, 0.5)
 
 
-def object_set_warnings(object_set: ObjectSet) -> list:
+def object_set_warnings(object_set: ObjectSet, radius: float = 0.35, fov_y_deg: float = 45.0) -> list:
     """What is legal but probably a mistake in an object set, one sentence each: two objects
     with the same mesh and scale (no recognizer can tell them apart), a largest extent outside
-    ``PLAUSIBLE_SIZE_M`` (a unit slip in ``scale``), a mesh whose origin is not at its bottom
-    centre (the objects stand on their frame's origin)."""
+    ``PLAUSIBLE_SIZE_M`` (a unit slip in ``scale``), one larger than the camera sees at the
+    viewsphere's ``radius`` (``2 radius tan(fov_y / 2)``; the defaults are the recognition and
+    grasping cells': its silhouette is cut by the image border, so no grasp can be found), a
+    mesh whose origin is not at its bottom centre (the objects stand on their frame's origin)."""
+    view = 2.0 * radius * np.tan(np.deg2rad(fov_y_deg) / 2.0)
     warnings = []
     seen = {}
     for spec in object_set:
@@ -361,6 +364,10 @@ def object_set_warnings(object_set: ObjectSet) -> list:
             warnings.append(f"{spec.name} is {' x '.join(f'{v:.3f}' for v in size)} m, its largest extent outside "
                             f"the {PLAUSIBLE_SIZE_M[0]:g}-{PLAUSIBLE_SIZE_M[1]:g} m the cells are built for "
                             f"(scale {spec.scale:g}: metres expected)")
+        elif extent > view:
+            warnings.append(f"{spec.name} is {extent:.3f} m across, more than the {view:.2f} m the camera sees at "
+                            f"the viewsphere radius {radius:g} m ({fov_y_deg:g} deg field of view): its image is "
+                            "cut by the border (the grasp scorer finds no grasp on a cut silhouette)")
         tolerance = max(0.005, 0.1 * extent)
         centre = 0.5 * (lo[:2] + hi[:2])
         if abs(lo[2]) > tolerance or np.abs(centre).max() > tolerance:
