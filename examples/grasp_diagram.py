@@ -1,7 +1,8 @@
 """Active grasping of an unknown object by extremum seeking, with physics, in Drake.
 
     python examples/grasp_diagram.py --out DIR [--object NAME] [--orientation DEG]
-        [--initial-pose 0|1] [--optimizer nn_esc|none] [--budget S] [--seed N]
+        [--initial-pose 0|1] [--initial-views fixed|hard | --initial-view AZ EL]
+        [--optimizer nn_esc|passive|random_walk] [--budget S] [--seed N]
         [--objects FILE] [--meshcat] [--html FILE]
 
 depth camera -> EFD grasp scorer -> objective -> NN-ESC -> viewsphere -> grasp executor

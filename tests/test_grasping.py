@@ -200,6 +200,44 @@ def test_protocol_grid_and_table():
     assert not any(line.rstrip(" |").endswith(("6/6", "19/24")) for line in lines if line.startswith("| "))
 
 
+def test_grasp_command_starts_where_a_protocol_job_starts(monkeypatch, tmp_path):
+    """`av-drake grasp --initial-views hard` (or --initial-view) gives the run a protocol line ran."""
+    seen = {}
+
+    def fake_run(scenario, params, **_):
+        seen["view"] = params.initial_view
+        return dict(object=scenario.object, success=False, object_lift=0.0, final_phase="optimize",
+                    initial_quality=0.0, final_quality=0.0, cycles=0, optimizer=params.optimizer,
+                    decision_time=None, dropped_time=None, physics_error=None, sim_time=0.0, wall_time=0.0)
+
+    hard = {}
+    monkeypatch.setattr(gr_cli, "run_grasping", fake_run)
+    monkeypatch.setattr(gr_cli, "rule_initial_view",
+                        lambda scenario, params, rule: hard.setdefault("call", (scenario.platform_angle_deg,
+                                                                                params.initial_pose, rule)) and
+                        ((200.0, 30.0) if rule == "hard" else None))
+    gr_cli.run_from_args(_run_args(out=tmp_path / "a", initial_views="hard", initial_pose=1, orientation=120.0))
+    assert hard["call"] == (120.0, 1, "hard") and seen["view"] == (200.0, 30.0)
+    gr_cli.run_from_args(_run_args(out=tmp_path / "b", initial_view=[150.0, 20.0]))
+    assert seen["view"] == (150.0, 20.0)
+    gr_cli.run_from_args(_run_args(out=tmp_path / "c"))
+    assert seen["view"] is None  # the fixed pose's own view
+
+
+def test_rule_initial_view_is_the_protocol_jobs_view(monkeypatch):
+    calls, rule_initial_view = [], gr_protocol.rule_initial_view
+    monkeypatch.setattr(gr_protocol, "run_grasping", lambda scenario, params: calls.append(params) or {})
+    monkeypatch.setattr(gr_protocol, "object_set_digest", lambda path: "x")
+    monkeypatch.setattr(gr_protocol, "rule_initial_view", lambda scenario, params, rule: (12.0, 34.0))
+    job = dict(object_set=str(gr.default_grasp_object_set()), object="box", orientation_deg=0.0, initial_pose=1,
+               optimizer="nn_esc", seed=3, initial_views="hard")
+    assert gr_protocol.grasping_job(job) == {"object_set_sha256": "x"}
+    assert calls[0].initial_view == (12.0, 34.0) and calls[0].initial_pose == 1
+    assert rule_initial_view(None, calls[0], "fixed") is None
+    with pytest.raises(ValueError, match="initial_views"):
+        rule_initial_view(None, calls[0], "easy")
+
+
 # --- command-line errors -----------------------------------------------------------------
 
 def _run_args(**kw):
@@ -218,6 +256,8 @@ def _run_args(**kw):
     (dict(object="teapot"), "teapot"),
     (dict(optimizer="gradient"), "optimizer"),
     (dict(orientation=float("nan")), "--orientation"),
+    (dict(initial_view=[180.0, float("nan")]), "--initial-view"),
+    (dict(initial_view=[180.0, 40.0], initial_views="hard"), "exclude each other"),
 ])
 def test_run_from_args_rejects_bad_input(change, match, tmp_path):
     with pytest.raises(ValueError, match=match):

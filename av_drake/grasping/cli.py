@@ -4,6 +4,7 @@ and the protocol (``av-drake experiments grasping``).
 Options are checked before anything is simulated, each error naming the bad option.
 """
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from av_drake.experiment_common import (
 from av_drake.grasping.params import (
     INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.protocol import (
-    INITIAL_VIEW_RULES, METHODS, ORIENTATIONS_DEG, run_grasp_protocol, write_report)
+    INITIAL_VIEW_RULES, METHODS, ORIENTATIONS_DEG, rule_initial_view, run_grasp_protocol, write_report)
 from av_drake.grasping.run import run_grasping
 from av_drake.paths import default_grasp_object_set
 from av_drake.station import Scenario, validate_scenario
@@ -26,11 +27,19 @@ def add_run_arguments(parser) -> None:
     add_objects_argument(parser, "the household grasping set")
     parser.add_argument("--orientation", type=float, default=0.0, help="object yaw on the turntable (deg)")
     parser.add_argument("--initial-pose", type=int, default=0,
-                        help=f"initial camera pose index, one of {list(range(len(INITIAL_POSES_DEG)))}")
+                        help=f"initial camera pose index, one of {list(range(len(INITIAL_POSES_DEG)))} "
+                             f"(default 0; fixed views: {_fixed_views_text()})")
+    parser.add_argument("--initial-views", default="fixed", choices=INITIAL_VIEW_RULES,
+                        help="what --initial-pose indexes: fixed (default) views, or hard: the protocol's "
+                             "lowest-quality reachable views for this object and orientation (to rerun a "
+                             "line of `experiments grasping`)")
+    parser.add_argument("--initial-view", nargs=2, type=float, default=None, metavar=("AZ", "EL"),
+                        help="start from this view instead (azimuth, elevation deg; the fixed views are at azimuth "
+                             f"{GraspingParams().initial_azimuth_deg:g} plus their offset)")
     parser.add_argument("--optimizer", default="nn_esc",
-                        help=f"one of {', '.join(OPTIMIZERS)} ('none' is an old name of 'passive')")
+                        help=f"one of {', '.join(OPTIMIZERS)} ('none' is an old name of 'passive'; default nn_esc)")
     parser.add_argument("--budget", type=float, default=SEARCH_BUDGET_SEC,
-                        help="viewpoint-search time budget (simulated s)")
+                        help=f"viewpoint-search time budget (simulated s, default {SEARCH_BUDGET_SEC:g})")
     parser.add_argument("--seed", type=int, default=0, help="seeds the initial velocity direction")
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
@@ -52,6 +61,16 @@ def run_from_args(args) -> dict:
 
     scenario = _scenario_from_args(args)
     params = _params_from_args(args.optimizer, args.initial_pose, args.budget)
+    view = getattr(args, "initial_view", None)
+    if view is not None and getattr(args, "initial_views", "fixed") != "fixed":
+        raise ValueError("--initial-view and --initial-views hard exclude each other")
+    if view is None:
+        view = rule_initial_view(scenario, params, getattr(args, "initial_views", "fixed"))
+    if view is not None:
+        try:
+            params = dataclasses.replace(params, initial_view=(float(view[0]), float(view[1])))
+        except ValueError as e:
+            raise ValueError(str(e).replace("GraspingParams.initial_view", "--initial-view")) from None
     make_out_dir(args.out)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_grasping(scenario, params, out_dir=args.out, meshcat=meshcat, html=args.html)
@@ -100,6 +119,10 @@ def run_summary_line(summary: dict) -> str:
     return "; ".join(parts)
 
 
+def _fixed_views_text() -> str:
+    return ", ".join(f"{i}: azimuth offset {a:g}, elevation {e:g} deg" for i, (a, e) in enumerate(INITIAL_POSES_DEG))
+
+
 def _params_from_args(optimizer, initial_pose, budget) -> GraspingParams:
     """GraspingParams from the options; its own checks, worded with the options' names."""
     if not isinstance(budget, (int, float)) or not budget > 0:
@@ -129,7 +152,7 @@ def add_protocol_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
     parser.add_argument("--initial-views", default="hard", choices=INITIAL_VIEW_RULES,
                         help="hard (default): the lowest-quality reachable views of a grid (README); "
-                             "fixed: the poses of INITIAL_POSES_DEG")
+                             f"fixed: {_fixed_views_text()}")
     parser.add_argument("--report-only", action="store_true",
                         help="only rewrite table.md from the runs already in results.jsonl")
     add_batch_arguments(parser)

@@ -6,6 +6,7 @@ initial view and against a random walk at NN-ESC's speed for the same budget. ``
 ``results.jsonl`` (one line per run) and ``table.md``.
 """
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -51,23 +52,31 @@ def grasping_job(params: dict) -> dict:
     kw = dict(optimizer=params["optimizer"], initial_pose=int(params["initial_pose"]),
               optimize_budget_sec=float(params.get("optimize_budget_sec", SEARCH_BUDGET_SEC)))
     view = params.get("initial_view")
-    mode = params.get("initial_views", "fixed")
-    if mode not in INITIAL_VIEW_RULES:
-        raise ValueError(f"initial_views must be one of {INITIAL_VIEW_RULES}, got {mode!r}")
-    if view is None and mode == "hard":
-        from av_drake.grasping.loop import scorer_params_for
-        from av_drake.grasping.views import hard_initial_views
-        from av_drake.station import MakeStation
-
-        base = GraspingParams(**kw)
-        station = MakeStation(scenario, physics=base.station)
-        view = hard_initial_views(station, base, scorer_params_for(station, base),
-                                  count=len(INITIAL_POSES_DEG))[int(params["initial_pose"])]
+    grasping = GraspingParams(**kw)
+    if view is None:
+        view = rule_initial_view(scenario, grasping, params.get("initial_views", "fixed"))
     if view is not None:
-        kw["initial_view"] = (float(view[0]), float(view[1]))
+        grasping = dataclasses.replace(grasping, initial_view=(float(view[0]), float(view[1])))
     # The set's content beside its path (not a job key, so the run ids stay those of earlier
     # versions): a folder holds the runs of one object set (check_folder_object_set).
-    return dict(run_grasping(scenario, GraspingParams(**kw)), object_set_sha256=object_set_digest(params["object_set"]))
+    return dict(run_grasping(scenario, grasping), object_set_sha256=object_set_digest(params["object_set"]))
+
+
+def rule_initial_view(scenario, params: GraspingParams, rule: str):
+    """The initial view (azimuth, elevation) deg of ``params.initial_pose`` under an
+    ``INITIAL_VIEW_RULES`` rule: None for ``fixed`` (the pose's own view), else the pose's
+    hard view of :mod:`av_drake.grasping.views` for this scenario (object, orientation)."""
+    if rule not in INITIAL_VIEW_RULES:
+        raise ValueError(f"initial_views must be one of {INITIAL_VIEW_RULES}, got {rule!r}")
+    if rule == "fixed":
+        return None
+    from av_drake.grasping.loop import scorer_params_for
+    from av_drake.grasping.views import hard_initial_views
+    from av_drake.station import MakeStation
+
+    station = MakeStation(scenario, physics=params.station)
+    return hard_initial_views(station, params, scorer_params_for(station, params),
+                              count=len(INITIAL_POSES_DEG))[int(params.initial_pose)]
 
 
 #: The name the batch runner called before the job took its dict directly.
