@@ -626,36 +626,84 @@ def plot(result, model: CellModel, path: Path, title: str = ""):
 
 
 def _floats(text, n, name):
-    vals = [float(v) for v in text.split(",")]
-    if len(vals) != n:
-        raise argparse.ArgumentTypeError(f"{name} needs {n} comma-separated numbers, got {text!r}")
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        vals = []
+    if len(vals) != n or not all(np.isfinite(vals)):
+        raise ValueError(f"{name} needs {n} comma-separated finite numbers, got {text!r}")
     return tuple(vals)
 
 
+def _cell_presets() -> dict:
+    """The cells ``--cell`` names: the reach study's "before" (the tools' default) and the two
+    stations' cells (``av_drake/station/cells.py``)."""
+    from av_drake.paths import default_grasp_object_set
+    from av_drake.station.cells import GRASP_CELL, PLATFORM_RISER_HEIGHT, PLATFORM_XY, ROBOT_SPECS
+
+    ur5 = ROBOT_SPECS["ur5"]
+    return {
+        "upright": Cell(),
+        "recognition": Cell(platform_xy=tuple(float(v) for v in PLATFORM_XY), platform_z=PLATFORM_RISER_HEIGHT,
+                            base_xyz=tuple(ur5.base_xyz), base_rpy=tuple(ur5.base_rpy_deg), home_az=180.0,
+                            home_q=tuple(ur5.home_q)),
+        "grasping": Cell(platform_xy=tuple(GRASP_CELL.platform_xy), platform_z=GRASP_CELL.riser_height,
+                         base_xyz=tuple(GRASP_CELL.robot.base_xyz), base_rpy=tuple(GRASP_CELL.robot.base_rpy_deg),
+                         home_az=180.0, home_q=tuple(GRASP_CELL.robot.home_q),
+                         objects=str(default_grasp_object_set())),
+    }
+
+
+CELL_NAMES = ("upright", "recognition", "grasping")
+#: The options of a cell: (flag, Cell field, how many numbers; 1 = a plain float, 0 = a string).
+_CELL_OPTIONS = (("--platform-xy", "platform_xy", 2), ("--platform-z", "platform_z", 1),
+                 ("--base-xyz", "base_xyz", 3), ("--base-rpy", "base_rpy", 3), ("--mount-xyz", "mount_xyz", 3),
+                 ("--mount-rpy", "mount_rpy", 3), ("--radius", "radius", 1), ("--home-az", "home_az", 1),
+                 ("--home-el", "home_el", 1), ("--home-q", "home_q", 6), ("--objects", "objects", 0),
+                 ("--object", "object", 0))
+
+
 def add_cell_arguments(parser):
-    d = Cell()
-    parser.add_argument("--platform-xy", default=",".join(map(str, d.platform_xy)), help="platform centre x,y (m)")
-    parser.add_argument("--platform-z", type=float, default=d.platform_z, help="riser height under the platform (m)")
-    parser.add_argument("--base-xyz", default="0,0,0", help="robot base_link position x,y,z (m); z > 0 = pedestal")
-    parser.add_argument("--base-rpy", default="0,0,0", help="robot base roll,pitch,yaw (deg)")
-    parser.add_argument("--mount-xyz", default=",".join(map(str, URDF_MOUNT_XYZ)), help="webcam frame in tool0 (m)")
-    parser.add_argument("--mount-rpy", default="0,0,0", help="webcam frame rpy in tool0 (deg)")
-    parser.add_argument("--radius", type=float, default=d.radius, help="viewsphere radius (m)")
-    parser.add_argument("--home-az", type=float, default=None, help="home azimuth (deg); default towards the base")
-    parser.add_argument("--home-el", type=float, default=d.home_el, help="home elevation (deg)")
-    parser.add_argument("--home-q", default=",".join(map(str, d.home_q)), help="IK seed of the home view (6 rad)")
-    parser.add_argument("--objects", default="", help="object-set YAML (default: the built-in set)")
-    parser.add_argument("--object", default="", help="object of that set (default: its first)")
+    parser.add_argument("--cell", default="upright", choices=CELL_NAMES,
+                        help="the cell the options below change: upright (default): the reach study's "
+                             "'before', the UR5 on the table, turntable at (0.6, 0); recognition / grasping: "
+                             "the stations' ceiling-mounted cells (av_drake/station/cells.py)")
+    helps = {"--platform-xy": "platform centre x,y (m)", "--platform-z": "riser height under the platform (m)",
+             "--base-xyz": "robot base_link position x,y,z (m); z > 0 upright = pedestal",
+             "--base-rpy": "robot base roll,pitch,yaw (deg)", "--mount-xyz": "webcam frame in tool0 (m)",
+             "--mount-rpy": "webcam frame rpy in tool0 (deg)", "--radius": "viewsphere radius (m)",
+             "--home-az": "home azimuth (deg); upright default: towards the base",
+             "--home-el": "home elevation (deg)", "--home-q": "IK seed of the home view (6 rad)",
+             "--objects": "object-set YAML (default: the built-in set; grasping cell: the grasp set)",
+             "--object": "object of that set (default: its first)"}
+    for flag, _, n in _CELL_OPTIONS:
+        parser.add_argument(flag, default=None, type=float if n == 1 else str,
+                            help=helps[flag] + " (default: the --cell's)")
     parser.add_argument("--occluder", default="", help="panel occluder x,y,yaw[,z] (m, m, deg, m; z default 0); default none")
 
 
 def cell_from_args(a) -> Cell:
-    return Cell(platform_xy=_floats(a.platform_xy, 2, "--platform-xy"), platform_z=a.platform_z,
-                base_xyz=_floats(a.base_xyz, 3, "--base-xyz"), base_rpy=_floats(a.base_rpy, 3, "--base-rpy"),
-                mount_xyz=_floats(a.mount_xyz, 3, "--mount-xyz"), mount_rpy=_floats(a.mount_rpy, 3, "--mount-rpy"),
-                radius=a.radius, home_az=a.home_az, home_el=a.home_el, home_q=_floats(a.home_q, 6, "--home-q"),
-                object=a.object, objects=a.objects, occluder=_floats(a.occluder, len(a.occluder.split(",")) if a.occluder.count(",") == 3 else 3, "--occluder")
-                if a.occluder else ())
+    """The ``--cell`` preset with the options given; ValueError naming a bad one."""
+    changes = {}
+    for flag, field, n in _CELL_OPTIONS:
+        value = getattr(a, flag[2:].replace("-", "_"))
+        if value is None:
+            continue
+        if n == 1 and not np.isfinite(value):
+            raise ValueError(f"{flag} must be finite, got {value!r}")
+        changes[field] = _floats(value, n, flag) if n > 1 else value
+    cell = dc.replace(_cell_presets()[getattr(a, "cell", "upright")], **changes)
+    if a.occluder:
+        changes["occluder"] = _floats(a.occluder, 4 if a.occluder.count(",") == 3 else 3, "--occluder")
+        cell = dc.replace(cell, occluder=changes["occluder"])
+    if not cell.radius > 0:
+        raise ValueError(f"--radius must be > 0, got {cell.radius!r}")
+    if not -90.0 < cell.home_el < 90.0:
+        raise ValueError(f"--home-el must lie in (-90, 90) deg, got {cell.home_el!r}")
+    objects = load_object_set(cell.objects or builtin_object_set())  # ValueError naming a bad file
+    if cell.object:
+        objects.get(cell.object)  # ValueError naming an unknown object
+    return cell
 
 
 def run(cell: Cell, lim: Limits, out: Path, name: str = "reach", title: str = "", branches: int = 0,
@@ -688,9 +736,26 @@ def main(argv=None):
     p.add_argument("--branches", type=int, default=0,
                    help="also try N random IK seeds at the home view and keep the best branch")
     a = p.parse_args(argv)
+    try:
+        cell = cell_from_args(a)
+        if a.substeps < 1:
+            raise ValueError(f"--substeps must be >= 1, got {a.substeps}")
+        for flag, v, lo in (("--max-joint-step", a.max_joint_step, 0.0), ("--step", a.step, 0.0)):
+            if not (np.isfinite(v) and v > lo):
+                raise ValueError(f"{flag} must be a finite number > {lo:g}, got {v!r}")
+        for flag, v in (("--min-sigma", a.min_sigma), ("--margin", a.margin)):
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{flag} must be a finite number >= 0, got {v!r}")
+        if a.step > 90.0:
+            raise ValueError(f"--step must be at most 90 deg, got {a.step!r}")
+        if a.branches < 0:
+            raise ValueError(f"--branches must be >= 0, got {a.branches}")
+        homes = [_floats(h.replace(":", ","), 2, "--homes") for h in a.homes.split(";") if h.strip()]
+    except ValueError as e:
+        p.error(str(e))
     lim = Limits(substeps=a.substeps, max_joint_step=a.max_joint_step, min_sigma=a.min_sigma, margin=a.margin)
-    homes = [tuple(float(v) for v in h.split(":")) for h in a.homes.split(";") if h.strip()]
-    run(cell_from_args(a), lim, a.out, a.name, a.title, a.branches, homes, a.step, a.render_check)
+    result = run(cell, lim, a.out, a.name, a.title, a.branches, homes, a.step, a.render_check)
+    return 1 if "error" in result else 0
 
 
 if __name__ == "__main__":

@@ -19,9 +19,10 @@ Each candidate gets a PNG and a JSON in ``--out`` and a row in ``--out/table.md`
 reached fraction of the upper hemisphere, elevations reached, the largest azimuth gap at
 elevation 10-60 deg (the side views) and whether the cell is physically sane: the platform
 disc (radius 0.12 m) on the table top (1.4 x 1.0 m centred at the origin) and the tallest
-built-in object (0.25 m) inside the camera's vertical field of view (45 deg) at that radius.
+object of the set (`--objects`; 0.25 m for the built-in set) inside the camera's vertical field of
+view (45 deg) at that radius.
 
-    python tools/reach_search.py --out /tmp/reach_search [--only NAME ...]
+    python tools/reach_search.py --out /tmp/reach_search [--only NAME ...] [--objects FILE]
 """
 
 from __future__ import annotations
@@ -38,7 +39,6 @@ from reach_map import Cell, Limits, run  # noqa: E402
 
 TABLE_HALF = (0.7, 0.5)
 PLATFORM_RADIUS = 0.12
-TALLEST_OBJECT = 0.25  # m, cereal_box / vinegar_bottle of the built-in set
 FOV_Y_DEG = 45.0
 
 CANDIDATES = [
@@ -123,8 +123,16 @@ def platform_on_table(cell: Cell) -> bool:
     return abs(x) + PLATFORM_RADIUS <= TABLE_HALF[0] and abs(y) + PLATFORM_RADIUS <= TABLE_HALF[1]
 
 
-def object_fits(cell: Cell) -> bool:
-    return TALLEST_OBJECT <= 2.0 * cell.radius * np.tan(np.deg2rad(FOV_Y_DEG / 2.0))
+def tallest_object(objects: str = "") -> float:
+    """Height (m) of the object set's tallest object (0.25 m for the built-in set)."""
+    from av_drake.paths import builtin_object_set
+    from av_drake.station.objects import load_object_set, mesh_bounds
+
+    return max(float((hi - lo)[2]) for lo, hi in map(mesh_bounds, load_object_set(objects or builtin_object_set())))
+
+
+def object_fits(cell: Cell, tallest: float) -> bool:
+    return tallest <= 2.0 * cell.radius * np.tan(np.deg2rad(FOV_Y_DEG / 2.0))
 
 
 def _view_text(r):
@@ -140,12 +148,26 @@ def main(argv=None):
     p.add_argument("--only", nargs="*", default=None, help="candidate names to run")
     p.add_argument("--branches", type=int, default=8, help="random IK seeds for the home view")
     p.add_argument("--render-check", action="store_true", help="render the label image at each reached view")
+    p.add_argument("--objects", default="", help="object-set YAML (default: the built-in set); the candidates "
+                                                 "that name an object of the built-in set use the set's first")
     a = p.parse_args(argv)
+    names = [name for name, _, _ in CANDIDATES]
+    unknown = [n for n in (a.only or []) if n not in names]
+    if unknown:
+        p.error(f"--only: unknown candidates {unknown}; use some of {names}")
+    if a.branches < 0:
+        p.error(f"--branches must be >= 0, got {a.branches}")
+    try:
+        tallest = tallest_object(a.objects)
+    except ValueError as e:
+        p.error(str(e))
     a.out.mkdir(parents=True, exist_ok=True)
     rows = []
     for name, family, overrides in CANDIDATES:
         if a.only and name not in a.only:
             continue
+        if a.objects:
+            overrides = dict(overrides, objects=a.objects, object="")
         cell = dc.replace(Cell(), **overrides)
         print(f"\n== {name} ({family}): {overrides}", flush=True)
         r = run(cell, Limits(), a.out, name=name, title=name, branches=a.branches, homes=HOMES,
@@ -158,7 +180,7 @@ def main(argv=None):
             f"| {name} | {family} | {100 * r['fraction_upper_hemisphere']:.1f}% | "
             f"{r['home_view'][0]:.0f}/{r['home_view'][1]:.0f} | "
             f"{min(els):.0f}-{max(els):.0f} | {r['side_gap_deg']:.0f} | "
-            f"{'yes' if platform_on_table(cell) else 'NO'} | {'yes' if object_fits(cell) else 'NO'} | "
+            f"{'yes' if platform_on_table(cell) else 'NO'} | {'yes' if object_fits(cell, tallest) else 'NO'} | "
             f"{_view_text(r)} |")
     header = ("| candidate | family | reached (upper hemisphere) | home view az/el | elevations reached (deg) | "
               "largest azimuth gap at el 10-60 (deg) | platform on table | tallest object < vertical field | "

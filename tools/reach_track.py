@@ -28,6 +28,19 @@ from reach_map import CellModel, add_cell_arguments, cell_from_args, home_azimut
 from av_drake.motion.camera_diff_ik import CameraDiffIK, pose_error, solve_camera_ik  # noqa: E402
 
 
+def parse_path(text: str) -> np.ndarray:
+    """The waypoints of ``--path`` 'az:el,az:el,...' (deg) as an (n, 2) array; ValueError if bad."""
+    try:
+        pts = np.array([[float(v) for v in w.split(":")] for w in text.split(",")], float)
+    except ValueError:
+        pts = np.zeros((0, 3))
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 2 or not np.isfinite(pts).all():
+        raise ValueError(f"--path needs at least two waypoints 'az:el,az:el,...' of finite degrees, got {text!r}")
+    if np.abs(pts[:, 1]).max() >= 90.0:
+        raise ValueError(f"--path elevations must lie in (-90, 90) deg, got {pts[:, 1].tolist()}")
+    return pts
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--path", required=True, help="waypoints 'az:el,az:el,...' (deg)")
@@ -35,9 +48,15 @@ def main(argv=None):
     p.add_argument("--period", type=float, default=0.05, help="diff-IK period (s), the loop's 20 Hz")
     add_cell_arguments(p)
     a = p.parse_args(argv)
-    cell = cell_from_args(a)
+    try:
+        cell = cell_from_args(a)
+        for flag, v in (("--speed", a.speed), ("--period", a.period)):
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{flag} must be a finite number > 0, got {v!r}")
+        pts = parse_path(a.path)
+    except ValueError as e:
+        p.error(str(e))
     model = CellModel(cell)
-    pts = np.array([[float(v) for v in w.split(":")] for w in a.path.split(",")])
     r = cell.radius
     # Sample the path at the camera speed (arc length on the sphere, small-step approximation).
     samples = [pts[0]]
