@@ -94,3 +94,16 @@ def test_learning_rate_and_scan_time_must_be_finite_and_positive(flag, value, tm
     assert exit_info.value.code == 2
     assert "--rate and --scan-sec must be finite and positive" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()  # refused before anything was made
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--blur-sigma", "-1"], "--blur-sigma must be a finite number >= 0"),
+    (["--blur-sigma", "nan"], "--blur-sigma must be a finite number >= 0"),
+    (["--width", "3"], "--width must be in [16, 4096] px"),
+])
+def test_learning_options_are_named_by_their_flags(argv, match, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["experiments", "learning", "--out", str(tmp_path / "out")] + argv)
+    assert exit_info.value.code == 2
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

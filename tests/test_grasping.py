@@ -270,6 +270,9 @@ def test_run_from_args_rejects_bad_input(change, match, tmp_path):
     (["--initial-poses", "2"], "initial pose"),
     (["--only", "teapot"], "teapot"),
     (["--workers", "0"], "--workers"),
+    (["--orientations", "0", "0"], "--orientations 0 are the same orientation"),
+    (["--orientations", "0", "360", "120"], "--orientations 0 360 are the same orientation"),
+    (["--initial-poses", "1", "1"], "--initial-poses lists 1 more than once"),
 ])
 def test_protocol_from_args_rejects_bad_input(argv, match, tmp_path):
     parser = argparse.ArgumentParser()

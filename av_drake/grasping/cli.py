@@ -10,7 +10,8 @@ from pathlib import Path
 
 from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
-    add_objects_argument, check_methods, check_object_names, finish_batch, make_out_dir, resolve_object_set)
+    add_objects_argument, check_methods, check_object_names, check_unique, finish_batch, make_out_dir,
+    resolve_object_set)
 from av_drake.grasping.params import (
     INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.protocol import (
@@ -202,6 +203,11 @@ def protocol_from_args(args) -> int:
         raise ValueError(f"unknown initial pose(s) {bad}; use {list(range(len(INITIAL_POSES_DEG)))}")
     if not all(math.isfinite(a) for a in args.orientations):
         raise ValueError(f"--orientations must be finite, got {args.orientations!r}")
+    turns = [a % 360.0 for a in args.orientations]
+    same = sorted({f"{a:g}" for a, t in zip(args.orientations, turns) if turns.count(t) > 1})
+    if same:
+        raise ValueError(f"--orientations {' '.join(same)} are the same orientation on the turntable; list each once")
+    check_unique("--initial-poses", args.initial_poses)
     for pose in args.initial_poses:
         _params_from_args("nn_esc", pose, args.budget)
     object_set = resolve_object_set(args.objects, default_grasp_object_set())

@@ -242,6 +242,11 @@ def learning_from_args(args) -> int:
                          f"{args.test_lighting!r}, got {args.train_lighting}")
     if not (math.isfinite(args.rate) and args.rate > 0 and math.isfinite(args.scan_sec) and args.scan_sec > 0):
         raise ValueError(f"--rate and --scan-sec must be finite and positive, got {args.rate}, {args.scan_sec}")
+    if not (math.isfinite(args.blur_sigma) and args.blur_sigma >= 0):
+        raise ValueError(f"--blur-sigma must be a finite number >= 0, got {args.blur_sigma}")
+    for flag, n in (("--width", args.width), ("--height", args.height)):
+        if not 16 <= n <= 4096:
+            raise ValueError(f"{flag} must be in [16, 4096] px, got {n}")
     make_out_dir(args.out)
     start = time.perf_counter()
     run_learning_protocol(args.out, object_set=args.objects, only=args.only, seed=args.seed,
