@@ -52,7 +52,7 @@ import numpy as np
 from av_drake.experiment_common import (
     check_object_names, make_out_dir, positive_float, positive_int, resolve_object_set)
 from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, run_learning_protocol
-from av_drake.paths import builtin_object_set
+from av_drake.paths import builtin_object_set, display_path
 from av_drake.recognition.protocol import recognition_params
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
@@ -208,7 +208,7 @@ def _fmt(v, pattern="{:.3f}"):
 def format_summary(summary: dict) -> str:
     em = summary["learning"]["em"]
     lines = ["# Learn by manipulation, then recognise actively", "",
-             f"Object set `{summary['object_set']}`; model `{summary['model_dir']}` "
+             f"Object set `{display_path(summary['object_set'])}`; model `{display_path(summary['model_dir'])}` "
              f"(Gabor-jet SVM learned on the iiwa from EM-segmented snapshots).", "",
              f"Learning accuracy on the held-out scans (another grasp, another light): "
              f"{_fmt(em['rate'], '{:.1f}%')} ({em['correct']} of {em['correct'] + em['errors']} snapshots)."]
