@@ -36,6 +36,8 @@ def resolve_object_set(path, default) -> Path:
     Raises ValueError naming the file when it does not exist.
     """
     object_set = Path(path) if path is not None else Path(default)
+    if object_set.is_dir():
+        raise ValueError(f"--objects {object_set}: a folder, not an object-set file (its objects.yaml?)")
     if not object_set.is_file():
         raise ValueError(f"--objects {object_set}: no such object-set file")
     return object_set.resolve()

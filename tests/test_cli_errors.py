@@ -107,3 +107,11 @@ def test_learning_options_are_named_by_their_flags(argv, match, tmp_path, capsys
     assert exit_info.value.code == 2
     assert match in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("argv", [["grasp"], ["experiments", "learning"], ["experiments", "grasping"]])
+def test_objects_that_is_a_folder_is_named(argv, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv + ["--out", str(tmp_path / "out"), "--objects", str(tmp_path)])
+    assert exit_info.value.code == 2
+    assert f"--objects {tmp_path}: a folder, not an object-set file" in capsys.readouterr().err

@@ -315,7 +315,7 @@ def test_learning_command_rejects_bad_options(tmp_path, capsys):
                          (["--objects", str(tmp_path / "missing.yaml")], "no such object-set file"),
                          (["--colour-weight", "-1"], "--colour-weight"),
                          (["--value-std", "0"], "--value-std"),
-                         (["--blur-sigma", "-1"], "blur_sigma"),
+                         (["--blur-sigma", "-1"], "--blur-sigma"),
                          (["--colour-weight", "lots"], "--colour-weight")):
         with pytest.raises(SystemExit) as exc:
             main(["experiments", "learning", "--out", str(tmp_path / "o"), *argv])

@@ -13,7 +13,7 @@ import json
 import math
 from pathlib import Path
 
-from av_drake.experiment_common import make_out_dir, non_negative_int, positive_int
+from av_drake.experiment_common import make_out_dir, non_negative_int, positive_int, resolve_object_set
 from av_drake.station.scenario import CameraParams, Scenario, validate_scenario
 
 
@@ -227,9 +227,8 @@ def learning_from_args(args) -> int:
     from av_drake.batch.runner import batch_options
     from av_drake.object_learning.learning_protocol import run_learning_protocol
 
-    if args.objects is not None and not Path(args.objects).is_file():
-        raise ValueError(f"--objects {args.objects}: not an object-set file"
-                         + (" (a folder)" if Path(args.objects).is_dir() else " (no such file)"))
+    if args.objects is not None:
+        resolve_object_set(args.objects, None)  # ValueError naming a missing file or a folder
     from av_drake.station.scenario import LIGHTING_PRESETS
 
     if args.test_lighting not in LIGHTING_PRESETS:
