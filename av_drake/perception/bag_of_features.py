@@ -59,7 +59,7 @@ import numpy as np
 from av_drake.perception.model_files import ModelFormatError  # noqa: F401  (re-exported: load raises it)
 from av_drake.perception.bof_encoding import encode
 from av_drake.perception.bof_params import BagOfFeaturesParams  # noqa: F401  (re-exported)
-from av_drake.perception.sift import DESCRIPTOR_SIZE, SiftDescriber
+from av_drake.perception.sift import SiftDescriber, descriptor_size
 
 FORMAT_NAME = "av_drake.bag_of_features"
 FORMAT_VERSION = 2  # 2: scores in margin units, softmax of Platt logits
@@ -138,8 +138,8 @@ class BagOfFeatures:
     ----------
     params : BagOfFeaturesParams
     class_names : sequence of K str
-    vocabulary : (V, 128) float
-        Visual words.
+    vocabulary : (V, D) float
+        Visual words (D = 128, or 136 with ``params.colour_weight`` > 0).
     support_vectors : (M, V) float
         Union of the support vectors of all K SVMs.
     dual_coef : (M, K) float
@@ -180,7 +180,7 @@ class BagOfFeatures:
             raise ValueError(f"class_names must be >= 2 distinct names, got {names!r}")
         n_sv = np.shape(support_vectors)[0] if np.ndim(support_vectors) == 2 else None
         shapes = {
-            "vocabulary": (np.shape(vocabulary), (v, DESCRIPTOR_SIZE)),
+            "vocabulary": (np.shape(vocabulary), (v, descriptor_size(params))),
             "support_vectors": (np.shape(support_vectors), (None, v)),
             "dual_coef": (np.shape(dual_coef), (n_sv, k)),
             "intercept": (np.shape(intercept), (k,)),
@@ -234,12 +234,12 @@ class BagOfFeatures:
 
         Returns
         -------
-        (N, 128) float32, N >= 0 (N = 0 for an image without features).
+        (N, D) float32, N >= 0 (N = 0 for an image without features; D: see ``vocabulary``).
         """
         return self._describe(image)
 
     def histogram(self, descriptors: np.ndarray) -> np.ndarray:
-        """Normalised visual-word histogram (V,) of descriptors (N, 128); zeros when N = 0.
+        """Normalised visual-word histogram (V,) of descriptors (N, D); zeros when N = 0.
 
         ``params.encoding`` (:mod:`av_drake.perception.bof_encoding`): ``"hard"``, each
         descriptor votes for its nearest word and the counts are divided by N, so the
@@ -247,7 +247,7 @@ class BagOfFeatures:
         of the kernel-codebook histogram (unit Euclidean norm).
         """
         p = self.params
-        return encode(_check_descriptors(descriptors), self.vocabulary, self._voc_sq, p.encoding,
+        return encode(_check_descriptors(descriptors, descriptor_size(p)), self.vocabulary, self._voc_sq, p.encoding,
                       p.soft_neighbours, self.soft_sigma2)
 
     def decision_function(self, histograms: np.ndarray) -> np.ndarray:
@@ -356,7 +356,7 @@ class BagOfFeatures:
         *,
         metadata: dict | None = None,
     ) -> "BagOfFeatures":
-        """As :meth:`fit`, from per-image descriptors (N_i, 128) made by :class:`SiftDescriber`
+        """As :meth:`fit`, from per-image descriptors (N_i, D) made by :class:`SiftDescriber`
         with the same ``params`` (lets a caller describe views as it renders them instead of
         keeping every image in memory; uint8 descriptors are fine, SIFT's are integers)."""
         from av_drake.perception.bof_training import fit_descriptors
@@ -409,9 +409,9 @@ class BagOfFeatures:
         return load_model(directory, cls=cls)
 
 
-def _check_descriptors(descriptors) -> np.ndarray:
-    """Descriptors as an (N, 128) float32 array or raise ValueError."""
+def _check_descriptors(descriptors, size: int = 128) -> np.ndarray:
+    """Descriptors as an (N, size) float32 array or raise ValueError (size: :func:`descriptor_size`)."""
     d = np.asarray(descriptors)
-    if d.ndim != 2 or d.shape[1] != DESCRIPTOR_SIZE:
-        raise ValueError(f"descriptors must be (N, {DESCRIPTOR_SIZE}), got shape={d.shape}")
+    if d.ndim != 2 or d.shape[1] != size:
+        raise ValueError(f"descriptors must be (N, {size}), got shape={d.shape}")
     return d.astype(np.float32, copy=False)

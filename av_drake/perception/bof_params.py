@@ -69,6 +69,10 @@ class BagOfFeaturesParams:
     gamma_scale : float
         Factor on the ``"scale"`` rule's RBF width when ``svm_gamma`` is None (> 0; 1 is
         scikit-learn's rule).
+    colour_weight : float
+        Weight (>= 0) of the hue histogram appended to each SIFT descriptor
+        (:mod:`av_drake.perception.sift`; not in the paper, whose features are grey); 0 (the
+        default) appends nothing, so descriptors stay SIFT's 128 numbers.
 
     The four are stored in a model file only when they differ from their defaults.
     """
@@ -88,16 +92,19 @@ class BagOfFeaturesParams:
     soft_neighbours: int = 5
     blur_sigma: float = 0.0
     gamma_scale: float = 1.0
+    colour_weight: float = 0.0
 
     def __post_init__(self):
         if self.encoding not in ENCODINGS:
             raise ValueError(f"encoding must be one of {ENCODINGS}, got {self.encoding!r}")
         if not (isinstance(self.soft_neighbours, (int, np.integer)) and self.soft_neighbours >= 1):
             raise ValueError(f"soft_neighbours must be an int >= 1, got {self.soft_neighbours!r}")
-        for name in ("blur_sigma", "gamma_scale"):
+        for name in ("blur_sigma", "gamma_scale", "colour_weight"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and (v >= 0 if name == "blur_sigma" else v > 0)):
-                raise ValueError(f"{name} must be finite and {'>= 0' if name == 'blur_sigma' else '> 0'}, got {v!r}")
+            positive = name == "gamma_scale"
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+                    and (v > 0 if positive else v >= 0)):
+                raise ValueError(f"{name} must be finite and {'> 0' if positive else '>= 0'}, got {v!r}")
         if not (isinstance(self.contrast_threshold, (int, float)) and 0.0 < float(self.contrast_threshold) < 1.0):
             raise ValueError(f"contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
         if self.normalize not in NORMALIZATIONS:

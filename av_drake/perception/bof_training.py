@@ -11,6 +11,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from av_drake.perception.bag_of_features import BagOfFeaturesParams, _check_descriptors, _squared_distances
+from av_drake.perception.sift import descriptor_size
 
 
 def fit_descriptors(cls, train_descriptors: Sequence[np.ndarray], train_labels: Sequence[int],
@@ -30,8 +31,9 @@ def fit_descriptors(cls, train_descriptors: Sequence[np.ndarray], train_labels: 
     y_train = _check_labels("train", train_descriptors, train_labels, k)
     y_calib = _check_labels("calib", calib_descriptors, calib_labels, k)
     json.dumps(metadata or {})  # fail now, not at save time, on unserialisable metadata
-    train_desc = [_check_descriptors(d) for d in train_descriptors]
-    calib_desc = [_check_descriptors(d) for d in calib_descriptors]
+    size = descriptor_size(params)
+    train_desc = [_check_descriptors(d, size) for d in train_descriptors]
+    calib_desc = [_check_descriptors(d, size) for d in calib_descriptors]
     all_desc = np.concatenate(train_desc, axis=0)
     v = params.vocabulary_size
     if all_desc.shape[0] < v:

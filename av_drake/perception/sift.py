@@ -1,4 +1,16 @@
-"""SIFT descriptors of an image (OpenCV; the paper's SURF is not in pip's OpenCV)."""
+"""SIFT descriptors of an image (OpenCV; the paper's SURF is not in pip's OpenCV), optionally
+with a hue histogram per keypoint (``BagOfFeaturesParams.colour_weight``; not in the paper).
+
+The paper's bag of features sees the grey image only. With ``colour_weight`` w > 0 each
+SIFT descriptor gets ``COLOUR_BINS`` more entries: the histogram of hue over the keypoint's
+patch (a square of half-side 0.75 x its SIFT size, at least 2 px), each pixel's vote weighted
+by its saturation and split linearly between the two nearest hue bins, pixels near black or
+burnt out white left out (``COLOUR_VALUE_RANGE``); normalised to sum 1, then scaled by
+``sqrt(min(1, 2 x mean saturation of the patch))`` (a grey patch adds nothing) and by
+``w x 512`` (OpenCV's SIFT descriptors have norm 512). Hue and saturation do not change with
+the brightness of a light, so the words then tell apart textures of the same grey pattern in
+other colours, under dim and side light too (docs/recognition_studies.md, "Colour").
+"""
 
 from __future__ import annotations
 
@@ -6,6 +18,48 @@ import cv2
 import numpy as np
 
 DESCRIPTOR_SIZE = 128  # SIFT descriptor length
+COLOUR_BINS = 8  # hue bins appended per keypoint when colour_weight > 0
+#: Pixels whose HSV value (0..1) lies outside this range (black, burnt out) carry no hue vote.
+COLOUR_VALUE_RANGE = (0.08, 0.98)
+SIFT_NORM = 512.0  # the norm of OpenCV's SIFT descriptors
+
+
+def descriptor_size(params) -> int:
+    """Length of the descriptors :class:`SiftDescriber` makes with ``params``: 128, plus
+    ``COLOUR_BINS`` with a ``colour_weight`` > 0."""
+    return DESCRIPTOR_SIZE + (COLOUR_BINS if float(getattr(params, "colour_weight", 0.0)) > 0.0 else 0)
+
+
+def hue_histograms(rgb: np.ndarray, keypoints) -> np.ndarray:
+    """The per-keypoint hue histograms (N, COLOUR_BINS) of an (H, W, 3) uint8 RGB image (see the
+    module notes; unscaled by the colour weight)."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL).astype(np.float32)
+    hue = hsv[..., 0] * (COLOUR_BINS / 256.0)
+    value = hsv[..., 2] / 255.0
+    weight = (hsv[..., 1] / 255.0) * ((value > COLOUR_VALUE_RANGE[0]) & (value < COLOUR_VALUE_RANGE[1]))
+    lo = np.floor(hue)
+    frac = hue - lo
+    lo = lo.astype(np.int64) % COLOUR_BINS
+    maps = np.zeros((COLOUR_BINS,) + hue.shape, np.float32)
+    for b in range(COLOUR_BINS):  # linear split of each vote between bins b and b + 1
+        maps[b] = weight * np.where(lo == b, 1.0 - frac, 0.0) + weight * np.where((lo + 1) % COLOUR_BINS == b, frac, 0.0)
+    integral = np.stack([cv2.integral(m) for m in maps], axis=-1)  # (H + 1, W + 1, bins), float64
+    h, w = hue.shape
+    out = np.zeros((len(keypoints), COLOUR_BINS), np.float32)
+    for k, kp in enumerate(keypoints):
+        x, y = kp.pt
+        r = max(2.0, 0.75 * kp.size)
+        x0, x1 = int(max(0, x - r)), int(min(w, x + r + 1))
+        y0, y1 = int(max(0, y - r)), int(min(h, y + r + 1))
+        if x1 <= x0 or y1 <= y0:
+            continue
+        votes = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
+        total = float(votes.sum())
+        if total <= 1e-9:
+            continue
+        mean_saturation = total / ((x1 - x0) * (y1 - y0))
+        out[k] = votes / total * np.sqrt(min(1.0, 2.0 * mean_saturation))
+    return out
 
 #: Illumination normalisations of the grey image before SIFT (``BagOfFeaturesParams.normalize``).
 NORMALIZATIONS = ("none", "stretch", "clahe", "stretch_clahe")
@@ -63,7 +117,8 @@ def _check_image(image) -> np.ndarray:
 
 
 class SiftDescriber:
-    """Callable turning an (H, W, 3|4) uint8 RGB(A) image into SIFT descriptors (N, 128) float32.
+    """Callable turning an (H, W, 3|4) uint8 RGB(A) image into SIFT descriptors (N, D) float32
+    (D = :func:`descriptor_size`: 128, plus the hue histograms with ``params.colour_weight`` > 0).
 
     Grey conversion, resizing to ``params.working_width`` (if set) times
     ``params.image_scale``, the illumination normalisation ``params.normalize`` (see
@@ -78,6 +133,8 @@ class SiftDescriber:
         self.working_width = params.working_width
         self.normalize = getattr(params, "normalize", "none")
         self.blur_sigma = float(getattr(params, "blur_sigma", 0.0))
+        self.colour_weight = float(getattr(params, "colour_weight", 0.0))
+        self.size = descriptor_size(params)
         if self.normalize not in NORMALIZATIONS:
             raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
         self._sift = cv2.SIFT_create(nfeatures=int(params.max_features),
@@ -87,6 +144,7 @@ class SiftDescriber:
         image = _check_image(image)
         code = cv2.COLOR_RGBA2GRAY if image.shape[2] == 4 else cv2.COLOR_RGB2GRAY
         gray = cv2.cvtColor(image, code)
+        rgb = image[:, :, :3] if self.colour_weight > 0.0 else None
         scale = self.image_scale
         if self.working_width is not None:
             scale *= self.working_width / gray.shape[1]
@@ -95,11 +153,17 @@ class SiftDescriber:
             h = max(1, int(round(gray.shape[0] * scale)))
             interpolation = cv2.INTER_AREA if scale < 1.0 else cv2.INTER_LINEAR
             gray = cv2.resize(gray, (w, h), interpolation=interpolation)
+            if rgb is not None:
+                rgb = cv2.resize(np.ascontiguousarray(rgb), (w, h), interpolation=interpolation)
         if self.normalize != "none":
             gray = normalize_illumination(gray, self.normalize)
         if self.blur_sigma > 0.0:
             gray = cv2.GaussianBlur(gray, (0, 0), self.blur_sigma)
-        _, desc = self._sift.detectAndCompute(gray, None)
+        keypoints, desc = self._sift.detectAndCompute(gray, None)
         if desc is None:
-            return np.zeros((0, DESCRIPTOR_SIZE), np.float32)
-        return desc.astype(np.float32, copy=False)
+            return np.zeros((0, self.size), np.float32)
+        desc = desc.astype(np.float32, copy=False)
+        if rgb is None:
+            return desc
+        colour = hue_histograms(np.ascontiguousarray(rgb), keypoints)
+        return np.hstack([desc, (self.colour_weight * SIFT_NORM) * colour]).astype(np.float32)

@@ -133,6 +133,9 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--augment", nargs="*", default=list(d.augment), metavar="NAME",
                         help="augmentations of the cached bof recognizer's training views: photometric, erase "
                              f"(default: {' '.join(d.augment) or 'none'}; each adds one copy per view)")
+    parser.add_argument("--colour-weight", type=float, default=d.colour_weight, metavar="W",
+                        help="weight of a hue histogram appended to each SIFT descriptor of the cached bof "
+                             f"recognizer (default {d.colour_weight}: grey SIFT only, as the paper)")
 
 
 def run_options_of(args) -> dict:
@@ -151,7 +154,7 @@ def training_options(args):
                            contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames,
                            vocabulary_size=args.vocabulary_size, max_features=args.max_features,
                            encoding=args.encoding, blur_sigma=args.blur_sigma, gamma_scale=args.gamma_scale,
-                           augment=tuple(args.augment))
+                           augment=tuple(args.augment), colour_weight=args.colour_weight)
 
 
 def check_training_options_for(recognizer, model_dir, options) -> None:
@@ -160,8 +163,8 @@ def check_training_options_for(recognizer, model_dir, options) -> None:
 
     if options != TrainingOptions() and (recognizer != "bof" or model_dir is not None):
         raise ValueError("--train-lighting, --normalize, --contrast-threshold, --noise-frames, --vocabulary-size, "
-                         "--max-features, --encoding, --blur-sigma, --gamma-scale and --augment train the cached bof recognizer; "
-                         "they do not apply with --model or --recognizer gabor")
+                         "--max-features, --encoding, --blur-sigma, --gamma-scale, --augment and --colour-weight "
+                         "train the cached bof recognizer; they do not apply with --model or --recognizer gabor")
 
 
 def add_recognizer_arguments(parser) -> None:

@@ -73,6 +73,8 @@ class TrainingOptions:
     augment : tuple of str
         Augmentations of the training and calibration views
         (:data:`~av_drake.perception.augment.AUGMENTATIONS`; each adds one copy per view).
+    colour_weight : float
+        ``BagOfFeaturesParams.colour_weight``: a hue histogram per keypoint (0: grey SIFT only).
     """
 
     lighting: tuple = TRAINING_LIGHTING
@@ -85,6 +87,7 @@ class TrainingOptions:
     blur_sigma: float = 1.0
     gamma_scale: float = 2.0
     augment: tuple = ()
+    colour_weight: float = 0.0
 
     def __post_init__(self):
         from av_drake.perception.augment import check_augment
@@ -105,7 +108,8 @@ class TrainingOptions:
 
         return BagOfFeaturesParams(normalize=self.normalize, contrast_threshold=self.contrast_threshold,
                                    vocabulary_size=self.vocabulary_size, max_features=self.max_features,
-                                   encoding=self.encoding, blur_sigma=self.blur_sigma, gamma_scale=self.gamma_scale)
+                                   encoding=self.encoding, blur_sigma=self.blur_sigma, gamma_scale=self.gamma_scale,
+                                   colour_weight=self.colour_weight)
 
     def non_default(self) -> dict:
         """The options that differ from ``LEGACY_OPTIONS`` (the part of the cache key they add),

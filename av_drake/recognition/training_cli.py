@@ -65,6 +65,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Gaussian blur (px) of the grey image before SIFT (default 0: none)")
     parser.add_argument("--gamma-scale", type=float, default=d.gamma_scale,
                         help="factor on the RBF width's 'scale' rule (default 1)")
+    parser.add_argument("--colour-weight", type=float, default=d.colour_weight, metavar="W",
+                        help="weight of a hue histogram appended to each SIFT descriptor (default 0: grey "
+                             "SIFT only, as the paper; docs/recognition_studies.md, \"Colour\")")
     parser.add_argument("--noise-frames", type=int, default=0,
                         help="estimate the f_g noise from this many jittered renders per held-out view "
                              "and store it in the model (>= 2; default 0: no estimate)")
@@ -118,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
             soft_neighbours=args.soft_neighbours,
             blur_sigma=args.blur_sigma,
             gamma_scale=args.gamma_scale,
+            colour_weight=args.colour_weight,
         ),
         objects=args.only,
         plot_azimuths=args.plot_grid[0],
