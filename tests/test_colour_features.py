@@ -106,3 +106,19 @@ def test_descriptors_of_the_wrong_length_are_named():
 def test_bad_colour_weight_is_named(value):
     with pytest.raises(ValueError, match="colour_weight"):
         BagOfFeaturesParams(colour_weight=value)
+
+
+def test_colour_descriptors_are_integers_their_training_dtype_holds_exactly():
+    """Training keeps descriptors in descriptor_dtype: a colour entry above 255 must survive it
+    (uint8 would wrap it and train the words on other numbers than inference sees)."""
+    from av_drake.perception.sift import descriptor_dtype
+
+    strong = BagOfFeaturesParams(vocabulary_size=40, max_features=300, seed=3, colour_weight=2.0)
+    image = _two_tints(1, 4)[0][0]
+    d = SiftDescriber(strong)(image)
+    assert d[:, 128:].max() > 255.0  # 2 x 512 x a patch's main hue share
+    np.testing.assert_array_equal(d, np.round(d))
+    np.testing.assert_array_equal(d.astype(descriptor_dtype(strong)).astype(np.float32), d)
+    assert descriptor_dtype(GREY) == np.uint8
+    with pytest.raises(ValueError, match="colour_weight must be <= 100"):
+        BagOfFeaturesParams(colour_weight=101.0)

@@ -10,6 +10,9 @@ from av_drake.perception.bof_encoding import ENCODINGS
 from av_drake.perception.sift import NORMALIZATIONS
 
 
+MAX_COLOUR_WEIGHT = 100.0  # colour entries up to 100 x 512 fit in uint16 (descriptor_dtype)
+
+
 @dataclass(frozen=True)
 class BagOfFeaturesParams:
     """Parameters of :class:`BagOfFeatures`.
@@ -70,7 +73,7 @@ class BagOfFeaturesParams:
         Factor on the ``"scale"`` rule's RBF width when ``svm_gamma`` is None (> 0; 1 is
         scikit-learn's rule).
     colour_weight : float
-        Weight (>= 0) of the hue histogram appended to each SIFT descriptor
+        Weight (0 <= w <= 100) of the hue histogram appended to each SIFT descriptor
         (:mod:`av_drake.perception.sift`; not in the paper, whose features are grey); 0 (the
         default) appends nothing, so descriptors stay SIFT's 128 numbers.
 
@@ -105,6 +108,9 @@ class BagOfFeaturesParams:
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
                     and (v > 0 if positive else v >= 0)):
                 raise ValueError(f"{name} must be finite and {'> 0' if positive else '>= 0'}, got {v!r}")
+        if self.colour_weight > MAX_COLOUR_WEIGHT:
+            raise ValueError(f"colour_weight must be <= {MAX_COLOUR_WEIGHT} (its entries are stored in 16 bits), "
+                             f"got {self.colour_weight!r}")
         if not (isinstance(self.contrast_threshold, (int, float)) and 0.0 < float(self.contrast_threshold) < 1.0):
             raise ValueError(f"contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
         if self.normalize not in NORMALIZATIONS:

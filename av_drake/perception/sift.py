@@ -7,7 +7,8 @@ patch (a square of half-side 0.75 x its SIFT size, at least 2 px), each pixel's 
 by its saturation and split linearly between the two nearest hue bins, pixels near black or
 burnt out white left out (``COLOUR_VALUE_RANGE``); normalised to sum 1, then scaled by
 ``sqrt(min(1, 2 x mean saturation of the patch))`` (a grey patch adds nothing) and by
-``w x 512`` (OpenCV's SIFT descriptors have norm 512). Hue and saturation do not change with
+``w x 512`` (OpenCV's SIFT descriptors have norm 512), rounded to integers as SIFT's entries
+are, so a descriptor is exact in :func:`descriptor_dtype` (uint16 with colour, uint8 without). Hue and saturation do not change with
 the brightness of a light, so the words then tell apart textures of the same grey pattern in
 other colours, under dim and side light too (docs/recognition_studies.md, "Colour").
 """
@@ -28,6 +29,13 @@ def descriptor_size(params) -> int:
     """Length of the descriptors :class:`SiftDescriber` makes with ``params``: 128, plus
     ``COLOUR_BINS`` with a ``colour_weight`` > 0."""
     return DESCRIPTOR_SIZE + (COLOUR_BINS if float(getattr(params, "colour_weight", 0.0)) > 0.0 else 0)
+
+
+def descriptor_dtype(params):
+    """The smallest integer dtype that holds :class:`SiftDescriber`'s descriptors exactly (SIFT's
+    entries are integers in 0..255; the colour entries integers up to ``colour_weight x 512``):
+    what training stores them in."""
+    return np.uint16 if float(getattr(params, "colour_weight", 0.0)) > 0.0 else np.uint8
 
 
 def hue_histograms(rgb: np.ndarray, keypoints) -> np.ndarray:
@@ -166,4 +174,4 @@ class SiftDescriber:
         if rgb is None:
             return desc
         colour = hue_histograms(np.ascontiguousarray(rgb), keypoints)
-        return np.hstack([desc, (self.colour_weight * SIFT_NORM) * colour]).astype(np.float32)
+        return np.hstack([desc, np.round((self.colour_weight * SIFT_NORM) * colour)]).astype(np.float32)

@@ -28,6 +28,7 @@ import numpy as np
 
 from av_drake.perception.augment import AUGMENTATIONS, augmentation_rng, check_augment
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams, SiftDescriber
+from av_drake.perception.sift import descriptor_dtype
 from av_drake.recognition.plots import plot_recognizability
 from av_drake.station.objects import load_object_set, object_set_digest  # noqa: F401  (re-exported)
 
@@ -375,20 +376,21 @@ def train_recognizer(
     augment = check_augment(augment)
     augmented = {}  # (split, label) -> index of the view last augmented
     describe = SiftDescriber(params)
+    dtype = descriptor_dtype(params)  # exact for SIFT's integer entries (and the colour ones)
     views = {split: [] for split in (*_SPLITS, "grid")}
     bar = tqdm(total=per_object * len(names), desc="rendering views", unit="view", disable=not progress)
     for split, label, renderer, X_WC in training_views(
             object_set_path, names, sampling, seed, dict(zip(_SPLITS, (n_train, n_calib, n_test))),
             plot_grid(plot_azimuths, plot_elevations, sampling),
             lighting={"train": lighting, "calib": lighting, "test": test_lighting}):
-        # SIFT descriptors are integers in [0, 255]: uint8 keeps them exactly.
+        # SIFT descriptors are integers in [0, 255]: uint8 keeps them exactly (uint16 with colour).
         image = renderer.render(X_WC)
-        views[split].append(_View(label, describe(image).astype(np.uint8), renderer.scenario.lighting))
+        views[split].append(_View(label, describe(image).astype(dtype), renderer.scenario.lighting))
         if augment and split in ("train", "calib"):
             index = augmented[split, label] = augmented.get((split, label), -1) + 1
             for k, name in enumerate(augment):
                 rng = augmentation_rng(seed, label, _SPLITS.index(split), index, k)
-                views[split].append(_View(label, describe(AUGMENTATIONS[name](image, rng)).astype(np.uint8),
+                views[split].append(_View(label, describe(AUGMENTATIONS[name](image, rng)).astype(dtype),
                                           renderer.scenario.lighting))
         if noise_frames and split == "test" and renderer.scenario.lighting == "nominal":
             index = sum(1 for key in noise_frames_desc if key[0] == label)
@@ -397,7 +399,7 @@ def train_recognizer(
 
                 rng = np.random.default_rng([int(seed), label, index, 17])
                 noise_frames_desc[(label, index)] = [
-                    describe(renderer.render(X)).astype(np.uint8) for X in jittered_poses(X_WC, noise_frames, rng)]
+                    describe(renderer.render(X)).astype(dtype) for X in jittered_poses(X_WC, noise_frames, rng)]
         bar.update(1)
     bar.close()
 
