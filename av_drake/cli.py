@@ -19,6 +19,10 @@ import sys
 def _check_objects(args) -> int:
     from av_drake.station.objects import load_object_set, mesh_bounds, object_set_warnings
 
+    from pathlib import Path
+
+    if Path(args.file).is_dir():
+        raise ValueError(f"{args.file}: a folder, not an object-set file (its objects.yaml?)")
     object_set = load_object_set(args.file)
     rows = []
     for spec in object_set:  # every mesh is read before anything is printed

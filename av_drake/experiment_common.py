@@ -3,7 +3,7 @@
 Option checks that name the bad value, the object-set option, run folders (created with a
 clear error, ``summary.json``, ``trajectory.csv``, the logged trajectory), the objective
 factory for :func:`av_drake.motion.esc_search.add_esc_search`, matplotlib's headless
-backend, and the end of a protocol batch.
+backend, the end of a protocol batch, and one object set per run folder.
 """
 
 import argparse
@@ -51,6 +51,19 @@ def check_unique(flag: str, values) -> list:
     if twice:
         raise ValueError(f"{flag} lists {', '.join(twice)} more than once")
     return values
+
+
+def check_turns(flag: str, angles_deg) -> list:
+    """``angles_deg`` as a list; ValueError naming ``flag`` when one is not finite or two are
+    the same turntable angle (60 and 420: a batch would run one condition twice, under two names)."""
+    angles = list(angles_deg)
+    if not all(isinstance(a, (int, float)) and math.isfinite(a) for a in angles):
+        raise ValueError(f"{flag} must be finite, got {angles!r}")
+    turns = [a % 360.0 for a in angles]
+    same = sorted({f"{a:g}" for a, t in zip(angles, turns) if turns.count(t) > 1})
+    if same:
+        raise ValueError(f"{flag} {' '.join(same)} are the same orientation on the turntable; list each once")
+    return angles
 
 
 def check_object_names(object_set, names) -> None:
@@ -106,8 +119,19 @@ def positive_float(text) -> float:
     return value
 
 
+def folder_path(text: str) -> Path:
+    """argparse ``type`` of a folder option: a Path, refusing an empty one (``Path("")`` is the
+    working directory, where a run's files would land among the user's)."""
+    if not str(text).strip():
+        raise argparse.ArgumentTypeError("must name a folder, got ''")
+    return Path(text)
+
+
 def make_out_dir(path, flag: str = "--out") -> Path:
-    """Create the folder ``path`` (and its parents); a ValueError naming it if that fails."""
+    """Create the folder ``path`` (and its parents); a ValueError naming it if that fails
+    (an empty path too: the run's files would land in the working directory)."""
+    if not str(path).strip():
+        raise ValueError(f"{flag} must name a folder, got {str(path)!r}")
     out = Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -215,3 +239,63 @@ def finish_batch(out_dir, results) -> int:
     if failed:
         print(f"{len(failed)} runs failed; rerun the command to retry them")
     return 0 if not failed else 1
+
+
+# ---------------------------------------------------------------- one object set per run folder
+def _set_tail(path) -> str:
+    """The object-set file and its folder's name (``grasp_objects/objects.yaml``): what a
+    line made in another clone has in common with this one's path."""
+    p = Path(path)
+    return f"{p.parent.name}/{p.name}"
+
+
+def folder_object_set(lines, out_dir):
+    """The (path, SHA-256 or None) of the one object set a folder's lines were run on.
+
+    Lines that record the set's content (``object_set_sha256``) are one set when the content
+    is, wherever the file lay (a fresh clone, a copied set); lines of earlier versions have no
+    content hash and are told apart by their path's last two parts (:func:`_set_tail`).
+    ValueError if the lines name more than one.
+    """
+    digests = sorted({r["object_set_sha256"] for r in lines if r.get("object_set_sha256")})
+    tails = sorted({_set_tail(r["object_set"]) for r in lines if not r.get("object_set_sha256")})
+    if digests:  # a tail of the hashed lines stands for them beside the old lines'
+        tails = sorted(set(tails) | {_set_tail(next(r["object_set"] for r in lines
+                                                    if r.get("object_set_sha256") == digests[0]))})
+    if len(tails) > 1 or len(digests) > 1:
+        named = sorted({_set_tail(r["object_set"]) for r in lines})
+        raise ValueError(f"--out {out_dir} holds runs of more than one object set ({', '.join(named)}; "
+                         f"{len(digests)} contents): use one folder per object set")
+    return lines[-1]["object_set"], (digests[0] if digests else None)
+
+
+def check_folder_object_set(out_dir, object_set) -> None:
+    """ValueError if ``out_dir``'s finished runs were made on another object set than
+    ``object_set`` (another set, or the same file with other content: an edited mesh).
+
+    The protocols record the set's :func:`~av_drake.station.objects.object_set_digest` in
+    each line (``object_set_sha256``): the same content at another path is the same set.
+    Lines of earlier versions are compared by path (:func:`_set_tail`) only.
+    """
+    from av_drake.batch.runner import load_results
+    from av_drake.station.objects import object_set_digest
+
+    path = Path(out_dir) / "results.jsonl"
+    lines = [r for r in load_results(path) if r.get("error") is None] if path.is_file() else []
+    if not lines:
+        return
+    theirs, digest = folder_object_set(lines, out_dir)
+    same_file = _set_tail(theirs) == _set_tail(object_set)
+    if digest is None:
+        if not same_file:
+            raise ValueError(f"--out {out_dir} holds runs of the object set {theirs}, not {object_set}: "
+                             "use another --out")
+        return
+    mine = object_set_digest(object_set)
+    if digest == mine:
+        return
+    if not same_file:
+        raise ValueError(f"--out {out_dir} holds runs of the object set {theirs}, not {object_set}: "
+                         "use another --out")
+    raise ValueError(f"--out {out_dir} holds runs of {theirs} with other content (SHA-256 {digest[:12]}...; "
+                     f"{object_set} now: {mine[:12]}...): the set was edited; use another --out")

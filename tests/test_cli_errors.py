@@ -115,3 +115,31 @@ def test_objects_that_is_a_folder_is_named(argv, tmp_path, capsys):
         main(argv + ["--out", str(tmp_path / "out"), "--objects", str(tmp_path)])
     assert exit_info.value.code == 2
     assert f"--objects {tmp_path}: a folder, not an object-set file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [
+    ["recognize", "--out", ""],
+    ["grasp", "--out", ""],
+    ["train-recognizer", "--out", ""],
+    ["experiments", "recognition", "--out", ""],
+    ["experiments", "grasping", "--out", " "],
+])
+def test_an_empty_out_folder_is_refused(argv, capsys):
+    """Path("") is the working directory: a run's files would land among the user's."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    assert "argument --out: must name a folder" in capsys.readouterr().err
+
+
+def test_train_recognizer_names_a_negative_seed(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["train-recognizer", "--out", str(tmp_path / "m"), "--seed", "-3"])
+    assert "--seed must be a non-negative int, got -3" in capsys.readouterr().err
+    assert not (tmp_path / "m").exists()
+
+
+def test_check_objects_names_a_folder(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["check-objects", str(tmp_path)])
+    assert "a folder, not an object-set file" in capsys.readouterr().err

@@ -104,3 +104,31 @@ def test_check_objects_prints_nothing_before_a_bad_mesh(tmp_path, capsys):
     assert cli.main(["check-objects", str(path)]) == 0
     out = capsys.readouterr()
     assert "2 objects" in out.out and "warning: cube and cube_b" in out.err
+
+
+def test_a_jpeg_texture_is_refused_naming_it(tmp_path):
+    """RenderEngineVtk reads PNG textures only: a JPEG would leave the object out of every image."""
+    path = _set(tmp_path, texture_line="map_Kd tex/skin.jpg")
+    (tmp_path / "cube" / "tex" / "skin.jpg").write_bytes(b"\xff\xd8\xff\xe0 jpeg")
+    with pytest.raises(ValueError, match=r"map_Kd names 'tex/skin.jpg', which is not a PNG file"):
+        load_object_set(path)
+    # A PNG under another name is fine (the bytes decide, not the suffix).
+    (tmp_path / "cube" / "tex" / "skin.jpg").write_bytes(b"\x89PNG\r\n\x1a\n rest")
+    assert len(load_object_set(path)) == 2
+
+
+def test_an_obj_without_normals_is_refused_at_load(tmp_path):
+    path = _set(tmp_path)
+    (tmp_path / "cube" / "cube.obj").write_text(OBJ.replace("vn 0 0 1\n", "").replace("/1\n", "\n"))
+    with pytest.raises(ValueError, match=r"cube\.obj has no 'vn' normals"):
+        load_object_set(path)
+
+
+def test_notes_and_hidden_files_beside_a_mesh_leave_the_digest(tmp_path):
+    path = _set(tmp_path)
+    before = object_set_digest(path)
+    for name in ("notes.txt", ".DS_Store", "cube.obj.swp", "run.log"):
+        (tmp_path / "cube" / name).write_text("not a model file")
+    assert object_set_digest(path) == before
+    (tmp_path / "cube" / "faces.yaml").write_text("a: 1\n")  # a YAML beside a mesh may describe it
+    assert object_set_digest(path) != before

@@ -218,6 +218,9 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["recognize", "--optimizer", "viewpoint_sweep", "--evidence", "1"], "--evidence"),
         (["experiments", "recognition", "--out", "x", "--methods", "passive", "passive"], "passive"),
         (["experiments", "recognition", "--out", "x", "--angles", "0", "0"], "--angles"),
+        (["experiments", "recognition", "--out", "x", "--angles", "60", "420"],
+         "--angles 420 60 are the same orientation on the turntable"),
+        (["experiments", "recognition", "--out", "x", "--colour-weight", "-1"], "colour_weight"),
         (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
         (["experiments", "recognition", "--out", "x", "--methods", "random_walk", "--conditions", "dim-light"],
          "run only nn_esc and passive"),
@@ -487,6 +490,25 @@ def test_protocol_folder_resumes_from_another_clone(object_set, model_dir, tmp_p
     assert [r["run_id"] for r in again] == [r["run_id"] for r in first]
     assert len(load_results(tmp_path / "out" / "results.jsonl")) == 1
     assert "Last invocation: 0 runs" in (tmp_path / "out" / "table.md").read_text()
+
+
+def test_protocol_folder_refuses_an_edited_object_set(object_set, model_dir, tmp_path):
+    """With --model the recognizer is not retrained when the set changes; the lines' digest
+    keeps the folder's runs of the old content from being taken for runs of the new."""
+    import shutil
+
+    mine = tmp_path / "mine" / object_set.name
+    mine.parent.mkdir()
+    shutil.copy(object_set, mine)
+    kw = dict(objects=SUBSET[:1], methods=("passive",), angles=(0,), conditions=("no occlusion",),
+              model_dir=model_dir, duration_sec=0.3, progress=False)
+    (line,) = rec.run_protocol(tmp_path / "out", object_set=mine, **kw)
+    from av_drake.station.objects import object_set_digest
+
+    assert line["object_set_sha256"] == object_set_digest(mine)
+    mine.write_text(mine.read_text().replace(f"name: {SUBSET[0]},", f"name: {SUBSET[0]}, scale: 2.0,"))
+    with pytest.raises(ValueError, match="the set was edited"):
+        rec.run_protocol(tmp_path / "out", object_set=mine, **kw)
 
 
 def test_summary_line_of_an_object_the_model_does_not_know():

@@ -247,7 +247,7 @@ def test_missing_scenario_file(tmp_path):
 def test_scenario_object_set_relative_to_file(tmp_path):
     (tmp_path / "sets").mkdir()
     (tmp_path / "sets" / "cube.obj").write_text(
-        "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
+        "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nvn 0 0 1\nf 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n")
     (tmp_path / "sets" / "mine.yaml").write_text("objects:\n  - {name: cube, mesh: cube.obj}\n")
     (tmp_path / "s.yaml").write_text("object_set: sets/mine.yaml\nobject: cube\n")
     scenario = load_scenario(tmp_path / "s.yaml")

@@ -10,8 +10,8 @@ from pathlib import Path
 
 from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
-    add_objects_argument, check_methods, check_object_names, check_unique, finish_batch, make_out_dir,
-    resolve_object_set)
+    add_objects_argument, check_methods, check_object_names, check_turns, check_unique, finish_batch, folder_path,
+    make_out_dir, resolve_object_set)
 from av_drake.grasping.params import (
     INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.protocol import (
@@ -23,7 +23,7 @@ from av_drake.station import Scenario, validate_scenario
 
 def add_run_arguments(parser) -> None:
     """Options of one active-grasping run."""
-    parser.add_argument("--out", type=Path, default=Path("runs/grasping"), help="run folder")
+    parser.add_argument("--out", type=folder_path, default=Path("runs/grasping"), help="run folder")
     parser.add_argument("--object", default="", help="object name in the set (default: its first)")
     add_objects_argument(parser, "the household grasping set")
     parser.add_argument("--orientation", type=float, default=0.0, help="object yaw on the turntable (deg)")
@@ -139,7 +139,7 @@ def _params_from_args(optimizer, initial_pose, budget) -> GraspingParams:
 
 def add_protocol_arguments(parser) -> None:
     """Options of ``av-drake experiments grasping``."""
-    parser.add_argument("--out", type=Path, required=True, help="batch folder (results.jsonl, table.md)")
+    parser.add_argument("--out", type=folder_path, required=True, help="batch folder (results.jsonl, table.md)")
     add_objects_argument(parser, "the household grasping set")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
     parser.add_argument("--methods", nargs="+", default=list(METHODS),
@@ -161,7 +161,7 @@ def add_protocol_arguments(parser) -> None:
 
 def add_quality_arguments(parser) -> None:
     """Options of ``av-drake experiments grasp-quality``."""
-    parser.add_argument("--out", type=Path, required=True, help="batch folder (results.jsonl, quality.md)")
+    parser.add_argument("--out", type=folder_path, required=True, help="batch folder (results.jsonl, quality.md)")
     add_objects_argument(parser, "the household grasping set")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
     parser.add_argument("--grasps", type=int, default=60, help="number of grasps (random views and orientations)")
@@ -201,12 +201,7 @@ def protocol_from_args(args) -> int:
     bad = [p for p in args.initial_poses if p not in range(len(INITIAL_POSES_DEG))]
     if bad:
         raise ValueError(f"unknown initial pose(s) {bad}; use {list(range(len(INITIAL_POSES_DEG)))}")
-    if not all(math.isfinite(a) for a in args.orientations):
-        raise ValueError(f"--orientations must be finite, got {args.orientations!r}")
-    turns = [a % 360.0 for a in args.orientations]
-    same = sorted({f"{a:g}" for a, t in zip(args.orientations, turns) if turns.count(t) > 1})
-    if same:
-        raise ValueError(f"--orientations {' '.join(same)} are the same orientation on the turntable; list each once")
+    check_turns("--orientations", args.orientations)
     check_unique("--initial-poses", args.initial_poses)
     for pose in args.initial_poses:
         _params_from_args("nn_esc", pose, args.budget)

@@ -15,7 +15,7 @@ import numpy as np
 from av_drake.batch.report import markdown_table, paired_comparison_table
 from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.batch.stats import paired_comparisons, wilson_interval
-from av_drake.experiment_common import make_out_dir
+from av_drake.experiment_common import _set_tail, check_folder_object_set, folder_object_set, make_out_dir
 from av_drake.grasping.params import (
     INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.run import run_grasping
@@ -203,45 +203,6 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
                  budget=optimize_budget_sec, methods=[OPTIMIZER_ALIASES.get(m, m) for m in methods],
                  initial_views=initial_views)
     return results
-
-
-def _set_tail(path) -> str:
-    """The object-set file and its folder's name (``grasp_objects/objects.yaml``): what a
-    line made in another clone has in common with this one's path."""
-    p = Path(path)
-    return f"{p.parent.name}/{p.name}"
-
-
-def folder_object_set(lines, out_dir):
-    """The (path, SHA-256 or None) of the one object set a folder's lines were run on.
-
-    Lines of earlier versions have no ``object_set_sha256``; they are told apart by their
-    path's last two parts (:func:`_set_tail`), so the same folder resumed from another clone
-    is one set. ValueError if the lines name more than one.
-    """
-    tails = sorted({_set_tail(r["object_set"]) for r in lines})
-    digests = sorted({r["object_set_sha256"] for r in lines if r.get("object_set_sha256")})
-    if len(tails) > 1 or len(digests) > 1:
-        raise ValueError(f"--out {out_dir} holds runs of more than one object set ({', '.join(tails)}; "
-                         f"{len(digests)} contents): use one folder per object set")
-    return lines[-1]["object_set"], (digests[0] if digests else None)
-
-
-def check_folder_object_set(out_dir, object_set) -> None:
-    """ValueError if ``out_dir``'s finished runs were made on another object set than
-    ``object_set`` (another file, or the same file with other content: an edited mesh)."""
-    path = Path(out_dir) / "results.jsonl"
-    lines = [r for r in load_results(path) if r.get("error") is None] if path.is_file() else []
-    if not lines:
-        return
-    theirs, digest = folder_object_set(lines, out_dir)
-    if _set_tail(theirs) != _set_tail(object_set):
-        raise ValueError(f"--out {out_dir} holds runs of the object set {theirs}, not {object_set}: "
-                         "use another --out")
-    if digest is not None and digest != object_set_digest(object_set):
-        raise ValueError(f"--out {out_dir} holds runs of {theirs} with other content (SHA-256 {digest[:12]}...; "
-                         f"{object_set} now: {object_set_digest(object_set)[:12]}...): the set was edited; "
-                         "use another --out")
 
 
 def _is_builtin_set(object_set, digest) -> bool:

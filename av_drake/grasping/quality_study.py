@@ -111,7 +111,7 @@ def check_folder_study(out_dir, object_set, jobs_of) -> None:
     one), compared by each grasp's object, orientation, initial view and seed, so a folder
     resumed from another clone (other paths) is the same study.
     """
-    from av_drake.grasping.protocol import check_folder_object_set
+    from av_drake.experiment_common import check_folder_object_set
 
     path = Path(out_dir) / "results.jsonl"
     lines = load_results(path) if path.is_file() else []

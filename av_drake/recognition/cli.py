@@ -10,7 +10,7 @@ from pathlib import Path
 
 from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
-    add_objects_argument, check_methods, check_object_names, check_unique, finish_batch,
+    add_objects_argument, check_methods, check_object_names, check_turns, finish_batch, folder_path,
     make_out_dir, resolve_object_set)
 from av_drake.recognition.loop import OPTIMIZERS
 from av_drake.recognition.model_cache import ensure_recognizer
@@ -41,7 +41,7 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=None,
                         help="seeds the initial velocity direction (default: the scenario's, else 0)")
     parser.add_argument("--duration", type=float, default=30.0, help="time budget (simulated s)")
-    parser.add_argument("--out", type=Path, default=Path("runs/recognition"), help="run folder")
+    parser.add_argument("--out", type=folder_path, default=Path("runs/recognition"), help="run folder")
     add_recognizer_arguments(parser)
     add_option_arguments(parser)
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
@@ -234,7 +234,7 @@ def summary_line(summary) -> str:
 
 def add_protocol_arguments(parser) -> None:
     """Options of ``av-drake experiments recognition``."""
-    parser.add_argument("--out", type=Path, required=True, help="batch folder (results.jsonl, table.md)")
+    parser.add_argument("--out", type=folder_path, required=True, help="batch folder (results.jsonl, table.md)")
     add_scenario_argument(parser, "each run sets its object, platform angle, occluder.enabled, lighting and seed")
     add_objects_argument(parser, "the scenario's, else the built-in set")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
@@ -259,7 +259,7 @@ def protocol_from_args(args) -> int:
     object_set = resolve_object_set(args.objects, base.object_set_path())
     check_object_names(object_set, args.only)
     conditions = check_conditions(args.conditions)
-    check_unique("--angles", args.angles)
+    check_turns("--angles", args.angles)
     note = check_lighting_methods(methods, conditions)
     if note:
         print(note, file=sys.stderr)

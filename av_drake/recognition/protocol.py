@@ -15,7 +15,7 @@ from av_drake.batch.report import (
     markdown_table, mean_of, paired_comparison_table, percent_with_interval_of, summarize, total_of)
 from av_drake.batch.stats import paired_comparisons
 from av_drake.batch.runner import load_results, run_batch, run_seed
-from av_drake.experiment_common import make_out_dir
+from av_drake.experiment_common import check_folder_object_set, make_out_dir
 from av_drake.paths import builtin_object_set, display_path
 from av_drake.recognition.fg_noise import model_noise_std
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
@@ -25,6 +25,7 @@ from av_drake.recognition.recognizers import check_model_dir, load_recognizer_mo
 from av_drake.recognition.run import run_recognition
 from av_drake.recognition.scene import job_scenario
 from av_drake.station import load_object_set
+from av_drake.station.objects import object_set_digest
 
 PLATFORM_ANGLES = tuple(range(0, 360, 60))
 METHODS = OPTIMIZERS
@@ -66,13 +67,16 @@ def recognition_job(params: dict) -> dict:
     Keys: ``object_set, object, platform_angle_deg, occlusion, lighting, optimizer, seed,
     model_dir`` and optionally ``duration_sec``, ``recognizer`` (default ``bof``) and ``scene``
     (the base world, :func:`~av_drake.recognition.scene.scene_overrides`; default the default one).
-    Returns the run's summary (its ``recognizer`` says which).
+    Returns the run's summary (its ``recognizer`` says which) and the object set's SHA-256
+    (``object_set_sha256``, a result, not part of the job: a folder holds the runs of one set,
+    :func:`~av_drake.experiment_common.check_folder_object_set`).
     """
     scenario = job_scenario(params.get("scene"), object_set=params["object_set"], object=params["object"],
                             platform_angle_deg=params["platform_angle_deg"], occlusion=params["occlusion"],
                             lighting=params["lighting"], seed=params["seed"])
     kind = params.get("recognizer", "bof")
-    return run_recognition(scenario, job_recognition_params(params), load_recognizer_model(kind, params["model_dir"]))
+    summary = run_recognition(scenario, job_recognition_params(params), load_recognizer_model(kind, params["model_dir"]))
+    return dict(summary, object_set_sha256=object_set_digest(params["object_set"]))
 
 
 def job_recognition_params(job) -> RecognitionParams:
@@ -365,6 +369,9 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
         model_noise_std(load_recognizer_model(recognizer, model_dir))
     check_conditions(conditions)
     out = make_out_dir(out_dir)
+    # A model given with --model is not retrained when the set is edited: the lines' digest
+    # tells the folder's runs of the old content from the new.
+    check_folder_object_set(out, object_set)
     jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
                          base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
                          run_options=run_options, training=trained, conditions=conditions, scene=scene)

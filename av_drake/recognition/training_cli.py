@@ -8,6 +8,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from av_drake.experiment_common import folder_path
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``train-recognizer`` options to ``parser``."""
@@ -20,10 +22,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "object region from the depth image)")
     parser.add_argument("--objects", type=Path, default=None,
                         help="object-set YAML (default: the built-in set)")
-    parser.add_argument("--out", type=Path, required=True, help="model folder to write")
+    parser.add_argument("--out", type=folder_path, required=True, help="model folder to write")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME",
                         help="train on these objects of the set only")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the views and of training (>= 0)")
     parser.add_argument("--n-train", type=int, default=80, help="training views per object")
     parser.add_argument("--n-calib", type=int, default=40, help="calibration views per object")
     parser.add_argument("--n-test", type=int, default=40, help="held-out test views per object")
@@ -87,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
     from av_drake.recognition.recognizers import check_recognizer
     from av_drake.recognition.training import ViewSampling, train_recognizer
 
+    if args.seed < 0:
+        raise ValueError(f"--seed must be a non-negative int, got {args.seed}")
     if check_recognizer(args.recognizer) == "gabor":
         from av_drake.recognition.gabor_training import run_gabor
 

@@ -162,6 +162,7 @@ def _parse_entry(entry, index: int, base: Path, path: Path) -> ObjectSpec:
         raise ValueError(f"{where}: mesh file {mesh_path} does not exist")
     try:
         mesh_files(mesh_path)
+        check_obj_normals(mesh_path)
     except (OSError, ValueError) as e:
         raise ValueError(f"{where}: {e}") from None
     kwargs = {}
@@ -250,7 +251,9 @@ def mesh_files(mesh) -> list:
     they name (``map_Kd`` ...), resolved, in order of appearance, without repeats.
 
     Raises ValueError naming the mesh, the statement and the file when a file is missing
-    (Drake would render the object without it and only log a warning per view).
+    (Drake would render the object without it and only log a warning per view), or when a
+    ``map_Kd`` texture is not a PNG file (RenderEngineVtk reads PNG textures only: a JPEG
+    leaves the object out of every camera image, with VTK errors but no failure).
     """
     mesh = Path(mesh)
     files = []
@@ -271,13 +274,38 @@ def mesh_files(mesh) -> list:
             for line in lines:
                 words = line.split()
                 if len(words) >= 2 and words[0].lower().startswith(_MTL_MAPS):
-                    add(mtl.parent, words[-1], f"material {mtl.name}: {words[0]}")
+                    f = add(mtl.parent, words[-1], f"material {mtl.name}: {words[0]}")
+                    if words[0].lower() == "map_kd" and not _is_png(f):
+                        raise ValueError(f"mesh {mesh}: material {mtl.name}: map_Kd names {words[-1]!r}, which is "
+                                         "not a PNG file (Drake's RenderEngineVtk reads PNG textures only; "
+                                         "convert it to PNG)")
     return files
 
 
+def _is_png(path: Path) -> bool:
+    with open(path, "rb") as f:
+        return f.read(4) == b"\x89PNG"
+
+
+def check_obj_normals(mesh) -> None:
+    """ValueError naming the mesh when its OBJ has no ``vn`` normals (Drake's parser refuses
+    such a mesh only when a scene is built: a traceback deep in a run)."""
+    vertices = normals = False
+    with open(mesh, errors="replace") as lines:
+        for line in lines:
+            vertices = vertices or line.startswith("v ")
+            normals = normals or line.startswith("vn ")
+            if vertices and normals:
+                return
+    if not vertices:
+        raise ValueError(f"mesh {mesh}: no 'v' vertex lines")
+    raise ValueError(f"mesh {mesh} has no 'vn' normals, which Drake needs; export the OBJ with normals")
+
+
 def object_set_digest(object_set_path) -> str:
-    """SHA-256 over the object-set YAML, every file beside each of its meshes and the
-    materials and textures a mesh names elsewhere (:func:`mesh_files`).
+    """SHA-256 over the object-set YAML, the model files beside each of its meshes (meshes,
+    materials, textures, YAML and model formats by suffix, not hidden files: ``_MODEL_SUFFIXES``)
+    and the materials and textures a mesh names elsewhere (:func:`mesh_files`).
 
     Changes whenever the set's listing, a mesh, a material or a texture changes, so a
     model can tell which object set (version) it was trained on.
@@ -287,7 +315,7 @@ def object_set_digest(object_set_path) -> str:
     specs = list(load_object_set(path))
     folders = sorted({spec.mesh.parent for spec in specs})
     for folder in folders:
-        for f in sorted(p for p in folder.iterdir() if p.is_file()):
+        for f in sorted(p for p in folder.iterdir() if p.is_file() and _model_file(p)):
             digest.update(f.name.encode())
             digest.update(f.read_bytes())
     # Materials and textures a mesh names outside its own folder (e.g. tex/mug.png): their
@@ -302,6 +330,17 @@ def object_set_digest(object_set_path) -> str:
         digest.update(name.encode())
         digest.update(f.read_bytes())
     return digest.hexdigest()
+
+
+#: The files of a mesh folder the digest reads (besides those a mesh names): what can describe
+#: an object. Notes, logs, an editor's swap file or a ``.DS_Store`` beside a mesh do not
+#: change the set (nor retrain its recognizer, nor refuse a run folder).
+_MODEL_SUFFIXES = frozenset({".obj", ".mtl", ".png", ".jpg", ".jpeg", ".yaml", ".yml", ".sdf", ".urdf",
+                             ".gltf", ".glb", ".bin", ".ktx2", ".vtk", ".stl", ".dae", ".ply"})
+
+
+def _model_file(path: Path) -> bool:
+    return not path.name.startswith(".") and path.suffix.lower() in _MODEL_SUFFIXES
 
 
 def _obj_vertices(mesh: Path) -> np.ndarray:
