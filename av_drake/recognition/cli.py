@@ -135,7 +135,7 @@ def add_option_arguments(parser) -> None:
                              f"(default: {' '.join(d.augment) or 'none'}; each adds one copy per view)")
     parser.add_argument("--colour-weight", type=float, default=d.colour_weight, metavar="W",
                         help="weight of a hue histogram appended to each SIFT descriptor of the cached bof "
-                             f"recognizer (default {d.colour_weight}: grey SIFT only, as the paper)")
+                             f"recognizer (default {d.colour_weight}; 0: grey SIFT only, as the paper)")
 
 
 def run_options_of(args) -> dict:

@@ -74,7 +74,9 @@ class TrainingOptions:
         Augmentations of the training and calibration views
         (:data:`~av_drake.perception.augment.AUGMENTATIONS`; each adds one copy per view).
     colour_weight : float
-        ``BagOfFeaturesParams.colour_weight``: a hue histogram per keypoint (0: grey SIFT only).
+        ``BagOfFeaturesParams.colour_weight``: a hue histogram per keypoint (0: grey SIFT only,
+        as the paper). The default 2 is the protocol's colour recognizer (docs/recognition_studies.md,
+        "Colour"); ``--colour-weight 0`` trains the grey one of the earlier Table I.
     """
 
     lighting: tuple = TRAINING_LIGHTING
@@ -87,7 +89,7 @@ class TrainingOptions:
     blur_sigma: float = 1.0
     gamma_scale: float = 2.0
     augment: tuple = ()
-    colour_weight: float = 0.0
+    colour_weight: float = 2.0
 
     def __post_init__(self):
         from av_drake.perception.augment import check_augment
@@ -123,7 +125,7 @@ class TrainingOptions:
 #: OpenCV's contrast threshold, no noise estimate).
 LEGACY_OPTIONS = TrainingOptions(lighting=("nominal",), normalize="none", contrast_threshold=0.04, noise_frames=0,
                                  vocabulary_size=400, max_features=300, encoding="hard", blur_sigma=0.0,
-                                 gamma_scale=1.0)
+                                 gamma_scale=1.0, colour_weight=0.0)
 
 
 def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = TrainingSize(),
