@@ -33,6 +33,7 @@ cases it finished and a rerun skips them; ``--plot`` also writes ``OUT/<case>.pn
 from __future__ import annotations
 
 import argparse
+import dataclasses as dc
 import json
 from collections import Counter
 import math
@@ -195,6 +196,9 @@ def main(argv=None) -> int:
     parser.add_argument("--angles", nargs="+", type=float, default=list(PLATFORM_ANGLES), help="platform angles (deg)")
     parser.add_argument("--conditions", nargs="+", default=["no-occlusion", "occlusion"], metavar="CONDITION")
     parser.add_argument("--model", type=Path, default=None, help="bof model folder (default: the protocol's cached one)")
+    parser.add_argument("--colour-weight", type=float, default=None, metavar="W",
+                        help="the cached recognizer's colour weight (default: the protocol's; 0: the grey one "
+                             "the committed landscapes were measured with)")
     parser.add_argument("--az-step", type=float, default=15.0, help="grid step in azimuth (deg)")
     parser.add_argument("--el-step", type=float, default=10.0, help="grid step in elevation (deg)")
     parser.add_argument("--results", type=Path, default=None, help="a protocol results.jsonl to read against")
@@ -204,7 +208,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         from av_drake.perception.bag_of_features import BagOfFeatures
-        from av_drake.recognition.model_cache import ensure_recognizer
+        from av_drake.recognition.model_cache import TrainingOptions, ensure_recognizer
         from av_drake.station import load_object_set
         from av_drake.station.scenario import CameraParams
 
@@ -219,7 +223,12 @@ def main(argv=None) -> int:
             raise ValueError(f"--exposure must be finite and > 0, got {args.exposure!r}")
         if args.results is not None and not args.results.is_file():
             raise ValueError(f"--results {args.results}: no such file")
-        model_dir = args.model or ensure_recognizer(object_set, CameraParams(), radius)
+        options = TrainingOptions()
+        if args.colour_weight is not None:
+            if args.model is not None:
+                raise ValueError("--colour-weight trains the cached recognizer; it does not apply with --model")
+            options = dc.replace(options, colour_weight=args.colour_weight)
+        model_dir = args.model or ensure_recognizer(object_set, CameraParams(), radius, options=options)
         model = BagOfFeatures.load(model_dir)
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
