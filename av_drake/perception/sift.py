@@ -54,19 +54,20 @@ def hue_histograms(rgb: np.ndarray, keypoints) -> np.ndarray:
     integral = np.stack([cv2.integral(m) for m in maps], axis=-1)  # (H + 1, W + 1, bins), float64
     h, w = hue.shape
     out = np.zeros((len(keypoints), COLOUR_BINS), np.float32)
-    for k, kp in enumerate(keypoints):
-        x, y = kp.pt
-        r = max(2.0, 0.75 * kp.size)
-        x0, x1 = int(max(0, x - r)), int(min(w, x + r + 1))
-        y0, y1 = int(max(0, y - r)), int(min(h, y + r + 1))
-        if x1 <= x0 or y1 <= y0:
-            continue
-        votes = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
-        total = float(votes.sum())
-        if total <= 1e-9:
-            continue
-        mean_saturation = total / ((x1 - x0) * (y1 - y0))
-        out[k] = votes / total * np.sqrt(min(1.0, 2.0 * mean_saturation))
+    if not len(keypoints):
+        return out
+    xy = np.array([kp.pt for kp in keypoints], float)
+    r = np.maximum(2.0, 0.75 * np.array([kp.size for kp in keypoints], float))
+    x0 = np.maximum(0, xy[:, 0] - r).astype(np.int64)
+    x1 = np.minimum(w, xy[:, 0] + r + 1).astype(np.int64)
+    y0 = np.maximum(0, xy[:, 1] - r).astype(np.int64)
+    y1 = np.minimum(h, xy[:, 1] + r + 1).astype(np.int64)
+    ok = (x1 > x0) & (y1 > y0)
+    votes = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
+    total = votes.sum(axis=1)
+    ok &= total > 1e-9
+    mean_saturation = total[ok] / ((x1 - x0) * (y1 - y0))[ok]
+    out[ok] = votes[ok] / total[ok, None] * np.sqrt(np.minimum(1.0, 2.0 * mean_saturation))[:, None]
     return out
 
 #: Illumination normalisations of the grey image before SIFT (``BagOfFeaturesParams.normalize``).
