@@ -521,3 +521,27 @@ def test_summary_line_of_an_object_the_model_does_not_know():
     line = summary_line(summary)
     assert "not a class of the model" in line and "None" not in line.split("t = ")[0]
     assert "p_true 0.42" in summary_line({**summary, "initial_p_true": 0.42})
+
+
+def test_recognize_records_its_model_and_warns_about_another_radius(object_set, model_dir, tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["recognize", "--objects", str(object_set), "--object", SUBSET[1], "--model", str(model_dir),
+            "--optimizer", "passive", "--out", str(out), "--no-progress"]
+    assert cli.main(argv) == 0
+    settings = json.loads((out / "summary.json").read_text())["settings"]
+    assert settings["model"]["dir"] == str(model_dir.resolve())
+    assert settings["model"]["sha256"] == json.loads((model_dir / "model.json").read_text())["arrays_sha256"]
+    assert "warning" not in capsys.readouterr().err  # trained for the run's radius and camera
+    # The same model copied with another training radius in its metadata: a run says so.
+    import shutil
+
+    other = tmp_path / "other_radius"
+    shutil.copytree(model_dir, other)
+    doc = json.loads((other / "model.json").read_text())
+    doc["metadata"]["training"]["radius"] = 0.3
+    (other / "model.json").write_text(json.dumps(doc))
+    argv[argv.index("--model") + 1] = str(other)
+    argv[argv.index("--out") + 1] = str(tmp_path / "run2")
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert "warning" in err and "radius: trained 0.3, run 0.35" in err

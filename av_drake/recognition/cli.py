@@ -18,7 +18,7 @@ from av_drake.recognition.protocol import (
     CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
     recognition_params, run_protocol, write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
-from av_drake.recognition.run import run_recognition
+from av_drake.recognition.run import run_recognition, training_mismatch
 from av_drake.recognition.scene import check_recognition_scene, job_scenario, scene_overrides
 from av_drake.station import Scenario, load_scenario
 
@@ -192,9 +192,13 @@ def run_from_args(args) -> dict:
         model_dir = ensure_recognizer(scenario.object_set_path(), scenario.camera, params.radius,
                                       options=options, progress=not args.no_progress)
     model = load_recognizer_model(params.recognizer, model_dir)
+    mismatch = training_mismatch(model, scenario, params)
+    if mismatch:
+        print(f"warning: the model in {model_dir} was trained on other views than this run's camera "
+              f"({'; '.join(mismatch)}); its probabilities may not hold here", file=sys.stderr)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_recognition(scenario, params, model, out_dir=args.out, meshcat=meshcat, html=args.html,
-                              trace=args.trace)
+                              trace=args.trace, model_dir=model_dir)
     print(summary_line(summary))
     print(f"results in {args.out}/")
     return summary

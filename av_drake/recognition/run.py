@@ -107,8 +107,11 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
 
 
 def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
-                    out_dir=None, meshcat=None, html=None, trace: bool = False) -> dict:
+                    out_dir=None, meshcat=None, html=None, trace: bool = False, model_dir=None) -> dict:
     """One active-recognition run; with ``out_dir``, write the run folder. Returns the summary.
+
+    ``model_dir``: the folder ``model`` was loaded from, recorded (resolved, with the model's
+    ``arrays_sha256`` when its ``model.json`` has one) in ``summary.json``'s ``settings.model``.
 
     ``trace``: also write ``optimizer_trace.csv`` (:mod:`av_drake.recognition.trace`: the
     objective's parts and the NN-ESC's state per loop sample) into the run folder.
@@ -140,6 +143,8 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
     # The run folder's summary.json also records every setting of the run (the returned summary,
     # a batch's results line, does not: a batch line carries its job's options already).
     settings = {"params": dc.asdict(params), "scenario": dc.asdict(scenario)}
+    if model_dir is not None:
+        settings["model"] = model_record(model_dir)
     finish_run_folder(out, lambda out: _write_run_folder(out, loop, simulator, {**summary, "settings": settings},
                                                          trajectory), recording, html)
     if out is not None and recorder is not None:
@@ -147,6 +152,31 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
 
         write_trace_csv(out, recorder.array(), loop.class_names)
     return summary
+
+
+def model_record(model_dir) -> dict:
+    """``{"dir": resolved path, "sha256": arrays_sha256 or None}`` of a model folder."""
+    import json
+    from pathlib import Path
+
+    folder = Path(model_dir).resolve()
+    try:
+        sha = json.loads((folder / "model.json").read_text()).get("arrays_sha256")
+    except (OSError, ValueError, AttributeError):
+        sha = None
+    return {"dir": str(folder), "sha256": sha}
+
+
+def training_mismatch(model, scenario: Scenario, params: RecognitionParams) -> list:
+    """What differs between the views ``model`` was trained on (its ``metadata["training"]``,
+    as the cached and ``train-recognizer`` models record it) and this run's camera: the sphere
+    radius and the image size and field of view, as ``"radius: trained 0.3, run 0.35"``
+    strings (empty if they agree or the model does not record them)."""
+    training = (getattr(model, "metadata", None) or {}).get("training") or {}
+    run = {"radius": params.radius, "width": scenario.camera.width, "height": scenario.camera.height,
+           "fov_y_deg": scenario.camera.fov_y_deg}
+    return [f"{key}: trained {training[key]:g}, run {value:g}" for key, value in run.items()
+            if isinstance(training.get(key), (int, float)) and not np.isclose(training[key], value)]
 
 
 def _write_run_folder(out, loop, simulator, summary, trajectory):
