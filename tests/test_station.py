@@ -14,6 +14,7 @@ from av_drake.paths import models_dir
 from av_drake.recognition.loop import RecognitionParams
 from av_drake.spatial import look_at, viewsphere_pose
 from av_drake.station import MakeStation, OccluderParams, Scenario, load_scenario
+from av_drake.station.scenario import CameraParams
 from av_drake.station.station import (
     GRASP_PLATFORM_XY,
     GRASP_ROBOT_SPECS,
@@ -85,7 +86,9 @@ def test_occluder_reduces_visible_object(nominal):
 
 def test_dim_is_darker_than_nominal(nominal):
     _, color0, _ = nominal
-    _, color1, _ = _images(Scenario(lighting="dim"))
+    # The light itself, so the fixed-exposure camera (auto exposure would brighten it, see
+    # tests/test_auto_exposure.py).
+    _, color1, _ = _images(Scenario(lighting="dim", camera=CameraParams(auto_exposure=False)))
     assert color1.mean() < 0.6 * color0.mean()
 
 

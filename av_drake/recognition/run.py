@@ -58,6 +58,9 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
     simulator = Simulator(loop.diagram)
     context = simulator.get_mutable_context()
     loop.station.set_joint_positions(loop.station.GetMyMutableContextFromRoot(context), loop.q0)
+    auto, exposure0 = loop.station.auto_exposure, 1.0
+    if auto is not None:  # the camera's auto exposure settles before t = 0, as a camera switched on earlier
+        exposure0 = 2.0 ** auto.settle(auto.GetMyMutableContextFromRoot(context))
     _prime_recognizer(loop, context)
     rec_ctx = loop.recognizer.GetMyContextFromRoot(context)
     p0 = np.array(loop.recognizer.GetOutputPort("probabilities").Eval(rec_ctx))
@@ -100,6 +103,7 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
         final_best_class=names[best_end],
         final_p_best=float(p_end[best_end]),
         steps_past_bound=steps_past_bound(trajectory, loop.center, params),
+        initial_exposure=exposure0,
         **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
                                     seed=loop.station.scenario.seed),
     )
@@ -193,6 +197,8 @@ def _write_run_folder(out, loop, simulator, summary, trajectory):
     # The first image: re-render the initial configuration.
     first_ctx = loop.station.CreateDefaultContext()
     loop.station.set_joint_positions(first_ctx, loop.q0)
+    if loop.station.auto_exposure is not None:
+        loop.station.auto_exposure.settle(loop.station.auto_exposure.GetMyMutableContextFromRoot(first_ctx))
     first = np.asarray(loop.station.GetOutputPort("camera.color_image").Eval(first_ctx).data)
     cv2.imwrite(str(out / "first_image.png"), cv2.cvtColor(first, cv2.COLOR_RGBA2BGR))
     plot_recognition_run(out, trajectory, summary, loop.class_names)

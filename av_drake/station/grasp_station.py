@@ -232,6 +232,8 @@ class GraspStation(Diagram):
             raise ValueError(f"the grasp station needs scenario robot='ur5', got {scenario.robot!r}")
         if scenario.occluder.enabled:
             raise ValueError("the grasp station has no occluder: set scenario occluder.enabled=False")
+        if scenario.camera.auto_exposure:
+            raise ValueError("the grasp station's camera has no auto exposure: set scenario camera.auto_exposure=False")
         params = params or GraspStationParams()
         self.scenario, self.params = scenario, params
         spec = ROBOT_SPECS["ur5"]

@@ -16,6 +16,7 @@ the bad field.
 
 import dataclasses as dc
 import math
+import typing
 from pathlib import Path
 
 import yaml
@@ -41,6 +42,11 @@ class CameraParams:
     fov_y_deg: float = 45.0
     rate_hz: float = 7.0
     depth_range: list[float] = dc.field(default_factory=lambda: [0.02, 3.0])
+    #: Auto exposure of the colour image (:mod:`av_drake.station.exposure`: one of
+    #: ``EXPOSURE_STOPS`` by centre-weighted metering). None (the default): on for the UR5's
+    #: eye-in-hand camera (the recognition cell), off for the iiwa's fixed stereo pair and the
+    #: grasping cell's camera, which have none (``true`` there is refused).
+    auto_exposure: typing.Optional[bool] = None
 
 
 @dc.dataclass
@@ -193,6 +199,8 @@ def validate_scenario(scenario: Scenario) -> None:
             f"scenario field camera.depth_range must be [near, far] with 0 < near < far, "
             f"got {cam.depth_range!r}"
         )
+    if not (cam.auto_exposure is None or isinstance(cam.auto_exposure, bool)):
+        raise ValueError(f"scenario field camera.auto_exposure must be true, false or null, got {cam.auto_exposure!r}")
     occ = scenario.occluder
     if occ.shape not in OCCLUDER_SHAPES:
         raise ValueError(f"scenario field occluder.shape={occ.shape!r} is not one of {OCCLUDER_SHAPES}")

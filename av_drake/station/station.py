@@ -28,7 +28,9 @@ plant's positions are exactly the arm's joint positions.
 and the camera is a fixed external one looking at the hand; ``camera_right`` is the
 second camera of that stereo pair (``scenario.stereo_baseline_m`` along the camera's +x),
 whose ports ``camera_right.color_image``, ``camera_right.depth_image`` and
-``camera_right.label_image`` the iiwa station exports in addition to those above.
+``camera_right.label_image`` the iiwa station exports in addition to those above. With
+auto exposure (the UR5's default, ``scenario.camera.auto_exposure``) ``camera.color_image`` comes from an
+:class:`~av_drake.station.exposure.AutoExposure` (``auto_exposure``), also exporting ``camera.exposure``.
 The held object sits at a grasp pose drawn with ``scenario.seed``
 (``scenario.held_grasp``; :func:`held_grasp_pose`).
 
@@ -73,6 +75,7 @@ from av_drake.station.cells import (  # noqa: F401  (re-exported: the station's 
     RobotSpec,
     riser_sdf,
 )
+from av_drake.station.exposure import EXPOSURE_STOPS, AutoExposure, renderer_name
 from av_drake.station.lighting import lighting_parameters
 from av_drake.station.objects import ObjectSpec, load_object_set, mesh_bounds, object_sdf
 from av_drake.station.scenario import Scenario, validate_scenario
@@ -166,13 +169,15 @@ def model_parser(plant):
     return parser
 
 
-def make_scene_graph(builder, lighting: str, exposure: float = 1.0) -> SceneGraph:
-    """Add a SceneGraph with the headless VTK renderer lit by the ``lighting`` preset
-    (its lights scaled by ``exposure``, see :func:`~av_drake.station.lighting.lighting_parameters`)."""
-    lights = lighting_parameters(lighting, exposure)
+def make_scene_graph(builder, lighting: str, exposure: float = 1.0, *, exposure_stops=(0,)) -> SceneGraph:
+    """Add a SceneGraph with headless VTK renderers lit by the ``lighting`` preset scaled by ``exposure``
+    (:func:`~av_drake.station.lighting.lighting_parameters`): one per stop of ``exposure_stops``, lit
+    ``2 ** stop`` times as bright, named by :func:`~av_drake.station.exposure.renderer_name` (0: ``"vtk"``)."""
     scene_graph = builder.AddSystem(SceneGraph())
     scene_graph.set_name("scene_graph")
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights)))
+    for stop in exposure_stops:
+        lights = lighting_parameters(lighting, exposure * 2.0 ** stop)
+        scene_graph.AddRenderer(renderer_name(stop), MakeRenderEngineVtk(RenderEngineVtkParams(lights=lights)))
     return scene_graph
 
 
@@ -236,11 +241,28 @@ def add_camera(builder, scene_graph, camera, *, parent_id, X_PB, name="camera"):
     return sensor, color_cam.core().intrinsics()
 
 
+def add_auto_exposure(builder, scene_graph, camera, *, parent_id, X_PB, name="camera") -> AutoExposure:
+    """An AutoExposure (``<name>_auto_exposure``) over one colour camera per stop of EXPOSURE_STOPS at
+    ``X_PB`` on ``parent_id``; the scene graph needs their engines (``make_scene_graph``'s ``exposure_stops``)."""
+    auto = builder.AddSystem(AutoExposure(period_sec=1.0 / camera.rate_hz, width=camera.width, height=camera.height))
+    auto.set_name(f"{name}_auto_exposure")
+    for i, stop in enumerate(auto.stops):
+        color_cam, depth_cam = make_render_camera(camera, renderer=renderer_name(stop))
+        sensor = builder.AddSystem(RgbdSensor(parent_id=parent_id, X_PB=X_PB, color_camera=color_cam,
+                                              depth_camera=depth_cam))
+        sensor.set_name(f"{name}_ev{stop:+d}")
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        builder.Connect(sensor.color_image_output_port(), auto.get_input_port(i))
+    return auto
+
+
 def add_eye_in_hand_camera(builder, scene_graph, plant, camera, camera_frame):
     """:func:`add_camera` on a plant frame (the wrist webcam)."""
-    return add_camera(builder, scene_graph, camera,
-                      parent_id=plant.GetBodyFrameIdOrThrow(camera_frame.body().index()),
-                      X_PB=camera_frame.GetFixedPoseInBodyFrame())
+    return add_camera(builder, scene_graph, camera, **_frame_mount(plant, camera_frame))
+
+
+def _frame_mount(plant, frame) -> dict:
+    return dict(parent_id=plant.GetBodyFrameIdOrThrow(frame.body().index()), X_PB=frame.GetFixedPoseInBodyFrame())
 
 
 def model_render_labels(plant, scene_graph, instance) -> tuple:
@@ -321,12 +343,18 @@ def object_label(plant, scene_graph, instance, name) -> int:
     return labels[0]
 
 
-def export_camera_and_visualizer(builder, sensor, scene_graph, meshcat):
+def export_camera_and_visualizer(builder, sensor, scene_graph, meshcat, auto_exposure=None):
     """Export the camera's and SceneGraph's ports; add a MeshcatVisualizer if ``meshcat``.
+    With ``auto_exposure`` (an AutoExposure), ``camera.color_image`` is its image and
+    ``camera.exposure`` its exposure.
 
     Returns the visualizer, or None.
     """
-    builder.ExportOutput(sensor.color_image_output_port(), "camera.color_image")
+    if auto_exposure is None:
+        builder.ExportOutput(sensor.color_image_output_port(), "camera.color_image")
+    else:
+        builder.ExportOutput(auto_exposure.GetOutputPort("color_image"), "camera.color_image")
+        builder.ExportOutput(auto_exposure.GetOutputPort("exposure"), "camera.exposure")
     builder.ExportOutput(sensor.depth_image_32F_output_port(), "camera.depth_image")
     builder.ExportOutput(sensor.label_image_output_port(), "camera.label_image")
     builder.ExportOutput(sensor.body_pose_in_world_output_port(), "camera.body_pose_in_world")
@@ -358,15 +386,21 @@ class Station(Diagram):
     sensor_right : the stereo pair's right RgbdSensor (iiwa), else None.
     X_mount_object_center : the held object's centre pose in the mount frame (iiwa), else None.
     visualizer : the MeshcatVisualizer when built with ``meshcat``, else None.
+    auto_exposure : the camera's AutoExposure (the UR5's unless ``camera.auto_exposure`` is false), else None.
     """
 
     def __init__(self, scenario: Scenario, meshcat=None):
         super().__init__()
         validate_scenario(scenario)
         self.scenario = scenario
+        self.auto_exposure = None
         spec = ROBOT_SPECS[scenario.robot]
         builder = DiagramBuilder()
-        scene_graph = make_scene_graph(builder, scenario.lighting)
+        if scenario.camera.auto_exposure and not spec.camera_frame:
+            raise ValueError(f"scenario field camera.auto_exposure: only an eye-in-hand camera has it, "
+                             f"not the fixed stereo pair of robot {scenario.robot!r}")
+        auto_exposure = bool(spec.camera_frame) if scenario.camera.auto_exposure is None else scenario.camera.auto_exposure
+        scene_graph = make_scene_graph(builder, scenario.lighting, exposure_stops=EXPOSURE_STOPS if auto_exposure else (0,))
         plant = MultibodyPlant(0.0)
         plant.set_name("plant")
         plant.RegisterAsSourceForSceneGraph(scene_graph)
@@ -395,6 +429,9 @@ class Station(Diagram):
             sensor, camera_info = add_eye_in_hand_camera(builder, scene_graph, plant, scenario.camera,
                                                          camera_frame)
             X_PB = None
+            if auto_exposure:
+                self.auto_exposure = add_auto_exposure(builder, scene_graph, scenario.camera,
+                                                       **_frame_mount(plant, camera_frame))
         else:
             camera_frame = plant.world_frame()
             target = info.object_center_W
@@ -415,7 +452,7 @@ class Station(Diagram):
         builder.ExportInput(integrator.get_input_port(0), f"{robot}.velocity_command")
         builder.ExportOutput(integrator.GetOutputPort("position"), f"{robot}.position")
         builder.ExportOutput(integrator.GetOutputPort("state"), f"{robot}.state")
-        visualizer = export_camera_and_visualizer(builder, sensor, scene_graph, meshcat)
+        visualizer = export_camera_and_visualizer(builder, sensor, scene_graph, meshcat, self.auto_exposure)
 
         builder.BuildInto(self)
         self.set_name("station")
