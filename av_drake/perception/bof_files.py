@@ -18,7 +18,8 @@ from av_drake.perception.model_files import ModelFormatError, read_model_files, 
 #: Parameters added after format version 2, written only when they differ from their default
 #: (so a model trained without them is byte-identical to one of the earlier versions).
 _OPTIONAL_PARAMS = {"normalize": "none", "contrast_threshold": 0.04, "encoding": "hard", "soft_neighbours": 5,
-                    "blur_sigma": 0.0, "gamma_scale": 1.0, "colour_weight": 0.0}
+                    "blur_sigma": 0.0, "gamma_scale": 1.0, "colour_weight": 0.0,
+                    "white_balance": "none"}
 
 
 def _params_doc(params) -> dict:

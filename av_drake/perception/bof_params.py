@@ -8,6 +8,7 @@ import numpy as np
 
 from av_drake.perception.bof_encoding import ENCODINGS
 from av_drake.perception.sift import NORMALIZATIONS
+from av_drake.perception.white_balance import WHITE_BALANCES
 
 
 MAX_COLOUR_WEIGHT = 100.0  # colour entries up to 100 x 512 fit in uint16 (descriptor_dtype)
@@ -76,8 +77,12 @@ class BagOfFeaturesParams:
         Weight (0 <= w <= 100) of the hue histogram appended to each SIFT descriptor
         (:mod:`av_drake.perception.sift`; not in the paper, whose features are grey); 0 (the
         default) appends nothing, so descriptors stay SIFT's 128 numbers.
+    white_balance : str
+        Automatic white balance of the colour image before everything else, one of
+        ``WHITE_BALANCES`` (:mod:`av_drake.perception.white_balance`; not in the paper);
+        ``"none"`` (the default) leaves the colours as they come.
 
-    The four are stored in a model file only when they differ from their defaults.
+    The five are stored in a model file only when they differ from their defaults.
     """
 
     vocabulary_size: int = 400
@@ -96,6 +101,7 @@ class BagOfFeaturesParams:
     blur_sigma: float = 0.0
     gamma_scale: float = 1.0
     colour_weight: float = 0.0
+    white_balance: str = "none"
 
     def __post_init__(self):
         if self.encoding not in ENCODINGS:
@@ -115,6 +121,8 @@ class BagOfFeaturesParams:
             raise ValueError(f"contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
         if self.normalize not in NORMALIZATIONS:
             raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
+        if self.white_balance not in WHITE_BALANCES:
+            raise ValueError(f"white_balance must be one of {WHITE_BALANCES}, got {self.white_balance!r}")
         if not (isinstance(self.vocabulary_size, (int, np.integer)) and self.vocabulary_size >= 2):
             raise ValueError(f"vocabulary_size must be an int >= 2, got {self.vocabulary_size!r}")
         if not (isinstance(self.max_features, (int, np.integer)) and self.max_features >= 0):

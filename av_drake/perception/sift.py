@@ -18,6 +18,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from av_drake.perception.white_balance import white_balance
+
 DESCRIPTOR_SIZE = 128  # SIFT descriptor length
 COLOUR_BINS = 8  # hue bins appended per keypoint when colour_weight > 0
 #: Pixels whose HSV value (0..1) lies outside this range (black, burnt out) carry no hue vote.
@@ -129,7 +131,8 @@ class SiftDescriber:
     """Callable turning an (H, W, 3|4) uint8 RGB(A) image into SIFT descriptors (N, D) float32
     (D = :func:`descriptor_size`: 128, plus the hue histograms with ``params.colour_weight`` > 0).
 
-    Grey conversion, resizing to ``params.working_width`` (if set) times
+    The white balance ``params.white_balance`` (:mod:`av_drake.perception.white_balance`;
+    ``"none"`` by default), grey conversion, resizing to ``params.working_width`` (if set) times
     ``params.image_scale``, the illumination normalisation ``params.normalize`` (see
     :func:`normalize_illumination`; ``"none"`` by default), the Gaussian blur
     ``params.blur_sigma`` (0: none), then OpenCV SIFT keeping the
@@ -143,6 +146,8 @@ class SiftDescriber:
         self.normalize = getattr(params, "normalize", "none")
         self.blur_sigma = float(getattr(params, "blur_sigma", 0.0))
         self.colour_weight = float(getattr(params, "colour_weight", 0.0))
+        self.white_balance = getattr(params, "white_balance", "none")
+        white_balance(np.zeros((1, 1, 3), np.uint8), self.white_balance)  # ValueError naming a bad one
         self.size = descriptor_size(params)
         if self.normalize not in NORMALIZATIONS:
             raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
@@ -150,7 +155,7 @@ class SiftDescriber:
                                      contrastThreshold=float(getattr(params, "contrast_threshold", 0.04)))
 
     def __call__(self, image) -> np.ndarray:
-        image = _check_image(image)
+        image = white_balance(_check_image(image), self.white_balance)
         code = cv2.COLOR_RGBA2GRAY if image.shape[2] == 4 else cv2.COLOR_RGB2GRAY
         gray = cv2.cvtColor(image, code)
         rgb = image[:, :, :3] if self.colour_weight > 0.0 else None

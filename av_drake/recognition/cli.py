@@ -136,6 +136,9 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--colour-weight", type=float, default=d.colour_weight, metavar="W",
                         help="weight of a hue histogram appended to each SIFT descriptor of the cached bof "
                              f"recognizer (default {d.colour_weight}; 0: grey SIFT only, as the paper)")
+    parser.add_argument("--white-balance", default=d.white_balance, metavar="METHOD",
+                        help=f"white balance before the cached bof recognizer's features: grey_pixels or none "
+                             f"(default {d.white_balance})")
 
 
 def run_options_of(args) -> dict:
@@ -154,7 +157,8 @@ def training_options(args):
                            contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames,
                            vocabulary_size=args.vocabulary_size, max_features=args.max_features,
                            encoding=args.encoding, blur_sigma=args.blur_sigma, gamma_scale=args.gamma_scale,
-                           augment=tuple(args.augment), colour_weight=args.colour_weight)
+                           augment=tuple(args.augment), colour_weight=args.colour_weight,
+                           white_balance=args.white_balance)
 
 
 def check_training_options_for(recognizer, model_dir, options) -> None:
@@ -163,8 +167,9 @@ def check_training_options_for(recognizer, model_dir, options) -> None:
 
     if options != TrainingOptions() and (recognizer != "bof" or model_dir is not None):
         raise ValueError("--train-lighting, --normalize, --contrast-threshold, --noise-frames, --vocabulary-size, "
-                         "--max-features, --encoding, --blur-sigma, --gamma-scale, --augment and --colour-weight "
-                         "train the cached bof recognizer; they do not apply with --model or --recognizer gabor")
+                         "--max-features, --encoding, --blur-sigma, --gamma-scale, --augment, --colour-weight and "
+                         "--white-balance train the cached bof recognizer; they do not apply with --model or "
+                         "--recognizer gabor")
 
 
 def add_recognizer_arguments(parser) -> None:

@@ -77,6 +77,10 @@ class TrainingOptions:
         ``BagOfFeaturesParams.colour_weight``: a hue histogram per keypoint (0: grey SIFT only,
         as the paper). The default 2 is the protocol's colour recognizer (docs/recognition_studies.md,
         "Colour"); ``--colour-weight 0`` trains the grey one of the earlier Table I.
+    white_balance : str
+        ``BagOfFeaturesParams.white_balance``: ``"grey_pixels"`` undoes a coloured light's tint
+        before the hue histograms read it (docs/recognition_studies.md, "Side light and the
+        camera"); the default ``"none"`` is the protocol's recognizer, trained without it.
     """
 
     lighting: tuple = TRAINING_LIGHTING
@@ -90,6 +94,7 @@ class TrainingOptions:
     gamma_scale: float = 2.0
     augment: tuple = ()
     colour_weight: float = 2.0
+    white_balance: str = "none"
 
     def __post_init__(self):
         from av_drake.perception.augment import check_augment
@@ -111,7 +116,7 @@ class TrainingOptions:
         return BagOfFeaturesParams(normalize=self.normalize, contrast_threshold=self.contrast_threshold,
                                    vocabulary_size=self.vocabulary_size, max_features=self.max_features,
                                    encoding=self.encoding, blur_sigma=self.blur_sigma, gamma_scale=self.gamma_scale,
-                                   colour_weight=self.colour_weight)
+                                   colour_weight=self.colour_weight, white_balance=self.white_balance)
 
     def non_default(self) -> dict:
         """The options that differ from ``LEGACY_OPTIONS`` (the part of the cache key they add),
@@ -125,7 +130,7 @@ class TrainingOptions:
 #: OpenCV's contrast threshold, no noise estimate).
 LEGACY_OPTIONS = TrainingOptions(lighting=("nominal",), normalize="none", contrast_threshold=0.04, noise_frames=0,
                                  vocabulary_size=400, max_features=300, encoding="hard", blur_sigma=0.0,
-                                 gamma_scale=1.0, colour_weight=0.0)
+                                 gamma_scale=1.0, colour_weight=0.0, white_balance="none")
 
 
 def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = TrainingSize(),

@@ -70,6 +70,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--colour-weight", type=float, default=d.colour_weight, metavar="W",
                         help="weight of a hue histogram appended to each SIFT descriptor (default 0: grey "
                              "SIFT only, as the paper; docs/recognition_studies.md, \"Colour\")")
+    parser.add_argument("--white-balance", default=d.white_balance, metavar="METHOD",
+                        help="white balance of the colour image before the features: grey_pixels or none "
+                             "(default none; the protocol's cached recognizer uses grey_pixels)")
     parser.add_argument("--noise-frames", type=int, default=0,
                         help="estimate the f_g noise from this many jittered renders per held-out view "
                              "and store it in the model (>= 2; default 0: no estimate)")
@@ -126,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
             blur_sigma=args.blur_sigma,
             gamma_scale=args.gamma_scale,
             colour_weight=args.colour_weight,
+            white_balance=args.white_balance,
         ),
         objects=args.only,
         plot_azimuths=args.plot_grid[0],
