@@ -131,3 +131,17 @@ def test_the_station_camera_keeps_nominal_light_and_corrects_dim_and_side_light(
     assert side_stop < 0
     clipped = lambda im: float((im[..., :3].max(axis=2) >= 255).mean())  # noqa: E731
     assert clipped(side) < clipped(side_fixed)
+
+
+def test_the_view_renderer_settles_as_the_station_camera_does():
+    from av_drake.station.views import ViewRenderer
+
+    station = MakeStation(Scenario(lighting="side"))
+    context = station.CreateDefaultContext()
+    stop = station.auto_exposure.settle(station.auto_exposure.GetMyMutableContextFromRoot(context))
+    X_WC = station.GetOutputPort("camera.body_pose_in_world").Eval(context)
+    renderer = ViewRenderer(object_name=station.object_spec.name, lighting="side", auto_exposure=True)
+    image = renderer.render(X_WC)
+    assert renderer.last_exposure == 2.0 ** stop < 1.0
+    fixed = ViewRenderer(object_name=station.object_spec.name, lighting="side").render(X_WC)
+    assert metered_luma(image) < metered_luma(fixed)  # the burnt-out faces brought down

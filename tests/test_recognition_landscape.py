@@ -70,3 +70,6 @@ def test_resume_check_refuses_another_model_grid_or_exposure(tmp_path):
         land.check_resumable([case], "a" * 64, az[:2], el, 1.0, log)
     with pytest.raises(ValueError, match="exposure"):
         land.check_resumable([case], "a" * 64, az, el, 0.2, log)
+    with pytest.raises(ValueError, match="without --auto-exposure, this study with"):
+        land.check_resumable([case], "a" * 64, az, el, 1.0, log, auto_exposure=True)
+    land.check_resumable([{**case, "auto_exposure": True}], "a" * 64, az, el, 1.0, log, auto_exposure=True)

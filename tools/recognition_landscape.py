@@ -114,16 +114,19 @@ def grid_axes(az_step: float, el_step: float):
     return azimuths, elevations, (a0, e0), p.radius
 
 
-def render_case(model, object_set, obj, angle, condition, azimuths, elevations, radius, exposure=1.0):
+def render_case(model, object_set, obj, angle, condition, azimuths, elevations, radius, exposure=1.0,
+                auto_exposure=False):
     """(p_true, correct, f_g) grids of one case (condition: a protocol ``CONDITIONS`` name;
-    ``exposure`` scales the condition's lights, a camera exposure)."""
+    ``exposure`` scales the condition's lights, a camera exposure; ``auto_exposure``: each view
+    as the runs' camera settles at it, ``ViewRenderer``'s)."""
     from av_drake.recognition.protocol import condition_settings
     from av_drake.station.scenario import OccluderParams
     from av_drake.station.views import ViewRenderer
 
     occlusion, lighting = condition_settings(condition)
     renderer = ViewRenderer(object_set=object_set, object_name=obj, platform_angle_deg=angle, lighting=lighting,
-                            occluder=OccluderParams(enabled=occlusion), exposure=exposure)
+                            occluder=OccluderParams(enabled=occlusion), exposure=exposure,
+                            auto_exposure=auto_exposure)
     names = list(model.class_names)
     if obj not in names:
         raise ValueError(f"object {obj!r} is not a class of the model ({names})")
@@ -137,11 +140,12 @@ def render_case(model, object_set, obj, angle, condition, azimuths, elevations, 
     return p_true, correct, f_g
 
 
-def check_resumable(cases: list, model_sha256: str, azimuths, elevations, exposure: float, log: Path) -> None:
+def check_resumable(cases: list, model_sha256: str, azimuths, elevations, exposure: float, log: Path,
+                    auto_exposure: bool = False) -> None:
     """ValueError unless every case already in ``log`` was made with this model (its content,
-    ``model_identity``), grid and exposure: a folder mixing them would compare unlike grids.
-    Lines without ``exposure`` were made at 1; lines without ``model_sha256`` (older) are not
-    checked for the model."""
+    ``model_identity``), grid, exposure and auto exposure: a folder mixing them would compare
+    unlike grids. Lines without ``exposure`` were made at 1, without ``auto_exposure`` with a
+    fixed camera; lines without ``model_sha256`` (older) are not checked for the model."""
     grid = (np.asarray(azimuths, float), np.asarray(elevations, float))
     for case in cases:
         name = case.get("case")
@@ -154,6 +158,9 @@ def check_resumable(cases: list, model_sha256: str, azimuths, elevations, exposu
         if not math.isclose(float(case.get("exposure", 1.0)), float(exposure)):
             raise ValueError(f"{log}: case {name!r} has exposure {case.get('exposure', 1.0)!r}, this study "
                              f"{exposure!r}; use another --out")
+        if bool(case.get("auto_exposure", False)) != bool(auto_exposure):
+            raise ValueError(f"{log}: case {name!r} was made {'with' if case.get('auto_exposure') else 'without'} "
+                             f"--auto-exposure, this study {'with' if auto_exposure else 'without'}; use another --out")
 
 
 def report(cases: list, results_path: Path) -> str:
@@ -204,6 +211,9 @@ def main(argv=None) -> int:
     parser.add_argument("--results", type=Path, default=None, help="a protocol results.jsonl to read against")
     parser.add_argument("--exposure", type=float, default=1.0,
                         help="scale every light of the condition by this, a camera exposure (default 1: as the runs)")
+    parser.add_argument("--auto-exposure", action="store_true",
+                        help="render each view as the runs' camera settles at it (the protocol's camera since "
+                             "2026-12-24; default: a fixed exposure, as the committed landscapes)")
     parser.add_argument("--plot", action="store_true", help="also write one PNG of the grids per case")
     args = parser.parse_args(argv)
     try:
@@ -237,7 +247,8 @@ def main(argv=None) -> int:
     log = args.out / "landscape.jsonl"
     cases = [json.loads(s) for s in log.read_text().splitlines()] if log.is_file() else []
     try:
-        check_resumable(cases, model_identity(model_dir), azimuths, elevations, args.exposure, log)
+        check_resumable(cases, model_identity(model_dir), azimuths, elevations, args.exposure, log,
+                        args.auto_exposure)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -249,10 +260,11 @@ def main(argv=None) -> int:
                 if key in done:
                     continue
                 p_true, correct, f_g = render_case(model, object_set, obj, angle, cond, azimuths, elevations, radius,
-                                                   args.exposure)
+                                                   args.exposure, args.auto_exposure)
                 case = {"case": key, "object": obj, "platform_angle_deg": angle, "condition": cond,
                         "model_dir": str(model_dir), "model_sha256": model_identity(model_dir),
-                        "exposure": args.exposure, "azimuths_deg": azimuths.tolist(),
+                        "exposure": args.exposure, **({"auto_exposure": True} if args.auto_exposure else {}),
+                        "azimuths_deg": azimuths.tolist(),
                         "elevations_deg": elevations.tolist(),
                         "start_p_true": float(p_true[int(np.argmin(abs(elevations - start[1]))),
                                                      int(np.argmin(abs(azimuths - start[0])))]),

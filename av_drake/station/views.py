@@ -14,6 +14,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from av_drake.spatial import viewsphere_pose
 from av_drake.station.scenario import CameraParams, OccluderParams, Scenario, validate_scenario
+from av_drake.station.exposure import EXPOSURE_STOPS, exposure_step, renderer_name
 from av_drake.station.station import add_scene, make_render_camera, make_scene_graph, object_label
 
 
@@ -28,6 +29,9 @@ class ViewRenderer:
     width, height, fov_y_deg : camera intrinsics.
     occluder : optional OccluderParams (enabled ones are added).
     exposure : every light of the preset scaled by this (1: the scenes' own light).
+    auto_exposure : render as the station camera's auto exposure settles from the scene's own
+        exposure (:mod:`~av_drake.station.exposure`; off: the fixed camera, as training views are);
+        ``last_exposure`` is the exposure of the latest ``render``.
 
     Attributes
     ----------
@@ -37,7 +41,7 @@ class ViewRenderer:
 
     def __init__(self, *, object_set=None, object_name, platform_angle_deg=0.0,
                  lighting="nominal", width=320, height=240, fov_y_deg=45.0, occluder=None,
-                 exposure=1.0):
+                 exposure=1.0, auto_exposure=False):
         scenario = Scenario(
             object_set=str(object_set) if object_set else "",
             object=object_name,
@@ -49,7 +53,8 @@ class ViewRenderer:
         validate_scenario(scenario)
         self.scenario = scenario
         builder = DiagramBuilder()
-        scene_graph = make_scene_graph(builder, lighting, exposure)
+        self._stops = EXPOSURE_STOPS if auto_exposure else (0,)
+        scene_graph = make_scene_graph(builder, lighting, exposure, exposure_stops=self._stops)
         plant = builder.AddSystem(MultibodyPlant(0.0))
         plant.RegisterAsSourceForSceneGraph(scene_graph)
         info = add_scene(plant, scene_graph, scenario, with_robot=False)
@@ -64,6 +69,8 @@ class ViewRenderer:
         self._scene_graph = scene_graph
         self._world_id = scene_graph.world_frame_id()
         self._color_camera, self._depth_camera = make_render_camera(scenario.camera)
+        self._color_cameras = [make_render_camera(scenario.camera, renderer=renderer_name(s))[0] for s in self._stops]
+        self.last_exposure = 1.0
         self.object_center = info.object_center_W
         self.object_size = info.object_size
         self.object_spec = info.object_spec
@@ -72,9 +79,24 @@ class ViewRenderer:
         return self._scene_graph.get_query_output_port().Eval(self._sg_context)
 
     def render(self, X_WC) -> np.ndarray:
-        """RGBA image (H, W, 4) uint8 seen by a camera at pose ``X_WC``."""
-        image = self._query().RenderColorImage(self._color_camera, self._world_id, X_WC)
-        return np.array(image.data, copy=True)
+        """RGBA image (H, W, 4) uint8 seen by a camera at pose ``X_WC`` (with ``auto_exposure``,
+        at the exposure it settles at from the scene's own, as ``AutoExposure.settle``)."""
+        images = {}
+
+        def image_at(i):
+            if i not in images:
+                images[i] = np.array(self._query().RenderColorImage(self._color_cameras[i], self._world_id, X_WC).data,
+                                     copy=True)
+            return images[i]
+
+        index = self._stops.index(0)
+        for _ in range(len(self._stops) - 1):
+            step = exposure_step(index, image_at, len(self._stops))
+            if step == index:
+                break
+            index = step
+        self.last_exposure = 2.0 ** self._stops[index]
+        return image_at(index)
 
     def render_label(self, X_WC) -> np.ndarray:
         """Label image (H, W) int; the object's pixels equal ``self.object_label``."""
