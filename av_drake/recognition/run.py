@@ -197,8 +197,8 @@ def _write_run_folder(out, loop, simulator, summary, trajectory):
     # The first image: re-render the initial configuration.
     first_ctx = loop.station.CreateDefaultContext()
     loop.station.set_joint_positions(first_ctx, loop.q0)
-    if loop.station.auto_exposure is not None:
-        loop.station.auto_exposure.settle(loop.station.auto_exposure.GetMyMutableContextFromRoot(first_ctx))
+    if loop.station.auto_exposure is not None:  # settled as at t = 0 of the run
+        loop.station.auto_exposure.settle(loop.station.GetMutableSubsystemContext(loop.station.auto_exposure, first_ctx))
     first = np.asarray(loop.station.GetOutputPort("camera.color_image").Eval(first_ctx).data)
     cv2.imwrite(str(out / "first_image.png"), cv2.cvtColor(first, cv2.COLOR_RGBA2BGR))
     plot_recognition_run(out, trajectory, summary, loop.class_names)
