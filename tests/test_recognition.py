@@ -545,3 +545,22 @@ def test_recognize_records_its_model_and_warns_about_another_radius(object_set, 
     assert cli.main(argv) == 0
     err = capsys.readouterr().err
     assert "warning" in err and "radius: trained 0.3, run 0.35" in err
+
+
+def test_protocol_folder_refuses_runs_of_the_fixed_camera(object_set, model_dir, tmp_path):
+    """Runs of earlier versions (fixed exposure, no ``initial_exposure``) have today's run ids
+    under the default scene; a batch with the auto exposure refuses to pass them for its own."""
+    size = rec.TrainingSize(n_train=14, n_calib=8, n_test=6)
+    kw = dict(objects=SUBSET[:1], methods=("passive",), angles=(0,), conditions=("no occlusion",), size=size,
+              progress=False)
+    (line,) = rec.run_protocol(tmp_path / "out", object_set=object_set, **kw)
+    assert line["initial_exposure"] == 1.0  # nominal light: the scene's own exposure
+    path = tmp_path / "out" / "results.jsonl"
+    old = {k: v for k, v in json.loads(path.read_text()).items() if k != "initial_exposure"}
+    path.write_text(json.dumps(old) + "\n")
+    with pytest.raises(ValueError, match="1 runs of the fixed-exposure camera"):
+        rec.run_protocol(tmp_path / "out", object_set=object_set, **kw)
+    # The fixed camera, asked for, is another scene: its own folder, and its lines need no exposure.
+    scene = {"camera": {"auto_exposure": False}}
+    (fixed,) = rec.run_protocol(tmp_path / "fixed", object_set=object_set, scene=scene, **kw)
+    assert fixed["run_id"] != line["run_id"] and fixed["initial_exposure"] == 1.0

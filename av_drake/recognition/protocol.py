@@ -313,6 +313,19 @@ def check_folder_options(results, run_options, training, out_dir, scene=None, du
                              f"give these options their own folder")
 
 
+def check_folder_exposure(lines, camera, out_dir) -> None:
+    """ValueError if this batch's camera has the auto exposure (the default) and the folder
+    holds runs of the fixed camera of earlier versions: their lines have no ``initial_exposure``
+    and the same run ids (the default scene names no camera), so they would pass for today's."""
+    if camera.auto_exposure is False:
+        return
+    old = sum(1 for r in lines if r.get("error") is None and "initial_exposure" not in r)
+    if old:
+        raise ValueError(f"--out {out_dir} holds {old} runs of the fixed-exposure camera (made before the camera's "
+                         f"auto exposure): give this batch another folder (a scenario with camera: "
+                         f"{{auto_exposure: false}} reruns the fixed camera, also in another folder)")
+
+
 def check_one_model(lines, jobs, out_dir) -> None:
     """ValueError if the folder's runs of this recognizer used another model than ``jobs``.
 
@@ -379,6 +392,7 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     before = load_results(path)
     mine = [r for r in before if r.get("recognizer", "bof") == recognizer]
     check_folder_options(mine, run_options, trained, out_dir, scene, duration_sec)
+    check_folder_exposure(mine, camera, out_dir)
     check_one_model(mine, jobs, out_dir)
     finished_before = {r["run_id"] for r in before if r.get("error") is None}
     start = time.perf_counter()
