@@ -78,9 +78,9 @@ class TrainingOptions:
         as the paper). The default 2 is the protocol's colour recognizer (docs/recognition_studies.md,
         "Colour"); ``--colour-weight 0`` trains the grey one of the earlier Table I.
     white_balance : str
-        ``BagOfFeaturesParams.white_balance``: ``"grey_pixels"`` undoes a coloured light's tint
-        before the hue histograms read it (docs/recognition_studies.md, "Side light and the
-        camera"); the default ``"none"`` is the protocol's recognizer, trained without it.
+        ``BagOfFeaturesParams.white_balance``: the default ``"grey_pixels"`` undoes a coloured
+        light's tint before the hue histograms read it (docs/recognition_studies.md, "Side light
+        and the camera"); ``--white-balance none`` trains the recognizer of the batches before it.
     """
 
     lighting: tuple = TRAINING_LIGHTING
@@ -94,7 +94,7 @@ class TrainingOptions:
     gamma_scale: float = 2.0
     augment: tuple = ()
     colour_weight: float = 2.0
-    white_balance: str = "none"
+    white_balance: str = "grey_pixels"
 
     def __post_init__(self):
         from av_drake.perception.augment import check_augment

@@ -72,7 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "SIFT only, as the paper; docs/recognition_studies.md, \"Colour\")")
     parser.add_argument("--white-balance", default=d.white_balance, metavar="METHOD",
                         help="white balance of the colour image before the features: grey_pixels or none "
-                             "(default none, as the protocol's cached recognizer)")
+                             "(default none; the protocol's cached recognizer uses grey_pixels)")
     parser.add_argument("--noise-frames", type=int, default=0,
                         help="estimate the f_g noise from this many jittered renders per held-out view "
                              "and store it in the model (>= 2; default 0: no estimate)")
