@@ -83,6 +83,16 @@ def exposure_step(index: int, image_at, n: int) -> int:
     return neighbour if same or abs(neighbour_error) < abs(error) - HYSTERESIS_STOPS else index
 
 
+def settled_index(index: int, image_at, n: int) -> int:
+    """:func:`exposure_step` from ``index`` until it stops moving (at most ``n`` steps)."""
+    for _ in range(n):
+        step = exposure_step(index, image_at, n)
+        if step == index:
+            break
+        index = step
+    return index
+
+
 class AutoExposure(LeafSystem):
     """Passes on the colour image of one exposure of the bank, chosen by metering.
 
@@ -143,9 +153,6 @@ class AutoExposure(LeafSystem):
     def settle(self, context) -> int:
         """Apply the update until the index stops moving (at most one pass over the bank);
         returns the settled stop."""
-        for _ in range(len(self.stops)):
-            nxt = self._next_index(context)
-            if nxt == self.index(context):
-                break
-            context.SetDiscreteState(self._state, np.array([float(nxt)]))
-        return self.stops[self.index(context)]
+        index = settled_index(self.index(context), lambda i: self._image(context, i).data, len(self.stops))
+        context.SetDiscreteState(self._state, np.array([float(index)]))
+        return self.stops[index]

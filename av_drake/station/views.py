@@ -14,7 +14,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from av_drake.spatial import viewsphere_pose
 from av_drake.station.scenario import CameraParams, OccluderParams, Scenario, validate_scenario
-from av_drake.station.exposure import EXPOSURE_STOPS, exposure_step, renderer_name
+from av_drake.station.exposure import EXPOSURE_STOPS, renderer_name, settled_index
 from av_drake.station.station import add_scene, make_render_camera, make_scene_graph, object_label
 
 
@@ -89,12 +89,7 @@ class ViewRenderer:
                                      copy=True)
             return images[i]
 
-        index = self._stops.index(0)
-        for _ in range(len(self._stops) - 1):
-            step = exposure_step(index, image_at, len(self._stops))
-            if step == index:
-                break
-            index = step
+        index = settled_index(self._stops.index(0), image_at, len(self._stops))
         self.last_exposure = 2.0 ** self._stops[index]
         return image_at(index)
 
