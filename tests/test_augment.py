@@ -101,3 +101,25 @@ def test_training_with_augmentation_adds_views_and_records_them(tmp_path):
         aug.vocabulary, plain.vocabulary)
     with pytest.raises(ValueError, match="distinct names"):
         train_recognizer(builtin_object_set(), tmp_path / "bad", augment=("nope",), **kw)
+
+
+def test_random_erase_colour_fills_one_rectangle_with_one_colour_of_any_hue():
+    from av_drake.perception.augment import random_erase_colour
+    img = np.dstack([_image(shape=(120, 160))] * 3)
+    hues = set()
+    for seed in range(30):
+        out = random_erase_colour(img, np.random.default_rng(seed))
+        changed = (out != img).any(axis=2)
+        ys, xs = np.nonzero(changed)
+        box = out[ys.min():ys.max() + 1, xs.min():xs.max() + 1].reshape(-1, 3)
+        assert len(np.unique(box, axis=0)) == 1  # one filled rectangle of one colour
+        assert ERASE_AREA[0] * 0.8 <= box.shape[0] / (120 * 160) <= ERASE_AREA[1] * 1.2
+        hues.add(int(np.argmax(box[0])))
+        assert np.array_equal(out[~changed], img[~changed])
+    assert hues == {0, 1, 2}  # red, green and blue dominated fills all occur
+    same = random_erase_colour(img, np.random.default_rng(4))
+    assert np.array_equal(same, random_erase_colour(img, np.random.default_rng(4)))
+    grey = _image(shape=(120, 160))
+    assert random_erase_colour(grey, np.random.default_rng(0)).shape == grey.shape
+    rgba = np.dstack([img, np.full((120, 160), 200, np.uint8)])
+    assert np.all(random_erase_colour(rgba, np.random.default_rng(1))[..., 3] == 200)

@@ -426,3 +426,47 @@ def test_leaf_system_restart_keep_uses_the_mode():
 def test_restart_mode_is_checked():
     with pytest.raises(ValueError, match="restart_mode"):
         NnEscParams(restart_mode="random")
+
+
+# -- restart_mode "redraw" (issue #13) ------------------------------------------------------
+def test_restart_redraw_turns_the_first_direction_by_a_seeded_angle():
+    from av_drake.control.nn_esc import redraw_heading
+    params = NnEscParams(restart_mode="redraw")
+    headings = []
+    for seed in (3, 3, 4):
+        core = _in_second_direction_seeded(params, seed)
+        core.reset()
+        u = core.step(0.2)
+        assert np.linalg.norm(u) == pytest.approx(U)  # the speed stays U
+        theta = redraw_heading(seed, 1)
+        np.testing.assert_allclose(u, [-U * np.cos(theta), -U * np.sin(theta)], atol=1e-15)
+        # The turned frame holds for the whole search: a drop of delta1 reverses the direction.
+        np.testing.assert_allclose(core.step(0.2 - P.delta1), -u, atol=1e-15)
+        headings.append(theta)
+    assert headings[0] == headings[1] != headings[2]  # same seed, same angle
+    assert redraw_heading(3, 1) != redraw_heading(3, 2)  # each restart draws anew
+    # Before any restart the output is the paper's (-U, 0) in every mode.
+    np.testing.assert_array_equal(NnEscCore(params, period_sec=H, seed=3).step(0.3), [-U, 0.0])
+
+
+def _in_second_direction_seeded(params, seed):
+    core = NnEscCore(params, period_sec=H, seed=seed)
+    core.step(1.0)
+    core.step(1.0 - 0.5 * (params.delta1 + params.delta2))
+    return core
+
+
+def test_leaf_system_restart_redraw_uses_its_seed():
+    from av_drake.control.nn_esc import redraw_heading
+    params = NnEscParams(restart_mode="redraw")
+    dut = NnEsc(params, period_sec=H, seed=5)
+    context = dut.CreateDefaultContext()
+    dut.GetInputPort("objective").FixValue(context, [0.3])
+    dut.GetInputPort("restart").FixValue(context, [1.0])
+    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value())
+    theta = redraw_heading(5, 1)
+    np.testing.assert_allclose(dut.GetOutputPort("velocity").Eval(context),
+                               [-U * np.cos(theta), -U * np.sin(theta)], atol=1e-15)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="seed"):
+            NnEsc(params, period_sec=H, seed=bad)

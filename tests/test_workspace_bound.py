@@ -229,3 +229,47 @@ def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     with pytest.raises(ValueError, match="other options"):
         check_folder_options(old_lines, {}, {"normalize": "clahe"}, tmp_path)
     check_folder_options([changed[0]], dict(output_form="paper"), {"normalize": "clahe"}, tmp_path)
+
+
+def test_nn_esc_only_options_stay_off_the_baselines_jobs(tmp_path):
+    """An NN-ESC-only option changes the NN-ESC jobs (and run ids) only: a baseline's job is the
+    same whatever it is, so a batch with it reuses the baselines' finished runs."""
+    from av_drake.paths import builtin_object_set
+    from av_drake.batch.runner import make_run_id
+    from av_drake.recognition.cli import NN_ESC_ONLY_FLAGS
+    from av_drake.recognition.protocol import NN_ESC_ONLY_OPTIONS, check_folder_options, protocol_jobs
+
+    assert set(NN_ESC_ONLY_FLAGS) == set(NN_ESC_ONLY_OPTIONS)
+    (tmp_path / "model.json").write_text('{"arrays_sha256": "' + "0" * 64 + '"}')
+    kw = dict(objects=["a"], angles=[0], methods=["nn_esc", "random_walk"], conditions=["occlusion"])
+    default = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, **kw)}
+    options = dict(restart_mode="redraw", nn_esc_evidence=1.0)
+    changed = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, run_options=options, **kw)}
+    assert changed["random_walk"] == default["random_walk"]
+    assert changed["nn_esc"] == {**default["nn_esc"], **options}
+    assert make_run_id(changed["nn_esc"]) != make_run_id(default["nn_esc"])
+    # The folder check asks the NN-ESC-only options of the NN-ESC lines only.
+    lines = [dict(j, success=True) for j in changed.values()]
+    check_folder_options(lines, options, None, tmp_path)
+    with pytest.raises(ValueError, match="other options"):
+        check_folder_options(lines, {}, None, tmp_path)
+    with pytest.raises(ValueError, match="other options"):
+        check_folder_options([dict(default["nn_esc"], success=True)], options, None, tmp_path)
+
+
+def test_recognition_nn_esc_keeps_its_direction_on_a_class_restart_by_default(tmp_path):
+    """The recognition default (measured, docs/recognition_studies.md): restart_mode "keep";
+    the NN-ESC's own default stays the paper's eq. 9 (the grasp loop has no class restarts).
+    The default NN-ESC jobs carry it (their run ids are not those of the "initial" versions)."""
+    from av_drake.control.nn_esc import NnEscParams
+    from av_drake.paths import builtin_object_set
+    from av_drake.recognition.protocol import job_recognition_params, protocol_jobs
+
+    assert RecognitionParams().nn_esc.restart_mode == "keep" and NnEscParams().restart_mode == "initial"
+    (tmp_path / "model.json").write_text('{"arrays_sha256": "' + "0" * 64 + '"}')
+    jobs = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, objects=["a"], angles=[0],
+                                                     methods=["nn_esc", "passive"], conditions=["occlusion"])}
+    assert jobs["nn_esc"]["restart_mode"] == "keep" and "restart_mode" not in jobs["passive"]
+    assert job_recognition_params(jobs["nn_esc"]).nn_esc.restart_mode == "keep"
+    old = {k: v for k, v in jobs["nn_esc"].items() if k != "restart_mode"}  # a line of an earlier version
+    assert job_recognition_params(old).nn_esc.restart_mode == "initial"

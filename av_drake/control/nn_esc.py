@@ -121,12 +121,14 @@ _UX = 6  # velocity reference u (2), held between samples
 _UY = 7
 _CYCLES = 8  # number of W-switch starts since (re)initialisation
 _INVALID = 9  # number of non-finite measurements ignored
-STATE_SIZE = 10
+_HEADING = 10  # angle (rad) the switch directions are turned by (restart_mode "redraw"; else 0)
+_RESTARTS = 11  # number of restarts (the ``restart`` input) since the start
+STATE_SIZE = 12
 
 #: The readings of eq. 8 (see the module docstring): the default first.
 OUTPUT_FORMS = ("nested", "paper")
 #: What a restart keeps (see ``NnEscParams.restart_mode``): the default first.
-RESTART_MODES = ("initial", "keep")
+RESTART_MODES = ("initial", "keep", "redraw")
 # _INIT value of a restart that keeps the switches: re-initialise f_p, f_w and the cycle
 # count with the next valid measurement, keep h_1..h_3 and the velocity.
 _INIT_KEEP = -1.0
@@ -163,7 +165,11 @@ class NnEscParams:
         first direction (-U, 0) (eq. 9). ``"keep"``: only the reference restarts (f_p = f,
         W switch off, ``cycles`` 0); the switches h_1..h_3 and so the current search
         direction are kept, so a class change does not send the search back into the
-        same first direction every time.
+        same first direction every time. ``"redraw"``: as ``"initial"``, and the search
+        directions are turned by a new seeded random angle, uniform in [0, 2 pi) (the paper
+        draws "the initial velocity of the robot ... randomly" for each run, and a restart
+        starts the optimizer anew), so a class change starts the search in a fresh direction
+        rather than the run's first one.
     """
 
     U: float = 0.02
@@ -214,6 +220,13 @@ def _check_period(period_sec) -> float:
     return float(period_sec)
 
 
+def _check_seed(seed) -> int:
+    """Return seed as int or raise ValueError naming it."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
 def _hysteresis(e: float, width: float, previous: float, low: float, high: float) -> float:
     """Relay with memory: ``high`` once e >= width, ``low`` once e <= -width, else previous."""
     if e >= width:
@@ -241,6 +254,20 @@ def switch_output(h1: float, h2: float, h3: float, U: float, form: str = "nested
     if h3 == 0.0:
         return (0.0, -U)
     return (0.0, U)
+
+
+def _turned(x: np.ndarray, u: tuple[float, float]) -> tuple[float, float]:
+    """The switch directions ``u`` turned by the state's heading (0 unless restart_mode "redraw")."""
+    theta = x[_HEADING]
+    if theta == 0.0:
+        return u
+    c, s = math.cos(theta), math.sin(theta)
+    return (c * u[0] - s * u[1], s * u[0] + c * u[1])
+
+
+def redraw_heading(seed: int, restart: int) -> float:
+    """The seeded random angle (rad, [0, 2 pi)) of restart number ``restart`` (1, 2, ...)."""
+    return float(np.random.default_rng([int(seed), 11, int(restart)]).uniform(0.0, 2.0 * np.pi))
 
 
 def initial_state() -> np.ndarray:
@@ -278,7 +305,7 @@ def step_state(params: NnEscParams, period_sec: float, x: np.ndarray, f: float) 
         x_next[_INIT] = 1.0
         x_next[_FP] = f
         x_next[_FW] = 0.0
-        x_next[_UX], x_next[_UY] = switch_output(x[_H1], x[_H2], x[_H3], p.U, p.output_form)
+        x_next[_UX], x_next[_UY] = _turned(x, switch_output(x[_H1], x[_H2], x[_H3], p.U, p.output_form))
         x_next[_CYCLES] = 0.0
         return x_next
     if x[_INIT] < 0.5:
@@ -287,7 +314,7 @@ def step_state(params: NnEscParams, period_sec: float, x: np.ndarray, f: float) 
         x_next[_FP] = f
         x_next[_FW] = 0.0
         x_next[_H1], x_next[_H2], x_next[_H3] = -p.U, 0.0, 0.0
-        x_next[_UX], x_next[_UY] = -p.U, 0.0
+        x_next[_UX], x_next[_UY] = _turned(x, (-p.U, 0.0))
         x_next[_CYCLES] = 0.0
         return x_next
 
@@ -315,7 +342,7 @@ def step_state(params: NnEscParams, period_sec: float, x: np.ndarray, f: float) 
     x_next[_FP] = f_p_next
     x_next[_FW] = f_w
     x_next[_H1], x_next[_H2], x_next[_H3] = h1, h2, h3
-    x_next[_UX], x_next[_UY] = u
+    x_next[_UX], x_next[_UY] = _turned(x, u)
     return x_next
 
 
@@ -335,11 +362,12 @@ class NnEscCore:
     array([-0.02,  0.  ])
     """
 
-    def __init__(self, params: NnEscParams = NnEscParams(), period_sec: float = 0.1):
+    def __init__(self, params: NnEscParams = NnEscParams(), period_sec: float = 0.1, seed: int = 0):
         if not isinstance(params, NnEscParams):
             raise ValueError(f"params must be an NnEscParams, got {params!r}")
         self._params = params
         self._period = _check_period(period_sec)
+        self._seed = _check_seed(seed)
         self._x = initial_state()
 
     # -- stepping -------------------------------------------------------------------------
@@ -354,7 +382,7 @@ class NnEscCore:
         Same as a ``restart`` of the LeafSystem: ``cycles`` returns to 0, while the
         diagnostic ``invalid_samples`` counter is kept.
         """
-        self._x = restart_state(self._x, self._params.restart_mode)
+        self._x = restart_state(self._x, self._params.restart_mode, self._seed)
 
     # -- flat-state interface shared with the LeafSystem ------------------------------------
     def step_state(self, x: np.ndarray, f: float) -> np.ndarray:
@@ -416,21 +444,26 @@ class NnEscCore:
         return int(self._x[_INVALID])
 
 
-def restart_state(x: np.ndarray, mode: str = "initial") -> np.ndarray:
+def restart_state(x: np.ndarray, mode: str = "initial", seed: int = 0) -> np.ndarray:
     """State after a restart (``NnEscParams.restart_mode``).
 
     ``"initial"``: uninitialised, keeping only the invalid-sample count. ``"keep"``: the same
     but keeping the switch states h_1..h_3 and the held velocity too (if the optimizer was
     initialised; else as ``"initial"``); the next valid measurement restarts the reference
-    f_p = f with the W switch off and ``cycles`` 0.
+    f_p = f with the W switch off and ``cycles`` 0. ``"redraw"``: as ``"initial"`` with the
+    heading of restart n set to ``redraw_heading(seed, n)``. Every mode counts the restart.
     """
     if mode not in RESTART_MODES:
         raise ValueError(f"restart mode must be one of {RESTART_MODES}, got {mode!r}")
     x_next = initial_state()
     x_next[_INVALID] = x[_INVALID]
+    x_next[_RESTARTS] = x[_RESTARTS] + 1.0
+    x_next[_HEADING] = x[_HEADING]
     if mode == "keep" and x[_INIT] != 0.0:
         x_next[_INIT] = _INIT_KEEP
         x_next[_H1:_UY + 1] = x[_H1:_UY + 1]
+    if mode == "redraw":
+        x_next[_HEADING] = redraw_heading(seed, int(x_next[_RESTARTS]))
     return x_next
 
 
@@ -455,17 +488,21 @@ class NnEsc(SteppedOptimizerSystem):
     first update the velocity is zero). ``restart`` (size 1, optional: unconnected means no
     restart): a value > 0.5 at an update re-initialises the optimizer with that update's
     measurement (first output (-U, 0) again, ``cycles`` back to 0; with
-    ``params.restart_mode == "keep"`` only the reference and ``cycles``, the direction is kept).
+    ``params.restart_mode == "keep"`` only the reference and ``cycles``, the direction is kept;
+    with ``"redraw"`` the directions are turned by a new angle drawn from ``seed``).
 
     Parameters
     ----------
     params : NnEscParams
     period_sec : float
+    seed : int
+        Seeds the headings of restart_mode ``"redraw"`` (unused by the other modes).
     """
 
-    def __init__(self, params: NnEscParams = NnEscParams(), period_sec: float = 0.1):
+    def __init__(self, params: NnEscParams = NnEscParams(), period_sec: float = 0.1, seed: int = 0):
         if not isinstance(params, NnEscParams):
             raise ValueError(f"params must be an NnEscParams, got {params!r}")
         super().__init__(params=params, period_sec=_check_period(period_sec), x0=initial_state(),
-                         step=step_state, restart=functools.partial(restart_state, mode=params.restart_mode),
+                         step=step_state,
+                         restart=functools.partial(restart_state, mode=params.restart_mode, seed=_check_seed(seed)),
                          velocity_slice=slice(_UX, _UY + 1), cycles_index=_CYCLES)

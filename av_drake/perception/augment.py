@@ -12,6 +12,10 @@ image of the same shape; the same generator state gives the same image.
   AAAI 2020; their defaults): one rectangle of area 2-40% of the image and aspect ratio
   0.3-3.3 (log-uniform), at a uniform position, filled with one uniform random grey level;
   a stand-in for an unknown occluder.
+* :func:`random_erase_colour`: the same rectangle filled with one uniform random colour (R, G
+  and B uniform in 0-255; a grey image gets a random grey). With colour descriptors an
+  occluder's colour is evidence for whichever class shares it (a green panel reads as the
+  green can); copies of every class behind patches of every colour make it evidence for none.
 
 ``AUGMENTATIONS`` maps the names ``TrainingOptions.augment`` takes to the functions.
 """
@@ -49,9 +53,10 @@ def photometric(image, rng: np.random.Generator) -> np.ndarray:
     return out
 
 
-def random_erase(image, rng: np.random.Generator) -> np.ndarray:
-    """The image with one random rectangle filled with a random grey (module notes); after
-    20 draws that do not fit (possible only for tiny images) the image is returned unchanged."""
+def _erase(image, rng: np.random.Generator, colour: bool) -> np.ndarray:
+    """One random rectangle (module notes) filled with a random grey, or colour if ``colour``
+    and the image has colour channels; after 20 draws that do not fit (possible only for
+    tiny images) the image is returned unchanged."""
     image = _check(image)
     h, w = image.shape[:2]
     for _ in range(20):
@@ -61,16 +66,28 @@ def random_erase(image, rng: np.random.Generator) -> np.ndarray:
         if 0 < eh < h and 0 < ew < w:
             y, x = int(rng.integers(0, h - eh)), int(rng.integers(0, w - ew))
             out = image.copy()
-            grey = int(rng.integers(0, 256))
-            if out.ndim == 3 and out.shape[2] == 4:
-                out[y:y + eh, x:x + ew, :3] = grey
+            if out.ndim == 3 and colour:
+                out[y:y + eh, x:x + ew, :3] = rng.integers(0, 256, size=3)
+            elif out.ndim == 3 and out.shape[2] == 4:
+                out[y:y + eh, x:x + ew, :3] = int(rng.integers(0, 256))
             else:
-                out[y:y + eh, x:x + ew] = grey
+                out[y:y + eh, x:x + ew] = int(rng.integers(0, 256))
             return out
     return image.copy()
 
 
-AUGMENTATIONS = {"photometric": photometric, "erase": random_erase}
+def random_erase(image, rng: np.random.Generator) -> np.ndarray:
+    """The image with one random rectangle filled with a random grey (module notes)."""
+    return _erase(image, rng, colour=False)
+
+
+def random_erase_colour(image, rng: np.random.Generator) -> np.ndarray:
+    """The image with one random rectangle filled with a random colour (module notes); an
+    alpha channel is kept, a grey image gets a random grey."""
+    return _erase(image, rng, colour=True)
+
+
+AUGMENTATIONS = {"photometric": photometric, "erase": random_erase, "erase_colour": random_erase_colour}
 
 
 def augmentation_rng(seed, label, split_index, index, k) -> np.random.Generator:

@@ -87,9 +87,10 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--fg-filter", type=float, default=0.0, metavar="SEC",
                         help="NN-ESC only: time constant (s) of a first-order low-pass filter on f_g before "
                              "the objective (default 0: unfiltered, the paper's eq. 14)")
-    parser.add_argument("--restart-mode", default="initial",
-                        help="NN-ESC only: what a restart (best class changed) does: initial (default: back to "
-                             "the first direction, eq. 9) or keep (only the reference restarts, the direction is kept)")
+    parser.add_argument("--restart-mode", default=RUN_OPTIONS["restart_mode"],
+                        help="NN-ESC only: what a restart (best class changed) does: keep (default: only the "
+                             "reference restarts, the direction is kept), initial (back to the first direction, "
+                             "eq. 9) or redraw (as initial, in a new seeded random direction)")
     parser.add_argument("--time-arc", type=float, default=0.0, metavar="DEG",
                         help="NN-ESC only: eq. 16 as the paper words it (maximum and tau_p per NN-ESC cycle, a new "
                              "maximum must beat the old by 3 noise stds, tau_o = time to travel DEG of the viewsphere); "
@@ -131,7 +132,8 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--gamma-scale", type=float, default=d.gamma_scale,
                         help=f"factor on the RBF width rule of the cached bof recognizer (default {d.gamma_scale})")
     parser.add_argument("--augment", nargs="*", default=list(d.augment), metavar="NAME",
-                        help="augmentations of the cached bof recognizer's training views: photometric, erase "
+                        help="augmentations of the cached bof recognizer's training views: photometric, erase, "
+                             "erase_colour "
                              f"(default: {' '.join(d.augment) or 'none'}; each adds one copy per view)")
     parser.add_argument("--colour-weight", type=float, default=d.colour_weight, metavar="W",
                         help="weight of a hue histogram appended to each SIFT descriptor of the cached bof "

@@ -40,6 +40,8 @@ from av_drake.station import MakeStation, Scenario
 
 #: The optimizers of a run, the main method first; ``passive`` is the initial view only.
 OPTIMIZERS = ("nn_esc", "passive", "random_walk", "viewpoint_sweep", "perturbation_esc")
+#: The recognition loop's NN-ESC: the paper's parameters; a class restart keeps the direction.
+RECOGNITION_NN_ESC = NnEscParams(restart_mode="keep")
 
 
 @dc.dataclass
@@ -80,6 +82,9 @@ class RecognitionParams:
     ``nn_esc_evidence`` (NN-ESC only; 0, the default: off, eq. 14): K > 0 adds
     K * delta_1 * log2(n) to the f_g the objective sees, n the image's local features
     (:class:`EvidenceTerm`): a doubling of the evidence counts as K hysteresis widths.
+    ``nn_esc``: the paper's recognition parameters with ``restart_mode="keep"``
+    (:data:`RECOGNITION_NN_ESC`): a best-class restart restarts the reference and keeps the
+    search direction (docs/recognition_studies.md, "The class restart keeps the direction").
     """
 
     optimizer: str = "nn_esc"
@@ -95,7 +100,7 @@ class RecognitionParams:
     azimuth_half_range_deg: float = 170.0
     speed: float = 0.02  # the NN-ESC's U; baselines move at the same speed
     filter_time_constant: float = 0.5
-    nn_esc: NnEscParams = dc.field(default_factory=NnEscParams)
+    nn_esc: NnEscParams = dc.field(default_factory=lambda: RECOGNITION_NN_ESC)
     objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
     fg_scale: str = "auto"
     nn_esc_fg_filter_sec: float = 0.0
@@ -444,7 +449,7 @@ def loop_objective_params(params: RecognitionParams, model=None) -> ObjectivePar
 def make_optimizer(params: RecognitionParams, period, seed, az0, el0, el_limits, az_half):
     """The optimizer system ``params.optimizer`` names, named after it (angles in rad)."""
     if params.optimizer == "nn_esc":
-        optimizer = NnEsc(params.nn_esc, period_sec=period)
+        optimizer = NnEsc(params.nn_esc, period_sec=period, seed=seed)
     elif params.optimizer == "perturbation_esc":
         optimizer = PerturbationEsc(PerturbationEscParams(max_speed=params.speed), period_sec=period)
     elif params.optimizer == "random_walk":

@@ -91,13 +91,18 @@ def job_recognition_params(job) -> RecognitionParams:
 RELOCATABLE_KEYS = ("object_set", "model_dir")
 #: Options of a run beyond the grid, with their defaults.
 RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
-               "restart_mode": "initial", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
+               "restart_mode": "keep", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
                "class_margin": 0.0, "nn_esc_evidence": 0.0}
+#: The run options that change only the NN-ESC: a job of another optimizer never carries them
+#: (its runs, and so its run ids, are the same whatever they are).
+NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "nn_esc_time_arc_deg",
+                       "nn_esc_class_restart", "nn_esc_evidence")
 #: The options a job's dict is relative to: a job carries an option only when it differs from
 #: these, and a job or results line without an option's key was made with this value. They are
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
-#: default, "auto"), so the run ids and results lines of earlier versions keep their meaning.
-JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin"}
+#: default, "auto"; the NN-ESC's class restart back to the first direction until "keep"), so
+#: the run ids and results lines of earlier versions keep their meaning.
+JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin", "restart_mode": "initial"}
 
 
 def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_options=None) -> RecognitionParams:
@@ -117,11 +122,13 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
                              nn_esc_evidence=float(options["nn_esc_evidence"]))
 
 
-def non_default_run_options(run_options) -> dict:
-    """The entries a job carries: those of ``run_options`` (missing keys: ``RUN_OPTIONS``'
-    defaults) that differ from ``JOB_BASE_OPTIONS``."""
+def non_default_run_options(run_options, optimizer="nn_esc") -> dict:
+    """The entries a job of ``optimizer`` carries: those of ``run_options`` (missing keys:
+    ``RUN_OPTIONS``' defaults) that differ from ``JOB_BASE_OPTIONS``, without the
+    ``NN_ESC_ONLY_OPTIONS`` unless ``optimizer`` is the NN-ESC."""
     options = {**RUN_OPTIONS, **(run_options or {})}
-    return {k: v for k, v in options.items() if JOB_BASE_OPTIONS.get(k, object()) != v}
+    return {k: v for k, v in options.items() if JOB_BASE_OPTIONS.get(k, object()) != v
+            and (optimizer == "nn_esc" or k not in NN_ESC_ONLY_OPTIONS)}
 
 
 #: The name the batch runner called before the job took its dict directly.
@@ -194,7 +201,7 @@ def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, an
                              model_dir=str(model_dir), duration_sec=duration_sec))
             if recognizer != "bof":
                 jobs[-1]["recognizer"] = recognizer
-            jobs[-1].update(non_default_run_options(run_options))
+            jobs[-1].update(non_default_run_options(run_options, method))
             if training:
                 jobs[-1]["training"] = dict(training)
             if scene:
@@ -301,9 +308,9 @@ def check_folder_options(results, run_options, training, out_dir, scene=None, du
     a table never pools runs of two budgets. A line without an option's key was made with its
     default (results of earlier versions).
     """
-    wanted = {**{k: None for k in RUN_OPTIONS}, **non_default_run_options(run_options),
-              "training": dict(training) if training else None, "scene": dict(scene) if scene else None}
+    rest = {"training": dict(training) if training else None, "scene": dict(scene) if scene else None}
     for r in results:
+        wanted = {**{k: None for k in RUN_OPTIONS}, **non_default_run_options(run_options, r.get("optimizer")), **rest}
         got = {k: r.get(k) for k in wanted}
         if duration_sec is not None and float(r.get("duration_sec", 30.0)) != float(duration_sec):
             raise ValueError(f"--out {out_dir} holds runs with a time budget of {r.get('duration_sec', 30.0)} s "

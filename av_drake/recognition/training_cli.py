@@ -80,7 +80,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="held-out views per object for the f_g noise estimate")
     parser.add_argument("--augment", nargs="*", default=[], metavar="NAME",
                         help="augmentations of the training and calibration views: photometric (random "
-                             "exposure), erase (random erasing); each adds one copy per view (default none)")
+                             "exposure), erase (random erasing, a grey rectangle), erase_colour (a rectangle of a random colour); "
+                             "each adds one copy per view (default none)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.set_defaults(func=run)
 
