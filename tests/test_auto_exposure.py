@@ -145,3 +145,19 @@ def test_the_view_renderer_settles_as_the_station_camera_does():
     assert renderer.last_exposure == 2.0 ** stop < 1.0
     fixed = ViewRenderer(object_name=station.object_spec.name, lighting="side").render(X_WC)
     assert metered_luma(image) < metered_luma(fixed)  # the burnt-out faces brought down
+
+
+def test_the_station_reuses_its_own_camera_for_stop_0():
+    """One extra colour camera per exposure stop other than 0; stop 0 is the station's camera,
+    so the auto exposure's stop-0 input is that camera's colour image."""
+    from pydrake.systems.sensors import RgbdSensor
+
+    station = MakeStation(Scenario())
+    sensors = [s.get_name() for s in station.GetSystems() if isinstance(s, RgbdSensor)]
+    assert sorted(sensors) == sorted(["camera"] + [f"camera_ev{k:+d}" for k in EXPOSURE_STOPS if k != 0])
+    auto = station.auto_exposure
+    context = station.CreateDefaultContext()
+    camera = next(s for s in station.GetSystems() if s.get_name() == "camera")
+    zero = auto.get_input_port(list(auto.stops).index(0)).Eval(auto.GetMyContextFromRoot(context))
+    own = camera.color_image_output_port().Eval(camera.GetMyContextFromRoot(context))
+    np.testing.assert_array_equal(zero.data, own.data)

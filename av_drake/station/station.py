@@ -42,16 +42,8 @@ the camera rate and unused images cost nothing.
 import dataclasses as dc
 
 import numpy as np
-from pydrake.geometry import (
-    ClippingRange,
-    ColorRenderCamera,
-    DepthRange,
-    DepthRenderCamera,
-    MakeRenderEngineVtk,
-    RenderCameraCore,
-    RenderEngineVtkParams,
-    SceneGraph,
-)
+from pydrake.geometry import (ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera,
+                              MakeRenderEngineVtk, RenderCameraCore, RenderEngineVtkParams, SceneGraph)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
@@ -241,17 +233,20 @@ def add_camera(builder, scene_graph, camera, *, parent_id, X_PB, name="camera"):
     return sensor, color_cam.core().intrinsics()
 
 
-def add_auto_exposure(builder, scene_graph, camera, *, parent_id, X_PB, name="camera") -> AutoExposure:
+def add_auto_exposure(builder, scene_graph, camera, *, parent_id, X_PB, name="camera", stop0=None) -> AutoExposure:
     """An AutoExposure (``<name>_auto_exposure``) over one colour camera per stop of EXPOSURE_STOPS at
-    ``X_PB`` on ``parent_id``; the scene graph needs their engines (``make_scene_graph``'s ``exposure_stops``)."""
+    ``X_PB`` on ``parent_id`` (the engines: ``make_scene_graph``'s ``exposure_stops``); ``stop0``, the
+    station's RgbdSensor of ``camera`` there (stop 0's engine), serves stop 0 without a sensor of its own."""
     auto = builder.AddSystem(AutoExposure(period_sec=1.0 / camera.rate_hz, width=camera.width, height=camera.height))
     auto.set_name(f"{name}_auto_exposure")
     for i, stop in enumerate(auto.stops):
-        color_cam, depth_cam = make_render_camera(camera, renderer=renderer_name(stop))
-        sensor = builder.AddSystem(RgbdSensor(parent_id=parent_id, X_PB=X_PB, color_camera=color_cam,
-                                              depth_camera=depth_cam))
-        sensor.set_name(f"{name}_ev{stop:+d}")
-        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        sensor = stop0 if stop == 0 else None
+        if sensor is None:
+            color_cam, depth_cam = make_render_camera(camera, renderer=renderer_name(stop))
+            sensor = builder.AddSystem(RgbdSensor(parent_id=parent_id, X_PB=X_PB, color_camera=color_cam,
+                                                  depth_camera=depth_cam))
+            sensor.set_name(f"{name}_ev{stop:+d}")
+            builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
         builder.Connect(sensor.color_image_output_port(), auto.get_input_port(i))
     return auto
 
@@ -430,7 +425,7 @@ class Station(Diagram):
                                                          camera_frame)
             X_PB = None
             if auto_exposure:
-                self.auto_exposure = add_auto_exposure(builder, scene_graph, scenario.camera,
+                self.auto_exposure = add_auto_exposure(builder, scene_graph, scenario.camera, stop0=sensor,
                                                        **_frame_mount(plant, camera_frame))
         else:
             camera_frame = plant.world_frame()
