@@ -123,3 +123,11 @@ def test_random_erase_colour_fills_one_rectangle_with_one_colour_of_any_hue():
     assert random_erase_colour(grey, np.random.default_rng(0)).shape == grey.shape
     rgba = np.dstack([img, np.full((120, 160), 200, np.uint8)])
     assert np.all(random_erase_colour(rgba, np.random.default_rng(1))[..., 3] == 200)
+
+
+def test_random_erase_colour_gives_a_single_channel_image_a_grey():
+    from av_drake.perception.augment import random_erase_colour
+    img = _image(shape=(60, 80))[..., None]
+    out = random_erase_colour(img, np.random.default_rng(2))
+    assert out.shape == img.shape and (out != img).any()
+    np.testing.assert_array_equal(out, random_erase(img, np.random.default_rng(2)))  # the same grey draw

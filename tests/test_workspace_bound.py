@@ -220,8 +220,11 @@ def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     with pytest.raises(ValueError, match="unknown run options"):
         recognition_params("nn_esc", run_options=dict(delta1=0.1))
     check_folder_options([dict(default[0], success=True)], {}, None, tmp_path)  # today's defaults fit
-    old_lines = [dict(margin[0], success=True)]  # a line of an earlier version: f_g in margin units
-    check_folder_options(old_lines, dict(fg_scale="margin"), None, tmp_path)
+    # A line of an earlier version: f_g in margin units, the restart back to eq. 9's direction.
+    old_lines = [dict({k: v for k, v in margin[0].items() if k != "restart_mode"}, success=True)]
+    check_folder_options(old_lines, dict(fg_scale="margin", restart_mode="initial"), None, tmp_path)
+    with pytest.raises(ValueError, match="other options"):
+        check_folder_options(old_lines, dict(fg_scale="margin"), None, tmp_path)
     with pytest.raises(ValueError, match="other options"):
         check_folder_options(old_lines, {}, None, tmp_path)
     with pytest.raises(ValueError, match="other options"):
@@ -255,6 +258,10 @@ def test_nn_esc_only_options_stay_off_the_baselines_jobs(tmp_path):
         check_folder_options(lines, {}, None, tmp_path)
     with pytest.raises(ValueError, match="other options"):
         check_folder_options([dict(default["nn_esc"], success=True)], options, None, tmp_path)
+    # A baseline line of an earlier version, which carried the NN-ESC-only options too, still fits.
+    old_baseline = dict(changed["random_walk"], success=True, **options)
+    check_folder_options([old_baseline], options, None, tmp_path)
+    check_folder_options([old_baseline], {}, None, tmp_path)
 
 
 def test_recognition_nn_esc_keeps_its_direction_on_a_class_restart_by_default(tmp_path):

@@ -106,6 +106,7 @@ __all__ = [
     "NnEscCore",
     "NnEscParams",
     "initial_state",
+    "redraw_heading",
     "restart_state",
     "step_state",
 ]
@@ -158,10 +159,10 @@ class NnEscParams:
         How eq. 8 combines the switches (see the module docstring): ``"nested"`` (the
         default, the form every committed result was made with) keeps the speed at U;
         ``"paper"`` is the printed sum u = (u_1 + u_2, u_2 + u_3).
-    restart_mode : {"initial", "keep"}
+    restart_mode : {"initial", "keep", "redraw"}
         What a restart (the ``restart`` input; the recognition supervisor's class change)
-        does. ``"initial"`` (the default, the form every committed result was made with):
-        the next valid measurement re-initialises everything, so the output returns to the
+        does. ``"initial"`` (this class's default, eq. 9; the recognition loop uses
+        ``"keep"``, ``av_drake.recognition.loop.RECOGNITION_NN_ESC``): the next valid measurement re-initialises everything, so the output returns to the
         first direction (-U, 0) (eq. 9). ``"keep"``: only the reference restarts (f_p = f,
         W switch off, ``cycles`` 0); the switches h_1..h_3 and so the current search
         direction are kept, so a class change does not send the search back into the
@@ -200,7 +201,8 @@ class NnEscParams:
 
     @classmethod
     def recognition(cls) -> "NnEscParams":
-        """The paper's values for active object recognition (the defaults)."""
+        """The paper's values for active object recognition (the defaults; the recognition
+        loop's own default, ``RECOGNITION_NN_ESC``, adds ``restart_mode="keep"``)."""
         return cls()
 
     @classmethod
@@ -354,6 +356,8 @@ class NnEscCore:
     params : NnEscParams
     period_sec : float
         Sample period (s) at which ``step`` is called.
+    seed : int
+        Seeds the headings of restart_mode ``"redraw"`` (unused by the other modes).
 
     Examples
     --------
@@ -447,7 +451,8 @@ class NnEscCore:
 def restart_state(x: np.ndarray, mode: str = "initial", seed: int = 0) -> np.ndarray:
     """State after a restart (``NnEscParams.restart_mode``).
 
-    ``"initial"``: uninitialised, keeping only the invalid-sample count. ``"keep"``: the same
+    ``"initial"``: uninitialised, keeping only the invalid-sample count, the restart count and
+    the heading (0 unless ``"redraw"`` turned it). ``"keep"``: the same
     but keeping the switch states h_1..h_3 and the held velocity too (if the optimizer was
     initialised; else as ``"initial"``); the next valid measurement restarts the reference
     f_p = f with the W switch off and ``cycles`` 0. ``"redraw"``: as ``"initial"`` with the

@@ -176,7 +176,7 @@ def build_grasping_loop(scenario: Scenario, params: GraspingParams, *, meshcat=N
     builder.Connect(clip.get_output_port(), quality_filter.get_input_port())
 
     if params.optimizer == "nn_esc":
-        optimizer = NnEsc(params.nn_esc, period_sec=period)
+        optimizer = NnEsc(params.nn_esc, period_sec=period, seed=scenario.seed)
     elif params.optimizer == "random_walk":
         # The same speed as NN-ESC; it never completes a cycle, so it runs for the whole
         # budget, then the executor returns to the best view it saw (as for NN-ESC).

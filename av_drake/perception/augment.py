@@ -66,9 +66,9 @@ def _erase(image, rng: np.random.Generator, colour: bool) -> np.ndarray:
         if 0 < eh < h and 0 < ew < w:
             y, x = int(rng.integers(0, h - eh)), int(rng.integers(0, w - ew))
             out = image.copy()
-            if out.ndim == 3 and colour:
+            if out.ndim == 3 and colour and out.shape[2] in (3, 4):
                 out[y:y + eh, x:x + ew, :3] = rng.integers(0, 256, size=3)
-            elif out.ndim == 3 and out.shape[2] == 4:
+            elif out.ndim == 3 and out.shape[2] in (3, 4):
                 out[y:y + eh, x:x + ew, :3] = int(rng.integers(0, 256))
             else:
                 out[y:y + eh, x:x + ew] = int(rng.integers(0, 256))

@@ -310,7 +310,10 @@ def check_folder_options(results, run_options, training, out_dir, scene=None, du
     """
     rest = {"training": dict(training) if training else None, "scene": dict(scene) if scene else None}
     for r in results:
-        wanted = {**{k: None for k in RUN_OPTIONS}, **non_default_run_options(run_options, r.get("optimizer")), **rest}
+        # A baseline's line is asked no NN-ESC-only option (earlier versions wrote them into
+        # every job; they change nothing there).
+        keys = [k for k in RUN_OPTIONS if r.get("optimizer") == "nn_esc" or k not in NN_ESC_ONLY_OPTIONS]
+        wanted = {**{k: None for k in keys}, **non_default_run_options(run_options, r.get("optimizer")), **rest}
         got = {k: r.get(k) for k in wanted}
         if duration_sec is not None and float(r.get("duration_sec", 30.0)) != float(duration_sec):
             raise ValueError(f"--out {out_dir} holds runs with a time budget of {r.get('duration_sec', 30.0)} s "
