@@ -122,3 +122,30 @@ def test_colour_descriptors_are_integers_their_training_dtype_holds_exactly():
     assert descriptor_dtype(GREY) == np.uint8
     with pytest.raises(ValueError, match="colour_weight must be <= 100"):
         BagOfFeaturesParams(colour_weight=101.0)
+
+
+def test_depth_edge_filter_drops_exactly_the_keypoints_on_a_depth_step():
+    """A keypoint whose neighbourhood spans a depth step (an occluding edge) is dropped, the
+    others are kept; the describer returns only the kept keypoints' descriptors."""
+    from av_drake.perception.sift import depth_edge_filter
+
+    image = make_texture(4)
+    h, w = image.shape[:2]
+    describe = SiftDescriber(COLOUR)
+    every = describe(image)
+    flat = describe(image, keypoint_filter=depth_edge_filter(np.full((h, w), 0.3), 0.03))
+    np.testing.assert_array_equal(flat, every)  # no depth edge: every keypoint kept
+    step = np.full((h, w), 0.3)
+    step[:, : w // 2] = 0.2  # a 10 cm step down the middle (inf = far is allowed too)
+    step[0, 0] = np.inf
+    keep = depth_edge_filter(step, 0.03)
+    kept = describe(image, keypoint_filter=keep)
+    assert 0 < kept.shape[0] < every.shape[0]
+    points = [type("K", (), {"pt": (x, 40.0), "size": 8.0}) for x in (w / 2 - 1, 10.0, w - 10.0)]
+    np.testing.assert_array_equal(keep(points, 1.0), [False, True, True])
+    assert describe(image, keypoint_filter=lambda kps, scale: np.zeros(len(kps), bool)).shape == (0, every.shape[1])
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="max_range_m"):
+            depth_edge_filter(step, bad)
+    with pytest.raises(ValueError, match="depth"):
+        depth_edge_filter(np.zeros(5), 0.03)

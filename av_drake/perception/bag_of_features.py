@@ -225,18 +225,19 @@ class BagOfFeatures:
         """K, the number of classes."""
         return len(self.class_names)
 
-    def describe(self, image) -> np.ndarray:
+    def describe(self, image, keypoint_filter=None) -> np.ndarray:
         """SIFT descriptors of an image.
 
         Parameters
         ----------
         image : (H, W, 3) or (H, W, 4) uint8 RGB(A)
+        keypoint_filter : optional, see :class:`~av_drake.perception.sift.SiftDescriber`
 
         Returns
         -------
         (N, D) float32, N >= 0 (N = 0 for an image without features; D: see ``vocabulary``).
         """
-        return self._describe(image)
+        return self._describe(image, keypoint_filter)
 
     def histogram(self, descriptors: np.ndarray) -> np.ndarray:
         """Normalised visual-word histogram (V,) of descriptors (N, D); zeros when N = 0.

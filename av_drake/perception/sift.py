@@ -154,7 +154,9 @@ class SiftDescriber:
         self._sift = cv2.SIFT_create(nfeatures=int(params.max_features),
                                      contrastThreshold=float(getattr(params, "contrast_threshold", 0.04)))
 
-    def __call__(self, image) -> np.ndarray:
+    def __call__(self, image, keypoint_filter=None) -> np.ndarray:
+        """``keypoint_filter(keypoints, scale) -> (N,) bool``, optional: keep only those keypoints
+        (``scale``: working-image pixels per input pixel), e.g. :func:`depth_edge_filter`."""
         image = white_balance(_check_image(image), self.white_balance)
         code = cv2.COLOR_RGBA2GRAY if image.shape[2] == 4 else cv2.COLOR_RGB2GRAY
         gray = cv2.cvtColor(image, code)
@@ -174,10 +176,36 @@ class SiftDescriber:
         if self.blur_sigma > 0.0:
             gray = cv2.GaussianBlur(gray, (0, 0), self.blur_sigma)
         keypoints, desc = self._sift.detectAndCompute(gray, None)
-        if desc is None:
+        if desc is not None and keypoint_filter is not None:
+            keep = np.asarray(keypoint_filter(keypoints, scale), bool)
+            keypoints, desc = [k for k, m in zip(keypoints, keep) if m], desc[keep]
+        if desc is None or not len(keypoints):
             return np.zeros((0, self.size), np.float32)
         desc = desc.astype(np.float32, copy=False)
         if rgb is None:
             return desc
         colour = hue_histograms(np.ascontiguousarray(rgb), keypoints)
         return np.hstack([desc, np.round((self.colour_weight * SIFT_NORM) * colour)]).astype(np.float32)
+
+
+def depth_edge_filter(depth, max_range_m: float):
+    """A ``keypoint_filter`` for :class:`SiftDescriber` keeping the keypoints whose neighbourhood
+    (a square of half-width the keypoint's size, in the (H, W) metric ``depth`` image of the
+    colour image; non-finite = far) spans less than ``max_range_m`` of depth: a keypoint on an
+    occluding edge describes two surfaces, e.g. an occluder's rim against the object behind it.
+    Not in the paper (whose camera has no depth); a study, ``tools/depth_edge_keypoints.py``."""
+    if not (isinstance(max_range_m, (int, float)) and np.isfinite(max_range_m) and max_range_m > 0):
+        raise ValueError(f"max_range_m must be finite and > 0, got {max_range_m!r}")
+    d = np.asarray(depth, dtype=np.float64)
+    if d.ndim != 2 or min(d.shape) < 1:
+        raise ValueError(f"depth must be an (H, W) array, got shape {d.shape}")
+    d = np.where(np.isfinite(d), d, 1e3)
+
+    def keep(keypoints, scale):
+        out = np.ones(len(keypoints), bool)
+        for i, kp in enumerate(keypoints):
+            x, y, r = kp.pt[0] / scale, kp.pt[1] / scale, max(2.0, kp.size / scale)
+            patch = d[int(max(0, y - r)):int(min(d.shape[0], y + r + 1)), int(max(0, x - r)):int(min(d.shape[1], x + r + 1))]
+            out[i] = patch.size == 0 or patch.max() - patch.min() < max_range_m
+        return out
+    return keep
