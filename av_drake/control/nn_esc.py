@@ -162,8 +162,9 @@ class NnEscParams:
     restart_mode : {"initial", "keep", "redraw"}
         What a restart (the ``restart`` input; the recognition supervisor's class change)
         does. ``"initial"`` (this class's default, eq. 9; the recognition loop uses
-        ``"keep"``, ``av_drake.recognition.loop.RECOGNITION_NN_ESC``): the next valid measurement re-initialises everything, so the output returns to the
-        first direction (-U, 0) (eq. 9). ``"keep"``: only the reference restarts (f_p = f,
+        ``"keep"``, ``av_drake.recognition.loop.RECOGNITION_NN_ESC``): the next valid
+        measurement re-initialises everything, so the output returns to the first direction
+        (-U, 0) (eq. 9). ``"keep"``: only the reference restarts (f_p = f,
         W switch off, ``cycles`` 0); the switches h_1..h_3 and so the current search
         direction are kept, so a class change does not send the search back into the
         same first direction every time. ``"redraw"``: as ``"initial"``, and the search

@@ -122,13 +122,17 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
                              nn_esc_evidence=float(options["nn_esc_evidence"]))
 
 
+def job_option_keys(optimizer) -> list:
+    """The ``RUN_OPTIONS`` a job of ``optimizer`` can carry: all for the NN-ESC, else all but
+    the ``NN_ESC_ONLY_OPTIONS``."""
+    return [k for k in RUN_OPTIONS if optimizer == "nn_esc" or k not in NN_ESC_ONLY_OPTIONS]
+
+
 def non_default_run_options(run_options, optimizer="nn_esc") -> dict:
     """The entries a job of ``optimizer`` carries: those of ``run_options`` (missing keys:
-    ``RUN_OPTIONS``' defaults) that differ from ``JOB_BASE_OPTIONS``, without the
-    ``NN_ESC_ONLY_OPTIONS`` unless ``optimizer`` is the NN-ESC."""
+    ``RUN_OPTIONS``' defaults) among :func:`job_option_keys` that differ from ``JOB_BASE_OPTIONS``."""
     options = {**RUN_OPTIONS, **(run_options or {})}
-    return {k: v for k, v in options.items() if JOB_BASE_OPTIONS.get(k, object()) != v
-            and (optimizer == "nn_esc" or k not in NN_ESC_ONLY_OPTIONS)}
+    return {k: options[k] for k in job_option_keys(optimizer) if JOB_BASE_OPTIONS[k] != options[k]}
 
 
 #: The name the batch runner called before the job took its dict directly.
@@ -312,8 +316,9 @@ def check_folder_options(results, run_options, training, out_dir, scene=None, du
     for r in results:
         # A baseline's line is asked no NN-ESC-only option (earlier versions wrote them into
         # every job; they change nothing there).
-        keys = [k for k in RUN_OPTIONS if r.get("optimizer") == "nn_esc" or k not in NN_ESC_ONLY_OPTIONS]
-        wanted = {**{k: None for k in keys}, **non_default_run_options(run_options, r.get("optimizer")), **rest}
+        optimizer = r.get("optimizer")
+        wanted = {**{k: None for k in job_option_keys(optimizer)}, **non_default_run_options(run_options, optimizer),
+                  **rest}
         got = {k: r.get(k) for k in wanted}
         if duration_sec is not None and float(r.get("duration_sec", 30.0)) != float(duration_sec):
             raise ValueError(f"--out {out_dir} holds runs with a time budget of {r.get('duration_sec', 30.0)} s "
