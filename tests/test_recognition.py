@@ -298,6 +298,7 @@ def test_trace_records_the_objective_parts_and_the_nn_esc_state(object_set, mode
     U = params.nn_esc.U
     assert set(np.round(col["h1"], 9)) <= {-U, U} and set(np.round(col["h2"], 9)) <= {0.0, U}
     assert np.hypot(col["u_x"], col["u_y"]) == pytest.approx(U)
+    assert np.all(col["heading"] == 0.0)  # turned only by restart_mode "redraw"
     # The filter (NN-ESC only): f_g in the objective follows y_k = y_k-1 + a (f_g,k - y_k-1) on
     # the recognizer's f_g, restarted whenever the supervisor restarts the optimizer.
     from av_drake.control.objective import fg_filter_gain

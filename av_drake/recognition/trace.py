@@ -5,7 +5,8 @@ is the same run as an untraced one) that records one row per loop sample: the ob
 its parts (eq. 14: f = f_g + f_s + f_o; ``f_g`` is the recognizer's, ``f_g_objective`` the
 value in eq. 14, different from it with ``ObjectiveParams.fg_time_constant``), the recognizer's best class and probabilities, the
 camera's viewsphere coordinates and, for the NN-ESC, its state (the reference f_p of eqs.
-1-3 and 12, the switches h_1..h_3 of eqs. 5-7, the W switch of eq. 12, the cycle count).
+1-3 and 12, the switches h_1..h_3 of eqs. 5-7, the W switch of eq. 12, the cycle count, and
+the heading its directions are turned by, 0 unless ``restart_mode="redraw"``).
 ``av-drake recognize --trace`` writes it as ``optimizer_trace.csv`` into the run folder.
 
 A row at loop sample k (t_k = k / loop_hz) is read at the simulator's first step *after*
@@ -22,7 +23,8 @@ import numpy as np
 
 #: Columns of ``optimizer_trace.csv``; the NN-ESC columns are NaN for another optimizer.
 TRACE_COLUMNS = ("t", "f", "f_g", "f_g_objective", "f_s", "f_o", "best_class", "p_best", "p_true", "azimuth_deg",
-                 "elevation_deg", "restart", "f_p", "e", "h1", "h2", "h3", "f_w", "cycles", "u_x", "u_y")
+                 "elevation_deg", "restart", "f_p", "e", "h1", "h2", "h3", "f_w", "cycles", "u_x", "u_y",
+                 "heading")
 
 
 class TraceRecorder:
@@ -75,14 +77,14 @@ class TraceRecorder:
         restart = float(self._supervisor.GetOutputPort("restart").Eval(sc)[0])
         az, el = np.rad2deg(self._viewsphere.GetOutputPort("viewsphere_coordinates").Eval(
             self._viewsphere.GetMyContextFromRoot(root)))
-        nn = [math.nan] * 9
+        nn = [math.nan] * 10
         if self._optimizer is not None:
             x = np.asarray(self._optimizer.GetMyContextFromRoot(root).get_discrete_state_vector().CopyToVector())
             if self._is_nn_esc:
                 from av_drake.control import nn_esc as m
 
                 nn = [x[m._FP], x[m._FP] - f, x[m._H1], x[m._H2], x[m._H3], x[m._FW], x[m._CYCLES],
-                      x[m._UX], x[m._UY]]
+                      x[m._UX], x[m._UY], x[m._HEADING]]
         p_true = float(p[self._true]) if self._true >= 0 else math.nan
         return [t_k, f, f_g, f - f_s - f_o, f_s, f_o, best, float(p[best]), p_true, float(az), float(el), restart, *nn]
 
