@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from av_drake.batch.runner import add_batch_arguments, batch_options
+from av_drake.perception.augment import AUGMENTATIONS
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, finish_batch, folder_path,
     make_out_dir, resolve_object_set)
@@ -132,8 +133,7 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--gamma-scale", type=float, default=d.gamma_scale,
                         help=f"factor on the RBF width rule of the cached bof recognizer (default {d.gamma_scale})")
     parser.add_argument("--augment", nargs="*", default=list(d.augment), metavar="NAME",
-                        help="augmentations of the cached bof recognizer's training views: photometric, erase, "
-                             "erase_colour "
+                        help=f"augmentations of the cached bof recognizer's training views: {', '.join(AUGMENTATIONS)} "
                              f"(default: {' '.join(d.augment) or 'none'}; each adds one copy per view)")
     parser.add_argument("--colour-weight", type=float, default=d.colour_weight, metavar="W",
                         help="weight of a hue histogram appended to each SIFT descriptor of the cached bof "
