@@ -62,7 +62,8 @@ def main(argv=None) -> int:
                                     width=camera.width, height=camera.height, fov_y_deg=camera.fov_y_deg)
             rng = np.random.default_rng([args.seed, i, j])
             stds.append(fg_noise_of_view(model, renderer.render, renderer.view_pose(az, el, params.radius),
-                                         args.frames, rng))
+                                         args.frames, rng,
+                                         render_depth=renderer.render_depth if model.needs_depth else None))
         all_stds += stds
         print(f"{name:<20} {np.median(stds):>10.4f} {np.max(stds):>10.4f}")
     sigma = float(np.median(all_stds))

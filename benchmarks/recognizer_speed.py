@@ -38,8 +38,9 @@ from av_drake.station.views import ViewRenderer
 RESOLUTIONS = ((320, 240), (640, 480))
 
 
-def render_frames(object_set, names, n_frames, width, height, seed):
-    """n_frames (label, RGBA image) views of random objects from random viewpoints."""
+def render_frames(object_set, names, n_frames, width, height, seed, with_depth=False):
+    """n_frames (label, RGBA image, depth image or None) views of random objects from random
+    viewpoints (the depth with ``with_depth``, for a model that drops depth-edge keypoints)."""
     rng = np.random.default_rng([seed, width])
     labels = rng.integers(0, len(names), n_frames)
     frames = []
@@ -50,32 +51,36 @@ def render_frames(object_set, names, n_frames, width, height, seed):
         n = int(np.sum(labels == label))
         az, el = _sample_viewpoints(rng, n, ViewSampling())
         for a, e in zip(az, el):
-            frames.append((int(label), renderer.render_view(a + np.deg2rad(angle), e, 0.3)))
+            X_WC = renderer.view_pose(a + np.deg2rad(angle), e, 0.3)
+            frames.append((int(label), renderer.render(X_WC), renderer.render_depth(X_WC) if with_depth else None))
     return frames
 
 
 def time_stages(model, frames, width, height):
     """Dict stage -> (n,) seconds, and the accuracy over the frames."""
-    from pydrake.systems.sensors import ImageRgba8U
+    from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
     dut = Recognizer(model, width=width, height=height)
     context = dut.CreateDefaultContext()
     port = dut.GetInputPort("color_image")
-    image = ImageRgba8U(width, height)
+    image, depth_image = ImageRgba8U(width, height), ImageDepth32F(width, height)
     stages = {k: [] for k in ("features", "histogram", "svm+platt", "predict (core)", "Recognizer update")}
     correct = []
-    for label, rgba in frames:
+    for label, rgba, depth in frames:
         t0 = time.perf_counter()
-        d = model.describe(rgba)
+        d = model.describe(rgba, depth=depth)
         t1 = time.perf_counter()
         h = model.histogram(d)
         t2 = time.perf_counter()
         p = model.probabilities(model.decision_function(h))
         t3 = time.perf_counter()
-        model.predict(rgba)
+        model.predict(rgba, depth=depth)
         t4 = time.perf_counter()
         image.mutable_data[:] = rgba
         port.FixValue(context, image)
+        if depth is not None:
+            depth_image.mutable_data[:, :, 0] = depth
+            dut.GetInputPort("depth_image").FixValue(context, depth_image)
         t5 = time.perf_counter()
         dut.EvalUniquePeriodicDiscreteUpdate(context)
         t6 = time.perf_counter()
@@ -134,7 +139,7 @@ def main(argv=None) -> int:
     cv2.setNumThreads(1)
     with threadpool_limits(limits=1):
         for width, height in RESOLUTIONS:
-            frames = render_frames(object_set, names, args.frames, width, height, args.seed + 1)
+            frames = render_frames(object_set, names, args.frames, width, height, args.seed + 1, model.needs_depth)
             variants = [("model as trained", model)]
             if p.working_width is not None and p.working_width != width:
                 variants.append(("native resolution (latency only)", native))

@@ -221,6 +221,8 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["experiments", "recognition", "--out", "x", "--angles", "60", "420"],
          "--angles 420 60 are the same orientation on the turntable"),
         (["experiments", "recognition", "--out", "x", "--colour-weight", "-1"], "colour_weight"),
+        (["experiments", "recognition", "--out", "x", "--depth-edge-m", "-0.03"], "depth_edge_m"),
+        (["recognize", "--depth-edge-m", "nan"], "depth_edge_m"),
         (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
         (["experiments", "recognition", "--out", "x", "--methods", "random_walk", "--conditions", "dim-light"],
          "run only nn_esc and passive"),

@@ -177,3 +177,16 @@ def test_object_set_digest_follows_texture_changes(tmp_path):
     texture = next(folder.glob("*.png"))
     texture.write_bytes(texture.read_bytes() + b"\0")
     assert object_set_digest(yaml_path) != before
+
+
+def test_training_with_depth_edges_renders_the_depth_of_every_view(tmp_path):
+    """Training, augmented copies, the f_g noise frames and the held-out views all describe with
+    the view's depth (a describer with ``depth_edge_m`` raises without it)."""
+    names = pick_objects()[1:]
+    report = train_recognizer(
+        builtin_object_set(), tmp_path, n_train=6, n_calib=4, n_test=4, seed=2, sampling=SAMPLING,
+        params=BagOfFeaturesParams(vocabulary_size=30, depth_edge_m=0.03), objects=names, plot_azimuths=0,
+        plot_elevations=0, progress=False, augment=("erase",), noise_frames=2, noise_views=1)
+    model = BagOfFeatures.load(report.model_dir)
+    assert model.needs_depth and model.params.depth_edge_m == 0.03
+    assert report.accuracy > 0.5 and model.metadata["fg_noise"]["views"] == len(names)

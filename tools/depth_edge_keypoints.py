@@ -86,7 +86,7 @@ def main(argv=None) -> int:
                     image, depth = renderer.render(X_WC), renderer.render_depth(X_WC)
                     row = dict(object=name, platform_angle_deg=angle, occlusion=occlusion, edge_m=args.edge_m)
                     for key, keep in (("all", None), ("drop", depth_edge_filter(depth, args.edge_m))):
-                        desc = model.describe(image, keypoint_filter=keep)
+                        desc = model.describe(image, keypoint_filter=keep, depth=depth)
                         result = model.result_from_histogram(model.histogram(desc), desc.shape[0])
                         p = result.probabilities
                         row[key] = dict(best=names[result.best_class], p_best=float(p[result.best_class]),

@@ -135,7 +135,8 @@ def render_case(model, object_set, obj, angle, condition, azimuths, elevations, 
     p_true, correct, f_g = np.zeros(shape), np.zeros(shape, bool), np.zeros(shape)
     for j, az in enumerate(azimuths):
         for i, el in enumerate(elevations):
-            res = model.predict(renderer.render_view(math.radians(az), math.radians(el), radius))
+            X_WC = renderer.view_pose(math.radians(az), math.radians(el), radius)
+            res = model.predict(renderer.render(X_WC), depth=renderer.render_depth(X_WC) if model.needs_depth else None)
             p_true[i, j], correct[i, j], f_g[i, j] = res.probabilities[t], res.best_class == t, res.f_g
     return p_true, correct, f_g
 

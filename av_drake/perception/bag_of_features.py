@@ -225,19 +225,26 @@ class BagOfFeatures:
         """K, the number of classes."""
         return len(self.class_names)
 
-    def describe(self, image, keypoint_filter=None) -> np.ndarray:
+    @property
+    def needs_depth(self) -> bool:
+        """True for a model trained with ``params.depth_edge_m`` > 0: every image it describes
+        needs its depth image (``describe``, ``decision`` and ``predict`` take ``depth=``)."""
+        return self._describe.needs_depth
+
+    def describe(self, image, keypoint_filter=None, depth=None) -> np.ndarray:
         """SIFT descriptors of an image.
 
         Parameters
         ----------
         image : (H, W, 3) or (H, W, 4) uint8 RGB(A)
         keypoint_filter : optional, see :class:`~av_drake.perception.sift.SiftDescriber`
+        depth : (H, W) or (H, W, 1) metric depth of the image, needed when :attr:`needs_depth`
 
         Returns
         -------
         (N, D) float32, N >= 0 (N = 0 for an image without features; D: see ``vocabulary``).
         """
-        return self._describe(image, keypoint_filter)
+        return self._describe(image, keypoint_filter, depth)
 
     def histogram(self, descriptors: np.ndarray) -> np.ndarray:
         """Normalised visual-word histogram (V,) of descriptors (N, D); zeros when N = 0.
@@ -268,9 +275,9 @@ class BagOfFeatures:
         f = np.exp(-self.gamma * d2) @ self.dual_coef + self.intercept
         return f[0] if single else f
 
-    def decision(self, image) -> np.ndarray:
-        """Signed hyperplane distances (K,) of an image."""
-        return self.decision_function(self.histogram(self.describe(image)))
+    def decision(self, image, depth=None) -> np.ndarray:
+        """Signed hyperplane distances (K,) of an image (``depth``: see :meth:`describe`)."""
+        return self.decision_function(self.histogram(self.describe(image, depth=depth)))
 
     def probabilities(self, scores: np.ndarray) -> np.ndarray:
         """Class probabilities (K,) (or (N, K)) from scores (K,) (or (N, K)).
@@ -281,9 +288,10 @@ class BagOfFeatures:
         """
         return platt_softmax(scores, self.platt_a, self.platt_b)
 
-    def predict(self, image) -> RecognitionResult:
-        """Recognise one image (H, W, 3|4) uint8; see :class:`RecognitionResult`."""
-        d = self.describe(image)
+    def predict(self, image, depth=None) -> RecognitionResult:
+        """Recognise one image (H, W, 3|4) uint8 (``depth``: see :meth:`describe`); see
+        :class:`RecognitionResult`."""
+        d = self.describe(image, depth=depth)
         return self.result_from_histogram(self.histogram(d), num_features=d.shape[0])
 
     def result_from_histogram(self, histogram: np.ndarray, num_features: int) -> RecognitionResult:
@@ -311,6 +319,8 @@ class BagOfFeatures:
         params: BagOfFeaturesParams | None = None,
         *,
         metadata: dict | None = None,
+        train_depths: Sequence[np.ndarray] | None = None,
+        calib_depths: Sequence[np.ndarray] | None = None,
     ) -> "BagOfFeatures":
         """Train vocabulary and SVMs on one view set, the Platt sigmoids on another.
 
@@ -322,6 +332,8 @@ class BagOfFeatures:
         params : BagOfFeaturesParams, optional
         metadata : dict, optional
             JSON-serialisable data saved with the model.
+        train_depths, calib_depths : sequences of (H, W) float, optional
+            The images' depth, needed with ``params.depth_edge_m`` > 0.
 
         Raises
         ------
@@ -335,10 +347,15 @@ class BagOfFeatures:
         _check_labels("train", train_images, train_labels, len(class_names))
         _check_labels("calib", calib_images, calib_labels, len(class_names))
         describe = SiftDescriber(params)
+        depths = {}
+        for name, images, d in (("train", train_images, train_depths), ("calib", calib_images, calib_depths)):
+            if d is not None and len(d) != len(images):
+                raise ValueError(f"{name}_depths has {len(d)} images for {len(images)} {name} images")
+            depths[name] = [None] * len(images) if d is None else d
         return cls.fit_descriptors(
-            [describe(im) for im in train_images],
+            [describe(im, depth=d) for im, d in zip(train_images, depths["train"])],
             train_labels,
-            [describe(im) for im in calib_images],
+            [describe(im, depth=d) for im, d in zip(calib_images, depths["calib"])],
             calib_labels,
             class_names,
             params,

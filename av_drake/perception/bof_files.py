@@ -19,7 +19,7 @@ from av_drake.perception.model_files import ModelFormatError, read_model_files, 
 #: (so a model trained without them is byte-identical to one of the earlier versions).
 _OPTIONAL_PARAMS = {"normalize": "none", "contrast_threshold": 0.04, "encoding": "hard", "soft_neighbours": 5,
                     "blur_sigma": 0.0, "gamma_scale": 1.0, "colour_weight": 0.0,
-                    "white_balance": "none"}
+                    "white_balance": "none", "depth_edge_m": 0.0}
 
 
 def _params_doc(params) -> dict:

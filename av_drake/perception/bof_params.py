@@ -81,8 +81,14 @@ class BagOfFeaturesParams:
         Automatic white balance of the colour image before everything else, one of
         ``WHITE_BALANCES`` (:mod:`av_drake.perception.white_balance`; not in the paper);
         ``"none"`` (the default) leaves the colours as they come.
+    depth_edge_m : float
+        Drop the SIFT keypoints whose neighbourhood spans at least this much depth (m) in the
+        camera's depth image (:func:`av_drake.perception.sift.depth_edge_filter`; not in the
+        paper, whose camera has no depth): a keypoint on an occluding edge describes two
+        surfaces, e.g. an occluder's rim over the object behind it. 0 (the default) keeps every
+        keypoint; > 0 makes the model need a depth image with every colour image.
 
-    The five are stored in a model file only when they differ from their defaults.
+    The fields after ``seed`` are stored in a model file only when they differ from their defaults.
     """
 
     vocabulary_size: int = 400
@@ -102,13 +108,14 @@ class BagOfFeaturesParams:
     gamma_scale: float = 1.0
     colour_weight: float = 0.0
     white_balance: str = "none"
+    depth_edge_m: float = 0.0
 
     def __post_init__(self):
         if self.encoding not in ENCODINGS:
             raise ValueError(f"encoding must be one of {ENCODINGS}, got {self.encoding!r}")
         if not (isinstance(self.soft_neighbours, (int, np.integer)) and self.soft_neighbours >= 1):
             raise ValueError(f"soft_neighbours must be an int >= 1, got {self.soft_neighbours!r}")
-        for name in ("blur_sigma", "gamma_scale", "colour_weight"):
+        for name in ("blur_sigma", "gamma_scale", "colour_weight", "depth_edge_m"):
             v = getattr(self, name)
             positive = name == "gamma_scale"
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)

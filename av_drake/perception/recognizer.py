@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.sensors import ImageRgba8U
+from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
 from av_drake.perception.bag_of_features import BagOfFeatures, RecognitionResult
 
@@ -218,6 +218,7 @@ class Recognizer(RecognizerBase):
         name: Recognizer
         input_ports:
         - color_image
+        - depth_image (a model with depth_edge_m > 0 only)
         output_ports:
         - probabilities
         - best_class
@@ -227,6 +228,8 @@ class Recognizer(RecognizerBase):
         - scores
 
     - ``color_image``: ImageRgba8U (abstract).
+    - ``depth_image``: ImageDepth32F (abstract) of the same camera, declared only for a model
+      that drops keypoints on depth edges (``model.needs_depth``).
     - ``probabilities`` (K): low-pass filtered class probabilities (sum 1).
     - ``best_class`` (1): index of the arg-max of the filtered probabilities (with
       ``class_margin`` > 0: kept until a rival leads by that margin, :func:`most_probable_class`).
@@ -263,9 +266,18 @@ class Recognizer(RecognizerBase):
         self._model = model
         self._color_image = self.DeclareAbstractInputPort(name="color_image",
                                                           model_value=self._image_model(ImageRgba8U))
+        self._depth_image = None
+        if model.needs_depth:
+            self._depth_image = self.DeclareAbstractInputPort(name="depth_image",
+                                                              model_value=self._image_model(ImageDepth32F))
         self._declare_outputs(model.result_from_histogram(np.zeros(model.params.vocabulary_size), num_features=0))
 
     def _recognize(self, context) -> RecognitionResult:
         image = self._color_image.Eval(context)
         self._check_size("color_image", image)
-        return self._model.predict(image.data)
+        depth = None
+        if self._depth_image is not None:
+            depth = self._depth_image.Eval(context)
+            self._check_size("depth_image", depth)
+            depth = depth.data
+        return self._model.predict(image.data, depth=depth)

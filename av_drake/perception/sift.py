@@ -136,8 +136,9 @@ class SiftDescriber:
     ``params.image_scale``, the illumination normalisation ``params.normalize`` (see
     :func:`normalize_illumination`; ``"none"`` by default), the Gaussian blur
     ``params.blur_sigma`` (0: none), then OpenCV SIFT keeping the
-    ``params.max_features`` strongest keypoints above ``params.contrast_threshold``
-    (``params`` is a BagOfFeaturesParams).
+    ``params.max_features`` strongest keypoints above ``params.contrast_threshold``; with
+    ``params.depth_edge_m`` > 0 the keypoints on depth edges of the given depth image are
+    dropped (:func:`depth_edge_filter`) (``params`` is a BagOfFeaturesParams).
     """
 
     def __init__(self, params):
@@ -147,6 +148,7 @@ class SiftDescriber:
         self.blur_sigma = float(getattr(params, "blur_sigma", 0.0))
         self.colour_weight = float(getattr(params, "colour_weight", 0.0))
         self.white_balance = getattr(params, "white_balance", "none")
+        self.depth_edge_m = float(getattr(params, "depth_edge_m", 0.0))
         white_balance(np.zeros((1, 1, 3), np.uint8), self.white_balance)  # ValueError naming a bad one
         self.size = descriptor_size(params)
         if self.normalize not in NORMALIZATIONS:
@@ -154,10 +156,30 @@ class SiftDescriber:
         self._sift = cv2.SIFT_create(nfeatures=int(params.max_features),
                                      contrastThreshold=float(getattr(params, "contrast_threshold", 0.04)))
 
-    def __call__(self, image, keypoint_filter=None) -> np.ndarray:
+    @property
+    def needs_depth(self) -> bool:
+        """True when the describer drops depth-edge keypoints (``depth_edge_m`` > 0): then every
+        call needs the image's ``depth``."""
+        return self.depth_edge_m > 0.0
+
+    def __call__(self, image, keypoint_filter=None, depth=None) -> np.ndarray:
         """``keypoint_filter(keypoints, scale) -> (N,) bool``, optional: keep only those keypoints
-        (``scale``: working-image pixels per input pixel), e.g. :func:`depth_edge_filter`."""
-        image = white_balance(_check_image(image), self.white_balance)
+        (``scale``: working-image pixels per input pixel), e.g. :func:`depth_edge_filter`.
+        ``depth``: the image's (H, W) or (H, W, 1) metric depth, needed when :attr:`needs_depth`
+        (ignored otherwise)."""
+        image = _check_image(image)
+        if self.needs_depth:
+            if depth is None:
+                raise ValueError(f"this describer drops keypoints on depth edges (depth_edge_m="
+                                 f"{self.depth_edge_m:g}) and needs the image's depth, got none")
+            d = np.asarray(depth)
+            d = d[:, :, 0] if d.ndim == 3 and d.shape[2] == 1 else d
+            if d.shape != image.shape[:2]:
+                raise ValueError(f"depth must be (H, W) = {image.shape[:2]} as the image, got shape {np.shape(depth)}")
+            edges = depth_edge_filter(d, self.depth_edge_m)
+            keypoint_filter = edges if keypoint_filter is None else (
+                lambda kps, sc, user=keypoint_filter: np.asarray(user(kps, sc), bool) & edges(kps, sc))
+        image = white_balance(image, self.white_balance)
         code = cv2.COLOR_RGBA2GRAY if image.shape[2] == 4 else cv2.COLOR_RGB2GRAY
         gray = cv2.cvtColor(image, code)
         rgb = image[:, :, :3] if self.colour_weight > 0.0 else None
@@ -193,7 +215,8 @@ def depth_edge_filter(depth, max_range_m: float):
     (a square of half-width the keypoint's size, in the (H, W) metric ``depth`` image of the
     colour image; non-finite = far) spans less than ``max_range_m`` of depth: a keypoint on an
     occluding edge describes two surfaces, e.g. an occluder's rim against the object behind it.
-    Not in the paper (whose camera has no depth); a study, ``tools/depth_edge_keypoints.py``."""
+    Not in the paper (whose camera has no depth); ``BagOfFeaturesParams.depth_edge_m`` trains a
+    model with it, ``tools/depth_edge_keypoints.py`` applies it to a model trained without."""
     if not (isinstance(max_range_m, (int, float)) and np.isfinite(max_range_m) and max_range_m > 0):
         raise ValueError(f"max_range_m must be finite and > 0, got {max_range_m!r}")
     d = np.asarray(depth, dtype=np.float64)

@@ -141,6 +141,9 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--white-balance", default=d.white_balance, metavar="METHOD",
                         help=f"white balance before the cached bof recognizer's features: grey_pixels or none "
                              f"(default {d.white_balance})")
+    parser.add_argument("--depth-edge-m", type=float, default=d.depth_edge_m, metavar="M",
+                        help="the cached bof recognizer drops SIFT keypoints whose neighbourhood spans this much "
+                             f"depth (m) (default {d.depth_edge_m:g}; 0: keeps every keypoint, as the paper)")
 
 
 def run_options_of(args) -> dict:
@@ -160,7 +163,7 @@ def training_options(args):
                            vocabulary_size=args.vocabulary_size, max_features=args.max_features,
                            encoding=args.encoding, blur_sigma=args.blur_sigma, gamma_scale=args.gamma_scale,
                            augment=tuple(args.augment), colour_weight=args.colour_weight,
-                           white_balance=args.white_balance)
+                           white_balance=args.white_balance, depth_edge_m=args.depth_edge_m)
 
 
 def check_training_options_for(recognizer, model_dir, options) -> None:
@@ -169,8 +172,8 @@ def check_training_options_for(recognizer, model_dir, options) -> None:
 
     if options != TrainingOptions() and (recognizer != "bof" or model_dir is not None):
         raise ValueError("--train-lighting, --normalize, --contrast-threshold, --noise-frames, --vocabulary-size, "
-                         "--max-features, --encoding, --blur-sigma, --gamma-scale, --augment, --colour-weight and "
-                         "--white-balance train the cached bof recognizer; they do not apply with --model or "
+                         "--max-features, --encoding, --blur-sigma, --gamma-scale, --augment, --colour-weight, "
+                         "--white-balance and --depth-edge-m train the cached bof recognizer; they do not apply with --model or "
                          "--recognizer gabor")
 
 

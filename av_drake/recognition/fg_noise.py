@@ -80,13 +80,14 @@ def fg_std_of_frames(scores: np.ndarray, probabilities: np.ndarray) -> float:
     return float(np.std(s[:, best], ddof=1))
 
 
-def fg_noise_of_view(model, render, X_WC, n_frames: int, rng, **jitter) -> float:
-    """f_g noise (standard deviation) at one view: ``render(X) -> image`` at jittered poses."""
+def fg_noise_of_view(model, render, X_WC, n_frames: int, rng, *, render_depth=None, **jitter) -> float:
+    """f_g noise (standard deviation) at one view: ``render(X) -> image`` at jittered poses
+    (``render_depth(X) -> depth`` too for a model that needs depth, ``model.needs_depth``)."""
     if int(n_frames) < 2:
         raise ValueError(f"n_frames must be >= 2 to measure a standard deviation, got {n_frames!r}")
     scores, probabilities = [], []
     for X in jittered_poses(X_WC, n_frames, rng, **jitter):
-        s = model.decision(render(X))
+        s = model.decision(render(X), depth=None if render_depth is None else render_depth(X))
         scores.append(s)
         probabilities.append(model.probabilities(s))
     return fg_std_of_frames(np.array(scores), np.array(probabilities))

@@ -81,6 +81,8 @@ class TrainingOptions:
         ``BagOfFeaturesParams.white_balance``: the default ``"grey_pixels"`` undoes a coloured
         light's tint before the hue histograms read it (docs/recognition_studies.md, "Side light
         and the camera"); ``--white-balance none`` trains the recognizer of the batches before it.
+    depth_edge_m : float
+        ``BagOfFeaturesParams.depth_edge_m``: drop the keypoints on depth edges (0: keep all).
     """
 
     lighting: tuple = TRAINING_LIGHTING
@@ -95,6 +97,7 @@ class TrainingOptions:
     augment: tuple = ()
     colour_weight: float = 2.0
     white_balance: str = "grey_pixels"
+    depth_edge_m: float = 0.0
 
     def __post_init__(self):
         from av_drake.perception.augment import check_augment
@@ -116,7 +119,8 @@ class TrainingOptions:
         return BagOfFeaturesParams(normalize=self.normalize, contrast_threshold=self.contrast_threshold,
                                    vocabulary_size=self.vocabulary_size, max_features=self.max_features,
                                    encoding=self.encoding, blur_sigma=self.blur_sigma, gamma_scale=self.gamma_scale,
-                                   colour_weight=self.colour_weight, white_balance=self.white_balance)
+                                   colour_weight=self.colour_weight, white_balance=self.white_balance,
+                                   depth_edge_m=self.depth_edge_m)
 
     def non_default(self) -> dict:
         """The options that differ from ``LEGACY_OPTIONS`` (the part of the cache key they add),
@@ -130,7 +134,8 @@ class TrainingOptions:
 #: OpenCV's contrast threshold, no noise estimate).
 LEGACY_OPTIONS = TrainingOptions(lighting=("nominal",), normalize="none", contrast_threshold=0.04, noise_frames=0,
                                  vocabulary_size=400, max_features=300, encoding="hard", blur_sigma=0.0,
-                                 gamma_scale=1.0, colour_weight=0.0, white_balance="none")
+                                 gamma_scale=1.0, colour_weight=0.0, white_balance="none",
+                                 depth_edge_m=0.0)
 
 
 def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = TrainingSize(),

@@ -133,7 +133,8 @@ def add_recognizer(builder, station, model, *, period_sec: float, time_constant:
                    class_margin: float = 0.0):
     """Add the recognizer of ``model`` (named ``recognizer``) and wire its inputs from the station.
 
-    ``bof``: ``camera.color_image -> Recognizer``.  ``gabor``: also ``camera.depth_image`` and
+    ``bof``: ``camera.color_image -> Recognizer`` (and ``camera.depth_image`` for a model that
+    drops keypoints on depth edges).  ``gabor``: also ``camera.depth_image`` and
     ``camera.body_pose_in_world -> DepthObjectRegion`` (named ``object_region``, the
     :func:`viewsphere_object_region` of ``station.object_center``, ``radius`` and the
     platform top) ``-> object_mask``.  Returns the recognizer system.
@@ -145,6 +146,8 @@ def add_recognizer(builder, station, model, *, period_sec: float, time_constant:
                                           width=cam.width, height=cam.height, class_margin=class_margin))
     recognizer.set_name("recognizer")
     builder.Connect(station.GetOutputPort("camera.color_image"), recognizer.GetInputPort("color_image"))
+    if kind == "bof" and model.needs_depth:
+        builder.Connect(station.GetOutputPort("camera.depth_image"), recognizer.GetInputPort("depth_image"))
     if kind == "gabor":
         region = builder.AddSystem(DepthObjectRegion(station.camera_info, **viewsphere_object_region(
             station.object_center, radius, station.X_W_platform_top.translation()[2])))

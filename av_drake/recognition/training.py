@@ -384,13 +384,14 @@ def train_recognizer(
             plot_grid(plot_azimuths, plot_elevations, sampling),
             lighting={"train": lighting, "calib": lighting, "test": test_lighting}):
         # SIFT descriptors are integers in [0, 255]: uint8 keeps them exactly (uint16 with colour).
-        image = renderer.render(X_WC)
-        views[split].append(_View(label, describe(image).astype(dtype), renderer.scenario.lighting))
+        # A model dropping depth-edge keypoints sees each view's depth (an augmented copy: the view's).
+        image, depth = renderer.render(X_WC), renderer.render_depth(X_WC) if describe.needs_depth else None
+        views[split].append(_View(label, describe(image, depth=depth).astype(dtype), renderer.scenario.lighting))
         if augment and split in ("train", "calib"):
             index = augmented[split, label] = augmented.get((split, label), -1) + 1
             for k, name in enumerate(augment):
                 rng = augmentation_rng(seed, label, _SPLITS.index(split), index, k)
-                views[split].append(_View(label, describe(AUGMENTATIONS[name](image, rng)).astype(dtype),
+                views[split].append(_View(label, describe(AUGMENTATIONS[name](image, rng), depth=depth).astype(dtype),
                                           renderer.scenario.lighting))
         if noise_frames and split == "test" and renderer.scenario.lighting == "nominal":
             index = sum(1 for key in noise_frames_desc if key[0] == label)
@@ -399,7 +400,8 @@ def train_recognizer(
 
                 rng = np.random.default_rng([int(seed), label, index, 17])
                 noise_frames_desc[(label, index)] = [
-                    describe(renderer.render(X)).astype(dtype) for X in jittered_poses(X_WC, noise_frames, rng)]
+                    describe(renderer.render(X), depth=renderer.render_depth(X) if describe.needs_depth else None)
+                    .astype(dtype) for X in jittered_poses(X_WC, noise_frames, rng)]
         bar.update(1)
     bar.close()
 

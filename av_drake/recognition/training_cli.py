@@ -73,6 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--white-balance", default=d.white_balance, metavar="METHOD",
                         help="white balance of the colour image before the features: grey_pixels or none "
                              "(default none; the protocol's cached recognizer uses grey_pixels)")
+    parser.add_argument("--depth-edge-m", type=float, default=d.depth_edge_m, metavar="M",
+                        help="drop the SIFT keypoints whose neighbourhood spans this much depth (m), e.g. an "
+                             "occluder's rim (default 0: keep every keypoint, as the paper)")
     parser.add_argument("--noise-frames", type=int, default=0,
                         help="estimate the f_g noise from this many jittered renders per held-out view "
                              "and store it in the model (>= 2; default 0: no estimate)")
@@ -131,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
             gamma_scale=args.gamma_scale,
             colour_weight=args.colour_weight,
             white_balance=args.white_balance,
+            depth_edge_m=args.depth_edge_m,
         ),
         objects=args.only,
         plot_azimuths=args.plot_grid[0],
