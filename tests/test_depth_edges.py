@@ -116,3 +116,61 @@ def test_recognizer_system_reads_the_depth_port_of_a_depth_model(depth_model):
     dut.GetInputPort("depth_image").FixValue(context, ImageDepth32F(80, 60))
     with pytest.raises(ValueError, match="depth_image is 80x60"):
         dut.EvalUniquePeriodicDiscreteUpdate(context)
+
+
+def test_a_mask_keeps_the_outline_and_drops_edges_between_foreground_surfaces():
+    """With the object region as the mask only an edge between two masked surfaces (an occluder
+    in front of the object) drops a keypoint; the object's outline against the background stays."""
+    depth = np.full((100, 100), 2.0)  # the background
+    depth[:, 20:80] = 0.35  # the object
+    depth[:, 20:40] = 0.30  # an occluder in front of its left part
+    mask = depth < 1.0
+    kp = lambda x: type("K", (), {"pt": (x, 50.0), "size": 6.0})  # noqa: E731
+    points = [kp(20.0), kp(40.0), kp(60.0), kp(80.0)]  # outline, occluder rim, object, outline
+    np.testing.assert_array_equal(depth_edge_filter(depth, EDGE_M)(points, 1.0), [False, False, True, False])
+    np.testing.assert_array_equal(depth_edge_filter(depth, EDGE_M, mask=mask)(points, 1.0), [True, False, True, True])
+    with pytest.raises(ValueError, match=r"mask must be \(100, 100\)"):
+        depth_edge_filter(depth, EDGE_M, mask=np.ones((10, 10), bool))
+
+
+def test_recognizer_with_occlusion_edges_reads_depth_and_mask(depth_model):
+    from pydrake.systems.sensors import ImageGrey8U
+
+    from tests.test_bag_of_features import train_synthetic_model
+
+    model = train_synthetic_model()
+    dut = Recognizer(model, width=160, height=120, time_constant=0.0, occlusion_edge_m=EDGE_M)
+    assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
+        "color_image", "depth_image", "object_mask"]
+    rgb = make_views(1, seed=9)[0][0]
+    rgba = np.concatenate([rgb, np.full((120, 160, 1), 255, np.uint8)], axis=2)
+    depth = step_depth(120, 160)
+    context = dut.CreateDefaultContext()
+    image, depth_image, mask_image = ImageRgba8U(160, 120), ImageDepth32F(160, 120), ImageGrey8U(160, 120)
+    image.mutable_data[:] = rgba
+    depth_image.mutable_data[:, :, 0] = depth
+    dut.GetInputPort("color_image").FixValue(context, image)
+    dut.GetInputPort("depth_image").FixValue(context, depth_image)
+    nums = []
+    for masked in (True, False):  # the step inside the mask drops keypoints; outside it, none
+        mask_image.mutable_data[:] = 255 if masked else 0
+        dut.GetInputPort("object_mask").FixValue(context, mask_image)
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector().CopyToVector())
+        d = model.describe(rgba, keypoint_filter=depth_edge_filter(depth, EDGE_M, mask=np.full(depth.shape, masked)))
+        want = model.result_from_histogram(model.histogram(d), d.shape[0])
+        np.testing.assert_allclose(dut.GetOutputPort("scores").Eval(context), want.scores)
+        nums.append(dut.GetOutputPort("num_features").Eval(context)[0])
+    assert nums[0] < nums[1] == model.predict(rgba).num_features
+
+
+def test_occlusion_edges_are_the_bag_of_features_recognizer_s_only():
+    from av_drake.perception.recognizer import RecognizerParams
+    from av_drake.recognition.loop import RecognitionParams
+
+    for bad in (-0.01, float("nan"), True):
+        with pytest.raises(ValueError, match="occlusion_edge_m"):
+            RecognizerParams(occlusion_edge_m=bad)
+        with pytest.raises(ValueError, match="occlusion_edge_m"):
+            RecognitionParams(occlusion_edge_m=bad)
+    with pytest.raises(ValueError, match="bof recognizer only"):
+        RecognitionParams(recognizer="gabor", occlusion_edge_m=EDGE_M)

@@ -121,6 +121,8 @@ def test_recognizer_system_has_the_recognizer_ports(model, snapshots):
     _, _, test = snapshots
     im, m, label = test[0]
     dut = GaborJetRecognizer(model, width=W, height=H, time_constant=0.0)
+    with pytest.raises(ValueError, match="occlusion_edge_m is the bag-of-features Recognizer's"):
+        GaborJetRecognizer(model, width=W, height=H, occlusion_edge_m=0.03)
     ref = Recognizer.__doc__.split("output_ports:")[1].split("\n\n")[0].split()
     assert sorted(dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())) == \
         sorted(s for s in ref if s != "-")

@@ -136,6 +136,24 @@ def test_passive_uses_initial_view_only(object_set, model):
     assert summary["final_guess"] == summary["initial_guess"]
 
 
+def test_occlusion_edges_wire_the_object_region_into_the_recognizer(object_set, model, tmp_path):
+    """``occlusion_edge_m`` > 0: the recognizer reads the camera's depth and the viewsphere's object
+    region, and a run with it records the setting; the occluded start view loses the keypoints
+    on the occluder's rim."""
+    from av_drake.station.scenario import OccluderParams
+
+    scenario = _scenario(object_set, object="rice_box", occluder=OccluderParams(enabled=True))
+    loop = rec.build_recognition_loop(scenario, rec.RecognitionParams(occlusion_edge_m=0.03), model)
+    dot = loop.diagram.GetGraphvizString()
+    assert "object_region" in dot and "object_mask" in dot
+    summaries = [rec.run_recognition(scenario, rec.RecognitionParams(duration_sec=0.3, occlusion_edge_m=m), model,
+                                     out_dir=tmp_path / str(m)) for m in (0.0, 0.03)]
+    features = [float(next(csv.DictReader(open(tmp_path / str(m) / "trajectory.csv")))["f_g"]) for m in (0.0, 0.03)]
+    assert features[0] != features[1]  # fewer keypoints, another histogram
+    settings = json.loads((tmp_path / "0.03" / "summary.json").read_text())["settings"]
+    assert settings["params"]["occlusion_edge_m"] == 0.03 and summaries[1]["initial_p_true"] is not None
+
+
 def test_supervisor_restarts_on_class_change_and_flags_stop():
     dut = rec.RecognitionSupervisor(num_classes=3, period_sec=0.1, stop_probability=0.95)
     ctx = dut.CreateDefaultContext()
@@ -223,6 +241,9 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["experiments", "recognition", "--out", "x", "--colour-weight", "-1"], "colour_weight"),
         (["experiments", "recognition", "--out", "x", "--depth-edge-m", "-0.03"], "depth_edge_m"),
         (["recognize", "--depth-edge-m", "nan"], "depth_edge_m"),
+        (["recognize", "--occlusion-edge-m", "-1"], "occlusion_edge_m"),
+        (["recognize", "--recognizer", "gabor", "--model", "x", "--occlusion-edge-m", "0.03"],
+         "--occlusion-edge-m applies to the bof recognizer only"),
         (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
         (["experiments", "recognition", "--out", "x", "--methods", "random_walk", "--conditions", "dim-light"],
          "run only nn_esc and passive"),

@@ -6,7 +6,9 @@ protocol's occluder (or ``--scenario``'s), renders the start view (azimuth 180 d
 image and recognises it twice with the same trained model: with every keypoint, and with the
 keypoints whose neighbourhood spans ``--edge-m`` or more of depth dropped
 (:func:`~av_drake.perception.sift.depth_edge_filter`: a keypoint on an occluding edge describes
-two surfaces). The model is the protocol's (trained on every keypoint), so this measures what
+two surfaces), and with only the edges between two foreground surfaces dropped (the depth span
+counted over the viewsphere's object region, as the Gabor-jet recognizer's object mask: one
+thing in front of another near the object; the object's outline against the background stays). The model is the protocol's (trained on every keypoint), so this measures what
 the filter does to evidence the model already has, not a model trained with it.
 
 Per condition it prints the start views at 95% & correct, the top-1 count, the views at 95% on a
@@ -37,7 +39,10 @@ def summary_lines(rows) -> list:
         mine = [r for r in rows if r["occlusion"] == occ]
         if not mine:
             continue
-        for key, label in (("all", "every keypoint"), ("drop", "depth edges dropped")):
+        for key, label in (("all", "every keypoint"), ("drop", "depth edges dropped"),
+                           ("fg", "foreground depth edges dropped")):
+            if key not in mine[0]:
+                continue
             ok = sum(r[key]["best"] == r["object"] and r[key]["p_best"] >= 0.95 for r in mine)
             sink = sum(r[key]["best"] != r["object"] and r[key]["p_best"] >= 0.95 for r in mine)
             top1 = sum(r[key]["best"] == r["object"] for r in mine)
@@ -58,7 +63,9 @@ def main(argv=None) -> int:
 
     from av_drake.paths import builtin_object_set
     from av_drake.perception.bag_of_features import BagOfFeatures
+    from av_drake.perception.gabor_recognizer import object_region_from_depth
     from av_drake.perception.sift import depth_edge_filter
+    from av_drake.recognition.recognizers import viewsphere_object_region
     from av_drake.recognition.loop import RecognitionParams
     from av_drake.recognition.model_cache import ensure_recognizer
     from av_drake.recognition.protocol import PLATFORM_ANGLES
@@ -85,7 +92,10 @@ def main(argv=None) -> int:
                                               np.deg2rad(params.initial_elevation_deg), params.radius)
                     image, depth = renderer.render(X_WC), renderer.render_depth(X_WC)
                     row = dict(object=name, platform_angle_deg=angle, occlusion=occlusion, edge_m=args.edge_m)
-                    for key, keep in (("all", None), ("drop", depth_edge_filter(depth, args.edge_m))):
+                    region = object_region_from_depth(depth, renderer.camera_info, X_WC, **viewsphere_object_region(
+                        renderer.object_center, params.radius, renderer.X_W_platform_top.translation()[2]))[0]
+                    for key, keep in (("all", None), ("drop", depth_edge_filter(depth, args.edge_m)),
+                                      ("fg", depth_edge_filter(depth, args.edge_m, mask=region))):
                         desc = model.describe(image, keypoint_filter=keep, depth=depth)
                         result = model.result_from_histogram(model.histogram(desc), desc.shape[0])
                         p = result.probabilities

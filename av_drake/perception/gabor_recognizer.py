@@ -361,6 +361,9 @@ class GaborJetRecognizer(RecognizerBase):
         if not isinstance(model, GaborJetClassifier):
             raise ValueError(f"model must be a GaborJetClassifier, got {type(model).__name__}")
         super().__init__(model.class_names, params, **overrides)
+        if self.params.occlusion_edge_m > 0:
+            raise ValueError("occlusion_edge_m is the bag-of-features Recognizer's (SIFT keypoints); the "
+                             "GaborJetRecognizer reads its jets inside the object mask only")
         self._model = model
         self._color = self.DeclareAbstractInputPort("color_image", self._image_model(ImageRgba8U))
         self._mask = self.DeclareAbstractInputPort("object_mask", self._image_model(ImageGrey8U))

@@ -13,9 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
-from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
+from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.perception.bag_of_features import BagOfFeatures, RecognitionResult
+from av_drake.perception.sift import depth_edge_filter
 
 
 def check_class_margin(margin, name: str = "class_margin") -> float:
@@ -61,6 +62,12 @@ class RecognizerParams:
         Hysteresis of the most probable class (probability units, in [0, 1)): ``best_class``
         changes only when another class's filtered probability exceeds the current one's by
         more than this (:func:`most_probable_class`); 0 (the default) is the plain arg-max.
+    occlusion_edge_m : float
+        :class:`Recognizer` only (> 0 declares its ``depth_image`` and ``object_mask`` inputs):
+        drop the SIFT keypoints whose neighbourhood spans at least this much depth (m) over the
+        object mask's pixels, an edge between two foreground surfaces: one thing in front of
+        another near the object, e.g. an occluder's rim (:func:`depth_edge_filter` with a mask;
+        the object's outline against the background stays). 0 (the default): every keypoint.
     """
 
     period_sec: float = 1.0 / 7.0
@@ -68,9 +75,13 @@ class RecognizerParams:
     width: int | None = None
     height: int | None = None
     class_margin: float = 0.0
+    occlusion_edge_m: float = 0.0
 
     def __post_init__(self):
         check_class_margin(self.class_margin)
+        m = self.occlusion_edge_m
+        if not (isinstance(m, (int, float)) and not isinstance(m, bool) and np.isfinite(m) and m >= 0):
+            raise ValueError(f"occlusion_edge_m must be finite and >= 0, got {m!r}")
         if not (np.isfinite(self.period_sec) and self.period_sec > 0.0):
             raise ValueError(f"period_sec must be positive, got {self.period_sec!r}")
         if not (np.isfinite(self.time_constant) and self.time_constant >= 0.0):
@@ -218,7 +229,8 @@ class Recognizer(RecognizerBase):
         name: Recognizer
         input_ports:
         - color_image
-        - depth_image (a model with depth_edge_m > 0 only)
+        - depth_image (with depth_edge_m or occlusion_edge_m > 0 only)
+        - object_mask (with occlusion_edge_m > 0 only)
         output_ports:
         - probabilities
         - best_class
@@ -229,7 +241,10 @@ class Recognizer(RecognizerBase):
 
     - ``color_image``: ImageRgba8U (abstract).
     - ``depth_image``: ImageDepth32F (abstract) of the same camera, declared only for a model
-      that drops keypoints on depth edges (``model.needs_depth``).
+      that drops keypoints on depth edges (``model.needs_depth``) or with ``occlusion_edge_m`` > 0.
+    - ``object_mask``: ImageGrey8U (abstract), nonzero on the object region (e.g.
+      :class:`~av_drake.perception.gabor_recognizer.DepthObjectRegion`), declared only with
+      ``occlusion_edge_m`` > 0: keypoints on depth edges inside it are dropped.
     - ``probabilities`` (K): low-pass filtered class probabilities (sum 1).
     - ``best_class`` (1): index of the arg-max of the filtered probabilities (with
       ``class_margin`` > 0: kept until a rival leads by that margin, :func:`most_probable_class`).
@@ -266,18 +281,26 @@ class Recognizer(RecognizerBase):
         self._model = model
         self._color_image = self.DeclareAbstractInputPort(name="color_image",
                                                           model_value=self._image_model(ImageRgba8U))
-        self._depth_image = None
-        if model.needs_depth:
+        self._depth_image = self._object_mask = None
+        if model.needs_depth or self.params.occlusion_edge_m > 0:
             self._depth_image = self.DeclareAbstractInputPort(name="depth_image",
                                                               model_value=self._image_model(ImageDepth32F))
+        if self.params.occlusion_edge_m > 0:
+            self._object_mask = self.DeclareAbstractInputPort(name="object_mask",
+                                                              model_value=self._image_model(ImageGrey8U))
         self._declare_outputs(model.result_from_histogram(np.zeros(model.params.vocabulary_size), num_features=0))
 
     def _recognize(self, context) -> RecognitionResult:
         image = self._color_image.Eval(context)
         self._check_size("color_image", image)
-        depth = None
+        depth = keep = None
         if self._depth_image is not None:
             depth = self._depth_image.Eval(context)
             self._check_size("depth_image", depth)
-            depth = depth.data
-        return self._model.predict(image.data, depth=depth)
+            depth = depth.data[:, :, 0]
+        if self._object_mask is not None:
+            mask = self._object_mask.Eval(context)
+            self._check_size("object_mask", mask)
+            keep = depth_edge_filter(depth, self.params.occlusion_edge_m, mask=mask.data[:, :, 0] > 0)
+        d = self._model.describe(image.data, keypoint_filter=keep, depth=depth)
+        return self._model.result_from_histogram(self._model.histogram(d), num_features=d.shape[0])

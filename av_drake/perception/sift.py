@@ -210,11 +210,15 @@ class SiftDescriber:
         return np.hstack([desc, np.round((self.colour_weight * SIFT_NORM) * colour)]).astype(np.float32)
 
 
-def depth_edge_filter(depth, max_range_m: float):
+def depth_edge_filter(depth, max_range_m: float, mask=None):
     """A ``keypoint_filter`` for :class:`SiftDescriber` keeping the keypoints whose neighbourhood
     (a square of half-width the keypoint's size, in the (H, W) metric ``depth`` image of the
     colour image; non-finite = far) spans less than ``max_range_m`` of depth: a keypoint on an
     occluding edge describes two surfaces, e.g. an occluder's rim against the object behind it.
+    With ``mask`` ((H, W) bool, e.g. the viewsphere's object region,
+    :func:`~av_drake.perception.gabor_recognizer.object_region_from_depth`) only the masked
+    pixels count: an edge between two foreground surfaces (one thing in front of another near
+    the object) drops a keypoint, the object's outline against the background does not.
     Not in the paper (whose camera has no depth); ``BagOfFeaturesParams.depth_edge_m`` trains a
     model with it, ``tools/depth_edge_keypoints.py`` applies it to a model trained without."""
     if not (isinstance(max_range_m, (int, float)) and np.isfinite(max_range_m) and max_range_m > 0):
@@ -223,12 +227,20 @@ def depth_edge_filter(depth, max_range_m: float):
     if d.ndim != 2 or min(d.shape) < 1:
         raise ValueError(f"depth must be an (H, W) array, got shape {d.shape}")
     d = np.where(np.isfinite(d), d, 1e3)
+    lo, hi = d, d
+    if mask is not None:
+        m = np.asarray(mask, bool)
+        if m.shape != d.shape:
+            raise ValueError(f"mask must be {d.shape} as the depth, got shape {m.shape}")
+        lo, hi = np.where(m, d, np.inf), np.where(m, d, -np.inf)
 
     def keep(keypoints, scale):
         out = np.ones(len(keypoints), bool)
         for i, kp in enumerate(keypoints):
             x, y, r = kp.pt[0] / scale, kp.pt[1] / scale, max(2.0, kp.size / scale)
-            patch = d[int(max(0, y - r)):int(min(d.shape[0], y + r + 1)), int(max(0, x - r)):int(min(d.shape[1], x + r + 1))]
-            out[i] = patch.size == 0 or patch.max() - patch.min() < max_range_m
+            rows = slice(int(max(0, y - r)), int(min(d.shape[0], y + r + 1)))
+            cols = slice(int(max(0, x - r)), int(min(d.shape[1], x + r + 1)))
+            if rows.start < rows.stop and cols.start < cols.stop:
+                out[i] = not hi[rows, cols].max() - lo[rows, cols].min() >= max_range_m
         return out
     return keep

@@ -105,6 +105,10 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--class-margin", type=float, default=RUN_OPTIONS["class_margin"], metavar="P",
                         help="hysteresis of the most probable class: it changes only when a rival's filtered "
                              "probability leads by more than P (default 0: the arg-max)")
+    parser.add_argument("--occlusion-edge-m", type=float, default=RUN_OPTIONS["occlusion_edge_m"], metavar="M",
+                        help="bof recognizer: drop the SIFT keypoints on a depth edge of M (m) or more between two "
+                             "surfaces of the viewsphere's object region, e.g. an occluder's rim "
+                             f"(default {RUN_OPTIONS['occlusion_edge_m']:g}; 0: every keypoint, as the paper)")
     from av_drake.recognition.model_cache import TrainingOptions
 
     d = TrainingOptions()
@@ -151,7 +155,7 @@ def run_options_of(args) -> dict:
     return dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter,
                 restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc,
                 nn_esc_class_restart=not args.no_class_restart, class_margin=args.class_margin,
-                nn_esc_evidence=args.evidence)
+                nn_esc_evidence=args.evidence, occlusion_edge_m=args.occlusion_edge_m)
 
 
 def training_options(args):
@@ -194,6 +198,7 @@ def run_from_args(args) -> dict:
     params = recognition_params(args.optimizer, args.recognizer, args.duration,
                                 run_options_of(args))
     check_nn_esc_only_options(args)
+    check_bof_only_options(args)
     model_dir = check_model_dir(params.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
@@ -230,6 +235,13 @@ def check_nn_esc_only_options(args) -> None:
     given = [flag for key, flag in NN_ESC_ONLY_FLAGS.items() if options[key] != RUN_OPTIONS[key]]
     if given:
         raise ValueError(f"{', '.join(given)} change only the NN-ESC, not --optimizer {args.optimizer}")
+
+
+def check_bof_only_options(args) -> None:
+    """ValueError for ``--occlusion-edge-m`` off its default with a recognizer other than bof
+    (it drops SIFT keypoints; a Gabor-jet recognizer has none)."""
+    if args.recognizer != "bof" and args.occlusion_edge_m != RUN_OPTIONS["occlusion_edge_m"]:
+        raise ValueError(f"--occlusion-edge-m applies to the bof recognizer only, not --recognizer {args.recognizer}")
 
 
 def summary_line(summary) -> str:
@@ -282,6 +294,7 @@ def protocol_from_args(args) -> int:
         return 0
     run_options = run_options_of(args)
     recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
+    check_bof_only_options(args)
     model_dir = check_model_dir(args.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(args.recognizer, model_dir, options)

@@ -82,6 +82,9 @@ class RecognitionParams:
     ``nn_esc_evidence`` (NN-ESC only; 0, the default: off, eq. 14): K > 0 adds
     K * delta_1 * log2(n) to the f_g the objective sees, n the image's local features
     (:class:`EvidenceTerm`): a doubling of the evidence counts as K hysteresis widths.
+    ``occlusion_edge_m`` (the bag-of-features recognizer's; 0: off): drop the SIFT keypoints on
+    a depth edge between two surfaces of the viewsphere's object region, e.g. an occluder's rim
+    (``RecognizerParams.occlusion_edge_m``; every optimizer's recognizer alike).
     ``nn_esc``: the paper's recognition parameters with ``restart_mode="keep"``
     (:data:`RECOGNITION_NN_ESC`): a best-class restart restarts the reference and keeps the
     search direction (docs/recognition_studies.md, "The class restart keeps the direction").
@@ -108,9 +111,16 @@ class RecognitionParams:
     nn_esc_class_restart: bool = True
     class_margin: float = 0.0
     nn_esc_evidence: float = 0.0
+    occlusion_edge_m: float = 0.0
 
     def __post_init__(self):
         check_class_margin(self.class_margin, "RecognitionParams.class_margin")
+        m = self.occlusion_edge_m
+        if not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and m >= 0):
+            raise ValueError(f"RecognitionParams.occlusion_edge_m must be finite and >= 0, got {m!r}")
+        if m > 0 and self.recognizer != "bof":
+            raise ValueError(f"RecognitionParams.occlusion_edge_m applies to the bof recognizer only, got "
+                             f"recognizer {self.recognizer!r}")
         k = self.nn_esc_evidence
         if not (isinstance(k, (int, float)) and math.isfinite(k) and k >= 0):
             raise ValueError(f"RecognitionParams.nn_esc_evidence must be finite and >= 0, got {k!r}")
@@ -308,7 +318,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
 
     recognizer = add_recognizer(builder, station, model, period_sec=period,
                                 time_constant=params.filter_time_constant, radius=params.radius,
-                                class_margin=params.class_margin)
+                                class_margin=params.class_margin, occlusion_edge_m=params.occlusion_edge_m)
 
     supervisor = builder.AddSystem(RecognitionSupervisor(num_classes=len(names), period_sec=period,
                                                          stop_probability=params.stop_probability))

@@ -92,7 +92,7 @@ RELOCATABLE_KEYS = ("object_set", "model_dir")
 #: Options of a run beyond the grid, with their defaults.
 RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
                "restart_mode": "keep", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
-               "class_margin": 0.0, "nn_esc_evidence": 0.0}
+               "class_margin": 0.0, "nn_esc_evidence": 0.0, "occlusion_edge_m": 0.0}
 #: The run options that change only the NN-ESC: a job of another optimizer never carries them
 #: (its runs, and so its run ids, are the same whatever they are).
 NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "nn_esc_time_arc_deg",
@@ -102,7 +102,7 @@ NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "n
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
 #: default, "auto"; the NN-ESC's class restart back to the first direction until "keep"), so
 #: the run ids and results lines of earlier versions keep their meaning.
-JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin", "restart_mode": "initial"}
+JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin", "restart_mode": "initial", "occlusion_edge_m": 0.0}
 
 
 def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_options=None) -> RecognitionParams:
@@ -119,7 +119,8 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
                              nn_esc_time_arc_deg=float(options["nn_esc_time_arc_deg"]),
                              nn_esc_class_restart=bool(options["nn_esc_class_restart"]),
                              class_margin=float(options["class_margin"]),
-                             nn_esc_evidence=float(options["nn_esc_evidence"]))
+                             nn_esc_evidence=float(options["nn_esc_evidence"]),
+                             occlusion_edge_m=float(options["occlusion_edge_m"]) if recognizer == "bof" else 0.0)
 
 
 def job_option_keys(optimizer) -> list:

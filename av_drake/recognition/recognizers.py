@@ -130,25 +130,29 @@ def viewsphere_object_region(center_W, viewsphere_radius: float, support_z: floa
 
 
 def add_recognizer(builder, station, model, *, period_sec: float, time_constant: float, radius: float,
-                   class_margin: float = 0.0):
+                   class_margin: float = 0.0, occlusion_edge_m: float = 0.0):
     """Add the recognizer of ``model`` (named ``recognizer``) and wire its inputs from the station.
 
     ``bof``: ``camera.color_image -> Recognizer`` (and ``camera.depth_image`` for a model that
-    drops keypoints on depth edges).  ``gabor``: also ``camera.depth_image`` and
+    drops keypoints on depth edges); with ``occlusion_edge_m`` > 0 (``RecognizerParams``) also
+    ``camera.depth_image`` and the object region's ``object_mask``.  ``gabor``: also
+    ``camera.depth_image`` and the object region's ``object_mask``.  The object region is
     ``camera.body_pose_in_world -> DepthObjectRegion`` (named ``object_region``, the
     :func:`viewsphere_object_region` of ``station.object_center``, ``radius`` and the
-    platform top) ``-> object_mask``.  Returns the recognizer system.
+    platform top).  Returns the recognizer system.
     """
     kind = recognizer_kind(model)
     cam = station.scenario.camera
     system = Recognizer if kind == "bof" else GaborJetRecognizer
     recognizer = builder.AddSystem(system(model, period_sec=period_sec, time_constant=time_constant,
-                                          width=cam.width, height=cam.height, class_margin=class_margin))
+                                          width=cam.width, height=cam.height, class_margin=class_margin,
+                                          occlusion_edge_m=occlusion_edge_m))
     recognizer.set_name("recognizer")
     builder.Connect(station.GetOutputPort("camera.color_image"), recognizer.GetInputPort("color_image"))
-    if kind == "bof" and model.needs_depth:
+    inputs = {recognizer.get_input_port(i).get_name() for i in range(recognizer.num_input_ports())}
+    if "depth_image" in inputs:
         builder.Connect(station.GetOutputPort("camera.depth_image"), recognizer.GetInputPort("depth_image"))
-    if kind == "gabor":
+    if "object_mask" in inputs:
         region = builder.AddSystem(DepthObjectRegion(station.camera_info, **viewsphere_object_region(
             station.object_center, radius, station.X_W_platform_top.translation()[2])))
         region.set_name("object_region")

@@ -37,6 +37,8 @@ class ViewRenderer:
     ----------
     object_center : (3,) world centre of the object's bounding box.
     object_size : (3,) extent of the object's bounding box.
+    camera_info : the camera's intrinsics (CameraInfo).
+    X_W_platform_top : pose of the platform's top face (the object stands on it).
     """
 
     def __init__(self, *, object_set=None, object_name, platform_angle_deg=0.0,
@@ -74,6 +76,8 @@ class ViewRenderer:
         self.object_center = info.object_center_W
         self.object_size = info.object_size
         self.object_spec = info.object_spec
+        self.camera_info = self._depth_camera.core().intrinsics()
+        self.X_W_platform_top = info.X_W_platform_top
 
     def _query(self):
         return self._scene_graph.get_query_output_port().Eval(self._sg_context)
