@@ -95,8 +95,8 @@ def test_fit_rejects_depths_that_do_not_match_the_images():
 def test_recognizer_system_reads_the_depth_port_of_a_depth_model(depth_model):
     from tests.test_bag_of_features import train_synthetic_model
 
-    assert [Recognizer(train_synthetic_model(), width=160, height=120).get_input_port(i).get_name()
-            for i in range(1)] == ["color_image"]
+    plain = Recognizer(train_synthetic_model(), width=160, height=120)
+    assert plain.num_input_ports() == 1 and plain.get_input_port(0).get_name() == "color_image"
     dut = Recognizer(depth_model, width=160, height=120, time_constant=0.0)
     assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == ["color_image", "depth_image"]
     rgb = make_views(1, seed=9)[0][0]
@@ -139,6 +139,13 @@ def test_recognizer_with_occlusion_edges_reads_depth_and_mask(depth_model):
     from tests.test_bag_of_features import train_synthetic_model
 
     model = train_synthetic_model()
+    free = Recognizer(model, time_constant=0.0, occlusion_edge_m=EDGE_M)  # no size given: the images must agree
+    free_context = free.CreateDefaultContext()
+    free.GetInputPort("color_image").FixValue(free_context, ImageRgba8U(160, 120))
+    free.GetInputPort("depth_image").FixValue(free_context, ImageDepth32F(80, 60))
+    free.GetInputPort("object_mask").FixValue(free_context, ImageGrey8U(160, 120))
+    with pytest.raises(ValueError, match="depth_image is 80x60, color_image 160x120"):
+        free.EvalUniquePeriodicDiscreteUpdate(free_context)
     dut = Recognizer(model, width=160, height=120, time_constant=0.0, occlusion_edge_m=EDGE_M)
     assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
         "color_image", "depth_image", "object_mask"]

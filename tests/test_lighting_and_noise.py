@@ -117,10 +117,11 @@ def test_cache_key_is_the_old_one_only_for_the_legacy_options():
     others = {recognizer_dir(s, camera, 0.35, options=dc.replace(LEGACY_OPTIONS, **o)) for o in (
         dict(lighting=("nominal", "low")), dict(normalize="clahe"), dict(noise_frames=5),
         dict(contrast_threshold=0.01), dict(vocabulary_size=1000), dict(max_features=1000),
-        dict(encoding="soft_sqrt"), dict(blur_sigma=1.0), dict(gamma_scale=2.0), dict(colour_weight=2.0))}
+        dict(encoding="soft_sqrt"), dict(blur_sigma=1.0), dict(gamma_scale=2.0), dict(colour_weight=2.0),
+        dict(depth_edge_m=0.03))}
     others.add(recognizer_dir(s, camera, 0.35))
     others.add(recognizer_dir(s, camera, 0.35, options=dc.replace(TrainingOptions(), noise_frames=3)))
-    assert legacy not in others and len(others) == 12
+    assert legacy not in others and len(others) == 13
     # The protocol's recognizer trains with exactly its options' BoF parameters.
     p = TrainingOptions().bof_params()
     assert (p.vocabulary_size, p.max_features, p.encoding, p.blur_sigma, p.gamma_scale, p.colour_weight) == (

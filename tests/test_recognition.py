@@ -148,8 +148,8 @@ def test_occlusion_edges_wire_the_object_region_into_the_recognizer(object_set, 
     assert "object_region" in dot and "object_mask" in dot
     summaries = [rec.run_recognition(scenario, rec.RecognitionParams(duration_sec=0.3, occlusion_edge_m=m), model,
                                      out_dir=tmp_path / str(m)) for m in (0.0, 0.03)]
-    features = [float(next(csv.DictReader(open(tmp_path / str(m) / "trajectory.csv")))["f_g"]) for m in (0.0, 0.03)]
-    assert features[0] != features[1]  # fewer keypoints, another histogram
+    f_g0 = [float(next(csv.DictReader(open(tmp_path / str(m) / "trajectory.csv")))["f_g"]) for m in (0.0, 0.03)]
+    assert f_g0[0] != f_g0[1]  # the start view's rim keypoints dropped: another histogram, another f_g
     settings = json.loads((tmp_path / "0.03" / "summary.json").read_text())["settings"]
     assert settings["params"]["occlusion_edge_m"] == 0.03 and summaries[1]["initial_p_true"] is not None
 

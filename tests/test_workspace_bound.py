@@ -264,6 +264,31 @@ def test_nn_esc_only_options_stay_off_the_baselines_jobs(tmp_path):
     check_folder_options([old_baseline], {}, None, tmp_path)
 
 
+def test_occlusion_edges_enter_every_optimizer_s_job(tmp_path):
+    """``occlusion_edge_m`` changes the recognizer of every method: each job carries it (another
+    run id), a line without it means 0, and a folder of one value refuses runs of the other."""
+    from av_drake.paths import builtin_object_set
+    from av_drake.batch.runner import make_run_id
+    from av_drake.recognition.protocol import check_folder_options, job_recognition_params, protocol_jobs
+
+    (tmp_path / "model.json").write_text('{"arrays_sha256": "' + "0" * 64 + '"}')
+    kw = dict(objects=["a"], angles=[0], methods=["nn_esc", "viewpoint_sweep"], conditions=["occlusion"])
+    default = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, **kw)}
+    options = dict(occlusion_edge_m=0.03)
+    changed = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, run_options=options, **kw)}
+    for method, job in changed.items():
+        assert "occlusion_edge_m" not in default[method] and job == {**default[method], **options}
+        assert make_run_id(job) != make_run_id(default[method])
+        assert job_recognition_params(job).occlusion_edge_m == 0.03
+        assert job_recognition_params(default[method]).occlusion_edge_m == 0.0
+    lines = [dict(j, success=True) for j in changed.values()]
+    check_folder_options(lines, options, None, tmp_path)
+    with pytest.raises(ValueError, match="other options"):
+        check_folder_options(lines, {}, None, tmp_path)
+    with pytest.raises(ValueError, match="other options"):
+        check_folder_options([dict(default["viewpoint_sweep"], success=True)], options, None, tmp_path)
+
+
 def test_recognition_nn_esc_keeps_its_direction_on_a_class_restart_by_default(tmp_path):
     """The recognition default (measured, docs/recognition_studies.md): restart_mode "keep";
     the NN-ESC's own default stays the paper's eq. 9 (the grasp loop has no class restarts).

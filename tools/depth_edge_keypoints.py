@@ -78,6 +78,9 @@ def main(argv=None) -> int:
     params = RecognitionParams()
     model_dir = args.model or ensure_recognizer(object_set, CameraParams(), params.radius)
     model = BagOfFeatures.load(model_dir)
+    if model.needs_depth:
+        raise SystemExit(f"--model {model_dir} drops depth-edge keypoints itself (depth_edge_m="
+                         f"{model.params.depth_edge_m:g}); this study needs a model trained on every keypoint")
     names = list(model.class_names)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

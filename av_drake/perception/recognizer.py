@@ -229,8 +229,8 @@ class Recognizer(RecognizerBase):
         name: Recognizer
         input_ports:
         - color_image
-        - depth_image (with depth_edge_m or occlusion_edge_m > 0 only)
-        - object_mask (with occlusion_edge_m > 0 only)
+        - depth_image (optional)
+        - object_mask (optional)
         output_ports:
         - probabilities
         - best_class
@@ -298,9 +298,15 @@ class Recognizer(RecognizerBase):
             depth = self._depth_image.Eval(context)
             self._check_size("depth_image", depth)
             depth = depth.data[:, :, 0]
+            if depth.shape != image.data.shape[:2]:
+                raise ValueError(f"depth_image is {depth.shape[1]}x{depth.shape[0]}, color_image "
+                                 f"{image.width()}x{image.height()}")
         if self._object_mask is not None:
             mask = self._object_mask.Eval(context)
             self._check_size("object_mask", mask)
+            if mask.data.shape[:2] != depth.shape:
+                raise ValueError(f"object_mask is {mask.width()}x{mask.height()}, depth_image "
+                                 f"{depth.shape[1]}x{depth.shape[0]}")
             keep = depth_edge_filter(depth, self.params.occlusion_edge_m, mask=mask.data[:, :, 0] > 0)
         d = self._model.describe(image.data, keypoint_filter=keep, depth=depth)
         return self._model.result_from_histogram(self._model.histogram(d), num_features=d.shape[0])

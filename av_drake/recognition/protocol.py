@@ -120,7 +120,7 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
                              nn_esc_class_restart=bool(options["nn_esc_class_restart"]),
                              class_margin=float(options["class_margin"]),
                              nn_esc_evidence=float(options["nn_esc_evidence"]),
-                             occlusion_edge_m=float(options["occlusion_edge_m"]) if recognizer == "bof" else 0.0)
+                             occlusion_edge_m=float(options["occlusion_edge_m"]))
 
 
 def job_option_keys(optimizer) -> list:
