@@ -195,10 +195,10 @@ def run_from_args(args) -> dict:
     from av_drake.diagram_io import start_meshcat
 
     scenario = run_scenario(args)
+    check_bof_only_options(args)
     params = recognition_params(args.optimizer, args.recognizer, args.duration,
                                 run_options_of(args))
     check_nn_esc_only_options(args)
-    check_bof_only_options(args)
     model_dir = check_model_dir(params.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
@@ -293,8 +293,8 @@ def protocol_from_args(args) -> int:
         print(write_report(args.out))
         return 0
     run_options = run_options_of(args)
-    recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
     check_bof_only_options(args)
+    recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
     model_dir = check_model_dir(args.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(args.recognizer, model_dir, options)
