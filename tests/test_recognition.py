@@ -242,6 +242,8 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["experiments", "recognition", "--out", "x", "--depth-edge-m", "-0.03"], "depth_edge_m"),
         (["recognize", "--depth-edge-m", "nan"], "depth_edge_m"),
         (["recognize", "--occlusion-edge-m", "-1"], "occlusion_edge_m"),
+        (["recognize", "--noise-multiple", "0"], "nn_esc_noise_multiple"),
+        (["recognize", "--optimizer", "viewpoint_sweep", "--noise-multiple", "6"], "--noise-multiple"),
         (["recognize", "--recognizer", "gabor", "--model", "x", "--occlusion-edge-m", "0.03"],
          "--occlusion-edge-m applies to the bof recognizer only"),
         (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
@@ -366,6 +368,13 @@ def test_noise_scale_with_the_fg_filter_uses_the_filtered_noise():
         assert loop_fg_scale(rec.RecognitionParams(optimizer=optimizer), model) == 1.0
         assert loop_fg_scale(rec.RecognitionParams(optimizer=optimizer, fg_scale="noise"), model) == pytest.approx(raw)
     assert loop_fg_scale(dc.replace(p, fg_scale="margin"), model) == 1.0
+    # The NN-ESC's noise multiple K puts delta_1 at K noise stds (the baselines keep 3).
+    wide = rec.RecognitionParams(fg_scale="noise", nn_esc_noise_multiple=6.0)
+    assert loop_fg_scale(wide, model) == pytest.approx(0.08 / (6 * 0.2))
+    assert loop_fg_scale(dc.replace(wide, optimizer="random_walk"), model) == pytest.approx(raw)
+    for bad in (0.0, -1.0, float("nan"), True):
+        with pytest.raises(ValueError, match="nn_esc_noise_multiple"):
+            rec.RecognitionParams(nn_esc_noise_multiple=bad)
 
 
 def test_time_arc_sets_eq16_per_cycle_for_the_nn_esc_only():
@@ -398,6 +407,7 @@ def test_run_options_reach_the_params():
     with pytest.raises(ValueError, match="restart_mode"):
         recognition_params("nn_esc", run_options={"restart_mode": "sideways"})
     assert recognition_params("nn_esc", run_options={"class_margin": 0.1}).class_margin == 0.1
+    assert recognition_params("nn_esc", run_options={"nn_esc_noise_multiple": 4.5}).nn_esc_noise_multiple == 4.5
     with pytest.raises(ValueError, match="class_margin"):
         recognition_params("nn_esc", run_options={"class_margin": 1.5})
 

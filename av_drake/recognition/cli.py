@@ -105,6 +105,9 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--class-margin", type=float, default=RUN_OPTIONS["class_margin"], metavar="P",
                         help="hysteresis of the most probable class: it changes only when a rival's filtered "
                              "probability leads by more than P (default 0: the arg-max)")
+    parser.add_argument("--noise-multiple", type=float, default=RUN_OPTIONS["nn_esc_noise_multiple"], metavar="K",
+                        help="NN-ESC only: with the noise scale, delta_1 sits K noise standard deviations wide "
+                             f"(default {RUN_OPTIONS['nn_esc_noise_multiple']:g})")
     parser.add_argument("--occlusion-edge-m", type=float, default=RUN_OPTIONS["occlusion_edge_m"], metavar="M",
                         help="bof recognizer: drop the SIFT keypoints on a depth edge of M (m) or more between two "
                              "surfaces of the viewsphere's object region, e.g. an occluder's rim "
@@ -155,7 +158,8 @@ def run_options_of(args) -> dict:
     return dict(fg_scale=args.fg_scale, output_form=args.eq8, nn_esc_fg_filter_sec=args.fg_filter,
                 restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc,
                 nn_esc_class_restart=not args.no_class_restart, class_margin=args.class_margin,
-                nn_esc_evidence=args.evidence, occlusion_edge_m=args.occlusion_edge_m)
+                nn_esc_evidence=args.evidence, occlusion_edge_m=args.occlusion_edge_m,
+                nn_esc_noise_multiple=args.noise_multiple)
 
 
 def training_options(args):
@@ -222,7 +226,7 @@ def run_from_args(args) -> dict:
 #: The run options (``RUN_OPTIONS``) that change only the NN-ESC, and their flags.
 NN_ESC_ONLY_FLAGS = {"output_form": "--eq8", "nn_esc_fg_filter_sec": "--fg-filter", "restart_mode": "--restart-mode",
                      "nn_esc_time_arc_deg": "--time-arc", "nn_esc_class_restart": "--no-class-restart",
-                     "nn_esc_evidence": "--evidence"}
+                     "nn_esc_evidence": "--evidence", "nn_esc_noise_multiple": "--noise-multiple"}
 
 
 def check_nn_esc_only_options(args) -> None:

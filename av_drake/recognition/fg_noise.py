@@ -142,9 +142,10 @@ def resolve_fg_scale(kind: str, model) -> str:
     return kind
 
 
-def fg_scale(model, kind: str, delta1: float) -> float:
+def fg_scale(model, kind: str, delta1: float, multiple: float = NOISE_MULTIPLE) -> float:
     """The factor applied to f_g: 1 for ``"margin"``, :func:`fg_scale_from_noise` of the model's
-    own estimate for ``"noise"`` (``"auto"``: see :func:`resolve_fg_scale`)."""
+    own estimate for ``"noise"`` (delta1 = ``multiple`` noise stds; ``"auto"``: see
+    :func:`resolve_fg_scale`)."""
     if resolve_fg_scale(kind, model) == "margin":
         return 1.0
-    return fg_scale_from_noise(model_noise_std(model), delta1)
+    return fg_scale_from_noise(model_noise_std(model), delta1, multiple)

@@ -85,6 +85,8 @@ class RecognitionParams:
     ``occlusion_edge_m`` (the bag-of-features recognizer's; 0: off): drop the SIFT keypoints on
     a depth edge between two surfaces of the viewsphere's object region, e.g. an occluder's rim
     (``RecognizerParams.occlusion_edge_m``; every optimizer's recognizer alike).
+    ``nn_esc_noise_multiple`` (NN-ESC only; ``NOISE_MULTIPLE`` = 3, the default): with the noise
+    scale, delta_1 sits this many noise standard deviations wide.
     ``nn_esc``: the paper's recognition parameters with ``restart_mode="keep"``
     (:data:`RECOGNITION_NN_ESC`): a best-class restart restarts the reference and keeps the
     search direction (docs/recognition_studies.md, "The class restart keeps the direction").
@@ -112,9 +114,13 @@ class RecognitionParams:
     class_margin: float = 0.0
     nn_esc_evidence: float = 0.0
     occlusion_edge_m: float = 0.0
+    nn_esc_noise_multiple: float = NOISE_MULTIPLE
 
     def __post_init__(self):
         check_class_margin(self.class_margin, "RecognitionParams.class_margin")
+        k = self.nn_esc_noise_multiple
+        if not (isinstance(k, (int, float)) and not isinstance(k, bool) and math.isfinite(k) and k > 0):
+            raise ValueError(f"RecognitionParams.nn_esc_noise_multiple must be finite and > 0, got {k!r}")
         m = self.occlusion_edge_m
         if not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and m >= 0):
             raise ValueError(f"RecognitionParams.occlusion_edge_m must be finite and >= 0, got {m!r}")
@@ -409,12 +415,13 @@ def loop_fg_kind(params: RecognitionParams, model) -> str:
 
 
 def loop_fg_scale(params: RecognitionParams, model) -> float:
-    """The factor on f_g (``params.fg_scale``). With ``"noise"`` it puts delta_1 at three noise
-    standard deviations of the f_g the optimizer sees: with the NN-ESC's f_g filter that is the
+    """The factor on f_g (``params.fg_scale``). With ``"noise"`` it puts delta_1 at three (the
+    NN-ESC: ``nn_esc_noise_multiple``) noise standard deviations of the f_g the optimizer sees: with the NN-ESC's f_g filter that is the
     filtered noise, the model's estimate times :func:`~av_drake.control.objective.filtered_noise_ratio`
     (white noise through the filter), so the factor is divided by that ratio."""
     kind = loop_fg_kind(params, model)
-    scale = fg_scale(model, kind, params.nn_esc.delta1)
+    multiple = params.nn_esc_noise_multiple if params.optimizer == "nn_esc" else NOISE_MULTIPLE
+    scale = fg_scale(model, kind, params.nn_esc.delta1, multiple)
     nn_filter = params.optimizer == "nn_esc" and params.nn_esc_fg_filter_sec > 0
     tau = params.nn_esc_fg_filter_sec if nn_filter else params.objective.fg_time_constant
     if kind == "noise" and tau > 0:

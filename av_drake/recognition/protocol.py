@@ -17,7 +17,7 @@ from av_drake.batch.stats import paired_comparisons
 from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import check_folder_object_set, make_out_dir
 from av_drake.paths import builtin_object_set, display_path
-from av_drake.recognition.fg_noise import model_noise_std
+from av_drake.recognition.fg_noise import NOISE_MULTIPLE, model_noise_std
 from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
 from av_drake.control.nn_esc import NnEscParams
 from av_drake.recognition.model_cache import TrainingOptions, TrainingSize, ensure_recognizer
@@ -92,11 +92,12 @@ RELOCATABLE_KEYS = ("object_set", "model_dir")
 #: Options of a run beyond the grid, with their defaults.
 RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
                "restart_mode": "keep", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
-               "class_margin": 0.0, "nn_esc_evidence": 0.0, "occlusion_edge_m": 0.0}
+               "class_margin": 0.0, "nn_esc_evidence": 0.0, "occlusion_edge_m": 0.0,
+               "nn_esc_noise_multiple": NOISE_MULTIPLE}
 #: The run options that change only the NN-ESC: a job of another optimizer never carries them
 #: (its runs, and so its run ids, are the same whatever they are).
 NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "nn_esc_time_arc_deg",
-                       "nn_esc_class_restart", "nn_esc_evidence")
+                       "nn_esc_class_restart", "nn_esc_evidence", "nn_esc_noise_multiple")
 #: The options a job's dict is relative to: a job carries an option only when it differs from
 #: these, and a job or results line without an option's key was made with this value. They are
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
@@ -120,7 +121,8 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
                              nn_esc_class_restart=bool(options["nn_esc_class_restart"]),
                              class_margin=float(options["class_margin"]),
                              nn_esc_evidence=float(options["nn_esc_evidence"]),
-                             occlusion_edge_m=float(options["occlusion_edge_m"]))
+                             occlusion_edge_m=float(options["occlusion_edge_m"]),
+                             nn_esc_noise_multiple=float(options["nn_esc_noise_multiple"]))
 
 
 def job_option_keys(optimizer) -> list:
