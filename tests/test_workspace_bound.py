@@ -234,20 +234,28 @@ def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     check_folder_options([changed[0]], dict(output_form="paper"), {"normalize": "clahe"}, tmp_path)
 
 
+def _occluded_jobs(tmp_path, baseline, run_options=None) -> dict:
+    """Optimizer -> protocol job of one occluded run of the NN-ESC and ``baseline`` (a stub model)."""
+    from av_drake.paths import builtin_object_set
+    from av_drake.recognition.protocol import protocol_jobs
+
+    (tmp_path / "model.json").write_text('{"arrays_sha256": "' + "0" * 64 + '"}')
+    return {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, objects=["a"], angles=[0],
+                                                     methods=["nn_esc", baseline], conditions=["occlusion"],
+                                                     run_options=run_options)}
+
+
 def test_nn_esc_only_options_stay_off_the_baselines_jobs(tmp_path):
     """An NN-ESC-only option changes the NN-ESC jobs (and run ids) only: a baseline's job is the
     same whatever it is, so a batch with it reuses the baselines' finished runs."""
-    from av_drake.paths import builtin_object_set
     from av_drake.batch.runner import make_run_id
     from av_drake.recognition.cli import NN_ESC_ONLY_FLAGS
-    from av_drake.recognition.protocol import NN_ESC_ONLY_OPTIONS, check_folder_options, protocol_jobs
+    from av_drake.recognition.protocol import NN_ESC_ONLY_OPTIONS, check_folder_options
 
     assert set(NN_ESC_ONLY_FLAGS) == set(NN_ESC_ONLY_OPTIONS)
-    (tmp_path / "model.json").write_text('{"arrays_sha256": "' + "0" * 64 + '"}')
-    kw = dict(objects=["a"], angles=[0], methods=["nn_esc", "random_walk"], conditions=["occlusion"])
-    default = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, **kw)}
+    default = _occluded_jobs(tmp_path, "random_walk")
     options = dict(restart_mode="redraw", nn_esc_evidence=1.0)
-    changed = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, run_options=options, **kw)}
+    changed = _occluded_jobs(tmp_path, "random_walk", options)
     assert changed["random_walk"] == default["random_walk"]
     assert changed["nn_esc"] == {**default["nn_esc"], **options}
     assert make_run_id(changed["nn_esc"]) != make_run_id(default["nn_esc"])
@@ -267,15 +275,12 @@ def test_nn_esc_only_options_stay_off_the_baselines_jobs(tmp_path):
 def test_occlusion_edges_enter_every_optimizer_s_job(tmp_path):
     """``occlusion_edge_m`` changes the recognizer of every method: each job carries it (another
     run id), a line without it means 0, and a folder of one value refuses runs of the other."""
-    from av_drake.paths import builtin_object_set
     from av_drake.batch.runner import make_run_id
-    from av_drake.recognition.protocol import check_folder_options, job_recognition_params, protocol_jobs
+    from av_drake.recognition.protocol import check_folder_options, job_recognition_params
 
-    (tmp_path / "model.json").write_text('{"arrays_sha256": "' + "0" * 64 + '"}')
-    kw = dict(objects=["a"], angles=[0], methods=["nn_esc", "viewpoint_sweep"], conditions=["occlusion"])
-    default = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, **kw)}
+    default = _occluded_jobs(tmp_path, "viewpoint_sweep")
     options = dict(occlusion_edge_m=0.03)
-    changed = {j["optimizer"]: j for j in protocol_jobs(builtin_object_set(), tmp_path, run_options=options, **kw)}
+    changed = _occluded_jobs(tmp_path, "viewpoint_sweep", options)
     for method, job in changed.items():
         assert "occlusion_edge_m" not in default[method] and job == {**default[method], **options}
         assert make_run_id(job) != make_run_id(default[method])

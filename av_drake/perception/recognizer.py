@@ -26,6 +26,13 @@ def check_class_margin(margin, name: str = "class_margin") -> float:
     return float(margin)
 
 
+def check_occlusion_edge_m(m, name: str = "occlusion_edge_m") -> float:
+    """``m`` as a float if it is finite and >= 0 (metres), else a ValueError naming ``name``."""
+    if not (isinstance(m, (int, float)) and not isinstance(m, bool) and np.isfinite(m) and m >= 0):
+        raise ValueError(f"{name} must be finite and >= 0, got {m!r}")
+    return float(m)
+
+
 def most_probable_class(filtered, previous: int | None, margin: float = 0.0) -> int:
     """The most probable class with hysteresis: ``previous`` unless another class's
     probability exceeds ``filtered[previous]`` by more than ``margin`` (then the arg-max).
@@ -79,9 +86,7 @@ class RecognizerParams:
 
     def __post_init__(self):
         check_class_margin(self.class_margin)
-        m = self.occlusion_edge_m
-        if not (isinstance(m, (int, float)) and not isinstance(m, bool) and np.isfinite(m) and m >= 0):
-            raise ValueError(f"occlusion_edge_m must be finite and >= 0, got {m!r}")
+        check_occlusion_edge_m(self.occlusion_edge_m)
         if not (np.isfinite(self.period_sec) and self.period_sec > 0.0):
             raise ValueError(f"period_sec must be positive, got {self.period_sec!r}")
         if not (np.isfinite(self.time_constant) and self.time_constant >= 0.0):

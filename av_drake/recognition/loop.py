@@ -34,7 +34,7 @@ from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscPa
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
 from av_drake.recognition.fg_noise import FG_SCALES, NOISE_MULTIPLE, fg_scale, model_noise_std, resolve_fg_scale
-from av_drake.perception.recognizer import check_class_margin
+from av_drake.perception.recognizer import check_class_margin, check_occlusion_edge_m
 from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
 from av_drake.station import MakeStation, Scenario
 
@@ -121,10 +121,8 @@ class RecognitionParams:
         k = self.nn_esc_noise_multiple
         if not (isinstance(k, (int, float)) and not isinstance(k, bool) and math.isfinite(k) and k > 0):
             raise ValueError(f"RecognitionParams.nn_esc_noise_multiple must be finite and > 0, got {k!r}")
-        m = self.occlusion_edge_m
-        if not (isinstance(m, (int, float)) and not isinstance(m, bool) and math.isfinite(m) and m >= 0):
-            raise ValueError(f"RecognitionParams.occlusion_edge_m must be finite and >= 0, got {m!r}")
-        if m > 0 and self.recognizer != "bof":
+        edge_m = check_occlusion_edge_m(self.occlusion_edge_m, "RecognitionParams.occlusion_edge_m")
+        if edge_m > 0 and self.recognizer != "bof":
             raise ValueError(f"RecognitionParams.occlusion_edge_m applies to the bof recognizer only, got "
                              f"recognizer {self.recognizer!r}")
         k = self.nn_esc_evidence
@@ -416,8 +414,8 @@ def loop_fg_kind(params: RecognitionParams, model) -> str:
 
 def loop_fg_scale(params: RecognitionParams, model) -> float:
     """The factor on f_g (``params.fg_scale``). With ``"noise"`` it puts delta_1 at three (the
-    NN-ESC: ``nn_esc_noise_multiple``) noise standard deviations of the f_g the optimizer sees: with the NN-ESC's f_g filter that is the
-    filtered noise, the model's estimate times :func:`~av_drake.control.objective.filtered_noise_ratio`
+    NN-ESC: ``nn_esc_noise_multiple``) noise standard deviations of the f_g the optimizer sees:
+    with the NN-ESC's f_g filter that is the filtered noise, the model's estimate times :func:`~av_drake.control.objective.filtered_noise_ratio`
     (white noise through the filter), so the factor is divided by that ratio."""
     kind = loop_fg_kind(params, model)
     multiple = params.nn_esc_noise_multiple if params.optimizer == "nn_esc" else NOISE_MULTIPLE

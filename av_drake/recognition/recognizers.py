@@ -149,10 +149,9 @@ def add_recognizer(builder, station, model, *, period_sec: float, time_constant:
                                           occlusion_edge_m=occlusion_edge_m))
     recognizer.set_name("recognizer")
     builder.Connect(station.GetOutputPort("camera.color_image"), recognizer.GetInputPort("color_image"))
-    inputs = {recognizer.get_input_port(i).get_name() for i in range(recognizer.num_input_ports())}
-    if "depth_image" in inputs:
+    if recognizer.HasInputPort("depth_image"):
         builder.Connect(station.GetOutputPort("camera.depth_image"), recognizer.GetInputPort("depth_image"))
-    if "object_mask" in inputs:
+    if recognizer.HasInputPort("object_mask"):
         region = builder.AddSystem(DepthObjectRegion(station.camera_info, **viewsphere_object_region(
             station.object_center, radius, station.X_W_platform_top.translation()[2])))
         region.set_name("object_region")
