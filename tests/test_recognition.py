@@ -244,6 +244,8 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["recognize", "--occlusion-edge-m", "-1"], "occlusion_edge_m"),
         (["recognize", "--noise-multiple", "0"], "nn_esc_noise_multiple"),
         (["recognize", "--optimizer", "viewpoint_sweep", "--noise-multiple", "6"], "--noise-multiple"),
+        (["recognize", "--fg-class", "worst"], "--fg-class"),
+        (["recognize", "--optimizer", "random_walk", "--fg-class", "max"], "--fg-class"),
         (["recognize", "--recognizer", "gabor", "--model", "x", "--occlusion-edge-m", "0.03"],
          "--occlusion-edge-m applies to the bof recognizer only"),
         (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
@@ -431,6 +433,41 @@ def test_evidence_term_adds_its_weight_per_doubling_of_the_features(object_set, 
         assert loop.diagram.HasSubsystemNamed("evidence") == wired, (optimizer, k)
     with pytest.raises(ValueError, match="nn_esc_evidence"):
         rec.RecognitionParams(nn_esc_evidence=-1.0)
+
+
+def test_top_score_is_the_largest_class_distance_and_feeds_the_nn_esc_only(object_set, model):
+    from av_drake.recognition.loop import TopScore
+
+    top = TopScore(3)
+    context = top.CreateDefaultContext()
+    top.get_input_port().FixValue(context, [-0.4, 0.3, -1.2])
+    assert top.get_output_port().Eval(context)[0] == pytest.approx(0.3)
+    top.get_input_port().FixValue(context, [-0.4, -0.9, -0.2])  # every class says "not me"
+    assert top.get_output_port().Eval(context)[0] == pytest.approx(-0.2)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="num_classes"):
+            TopScore(bad)
+    # In the loop: the objective's f_g is the recognizer's largest score, for the NN-ESC only.
+    for optimizer, fg_class, wired in (("nn_esc", "best", False), ("nn_esc", "max", True),
+                                       ("perturbation_esc", "max", False)):
+        params = rec.RecognitionParams(optimizer=optimizer, nn_esc_fg_class=fg_class, fg_scale="margin")
+        loop = rec.build_recognition_loop(_scenario(object_set, object="tea_box"), params, model)
+        assert loop.diagram.HasSubsystemNamed("top_score") == wired, (optimizer, fg_class)
+        if wired:  # at the start view, the recognizer primed with the first image
+            from av_drake.recognition.run import _prime_recognizer
+
+            context = loop.diagram.CreateDefaultContext()
+            loop.station.set_joint_positions(loop.station.GetMyMutableContextFromRoot(context), loop.q0)
+            _prime_recognizer(loop, context)
+            scores = np.array(loop.recognizer.GetOutputPort("scores").Eval(loop.recognizer.GetMyContextFromRoot(context)))
+            signals = loop.diagram.GetSubsystemByName("run_signals")
+            f_g = signals.GetInputPort("f_g").Eval(signals.GetMyContextFromRoot(context))
+            assert np.ptp(scores) > 0  # a real image: the classes' distances differ
+            assert f_g[0] == pytest.approx(np.max(scores))
+    with pytest.raises(ValueError, match="nn_esc_fg_class"):
+        rec.RecognitionParams(nn_esc_fg_class="worst")
+    from av_drake.recognition.protocol import recognition_params
+    assert recognition_params("nn_esc", run_options={"nn_esc_fg_class": "max"}).nn_esc_fg_class == "max"
 
 
 def test_no_class_restart_disconnects_the_nn_esc_restart_only(object_set, model):

@@ -57,3 +57,31 @@ def test_paired_comparisons_pair_runs_by_condition():
     assert "McNemar exact p" in table and "| passive" in table and "only the baseline: grasped" in table
     named = paired_comparison_table([row], reference="a", outcome="won", other_label="b")
     assert "only a: won" in named and "only b: won" in named and "the baseline" not in named
+
+
+def test_paired_comparisons_pair_replicates_by_seed_and_refuse_a_silent_overwrite():
+    # Two batches of different base seeds pooled: the same condition twice, told apart by the seed.
+    runs = [dict(obj="box", seed=s, method=m, ok=ok) for s, m, ok in [
+        (1, "nn_esc", True), (1, "sweep", False), (2, "nn_esc", False), (2, "sweep", False),
+        (3, "nn_esc", True), (3, "sweep", True)]]
+    (row,) = paired_comparisons(runs, method_key="method", pair_keys=("obj", "seed"), outcome=lambda r: r["ok"],
+                                reference="nn_esc", others=["sweep"])
+    assert (row["n"], row["a_only"], row["b_only"]) == (3, 1, 0)
+    # Without the seed the replicates collide: an error naming the keys, not the last run kept.
+    with pytest.raises(ValueError, match="two nn_esc runs with the same obj"):
+        paired_comparisons(runs, method_key="method", pair_keys=("obj",), outcome=lambda r: r["ok"],
+                           reference="nn_esc", others=["sweep"])
+
+
+def test_the_protocol_tables_pair_pooled_batches_run_for_run():
+    from av_drake.grasping.protocol import PAIR_KEYS as GRASP_PAIR_KEYS
+    from av_drake.recognition.protocol import PAIR_KEYS, protocol_table
+
+    assert "seed" in PAIR_KEYS and "seed" in GRASP_PAIR_KEYS
+    lines = [dict(object="box", platform_angle_deg=0, occlusion=True, lighting="nominal", seed=seed,
+                  optimizer=method, success=ok, initial_success=False, correct_final=ok, time_to_95=5.0 if ok else None,
+                  steps_past_bound=0, error=None)
+             for seed in (11, 12) for method, ok in (("nn_esc", True), ("viewpoint_sweep", seed == 12))]
+    row = next(line for line in protocol_table(lines).splitlines()
+               if line.startswith("| occlusion") and "viewpoint_sweep" in line and line.count("|") == 7)
+    assert [c.strip() for c in row.split("|")[3:6]] == ["2", "1", "0"]  # 2 pairs, 1 only NN-ESC

@@ -75,8 +75,10 @@ def paired_comparisons(results: Sequence[Mapping[str, Any]], *, method_key: str,
     """McNemar's exact test of ``reference`` against each of ``others``, per group.
 
     Runs are paired when they agree on every key of ``pair_keys`` (the condition: object,
-    angle, ...); a condition missing one of the two methods, and a run without those keys,
-    are left out.
+    angle, ..., and the seed, so that batches of several base seeds pooled in one file pair
+    run for run); a condition missing one of the two methods, and a run without those keys,
+    are left out. Two runs of one method with the same keys in a group are a ValueError (one
+    would silently replace the other).
 
     Returns
     -------
@@ -89,7 +91,11 @@ def paired_comparisons(results: Sequence[Mapping[str, Any]], *, method_key: str,
         if any(k not in r for k in pair_keys):
             continue
         key = tuple(r[k] for k in pair_keys)
-        by_group.setdefault(group(r), {}).setdefault(r[method_key], {})[key] = bool(outcome(r))
+        runs = by_group.setdefault(group(r), {}).setdefault(r[method_key], {})
+        if key in runs:
+            raise ValueError(f"two {r[method_key]} runs with the same {', '.join(pair_keys)} {key}: "
+                             "pair on keys that tell them apart")
+        runs[key] = bool(outcome(r))
     rows = []
     for g, methods in by_group.items():
         ref = methods.get(reference, {})

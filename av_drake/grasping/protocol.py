@@ -34,8 +34,10 @@ PAPER_TABLE_II = {"box": "6/6", "spray_bottle": "5/6", "wine_glass": "2/2", "tab
 #: How the protocol chooses its initial views (see grasping_job).
 INITIAL_VIEW_RULES = ("fixed", "hard")
 TABLE_TITLE = "# Active grasping protocol (Table II)\n\n"
-#: What makes a run's condition: its seed, and the pairing of the methods in the table's test.
+#: What makes a run's condition (with the batch's base seed, its seed).
 CONDITION_KEYS = ("object", "orientation_deg", "initial_pose")
+#: The pairing of the methods in the table's test: the condition and its seed.
+PAIR_KEYS = (*CONDITION_KEYS, "seed")
 
 
 def grasping_job(params: dict) -> dict:
@@ -145,7 +147,7 @@ def grasp_protocol_table(results, paper=True) -> str:
                                                           f"{METHOD_LABELS[m]}: mean grasp quality")] + [
         "paper, Table II (NN-ESC)"]
     table = markdown_table(rows, columns, headers=headers)
-    pairs = paired_comparisons(ok, method_key="optimizer", pair_keys=CONDITION_KEYS,
+    pairs = paired_comparisons(ok, method_key="optimizer", pair_keys=PAIR_KEYS,
                                outcome=lambda r: bool(r["success"]), reference="nn_esc",
                                others=[m for m in methods if m != "nn_esc"], group=lambda r: "all objects")
     if not pairs:

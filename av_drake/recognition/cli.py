@@ -13,7 +13,7 @@ from av_drake.perception.augment import AUGMENTATIONS
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, finish_batch, folder_path,
     make_out_dir, resolve_object_set)
-from av_drake.recognition.loop import OPTIMIZERS
+from av_drake.recognition.loop import FG_CLASSES, OPTIMIZERS
 from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import (
     CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
@@ -108,6 +108,9 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--noise-multiple", type=float, default=RUN_OPTIONS["nn_esc_noise_multiple"], metavar="K",
                         help="NN-ESC only: with the noise scale, delta_1 sits K noise standard deviations wide "
                              f"(default {RUN_OPTIONS['nn_esc_noise_multiple']:g})")
+    parser.add_argument("--fg-class", choices=FG_CLASSES, default=RUN_OPTIONS["nn_esc_fg_class"],
+                        help="NN-ESC only: f_g is the hyperplane distance of the most probable class (best, "
+                             "the default, eq. 14) or the largest over the classes in the image (max)")
     parser.add_argument("--occlusion-edge-m", type=float, default=RUN_OPTIONS["occlusion_edge_m"], metavar="M",
                         help="bof recognizer: drop the SIFT keypoints on a depth edge of M (m) or more between two "
                              "surfaces of the viewsphere's object region, e.g. an occluder's rim "
@@ -159,7 +162,7 @@ def run_options_of(args) -> dict:
                 restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc,
                 nn_esc_class_restart=not args.no_class_restart, class_margin=args.class_margin,
                 nn_esc_evidence=args.evidence, occlusion_edge_m=args.occlusion_edge_m,
-                nn_esc_noise_multiple=args.noise_multiple)
+                nn_esc_noise_multiple=args.noise_multiple, nn_esc_fg_class=args.fg_class)
 
 
 def training_options(args):
@@ -226,7 +229,8 @@ def run_from_args(args) -> dict:
 #: The run options (``RUN_OPTIONS``) that change only the NN-ESC, and their flags.
 NN_ESC_ONLY_FLAGS = {"output_form": "--eq8", "nn_esc_fg_filter_sec": "--fg-filter", "restart_mode": "--restart-mode",
                      "nn_esc_time_arc_deg": "--time-arc", "nn_esc_class_restart": "--no-class-restart",
-                     "nn_esc_evidence": "--evidence", "nn_esc_noise_multiple": "--noise-multiple"}
+                     "nn_esc_evidence": "--evidence", "nn_esc_noise_multiple": "--noise-multiple",
+                     "nn_esc_fg_class": "--fg-class"}
 
 
 def check_nn_esc_only_options(args) -> None:

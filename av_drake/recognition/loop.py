@@ -38,6 +38,9 @@ from av_drake.perception.recognizer import check_class_margin, check_occlusion_e
 from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
 from av_drake.station import MakeStation, Scenario
 
+#: Whose hyperplane distance the NN-ESC's f_g is (``RecognitionParams.nn_esc_fg_class``): the default first.
+FG_CLASSES = ("best", "max")
+
 #: The optimizers of a run, the main method first; ``passive`` is the initial view only.
 OPTIMIZERS = ("nn_esc", "passive", "random_walk", "viewpoint_sweep", "perturbation_esc")
 #: The recognition loop's NN-ESC: the paper's parameters; a class restart keeps the direction.
@@ -87,6 +90,9 @@ class RecognitionParams:
     (``RecognizerParams.occlusion_edge_m``; every optimizer's recognizer alike).
     ``nn_esc_noise_multiple`` (NN-ESC only; ``NOISE_MULTIPLE`` = 3, the default): with the noise
     scale, delta_1 sits this many noise standard deviations wide.
+    ``nn_esc_fg_class`` (NN-ESC only; ``"best"``, the default, eq. 14): whose hyperplane distance
+    is f_g: ``"best"`` the most probable class's (the paper's); ``"max"`` the largest over the
+    classes in the current image (:class:`TopScore`), whichever class it belongs to.
     ``nn_esc``: the paper's recognition parameters with ``restart_mode="keep"``
     (:data:`RECOGNITION_NN_ESC`): a best-class restart restarts the reference and keeps the
     search direction (docs/recognition_studies.md, "The class restart keeps the direction").
@@ -115,6 +121,7 @@ class RecognitionParams:
     nn_esc_evidence: float = 0.0
     occlusion_edge_m: float = 0.0
     nn_esc_noise_multiple: float = NOISE_MULTIPLE
+    nn_esc_fg_class: str = "best"
 
     def __post_init__(self):
         check_class_margin(self.class_margin, "RecognitionParams.class_margin")
@@ -130,6 +137,9 @@ class RecognitionParams:
             raise ValueError(f"RecognitionParams.nn_esc_evidence must be finite and >= 0, got {k!r}")
         if not isinstance(self.nn_esc_class_restart, bool):
             raise ValueError(f"RecognitionParams.nn_esc_class_restart must be a bool, got {self.nn_esc_class_restart!r}")
+        if self.nn_esc_fg_class not in FG_CLASSES:
+            raise ValueError(f"RecognitionParams.nn_esc_fg_class must be one of {FG_CLASSES}, "
+                             f"got {self.nn_esc_fg_class!r}")
         if self.fg_scale not in FG_SCALES:
             raise ValueError(f"RecognitionParams.fg_scale must be one of {FG_SCALES}, got {self.fg_scale!r}")
         if self.optimizer not in OPTIMIZERS:
@@ -350,6 +360,10 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         clamp_inset=params.speed / params.motion_hz)
     objective = search.objective
     f_g = recognizer.GetOutputPort("f_g")
+    if params.optimizer == "nn_esc" and params.nn_esc_fg_class == "max":
+        top = builder.AddNamedSystem("top_score", TopScore(len(names)))
+        builder.Connect(recognizer.GetOutputPort("scores"), top.get_input_port())
+        f_g = top.get_output_port()
     if loop_fg_kind(params, model) != "margin":
         scale = builder.AddNamedSystem("f_g_scale", Gain(loop_fg_scale(params, model), 1))
         builder.Connect(f_g, scale.get_input_port())
@@ -400,6 +414,22 @@ class EvidenceTerm(LeafSystem):
     def _calc(self, context, output):
         n = float(self._n.Eval(context)[0])
         output.SetAtIndex(0, float(self._fg.Eval(context)[0]) + self._weight * math.log2(max(n, 1.0)))
+
+
+class TopScore(LeafSystem):
+    """The largest of the latest image's K hyperplane distances (``nn_esc_fg_class="max"``, not
+    in the paper): f_g of whichever class the image supports most, so a view that reveals another
+    class than the most probable one scores higher before that class becomes the most probable."""
+
+    def __init__(self, num_classes: int):
+        super().__init__()
+        if isinstance(num_classes, bool) or not isinstance(num_classes, (int, np.integer)) or num_classes < 1:
+            raise ValueError(f"num_classes must be an integer >= 1, got {num_classes!r}")
+        self.DeclareVectorInputPort("scores", int(num_classes))
+        self.DeclareVectorOutputPort("f_g", 1, self._calc)
+
+    def _calc(self, context, output):
+        output.SetAtIndex(0, float(np.max(self.get_input_port().Eval(context))))
 
 
 def loop_fg_kind(params: RecognitionParams, model) -> str:

@@ -29,8 +29,11 @@ from av_drake.station.objects import object_set_digest
 
 PLATFORM_ANGLES = tuple(range(0, 360, 60))
 METHODS = OPTIMIZERS
-#: What makes a run's condition: its seed, and the pairing of methods in the table's tests.
+#: What makes a run's condition (with the batch's base seed, its seed).
 CONDITION_KEYS = ("object", "platform_angle_deg", "occlusion", "lighting")
+#: The pairing of methods in the table's tests: the condition and its seed (batches of several
+#: ``--seed`` pooled in one results file pair run for run).
+PAIR_KEYS = (*CONDITION_KEYS, "seed")
 TABLE_TITLE = "# Active recognition protocol\n\n"
 #: The table's conditions: Table I's two, and the same grid without occlusion under dim and side light.
 CONDITIONS = ("no occlusion", "occlusion", "dim light", "side light")
@@ -93,11 +96,11 @@ RELOCATABLE_KEYS = ("object_set", "model_dir")
 RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
                "restart_mode": "keep", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
                "class_margin": 0.0, "nn_esc_evidence": 0.0, "occlusion_edge_m": 0.0,
-               "nn_esc_noise_multiple": NOISE_MULTIPLE}
+               "nn_esc_noise_multiple": NOISE_MULTIPLE, "nn_esc_fg_class": "best"}
 #: The run options that change only the NN-ESC: a job of another optimizer never carries them
 #: (its runs, and so its run ids, are the same whatever they are).
 NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "nn_esc_time_arc_deg",
-                       "nn_esc_class_restart", "nn_esc_evidence", "nn_esc_noise_multiple")
+                       "nn_esc_class_restart", "nn_esc_evidence", "nn_esc_noise_multiple", "nn_esc_fg_class")
 #: The options a job's dict is relative to: a job carries an option only when it differs from
 #: these, and a job or results line without an option's key was made with this value. They are
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
@@ -122,7 +125,8 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_optio
                              class_margin=float(options["class_margin"]),
                              nn_esc_evidence=float(options["nn_esc_evidence"]),
                              occlusion_edge_m=float(options["occlusion_edge_m"]),
-                             nn_esc_noise_multiple=float(options["nn_esc_noise_multiple"]))
+                             nn_esc_noise_multiple=float(options["nn_esc_noise_multiple"]),
+                             nn_esc_fg_class=str(options["nn_esc_fg_class"]))
 
 
 def job_option_keys(optimizer) -> list:
@@ -255,7 +259,7 @@ def protocol_table(results) -> str:
     pairs = []
     for rec in recognizers:
         found = paired_comparisons([r for r in ok if r["recognizer"] == rec], method_key="optimizer",
-                                   pair_keys=CONDITION_KEYS, outcome=lambda r: bool(r["success"]),
+                                   pair_keys=PAIR_KEYS, outcome=lambda r: bool(r["success"]),
                                    reference="nn_esc", others=[m for m in OPTIMIZERS if m != "nn_esc"],
                                    group=lambda r: r["condition"])
         found.sort(key=lambda p: (cond_order.get(p["group"], 9), order.get(p["other"], 9)))
@@ -294,7 +298,7 @@ def per_angle_table(ok, by, cond_order, rec_order, order) -> str:
 def recognizer_comparison(ok, recognizers, cond_order) -> str:
     """McNemar's test of NN-ESC with the first recognizer against NN-ESC with each other one."""
     pairs = paired_comparisons([r for r in ok if r["optimizer"] == "nn_esc"], method_key="recognizer",
-                               pair_keys=CONDITION_KEYS, outcome=lambda r: bool(r["success"]),
+                               pair_keys=PAIR_KEYS, outcome=lambda r: bool(r["success"]),
                                reference=recognizers[0], others=recognizers[1:], group=lambda r: r["condition"])
     pairs.sort(key=lambda r: (cond_order.get(r["group"], 9), recognizers.index(r["other"])))
     if not pairs:
