@@ -447,23 +447,30 @@ def test_top_score_is_the_largest_class_distance_and_feeds_the_nn_esc_only(objec
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match="num_classes"):
             TopScore(bad)
-    # In the loop: the objective's f_g is the recognizer's largest score, for the NN-ESC only.
+    # In the loop: the objective's f_g is the recognizer's largest score (after the noise
+    # scale), for the NN-ESC only. The recognizer's state is set so that the most probable
+    # class (0) is not the one with the largest distance (1).
+    from av_drake.recognition.loop import loop_fg_scale
+
+    k = len(SUBSET)
+    scores = np.linspace(-0.9, -0.2, k)[::-1].copy()
+    scores[[0, 1]] = [-0.6, 0.4]
+    probabilities = np.full(k, 0.1 / (k - 1))
+    probabilities[0] = 0.9
     for optimizer, fg_class, wired in (("nn_esc", "best", False), ("nn_esc", "max", True),
                                        ("perturbation_esc", "max", False)):
-        params = rec.RecognitionParams(optimizer=optimizer, nn_esc_fg_class=fg_class, fg_scale="margin")
+        params = rec.RecognitionParams(optimizer=optimizer, nn_esc_fg_class=fg_class)
         loop = rec.build_recognition_loop(_scenario(object_set, object="tea_box"), params, model)
         assert loop.diagram.HasSubsystemNamed("top_score") == wired, (optimizer, fg_class)
-        if wired:  # at the start view, the recognizer primed with the first image
-            from av_drake.recognition.run import _prime_recognizer
-
-            context = loop.diagram.CreateDefaultContext()
-            loop.station.set_joint_positions(loop.station.GetMyMutableContextFromRoot(context), loop.q0)
-            _prime_recognizer(loop, context)
-            scores = np.array(loop.recognizer.GetOutputPort("scores").Eval(loop.recognizer.GetMyContextFromRoot(context)))
-            signals = loop.diagram.GetSubsystemByName("run_signals")
-            f_g = signals.GetInputPort("f_g").Eval(signals.GetMyContextFromRoot(context))
-            assert np.ptp(scores) > 0  # a real image: the classes' distances differ
-            assert f_g[0] == pytest.approx(np.max(scores))
+        context = loop.diagram.CreateDefaultContext()
+        state = np.concatenate([probabilities, probabilities, scores, [0.0, scores[0], 50.0, 1.0]])
+        loop.recognizer.GetMyMutableContextFromRoot(context).SetDiscreteState(state)
+        signals = loop.diagram.GetSubsystemByName("run_signals")
+        f_g = signals.GetInputPort("f_g").Eval(signals.GetMyContextFromRoot(context))[0]
+        scale = loop_fg_scale(params, model)
+        if optimizer == "nn_esc":
+            assert scale != 1.0  # the noise scale acts on TopScore's output
+        assert f_g == pytest.approx(scale * (scores[1] if wired else scores[0])), (optimizer, fg_class)
     with pytest.raises(ValueError, match="nn_esc_fg_class"):
         rec.RecognitionParams(nn_esc_fg_class="worst")
     from av_drake.recognition.protocol import recognition_params

@@ -85,3 +85,20 @@ def test_the_protocol_tables_pair_pooled_batches_run_for_run():
     row = next(line for line in protocol_table(lines).splitlines()
                if line.startswith("| occlusion") and "viewpoint_sweep" in line and line.count("|") == 7)
     assert [c.strip() for c in row.split("|")[3:6]] == ["2", "1", "0"]  # 2 pairs, 1 only NN-ESC
+    # A folder may pool time budgets (the report warns): the same condition and seed at another
+    # budget is another pair, not an error; lines without the key were made at 30 s.
+    shorter = [dict(line, duration_sec=20.0, success=False) for line in lines]
+    old = [{k: v for k, v in line.items() if k != "duration_sec"} for line in lines]
+    row = next(line for line in protocol_table(old + shorter).splitlines()
+               if line.startswith("| occlusion") and "viewpoint_sweep" in line and line.count("|") == 7)
+    assert [c.strip() for c in row.split("|")[3:6]] == ["4", "1", "0"]
+    # The grasping table likewise pairs on the seed, the search budget and the initial-view rule.
+    from av_drake.grasping.protocol import grasp_protocol_table
+
+    runs = [dict(object="box", orientation_deg=0.0, initial_pose=0, seed=5, optimizer=m, success=ok,
+                 final_valid=True, final_quality=1.0, **extra)
+            for extra in ({}, {"initial_views": "hard", "optimize_budget_sec": 90.0})
+            for m, ok in (("nn_esc", True), ("passive", False))]
+    row = next(line for line in grasp_protocol_table(runs, paper=False).splitlines()
+               if line.startswith("| all objects"))
+    assert [c.strip() for c in row.split("|")[3:6]] == ["2", "2", "0"]  # 2 pairs, both only NN-ESC

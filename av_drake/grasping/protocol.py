@@ -36,8 +36,9 @@ INITIAL_VIEW_RULES = ("fixed", "hard")
 TABLE_TITLE = "# Active grasping protocol (Table II)\n\n"
 #: What makes a run's condition (with the batch's base seed, its seed).
 CONDITION_KEYS = ("object", "orientation_deg", "initial_pose")
-#: The pairing of the methods in the table's test: the condition and its seed.
-PAIR_KEYS = (*CONDITION_KEYS, "seed")
+#: The pairing of the methods in the table's test: the condition, its seed, the search budget
+#: and the initial-view rule (so pooled batches of several pair run for run).
+PAIR_KEYS = (*CONDITION_KEYS, "seed", "optimize_budget_sec", "initial_views")
 
 
 def grasping_job(params: dict) -> dict:
@@ -120,7 +121,9 @@ def grasp_protocol_table(results, paper=True) -> str:
     user's object named ``box`` is not the paper's box).
     """
     # Runs made before the passive baseline had its name say "none".
-    ok = [dict(r, optimizer=OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]))
+    # Lines older than the budget and initial-view keys were made with their defaults.
+    ok = [{"optimize_budget_sec": SEARCH_BUDGET_SEC, "initial_views": "fixed", **r,
+           "optimizer": OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"])}
           for r in results if r.get("error") is None]
     objects = list(dict.fromkeys(r["object"] for r in ok))
     methods = [m for m in METHODS if any(r["optimizer"] == m for r in ok)]
@@ -153,7 +156,7 @@ def grasp_protocol_table(results, paper=True) -> str:
     if not pairs:
         return table
     return (table + "\nCI: Wilson score interval. NN-ESC against each baseline on the same runs (same object, "
-            "orientation and initial pose), McNemar's exact test (two-sided binomial test on the runs "
+            "orientation, initial pose and seed), McNemar's exact test (two-sided binomial test on the runs "
             "where exactly one of the two grasped):\n\n"
             + paired_comparison_table(pairs, reference="nn_esc", outcome="grasped", group_header="objects"))
 

@@ -92,7 +92,9 @@ class RecognitionParams:
     scale, delta_1 sits this many noise standard deviations wide.
     ``nn_esc_fg_class`` (NN-ESC only; ``"best"``, the default, eq. 14): whose hyperplane distance
     is f_g: ``"best"`` the most probable class's (the paper's); ``"max"`` the largest over the
-    classes in the current image (:class:`TopScore`), whichever class it belongs to.
+    classes in the current image (:class:`TopScore`), whichever class it belongs to. The noise
+    scale is still the model's estimate for the best class's distance; the largest of K noisy
+    distances has a somewhat different (upward-biased) noise.
     ``nn_esc``: the paper's recognition parameters with ``restart_mode="keep"``
     (:data:`RECOGNITION_NN_ESC`): a best-class restart restarts the reference and keeps the
     search direction (docs/recognition_studies.md, "The class restart keeps the direction").

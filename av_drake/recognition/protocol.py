@@ -31,9 +31,9 @@ PLATFORM_ANGLES = tuple(range(0, 360, 60))
 METHODS = OPTIMIZERS
 #: What makes a run's condition (with the batch's base seed, its seed).
 CONDITION_KEYS = ("object", "platform_angle_deg", "occlusion", "lighting")
-#: The pairing of methods in the table's tests: the condition and its seed (batches of several
-#: ``--seed`` pooled in one results file pair run for run).
-PAIR_KEYS = (*CONDITION_KEYS, "seed")
+#: The pairing of methods in the table's tests: the condition, its seed and the time budget
+#: (batches of several ``--seed`` or ``--duration`` pooled in one results file pair run for run).
+PAIR_KEYS = (*CONDITION_KEYS, "seed", "duration_sec")
 TABLE_TITLE = "# Active recognition protocol\n\n"
 #: The table's conditions: Table I's two, and the same grid without occlusion under dim and side light.
 CONDITIONS = ("no occlusion", "occlusion", "dim light", "side light")
@@ -232,6 +232,7 @@ def protocol_table(results) -> str:
     for r in ok:
         r["condition"] = condition_name(r["occlusion"], r["lighting"])
         r.setdefault("recognizer", "bof")
+        r.setdefault("duration_sec", 30.0)  # results lines older than the budget's key
         r["time_to_95_if_success"] = r["time_to_95"] if r["success"] else None
         r["time_to_95_if_moved"] = r["time_to_95"] if (r["success"] and not r["initial_success"]) else None
     recognizers = sorted({r["recognizer"] for r in ok}, key=lambda k: (k != "bof", k))
@@ -268,7 +269,7 @@ def protocol_table(results) -> str:
     pairs.sort(key=lambda p: p.pop("_key"))  # by condition; stable: recognizers, then methods, within it
     if pairs:
         table += ("\nCI: Wilson score interval. NN-ESC against each baseline on the same runs (same object, "
-                  "angle, occlusion and lighting), reached 95% & correct, McNemar's exact test (two-sided "
+                  "angle, occlusion, lighting, seed and time budget), reached 95% & correct, McNemar's exact test (two-sided "
                   "binomial test on the runs where exactly one of the two succeeded):\n\n"
                   + paired_comparison_table(pairs, reference="nn_esc", outcome="reached 95%"))
     if by:
