@@ -156,8 +156,8 @@ def grasp_protocol_table(results, paper=True) -> str:
     if not pairs:
         return table
     return (table + "\nCI: Wilson score interval. NN-ESC against each baseline on the same runs (same object, "
-            "orientation, initial pose and seed), McNemar's exact test (two-sided binomial test on the runs "
-            "where exactly one of the two grasped):\n\n"
+            "orientation, initial pose, seed, budget and initial-view rule), McNemar's exact test (two-sided "
+            "binomial test on the runs where exactly one of the two grasped):\n\n"
             + paired_comparison_table(pairs, reference="nn_esc", outcome="grasped", group_header="objects"))
 
 
