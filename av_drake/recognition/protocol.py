@@ -34,6 +34,8 @@ CONDITION_KEYS = ("object", "platform_angle_deg", "occlusion", "lighting")
 #: The pairing of methods in the table's tests: the condition, its seed and the time budget
 #: (batches of several ``--seed`` or ``--duration`` pooled in one results file pair run for run).
 PAIR_KEYS = (*CONDITION_KEYS, "seed", "duration_sec")
+#: The time budget of a results line without a ``duration_sec`` key (lines older than the key).
+DEFAULT_DURATION_SEC = 30.0
 TABLE_TITLE = "# Active recognition protocol\n\n"
 #: The table's conditions: Table I's two, and the same grid without occlusion under dim and side light.
 CONDITIONS = ("no occlusion", "occlusion", "dim light", "side light")
@@ -64,6 +66,11 @@ def check_conditions(conditions) -> list:
     return chosen
 
 
+def line_duration_sec(line) -> float:
+    """The time budget (s) of a job or results line: its ``duration_sec``, else the default."""
+    return float(line.get("duration_sec", DEFAULT_DURATION_SEC))
+
+
 def recognition_job(params: dict) -> dict:
     """One protocol run from its job dict (top-level, so worker processes import it).
 
@@ -86,7 +93,7 @@ def job_recognition_params(job) -> RecognitionParams:
     """The RecognitionParams of a job dict: an option it does not carry has its
     ``JOB_BASE_OPTIONS`` value (see :func:`non_default_run_options`)."""
     options = {**JOB_BASE_OPTIONS, **{k: job[k] for k in RUN_OPTIONS if k in job}}
-    return recognition_params(job["optimizer"], job.get("recognizer", "bof"), float(job.get("duration_sec", 30.0)),
+    return recognition_params(job["optimizer"], job.get("recognizer", "bof"), line_duration_sec(job),
                               options)
 
 
@@ -232,7 +239,7 @@ def protocol_table(results) -> str:
     for r in ok:
         r["condition"] = condition_name(r["occlusion"], r["lighting"])
         r.setdefault("recognizer", "bof")
-        r.setdefault("duration_sec", 30.0)  # results lines older than the budget's key
+        r["duration_sec"] = line_duration_sec(r)  # results lines older than the budget's key
         r["time_to_95_if_success"] = r["time_to_95"] if r["success"] else None
         r["time_to_95_if_moved"] = r["time_to_95"] if (r["success"] and not r["initial_success"]) else None
     recognizers = sorted({r["recognizer"] for r in ok}, key=lambda k: (k != "bof", k))
@@ -328,8 +335,8 @@ def check_folder_options(results, run_options, training, out_dir, scene=None, du
         wanted = {**{k: None for k in job_option_keys(optimizer)}, **non_default_run_options(run_options, optimizer),
                   **rest}
         got = {k: r.get(k) for k in wanted}
-        if duration_sec is not None and float(r.get("duration_sec", 30.0)) != float(duration_sec):
-            raise ValueError(f"--out {out_dir} holds runs with a time budget of {r.get('duration_sec', 30.0)} s "
+        if duration_sec is not None and line_duration_sec(r) != float(duration_sec):
+            raise ValueError(f"--out {out_dir} holds runs with a time budget of {line_duration_sec(r)} s "
                              f"(this batch: --duration {duration_sec:g}): give each budget its own folder")
         if got != wanted:
             raise ValueError(f"--out {out_dir} holds runs made with other options ({got}; this batch: {wanted}): "
@@ -447,7 +454,7 @@ def write_report(out_dir) -> str:
     if not path.is_file():
         raise ValueError(f"--report-only: {path} does not exist")
     lines = latest_finished(load_results(path))
-    budgets = sorted({float(r.get("duration_sec", 30.0)) for r in lines})
+    budgets = sorted({line_duration_sec(r) for r in lines})
     if len(budgets) > 1:
         budget = ("WARNING: runs of several time budgets (" + ", ".join(f"{b:g}" for b in budgets)
                   + " s) are pooled in this table; give each budget its own folder")
