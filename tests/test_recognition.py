@@ -507,6 +507,8 @@ def test_landscape_tool_renders_a_grid_resumes_and_reads_results(object_set, mod
     assert case["azimuths_deg"] == [10.0, 180.0, 350.0] and case["elevations_deg"] == [10.0, 45.0, 80.0]
     p = np.array(case["p_true"])
     assert p.shape == (3, 3) and np.all((p >= 0) & (p <= 1)) and case["start_p_true"] == p[1, 1]
+    n = np.array(case["num_features"])
+    assert n.shape == (3, 3) and n.dtype.kind == "i" and np.all(n >= 0) and n[1, 1] > 0  # the start view sees the box
     good = (p >= 0.95) & np.array(case["correct"])
     assert case["share_95"] == pytest.approx(good.mean())
     assert (tmp_path / "land" / "no_occlusion_tea_box_0.png").is_file()

@@ -4,8 +4,9 @@ For each object, platform angle and condition of the recognition protocol, rende
 object's view on a grid over the patch of the viewsphere the runs may visit (the azimuth
 within ``RecognitionParams().azimuth_half_range_deg`` of the start, the elevation within its
 ``elevation_limits_deg``; the protocol's camera, radius and occluder) and records, at every
-grid view, the probability of the true class (p_true) and f_g (the hyperplane distance of the
-most probable class, in SVM margin units). Per case it keeps:
+grid view, the probability of the true class (p_true), f_g (the hyperplane distance of the
+most probable class, in SVM margin units) and the number of local features the recognizer found
+in the image (``num_features``, what ``--evidence`` adds to f_g). Per case it keeps:
 
 * ``start_p_true``: p_true at the start view (azimuth 180 deg, elevation 45 deg);
 * ``share_95``: the share of grid views at which the true class is the most probable with
@@ -116,7 +117,7 @@ def grid_axes(az_step: float, el_step: float):
 
 def render_case(model, object_set, obj, angle, condition, azimuths, elevations, radius, exposure=1.0,
                 auto_exposure=False):
-    """(p_true, correct, f_g) grids of one case (condition: a protocol ``CONDITIONS`` name;
+    """(p_true, correct, f_g, num_features) grids of one case (condition: a protocol ``CONDITIONS`` name;
     ``exposure`` scales the condition's lights, a camera exposure; ``auto_exposure``: each view
     as the runs' camera settles at it, ``ViewRenderer``'s)."""
     from av_drake.recognition.protocol import condition_settings
@@ -133,12 +134,14 @@ def render_case(model, object_set, obj, angle, condition, azimuths, elevations, 
     t = names.index(obj)
     shape = (len(elevations), len(azimuths))
     p_true, correct, f_g = np.zeros(shape), np.zeros(shape, bool), np.zeros(shape)
+    num_features = np.zeros(shape, int)
     for j, az in enumerate(azimuths):
         for i, el in enumerate(elevations):
             X_WC = renderer.view_pose(math.radians(az), math.radians(el), radius)
             res = model.predict(renderer.render(X_WC), depth=renderer.render_depth(X_WC) if model.needs_depth else None)
             p_true[i, j], correct[i, j], f_g[i, j] = res.probabilities[t], res.best_class == t, res.f_g
-    return p_true, correct, f_g
+            num_features[i, j] = res.num_features
+    return p_true, correct, f_g, num_features
 
 
 def check_resumable(cases: list, model_sha256: str, azimuths, elevations, exposure: float, log: Path,
@@ -260,7 +263,7 @@ def main(argv=None) -> int:
                 key = case_key(obj, angle, cond)
                 if key in done:
                     continue
-                p_true, correct, f_g = render_case(model, object_set, obj, angle, cond, azimuths, elevations, radius,
+                p_true, correct, f_g, n_feat = render_case(model, object_set, obj, angle, cond, azimuths, elevations, radius,
                                                    args.exposure, args.auto_exposure)
                 case = {"case": key, "object": obj, "platform_angle_deg": angle, "condition": cond,
                         "model_dir": str(model_dir), "model_sha256": model_identity(model_dir),
@@ -271,7 +274,7 @@ def main(argv=None) -> int:
                                                      int(np.argmin(abs(azimuths - start[0])))]),
                         **landscape_summary(p_true, correct, azimuths, elevations, start),
                         "p_true": p_true.tolist(), "correct": correct.tolist(),
-                        "f_g": np.round(f_g, 4).tolist()}
+                        "f_g": np.round(f_g, 4).tolist(), "num_features": n_feat.tolist()}
                 with log.open("a") as f:
                     f.write(json.dumps(case) + "\n")
                 cases.append(case)
