@@ -263,8 +263,8 @@ def main(argv=None) -> int:
                 key = case_key(obj, angle, cond)
                 if key in done:
                     continue
-                p_true, correct, f_g, n_feat = render_case(model, object_set, obj, angle, cond, azimuths, elevations, radius,
-                                                   args.exposure, args.auto_exposure)
+                p_true, correct, f_g, n_feat = render_case(model, object_set, obj, angle, cond, azimuths, elevations,
+                                                           radius, args.exposure, args.auto_exposure)
                 case = {"case": key, "object": obj, "platform_angle_deg": angle, "condition": cond,
                         "model_dir": str(model_dir), "model_sha256": model_identity(model_dir),
                         "exposure": args.exposure, **({"auto_exposure": True} if args.auto_exposure else {}),
