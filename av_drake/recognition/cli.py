@@ -16,7 +16,7 @@ from av_drake.experiment_common import (
 from av_drake.recognition.loop import FG_CLASSES, OPTIMIZERS
 from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import (
-    CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
+    BUDGET_SEC, CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
     recognition_params, run_protocol, write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition, training_mismatch
@@ -41,7 +41,7 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--optimizer", default="nn_esc", help=f"one of {', '.join(OPTIMIZERS)}")
     parser.add_argument("--seed", type=int, default=None,
                         help="seeds the initial velocity direction (default: the scenario's, else 0)")
-    parser.add_argument("--duration", type=float, default=30.0, help="time budget (simulated s)")
+    parser.add_argument("--duration", type=float, default=BUDGET_SEC, help="time budget (simulated s)")
     parser.add_argument("--out", type=folder_path, default=Path("runs/recognition"), help="run folder")
     add_recognizer_arguments(parser)
     add_option_arguments(parser)
@@ -277,7 +277,7 @@ def add_protocol_arguments(parser) -> None:
                         help="platform angles (deg)")
     parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS), metavar="CONDITION",
                         help="subset of " + " ".join(c.replace(" ", "-") for c in CONDITIONS) + " (default all)")
-    parser.add_argument("--duration", type=float, default=30.0, help="time budget per run (simulated s)")
+    parser.add_argument("--duration", type=float, default=BUDGET_SEC, help="time budget per run (simulated s)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
     add_recognizer_arguments(parser)
     add_option_arguments(parser)

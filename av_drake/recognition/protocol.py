@@ -34,8 +34,11 @@ CONDITION_KEYS = ("object", "platform_angle_deg", "occlusion", "lighting")
 #: The pairing of methods in the table's tests: the condition, its seed and the time budget
 #: (batches of several ``--seed`` or ``--duration`` pooled in one results file pair run for run).
 PAIR_KEYS = (*CONDITION_KEYS, "seed", "duration_sec")
-#: The time budget of a results line without a ``duration_sec`` key (lines older than the key).
+#: The time budget of a results line without a ``duration_sec`` key (lines older than the key):
+#: a fact about those lines, so a literal, not the current default below.
 DEFAULT_DURATION_SEC = 30.0
+#: A run's time budget unless one is given (the paper's 30 s, ``RecognitionParams``'s default).
+BUDGET_SEC = RecognitionParams.duration_sec
 TABLE_TITLE = "# Active recognition protocol\n\n"
 #: The table's conditions: Table I's two, and the same grid without occlusion under dim and side light.
 CONDITIONS = ("no occlusion", "occlusion", "dim light", "side light")
@@ -116,7 +119,7 @@ NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "n
 JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin", "restart_mode": "initial", "occlusion_edge_m": 0.0}
 
 
-def recognition_params(optimizer, recognizer="bof", duration_sec=30.0, run_options=None) -> RecognitionParams:
+def recognition_params(optimizer, recognizer="bof", duration_sec=BUDGET_SEC, run_options=None) -> RecognitionParams:
     """The RecognitionParams of a run with the ``RUN_OPTIONS`` given (ValueError if unknown)."""
     options = {**RUN_OPTIONS, **(run_options or {})}
     unknown = sorted(set(options) - set(RUN_OPTIONS))
@@ -187,7 +190,7 @@ def check_lighting_methods(methods, conditions) -> str:
 
 
 def protocol_jobs(object_set, model_dir, *, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
-                  lighting_methods=LIGHTING_METHODS, base_seed=0, duration_sec=30.0,
+                  lighting_methods=LIGHTING_METHODS, base_seed=0, duration_sec=BUDGET_SEC,
                   recognizer="bof", run_options=None, training=None, conditions=CONDITIONS, scene=None) -> list:
     """The run grid: Table I (occlusion x angle x object) per method, plus a lighting table.
 
@@ -382,7 +385,7 @@ def latest_finished(lines) -> list:
 
 
 def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
-                 duration_sec=30.0, base_seed=0, size: TrainingSize = TrainingSize(), progress=True,
+                 duration_sec=BUDGET_SEC, base_seed=0, size: TrainingSize = TrainingSize(), progress=True,
                  recognizer="bof", model_dir=None, run_options=None,
                  training: TrainingOptions = TrainingOptions(), conditions=CONDITIONS, scene=None, **batch) -> list:
     """Run (or resume) the whole protocol into ``out_dir``; write results.jsonl and table.md.
