@@ -246,6 +246,8 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["recognize", "--optimizer", "viewpoint_sweep", "--noise-multiple", "6"], "--noise-multiple"),
         (["recognize", "--fg-class", "worst"], "--fg-class"),
         (["recognize", "--optimizer", "random_walk", "--fg-class", "max"], "--fg-class"),
+        (["recognize", "--stall-sec", "-1"], "nn_esc_stall_sec"),
+        (["recognize", "--optimizer", "viewpoint_sweep", "--stall-sec", "5"], "--stall-sec"),
         (["recognize", "--recognizer", "gabor", "--model", "x", "--occlusion-edge-m", "0.03"],
          "--occlusion-edge-m applies to the bof recognizer only"),
         (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
@@ -475,6 +477,23 @@ def test_top_score_is_the_largest_class_distance_and_feeds_the_nn_esc_only(objec
         rec.RecognitionParams(nn_esc_fg_class="worst")
     from av_drake.recognition.protocol import recognition_params
     assert recognition_params("nn_esc", run_options={"nn_esc_fg_class": "max"}).nn_esc_fg_class == "max"
+
+
+def test_the_escape_leg_sits_between_the_nn_esc_and_the_viewsphere_only_when_asked(object_set, model):
+    for optimizer, stall, wired in (("nn_esc", 0.0, False), ("nn_esc", 5.0, True), ("random_walk", 5.0, False)):
+        params = rec.RecognitionParams(optimizer=optimizer, nn_esc_stall_sec=stall)
+        loop = rec.build_recognition_loop(_scenario(object_set, object="tea_box"), params, model)
+        assert loop.diagram.HasSubsystemNamed("stall_escape") == wired, (optimizer, stall)
+        if wired:  # the leg's threshold is the NN-ESC's delta_1 and its speed the NN-ESC's U
+            escape = loop.diagram.GetSubsystemByName("stall_escape")
+            assert escape._params.threshold == params.nn_esc.delta1 and escape._params.speed == params.nn_esc.U
+            viewsphere = loop.viewsphere.GetInputPort("velocity")
+            assert loop.diagram.connection_map()[(loop.viewsphere, viewsphere.get_index())] == \
+                (escape, escape.GetOutputPort("velocity").get_index())
+    with pytest.raises(ValueError, match="nn_esc_leg_sec"):
+        rec.RecognitionParams(nn_esc_leg_sec=float("inf"))
+    from av_drake.recognition.protocol import recognition_params
+    assert recognition_params("nn_esc", run_options={"nn_esc_stall_sec": 4.0}).nn_esc_stall_sec == 4.0
 
 
 def test_no_class_restart_disconnects_the_nn_esc_restart_only(object_set, model):

@@ -81,6 +81,7 @@ def add_esc_search(
     diff_ik_params: Optional[CameraDiffIKParams] = None,
     q_guess=None,
     between: Optional[Callable[[OutputPort, OutputPort], tuple]] = None,
+    velocity_stage: Optional[Callable[[DiagramBuilder, OutputPort, OutputPort, Optional[System]], OutputPort]] = None,
     use_feedforward: bool = True,
     clamp_inset: float = 0.0,
     name_prefix: str = "",
@@ -117,6 +118,11 @@ def add_esc_search(
     between : callable, optional
         ``between(X_WC_desired, V_WC_desired) -> (X_port, V_port)``: a stage between the
         viewsphere and the diff IK (the grasp executor); it adds its own systems.
+    velocity_stage : callable, optional
+        ``velocity_stage(builder, velocity, viewsphere_coordinates, objective) -> velocity``: a stage
+        between the (rotated) optimizer velocity and the viewsphere (e.g. a
+        :class:`~av_drake.control.escape.StallEscape`); ``objective`` is the objective system
+        or None; it adds its own systems. Its output is the returned ``velocity``.
     clamp_inset : float
         The viewsphere integrator clamps this far (m along the sphere) inside the workspace
         bounds, so that the arm's tracking error cannot carry the measured camera past them
@@ -175,6 +181,8 @@ def add_esc_search(
         rotate = builder.AddNamedSystem(f"{name_prefix}initial_direction", MatrixGain(rotation_2d(heading)))
         builder.Connect(velocity_out, rotate.get_input_port())
         velocity = rotate.get_output_port()
+    if velocity_stage is not None:
+        velocity = velocity_stage(builder, velocity, coordinates, objective)
     builder.Connect(velocity, viewsphere.GetInputPort("velocity"))
 
     q0 = None

@@ -102,6 +102,12 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--evidence", type=float, default=RUN_OPTIONS["nn_esc_evidence"], metavar="K",
                         help="NN-ESC only: add K delta_1 per doubling of the image's local features to f_g "
                              "(the evidence f_g rests on; default 0: off, eq. 14)")
+    parser.add_argument("--stall-sec", type=float, default=RUN_OPTIONS["nn_esc_stall_sec"], metavar="S",
+                        help="NN-ESC only: after S s without the objective rising by delta_1, an escape leg "
+                             "towards the least visited part of the workspace (not in the paper; default 0: off)")
+    parser.add_argument("--leg-sec", type=float, default=RUN_OPTIONS["nn_esc_leg_sec"], metavar="S",
+                        help="NN-ESC only: the escape leg's duration at the NN-ESC's speed "
+                             f"(default {RUN_OPTIONS['nn_esc_leg_sec']:g}; with --stall-sec)")
     parser.add_argument("--class-margin", type=float, default=RUN_OPTIONS["class_margin"], metavar="P",
                         help="hysteresis of the most probable class: it changes only when a rival's filtered "
                              "probability leads by more than P (default 0: the arg-max)")
@@ -162,7 +168,8 @@ def run_options_of(args) -> dict:
                 restart_mode=args.restart_mode, nn_esc_time_arc_deg=args.time_arc,
                 nn_esc_class_restart=not args.no_class_restart, class_margin=args.class_margin,
                 nn_esc_evidence=args.evidence, occlusion_edge_m=args.occlusion_edge_m,
-                nn_esc_noise_multiple=args.noise_multiple, nn_esc_fg_class=args.fg_class)
+                nn_esc_noise_multiple=args.noise_multiple, nn_esc_fg_class=args.fg_class,
+                nn_esc_stall_sec=args.stall_sec, nn_esc_leg_sec=args.leg_sec)
 
 
 def training_options(args):
@@ -230,7 +237,8 @@ def run_from_args(args) -> dict:
 NN_ESC_ONLY_FLAGS = {"output_form": "--eq8", "nn_esc_fg_filter_sec": "--fg-filter", "restart_mode": "--restart-mode",
                      "nn_esc_time_arc_deg": "--time-arc", "nn_esc_class_restart": "--no-class-restart",
                      "nn_esc_evidence": "--evidence", "nn_esc_noise_multiple": "--noise-multiple",
-                     "nn_esc_fg_class": "--fg-class"}
+                     "nn_esc_fg_class": "--fg-class", "nn_esc_stall_sec": "--stall-sec",
+                     "nn_esc_leg_sec": "--leg-sec"}
 
 
 def check_nn_esc_only_options(args) -> None:

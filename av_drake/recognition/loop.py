@@ -27,12 +27,14 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Gain
 
 from av_drake.control.baselines import Passive, RandomWalk, ViewpointSweep, sweep_viewpoints
+from av_drake.control.escape import EscapeParams, StallEscape
 from av_drake.control.nn_esc import NnEsc, NnEscParams
 from av_drake.control.objective import (
     ObjectiveParams, barrier_for_nn_esc, fg_filter_gain, filtered_noise_ratio, time_barrier_for_arc)
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
 from av_drake.experiment_common import add_trajectory_log, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
+from av_drake.recognition.fg_terms import EvidenceTerm, TopScore  # noqa: F401 (re-exported)
 from av_drake.recognition.fg_noise import FG_SCALES, NOISE_MULTIPLE, fg_scale, model_noise_std, resolve_fg_scale
 from av_drake.perception.recognizer import check_class_margin, check_occlusion_edge_m
 from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
@@ -95,6 +97,10 @@ class RecognitionParams:
     classes in the current image (:class:`TopScore`), whichever class it belongs to. The noise
     scale is still the model's estimate for the best class's distance; the largest of K noisy
     distances has a somewhat different (upward-biased) noise.
+    ``nn_esc_stall_sec`` (NN-ESC only; 0, the default: off): a coverage escape leg
+    (:class:`~av_drake.control.escape.StallEscape`, not in the paper): after this long without
+    the objective rising by delta_1, ``nn_esc_leg_sec`` straight towards the least visited part
+    of the workspace, at the NN-ESC's speed.
     ``nn_esc``: the paper's recognition parameters with ``restart_mode="keep"``
     (:data:`RECOGNITION_NN_ESC`): a best-class restart restarts the reference and keeps the
     search direction (docs/recognition_studies.md, "The class restart keeps the direction").
@@ -124,6 +130,8 @@ class RecognitionParams:
     occlusion_edge_m: float = 0.0
     nn_esc_noise_multiple: float = NOISE_MULTIPLE
     nn_esc_fg_class: str = "best"
+    nn_esc_stall_sec: float = 0.0
+    nn_esc_leg_sec: float = 8.0
 
     def __post_init__(self):
         check_class_margin(self.class_margin, "RecognitionParams.class_margin")
@@ -147,6 +155,10 @@ class RecognitionParams:
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
         check_recognizer(self.recognizer)
+        for name in ("nn_esc_stall_sec", "nn_esc_leg_sec"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"RecognitionParams.{name} must be finite and >= 0, got {v!r}")
         t = self.nn_esc_fg_filter_sec
         if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
             raise ValueError(f"RecognitionParams.nn_esc_fg_filter_sec must be finite and >= 0, got {t!r}")
@@ -359,7 +371,8 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         heading=None if params.optimizer == "viewpoint_sweep" else initial_heading(scenario.seed),
         period_sec=1.0 / params.motion_hz, q_guess=station.home_q,
         # The clamp (last line of defence) one motion step inside the bounds: the arm's lag.
-        clamp_inset=params.speed / params.motion_hz)
+        clamp_inset=params.speed / params.motion_hz,
+        velocity_stage=escape_stage(params, period, az0, el_limits, az_half))
     objective = search.objective
     f_g = recognizer.GetOutputPort("f_g")
     if params.optimizer == "nn_esc" and params.nn_esc_fg_class == "max":
@@ -398,40 +411,6 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     return RecognitionLoop(diagram=diagram, station=station, recognizer=recognizer, supervisor=supervisor,
                            viewsphere=search.viewsphere, log=log, q0=search.q0, true_class=true_class,
                            class_names=names, center=np.asarray(station.object_center))
-
-
-class EvidenceTerm(LeafSystem):
-    """f_g + weight * log2(max(n, 1)), n the recognizer's local features in the image: the
-    success value with the amount of evidence it rests on (``nn_esc_evidence``, not in the
-    paper). A view that shows more of the object (less occluded, larger, better lit) scores
-    higher even where f_g alone is flat; each doubling of n counts as ``weight``."""
-
-    def __init__(self, weight: float):
-        super().__init__()
-        self._weight = float(weight)
-        self._fg = self.DeclareVectorInputPort("f_g", 1)
-        self._n = self.DeclareVectorInputPort("num_features", 1)
-        self.DeclareVectorOutputPort("f", 1, self._calc)
-
-    def _calc(self, context, output):
-        n = float(self._n.Eval(context)[0])
-        output.SetAtIndex(0, float(self._fg.Eval(context)[0]) + self._weight * math.log2(max(n, 1.0)))
-
-
-class TopScore(LeafSystem):
-    """The largest of the latest image's K hyperplane distances (``nn_esc_fg_class="max"``, not
-    in the paper): f_g of whichever class the image supports most, so a view that reveals another
-    class than the most probable one scores higher before that class becomes the most probable."""
-
-    def __init__(self, num_classes: int):
-        super().__init__()
-        if isinstance(num_classes, bool) or not isinstance(num_classes, (int, np.integer)) or num_classes < 1:
-            raise ValueError(f"num_classes must be an integer >= 1, got {num_classes!r}")
-        self.DeclareVectorInputPort("scores", int(num_classes))
-        self.DeclareVectorOutputPort("f_g", 1, self._calc)
-
-    def _calc(self, context, output):
-        output.SetAtIndex(0, float(np.max(self.get_input_port().Eval(context))))
 
 
 def loop_fg_kind(params: RecognitionParams, model) -> str:
@@ -491,6 +470,23 @@ def loop_objective_params(params: RecognitionParams, model=None) -> ObjectivePar
     if objective.barrier is not None:
         return objective
     return dc.replace(objective, barrier=barrier_for_nn_esc(params.nn_esc, period, params.speed))
+
+
+def escape_stage(params: RecognitionParams, period, az0, el_limits, az_half):
+    """The ``velocity_stage`` of the NN-ESC's escape leg (``nn_esc_stall_sec`` > 0), else None."""
+    if params.optimizer != "nn_esc" or params.nn_esc_stall_sec <= 0:
+        return None
+    escape_params = EscapeParams(stall_sec=params.nn_esc_stall_sec, leg_sec=params.nn_esc_leg_sec,
+                                 threshold=params.nn_esc.delta1, speed=params.speed, radius=params.radius,
+                                 elevation_limits=el_limits, azimuth_limits=(az0 - az_half, az0 + az_half))
+
+    def stage(builder, velocity, coordinates, objective):
+        escape = builder.AddNamedSystem("stall_escape", StallEscape(escape_params, period_sec=period))
+        builder.Connect(velocity, escape.GetInputPort("velocity_in"))
+        builder.Connect(coordinates, escape.GetInputPort("viewsphere_coordinates"))
+        builder.Connect(objective.GetOutputPort("objective"), escape.GetInputPort("objective"))
+        return escape.GetOutputPort("velocity")
+    return stage
 
 
 def make_optimizer(params: RecognitionParams, period, seed, az0, el0, el_limits, az_half):

@@ -106,11 +106,13 @@ RELOCATABLE_KEYS = ("object_set", "model_dir")
 RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_sec": 0.0,
                "restart_mode": "keep", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
                "class_margin": 0.0, "nn_esc_evidence": 0.0, "occlusion_edge_m": 0.0,
-               "nn_esc_noise_multiple": NOISE_MULTIPLE, "nn_esc_fg_class": "best"}
+               "nn_esc_noise_multiple": NOISE_MULTIPLE, "nn_esc_fg_class": "best",
+               "nn_esc_stall_sec": 0.0, "nn_esc_leg_sec": 8.0}
 #: The run options that change only the NN-ESC: a job of another optimizer never carries them
 #: (its runs, and so its run ids, are the same whatever they are).
 NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "nn_esc_time_arc_deg",
-                       "nn_esc_class_restart", "nn_esc_evidence", "nn_esc_noise_multiple", "nn_esc_fg_class")
+                       "nn_esc_class_restart", "nn_esc_evidence", "nn_esc_noise_multiple", "nn_esc_fg_class",
+                       "nn_esc_stall_sec", "nn_esc_leg_sec")
 #: The options a job's dict is relative to: a job carries an option only when it differs from
 #: these, and a job or results line without an option's key was made with this value. They are
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
@@ -136,7 +138,9 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=BUDGET_SEC, run
                              nn_esc_evidence=float(options["nn_esc_evidence"]),
                              occlusion_edge_m=float(options["occlusion_edge_m"]),
                              nn_esc_noise_multiple=float(options["nn_esc_noise_multiple"]),
-                             nn_esc_fg_class=str(options["nn_esc_fg_class"]))
+                             nn_esc_fg_class=str(options["nn_esc_fg_class"]),
+                             nn_esc_stall_sec=float(options["nn_esc_stall_sec"]),
+                             nn_esc_leg_sec=float(options["nn_esc_leg_sec"]))
 
 
 def job_option_keys(optimizer) -> list:
