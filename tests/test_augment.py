@@ -131,3 +131,38 @@ def test_random_erase_colour_gives_a_single_channel_image_a_grey():
     out = random_erase_colour(img, np.random.default_rng(2))
     assert out.shape == img.shape and (out != img).any()
     np.testing.assert_array_equal(out, random_erase(img, np.random.default_rng(2)))  # the same grey draw
+
+
+def test_occlude_most_covers_the_middle_with_one_colour_and_its_copies_are_negatives(tmp_path, monkeypatch):
+    from av_drake.perception.augment import NEGATIVE_AUGMENTATIONS, OCCLUDE_SIDE, occlude_most
+    img = np.dstack([_image(shape=(120, 160))] * 3)
+    for seed in range(20):
+        out = occlude_most(img, np.random.default_rng(seed))
+        changed = (out != img).any(axis=2)
+        ys, xs = np.nonzero(changed)
+        box = out[ys.min():ys.max() + 1, xs.min():xs.max() + 1].reshape(-1, 3)
+        assert len(np.unique(box, axis=0)) == 1  # one rectangle of one colour
+        h, w = ys.max() - ys.min() + 1, xs.max() - xs.min() + 1
+        assert OCCLUDE_SIDE[0] * 120 - 2 <= h <= OCCLUDE_SIDE[1] * 120 + 2
+        assert OCCLUDE_SIDE[0] * 160 - 2 <= w <= OCCLUDE_SIDE[1] * 160 + 2
+        assert changed[60, 80]  # the middle, where the viewsphere's object sits, is covered
+    assert "occlude_most" in NEGATIVE_AUGMENTATIONS
+    # In training its copies are NO_CLASS, one per training and calibration view; the classes stay.
+    from av_drake.perception.bof_training import NO_CLASS
+    from av_drake.station.objects import load_object_set
+    names = list(load_object_set(builtin_object_set()).names)[:2]
+    seen = {}
+    fit = BagOfFeatures.fit_descriptors.__func__
+
+    def spy(cls, train_d, train_labels, calib_d, calib_labels, *args, **kwargs):
+        seen["train"], seen["calib"] = list(train_labels), list(calib_labels)
+        return fit(cls, train_d, train_labels, calib_d, calib_labels, *args, **kwargs)
+    monkeypatch.setattr(BagOfFeatures, "fit_descriptors", classmethod(spy))
+    kw = dict(n_train=6, n_calib=4, n_test=4, seed=1, objects=names, plot_azimuths=0, plot_elevations=0,
+              progress=False, params=BagOfFeaturesParams(vocabulary_size=30),
+              sampling=ViewSampling(width=120, height=90, n_platform_angles=1))
+    train_recognizer(builtin_object_set(), tmp_path / "neg", augment=("occlude_most",), **kw)
+    model = BagOfFeatures.load(tmp_path / "neg")
+    assert model.class_names == names and model.metadata["training"]["augment"] == ["occlude_most"]
+    assert seen["train"].count(NO_CLASS) == 6 * 2 and seen["calib"].count(NO_CLASS) == 4 * 2
+    assert sorted(set(seen["train"])) == [NO_CLASS, 0, 1]

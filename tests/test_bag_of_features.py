@@ -311,3 +311,27 @@ def test_bad_params_raise_value_error(field, value):
 def test_probabilities_reject_wrong_number_of_scores(model):
     with pytest.raises(ValueError, match="scores must be"):
         model.probabilities(np.zeros(4))
+
+
+def test_views_of_no_class_are_negatives_for_every_class():
+    """NO_CLASS views (e.g. the ``occlude_most`` augmentation's copies) enter every class's
+    SVM and sigmoid as negatives: a view like them then scores lower for every class, while
+    the classes' own views are still recognised."""
+    from av_drake.perception.bof_training import NO_CLASS
+
+    train, calib, held = make_views(12, seed=1), make_views(8, seed=2), make_views(6, seed=3)
+    rng = np.random.default_rng(9)
+    other = make_texture(15)  # a texture of none of the classes
+    none_train = [make_view(other, rng) for _ in range(12)]
+    none_calib = [make_view(other, rng) for _ in range(8)]
+    plain = BagOfFeatures.fit(train[0], train[1], calib[0], calib[1], CLASS_NAMES, SMALL_PARAMS)
+    negatives = BagOfFeatures.fit(train[0] + none_train, train[1] + [NO_CLASS] * 12,
+                                  calib[0] + none_calib, calib[1] + [NO_CLASS] * 8, CLASS_NAMES, SMALL_PARAMS)
+    probe = [make_view(other, rng) for _ in range(6)]
+    top_plain = np.mean([plain.decision(im).max() for im in probe])
+    top_neg = np.mean([negatives.decision(im).max() for im in probe])
+    assert top_neg < top_plain - 0.2  # every class's hyperplane now has this texture outside
+    accuracy = np.mean([negatives.predict(im).best_class == y for im, y in zip(held[0], held[1])])
+    assert accuracy >= 0.8
+    with pytest.raises(ValueError, match=r"or -1 \(no class\)"):
+        BagOfFeatures.fit(train[0], [-2] + train[1][1:], calib[0], calib[1], CLASS_NAMES, SMALL_PARAMS)

@@ -17,6 +17,12 @@ image of the same shape; the same generator state gives the same image.
   occluder's colour is evidence for whichever class shares it (a green panel reads as the
   green can); copies of every class behind patches of every colour make it evidence for none.
 
+* :func:`occlude_most`: a rectangle of a random colour over most of the view's middle (each
+  side 50-90% of the image's, its centre within 10% of the image's), where the viewsphere's
+  object sits: a view in which an unknown occluder hides most of the object. Its copies are
+  *negatives* (:data:`NEGATIVE_AUGMENTATIONS`): a view of none of the classes, so an occluder's
+  colour and rim become evidence against every class rather than for the one sharing the colour.
+
 ``AUGMENTATIONS`` maps the names ``TrainingOptions.augment`` takes to the functions.
 """
 
@@ -87,7 +93,30 @@ def random_erase_colour(image, rng: np.random.Generator) -> np.ndarray:
     return _erase(image, rng, colour=True)
 
 
-AUGMENTATIONS = {"photometric": photometric, "erase": random_erase, "erase_colour": random_erase_colour}
+OCCLUDE_SIDE = (0.5, 0.9)
+OCCLUDE_OFFSET = 0.1
+
+
+def occlude_most(image, rng: np.random.Generator) -> np.ndarray:
+    """The image with most of its middle under one rectangle of a random colour (module
+    notes); an alpha channel is kept, a grey image gets a random grey."""
+    image = _check(image)
+    h, w = image.shape[:2]
+    eh, ew = (max(1, int(round(rng.uniform(*OCCLUDE_SIDE) * n))) for n in (h, w))
+    cy, cx = ((0.5 + rng.uniform(-OCCLUDE_OFFSET, OCCLUDE_OFFSET)) * n for n in (h, w))
+    y, x = int(np.clip(round(cy - eh / 2), 0, h - eh)), int(np.clip(round(cx - ew / 2), 0, w - ew))
+    out = image.copy()
+    if out.ndim == 3 and out.shape[2] in (3, 4):
+        out[y:y + eh, x:x + ew, :3] = rng.integers(0, 256, size=3)
+    else:
+        out[y:y + eh, x:x + ew] = int(rng.integers(0, 256))
+    return out
+
+
+AUGMENTATIONS = {"photometric": photometric, "erase": random_erase, "erase_colour": random_erase_colour,
+                 "occlude_most": occlude_most}
+#: Augmentations whose copies show none of the classes: negatives for every class's SVM and sigmoid.
+NEGATIVE_AUGMENTATIONS = ("occlude_most",)
 
 
 def augmentation_rng(seed, label, split_index, index, k) -> np.random.Generator:

@@ -14,6 +14,11 @@ from av_drake.perception.bag_of_features import BagOfFeaturesParams, _check_desc
 from av_drake.perception.sift import descriptor_size
 
 
+#: The label of a training or calibration view of none of the classes: a negative for every
+#: class's one-vs-all SVM and Platt sigmoid.
+NO_CLASS = -1
+
+
 def fit_descriptors(cls, train_descriptors: Sequence[np.ndarray], train_labels: Sequence[int],
                     calib_descriptors: Sequence[np.ndarray], calib_labels: Sequence[int],
                     class_names: Sequence[str], params: BagOfFeaturesParams | None = None, *,
@@ -172,8 +177,9 @@ def _check_labels(which: str, images, labels, k: int) -> np.ndarray:
         raise ValueError(f"{which}: {len(images)} images but labels of shape {y.shape}")
     if y.size == 0 or not np.issubdtype(y.dtype, np.integer):
         raise ValueError(f"{which}_labels must be a non-empty int sequence, got dtype={y.dtype}")
-    if y.min() < 0 or y.max() >= k:
-        raise ValueError(f"{which}_labels must be in [0, {k}), got range [{y.min()}, {y.max()}]")
+    if y.min() < NO_CLASS or y.max() >= k:
+        raise ValueError(f"{which}_labels must be in [0, {k}) or {NO_CLASS} (no class), got range "
+                         f"[{y.min()}, {y.max()}]")
     missing = sorted(set(range(k)) - set(y.tolist()))
     if missing:
         raise ValueError(f"{which} set has no images of classes {missing}")

@@ -26,8 +26,9 @@ from typing import Sequence
 
 import numpy as np
 
-from av_drake.perception.augment import AUGMENTATIONS, augmentation_rng, check_augment
+from av_drake.perception.augment import AUGMENTATIONS, NEGATIVE_AUGMENTATIONS, augmentation_rng, check_augment
 from av_drake.perception.bag_of_features import BagOfFeatures, BagOfFeaturesParams, SiftDescriber
+from av_drake.perception.bof_training import NO_CLASS
 from av_drake.perception.sift import descriptor_dtype
 from av_drake.recognition.plots import plot_recognizability
 from av_drake.station.objects import load_object_set, object_set_digest  # noqa: F401  (re-exported)
@@ -344,7 +345,9 @@ def train_recognizer(
     augment : sequence of str
         Names of :data:`~av_drake.perception.augment.AUGMENTATIONS`: each adds one augmented
         copy of every training and calibration view (seeded by ``seed``, the object's label,
-        the split and the view's index); default none.
+        the split and the view's index); default none. The copies of a
+        :data:`~av_drake.perception.augment.NEGATIVE_AUGMENTATIONS` one are labelled
+        ``NO_CLASS``: negatives for every class.
 
     Returns
     -------
@@ -391,7 +394,8 @@ def train_recognizer(
             index = augmented[split, label] = augmented.get((split, label), -1) + 1
             for k, name in enumerate(augment):
                 rng = augmentation_rng(seed, label, _SPLITS.index(split), index, k)
-                views[split].append(_View(label, describe(AUGMENTATIONS[name](image, rng), depth=depth).astype(dtype),
+                views[split].append(_View(NO_CLASS if name in NEGATIVE_AUGMENTATIONS else label,
+                                          describe(AUGMENTATIONS[name](image, rng), depth=depth).astype(dtype),
                                           renderer.scenario.lighting))
         if noise_frames and split == "test" and renderer.scenario.lighting == "nominal":
             index = sum(1 for key in noise_frames_desc if key[0] == label)
