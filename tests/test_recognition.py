@@ -486,7 +486,7 @@ def test_the_escape_leg_sits_between_the_nn_esc_and_the_viewsphere_only_when_ask
         assert loop.diagram.HasSubsystemNamed("stall_escape") == wired, (optimizer, stall)
         if wired:  # the leg's threshold is the NN-ESC's delta_1 and its speed the NN-ESC's U
             escape = loop.diagram.GetSubsystemByName("stall_escape")
-            assert escape._params.threshold == params.nn_esc.delta1 and escape._params.speed == params.nn_esc.U
+            assert escape.params.threshold == params.nn_esc.delta1 and escape.params.speed == params.nn_esc.U
             viewsphere = loop.viewsphere.GetInputPort("velocity")
             assert loop.diagram.connection_map()[(loop.viewsphere, viewsphere.get_index())] == \
                 (escape, escape.GetOutputPort("velocity").get_index())

@@ -195,6 +195,10 @@ class StallEscape(LeafSystem):
         self.DeclareVectorOutputPort(name="escapes", size=1, calc=self._calc_escapes,
                                      prerequisites_of_calc={self.xd_ticket()})
 
+    @property
+    def params(self) -> EscapeParams:
+        return self._params
+
     def _update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value()
         azimuth, elevation = self._coordinates.Eval(context)

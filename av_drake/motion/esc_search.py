@@ -3,7 +3,7 @@
 ::
 
     (objective, optional) --objective--> optimizer --velocity--> R(initial heading)
-        --velocity--> ViewsphereIntegrator --X_WC_desired, V_WC_desired--> [between]
+        [--> velocity_stage, optional] --velocity--> ViewsphereIntegrator --X_WC_desired, V_WC_desired--> [between]
         --> CameraDiffIK --joint_velocities--> the arm's joint-velocity command
     ViewsphereIntegrator --viewsphere_coordinates--> ViewsphereMargins --margins--> objective.workspace
     the arm's joint positions --robot_position--> CameraDiffIK

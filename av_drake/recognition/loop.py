@@ -7,7 +7,8 @@ All Drake systems, wired in one DiagramBuilder::
          -> DepthObjectRegion -> object_mask -> GaborJetRecognizer: the same outputs)
     ObjectiveValue(f_g, workspace = viewsphere coordinates) -> objective      (eqs. 14-16)
     optimizer(objective, restart) -> velocity         (NN-ESC, eqs. 1-13, or a baseline)
-    MatrixGain R(theta) (seeded random initial direction) -> ViewsphereIntegrator
+    MatrixGain R(theta) (seeded random initial direction) [-> StallEscape, nn_esc_stall_sec > 0]
+    -> ViewsphereIntegrator
     -> X_WC_desired -> CameraDiffIK(<robot>.position) -> <robot>.velocity_command
 
 The search chain (objective to diff IK) is :func:`av_drake.motion.esc_search.add_esc_search`.
