@@ -247,6 +247,8 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["recognize", "--fg-class", "worst"], "--fg-class"),
         (["recognize", "--optimizer", "random_walk", "--fg-class", "max"], "--fg-class"),
         (["recognize", "--stall-sec", "-1"], "nn_esc_stall_sec"),
+        (["recognize", "--leg-sec", "5"], "needs nn_esc_stall_sec > 0"),
+        (["recognize", "--stall-sec", "5", "--leg-sec", "0"], "nn_esc_leg_sec"),
         (["recognize", "--optimizer", "viewpoint_sweep", "--stall-sec", "5"], "--stall-sec"),
         (["recognize", "--recognizer", "gabor", "--model", "x", "--occlusion-edge-m", "0.03"],
          "--occlusion-edge-m applies to the bof recognizer only"),

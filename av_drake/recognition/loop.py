@@ -46,6 +46,8 @@ FG_CLASSES = ("best", "max")
 
 #: The optimizers of a run, the main method first; ``passive`` is the initial view only.
 OPTIMIZERS = ("nn_esc", "passive", "random_walk", "viewpoint_sweep", "perturbation_esc")
+#: The escape leg's default duration (s; ``RecognitionParams.nn_esc_leg_sec``): 26 deg of arc at 0.02 m/s, r 0.35 m.
+LEG_SEC = 8.0
 #: The recognition loop's NN-ESC: the paper's parameters; a class restart keeps the direction.
 RECOGNITION_NN_ESC = NnEscParams(restart_mode="keep")
 
@@ -132,7 +134,7 @@ class RecognitionParams:
     nn_esc_noise_multiple: float = NOISE_MULTIPLE
     nn_esc_fg_class: str = "best"
     nn_esc_stall_sec: float = 0.0
-    nn_esc_leg_sec: float = 8.0
+    nn_esc_leg_sec: float = LEG_SEC
 
     def __post_init__(self):
         check_class_margin(self.class_margin, "RecognitionParams.class_margin")
@@ -156,10 +158,12 @@ class RecognitionParams:
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
         check_recognizer(self.recognizer)
-        for name in ("nn_esc_stall_sec", "nn_esc_leg_sec"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"RecognitionParams.{name} must be finite and >= 0, got {v!r}")
+        for name, v, lo in (("nn_esc_stall_sec", self.nn_esc_stall_sec, 0), ("nn_esc_leg_sec", self.nn_esc_leg_sec, 1e-9)):
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= lo):
+                raise ValueError(f"RecognitionParams.{name} must be finite and {'>= 0' if lo == 0 else '> 0'}, got {v!r}")
+        if self.nn_esc_stall_sec == 0 and self.nn_esc_leg_sec != LEG_SEC:
+            raise ValueError(f"RecognitionParams.nn_esc_leg_sec={self.nn_esc_leg_sec!r} needs nn_esc_stall_sec > 0 "
+                             "(the escape leg is off)")
         t = self.nn_esc_fg_filter_sec
         if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
             raise ValueError(f"RecognitionParams.nn_esc_fg_filter_sec must be finite and >= 0, got {t!r}")

@@ -18,7 +18,7 @@ from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import check_folder_object_set, make_out_dir
 from av_drake.paths import builtin_object_set, display_path
 from av_drake.recognition.fg_noise import NOISE_MULTIPLE, model_noise_std
-from av_drake.recognition.loop import OPTIMIZERS, RecognitionParams
+from av_drake.recognition.loop import LEG_SEC, OPTIMIZERS, RecognitionParams
 from av_drake.control.nn_esc import NnEscParams
 from av_drake.recognition.model_cache import TrainingOptions, TrainingSize, ensure_recognizer
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
@@ -107,7 +107,7 @@ RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_se
                "restart_mode": "keep", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
                "class_margin": 0.0, "nn_esc_evidence": 0.0, "occlusion_edge_m": 0.0,
                "nn_esc_noise_multiple": NOISE_MULTIPLE, "nn_esc_fg_class": "best",
-               "nn_esc_stall_sec": 0.0, "nn_esc_leg_sec": 8.0}
+               "nn_esc_stall_sec": 0.0, "nn_esc_leg_sec": LEG_SEC}
 #: The run options that change only the NN-ESC: a job of another optimizer never carries them
 #: (its runs, and so its run ids, are the same whatever they are).
 NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "nn_esc_time_arc_deg",
