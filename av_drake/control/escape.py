@@ -12,8 +12,9 @@ one global element:
 * **escape leg**: then, for ``leg_sec`` at the optimizer's speed, the camera travels straight
   along the one of ``num_directions`` headings whose leg ends in the least visited place (the
   smallest density of the viewpoints visited so far, on the leg's length scale), among the
-  ends at least ``margin_rad`` inside the workspace bounds; the leg ends early when J rises above its best by more than
-  ``threshold`` (progress: the optimizer takes over there), and the stall clock restarts.
+  ends at least ``margin_rad`` inside the workspace bounds; the leg ends early when J rises
+  above its best by more than ``threshold`` (progress: the optimizer takes over there), and
+  the stall clock restarts.
 
 Everything it uses is the optimizer's own signal and the camera's own path: no model of
 the task or the scene. With ``stall_sec`` above the run's budget it never acts.

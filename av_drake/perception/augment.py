@@ -71,15 +71,19 @@ def _erase(image, rng: np.random.Generator, colour: bool) -> np.ndarray:
         eh, ew = int(round(np.sqrt(area * aspect))), int(round(np.sqrt(area / aspect)))
         if 0 < eh < h and 0 < ew < w:
             y, x = int(rng.integers(0, h - eh)), int(rng.integers(0, w - ew))
-            out = image.copy()
-            if out.ndim == 3 and colour and out.shape[2] in (3, 4):
-                out[y:y + eh, x:x + ew, :3] = rng.integers(0, 256, size=3)
-            elif out.ndim == 3 and out.shape[2] in (3, 4):
-                out[y:y + eh, x:x + ew, :3] = int(rng.integers(0, 256))
-            else:
-                out[y:y + eh, x:x + ew] = int(rng.integers(0, 256))
-            return out
+            return _filled(image, y, x, eh, ew, rng, colour)
     return image.copy()
+
+
+def _filled(image, y, x, eh, ew, rng: np.random.Generator, colour: bool) -> np.ndarray:
+    """A copy of ``image`` with the rectangle (y, x, eh, ew) filled with one random colour
+    (``colour`` and three or four channels; an alpha channel is kept) or else one grey."""
+    out = image.copy()
+    if out.ndim == 3 and out.shape[2] in (3, 4):
+        out[y:y + eh, x:x + ew, :3] = rng.integers(0, 256, size=3) if colour else int(rng.integers(0, 256))
+    else:
+        out[y:y + eh, x:x + ew] = int(rng.integers(0, 256))
+    return out
 
 
 def random_erase(image, rng: np.random.Generator) -> np.ndarray:
@@ -105,12 +109,7 @@ def occlude_most(image, rng: np.random.Generator) -> np.ndarray:
     eh, ew = (max(1, int(round(rng.uniform(*OCCLUDE_SIDE) * n))) for n in (h, w))
     cy, cx = ((0.5 + rng.uniform(-OCCLUDE_OFFSET, OCCLUDE_OFFSET)) * n for n in (h, w))
     y, x = int(np.clip(round(cy - eh / 2), 0, h - eh)), int(np.clip(round(cx - ew / 2), 0, w - ew))
-    out = image.copy()
-    if out.ndim == 3 and out.shape[2] in (3, 4):
-        out[y:y + eh, x:x + ew, :3] = rng.integers(0, 256, size=3)
-    else:
-        out[y:y + eh, x:x + ew] = int(rng.integers(0, 256))
-    return out
+    return _filled(image, y, x, eh, ew, rng, colour=True)
 
 
 AUGMENTATIONS = {"photometric": photometric, "erase": random_erase, "erase_colour": random_erase_colour,

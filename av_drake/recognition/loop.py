@@ -158,9 +158,11 @@ class RecognitionParams:
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
         check_recognizer(self.recognizer)
-        for name, v, lo in (("nn_esc_stall_sec", self.nn_esc_stall_sec, 0), ("nn_esc_leg_sec", self.nn_esc_leg_sec, 1e-9)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= lo):
-                raise ValueError(f"RecognitionParams.{name} must be finite and {'>= 0' if lo == 0 else '> 0'}, got {v!r}")
+        s, leg = self.nn_esc_stall_sec, self.nn_esc_leg_sec
+        if not (isinstance(s, (int, float)) and math.isfinite(s) and s >= 0):
+            raise ValueError(f"RecognitionParams.nn_esc_stall_sec must be finite and >= 0, got {s!r}")
+        if not (isinstance(leg, (int, float)) and math.isfinite(leg) and leg > 0):
+            raise ValueError(f"RecognitionParams.nn_esc_leg_sec must be finite and > 0, got {leg!r}")
         if self.nn_esc_stall_sec == 0 and self.nn_esc_leg_sec != LEG_SEC:
             raise ValueError(f"RecognitionParams.nn_esc_leg_sec={self.nn_esc_leg_sec!r} needs nn_esc_stall_sec > 0 "
                              "(the escape leg is off)")
