@@ -123,6 +123,7 @@ def main(argv=None) -> int:
     import shlex
 
     from av_drake.batch.runner import BatchInterrupted, interrupted_message
+    from av_drake.experiment_common import remove_empty_created_dirs
 
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = _build_parser()
@@ -130,6 +131,7 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except ValueError as e:
+        remove_empty_created_dirs()  # a refused command leaves no empty --out behind
         parser.exit(2, f"av-drake: error: {e}\n")
     except BatchInterrupted as e:
         # Every finished run is in the results file: say so and how to go on, no traceback.

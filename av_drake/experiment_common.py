@@ -119,6 +119,14 @@ def positive_float(text) -> float:
     return value
 
 
+def non_negative_float(text) -> float:
+    """argparse ``type=``: a finite number >= 0."""
+    value = float(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
 def folder_path(text: str) -> Path:
     """argparse ``type`` of a folder option: a Path, refusing an empty one (``Path("")`` is the
     working directory, where a run's files would land among the user's)."""
@@ -127,17 +135,35 @@ def folder_path(text: str) -> Path:
     return Path(text)
 
 
+#: The folders :func:`make_out_dir` created in this process, parents before children: a
+#: command refused after it made its ``--out`` removes those still empty
+#: (:func:`remove_empty_created_dirs`), so a bad option leaves no folder behind.
+_CREATED_DIRS: list = []
+
+
 def make_out_dir(path, flag: str = "--out") -> Path:
     """Create the folder ``path`` (and its parents); a ValueError naming it if that fails
     (an empty path too: the run's files would land in the working directory)."""
     if not str(path).strip():
         raise ValueError(f"{flag} must name a folder, got {str(path)!r}")
     out = Path(path)
+    missing = [p for p in (out, *out.parents) if not p.exists()]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ValueError(f"{flag} {out}: cannot create the folder ({e.strerror or e})") from None
+    _CREATED_DIRS.extend(reversed(missing))
     return out
+
+
+def remove_empty_created_dirs() -> None:
+    """Remove the folders :func:`make_out_dir` created in this process that are still empty
+    (deepest first; a folder with anything in it stays). For a command refused with an error."""
+    while _CREATED_DIRS:
+        try:
+            _CREATED_DIRS.pop().rmdir()
+        except OSError:
+            pass
 
 
 def objective_factory(objective_params, period_sec):

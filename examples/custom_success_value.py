@@ -34,7 +34,8 @@ from pydrake.systems.sensors import ImageRgba8U
 from av_drake.control.nn_esc import NnEsc, NnEscParams
 from av_drake.control.objective import ObjectiveParams, barrier_for_nn_esc
 from av_drake.diagram_io import write_graphviz
-from av_drake.experiment_common import make_out_dir, objective_factory, resolve_object_set
+from av_drake.experiment_common import (
+    make_out_dir, objective_factory, remove_empty_created_dirs, resolve_object_set)
 from av_drake.motion.esc_search import add_esc_search, initial_heading
 from av_drake.paths import builtin_object_set
 from av_drake.spatial import viewsphere_coordinates
@@ -152,6 +153,7 @@ def main(argv=None) -> int:
                             seed=args.seed)
         validate_scenario(scenario)
     except ValueError as err:
+        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
         parser.error(str(err))
     r = run(scenario, seed=args.seed, duration=args.duration, out=args.out)
     print(f"success value {r['start']:.3f} at the start view (azimuth {r['start_view_deg'][0]:.0f}, elevation "

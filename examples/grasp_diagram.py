@@ -17,6 +17,7 @@ on the depth image it was decided on) and diagram.dot into --out.
 import argparse
 import sys
 
+from av_drake.experiment_common import remove_empty_created_dirs
 from av_drake.grasping.cli import add_run_arguments, run_from_args
 
 
@@ -27,6 +28,7 @@ def main(argv=None) -> int:
     try:
         run_from_args(args)
     except ValueError as e:
+        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
         parser.error(str(e))
     return 0
 

@@ -50,7 +50,8 @@ from pathlib import Path
 import numpy as np
 
 from av_drake.experiment_common import (
-    check_object_names, make_out_dir, positive_float, positive_int, resolve_object_set)
+    check_object_names, make_out_dir, non_negative_int, positive_float, positive_int, remove_empty_created_dirs,
+    resolve_object_set)
 from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, run_learning_protocol
 from av_drake.paths import builtin_object_set, display_path
 from av_drake.recognition.protocol import recognition_params
@@ -73,7 +74,7 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--first", type=positive_int, default=3,
                         help="without --only: the set's first N objects (default 3; at least 2)")
     parser.add_argument("--out", type=Path, default=Path("runs/learn_then_recognize"), help="output folder")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="seeds the grasps, the platform angles and the initial search directions")
     parser.add_argument("--train-views", type=positive_int, default=24, help="training snapshots per object")
     parser.add_argument("--test-views", type=positive_int, default=24, help="held-out test snapshots per object")
@@ -313,6 +314,7 @@ def main(argv=None) -> int:
     try:
         run(args)
     except ValueError as e:
+        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
         parser.error(str(e))
     return 0
 

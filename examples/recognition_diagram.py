@@ -15,6 +15,7 @@ summary.json, trajectory.csv, plots, first/last images and diagram.dot into --ou
 import argparse
 import sys
 
+from av_drake.experiment_common import remove_empty_created_dirs
 from av_drake.recognition.cli import add_run_arguments, run_from_args
 
 
@@ -25,6 +26,7 @@ def main(argv=None) -> int:
     try:
         run_from_args(args)
     except ValueError as e:
+        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
         parser.error(str(e))
     return 0
 

@@ -20,7 +20,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from av_drake.diagram_io import MeshcatRecording, start_meshcat, write_graphviz
-from av_drake.experiment_common import add_objects_argument, positive_float, resolve_object_set
+from av_drake.experiment_common import (
+    add_objects_argument, positive_float, remove_empty_created_dirs, resolve_object_set)
 from av_drake.station import MakeStation, Scenario, load_scenario, validate_scenario
 from av_drake.station.sweep import JointSweep
 
@@ -92,6 +93,7 @@ def main(argv=None) -> int:
     try:
         scenario = demo_scenario(args)
     except ValueError as e:
+        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
         parser.error(str(e))
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     result = run(scenario=scenario, out=args.out, duration=args.duration, meshcat=meshcat, html=args.html)

@@ -361,6 +361,14 @@ def test_system_edge_cases_have_defined_outputs(mask, status):
     assert grasp.status == status
 
 
+def test_system_refuses_a_depth_image_of_another_size():
+    dut, context = make_dut()
+    dut.GetInputPort("depth_image").FixValue(context, ImageDepth32F(2 * W, 2 * H))
+    with pytest.raises(ValueError, match=f"depth_image is {2 * W} x {2 * H} px, but the scorer was built for a "
+                                         f"{W} x {H} camera"):
+        Simulator(dut, context).AdvanceTo(0.0)
+
+
 def test_system_with_no_depth_return_is_empty():
     dut, context = make_dut()
     img = ImageDepth32F(W, H)

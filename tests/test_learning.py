@@ -115,6 +115,31 @@ def test_a_moved_run_folder_resumes(protocol, tmp_path, monkeypatch):
     assert again["rows"] == results["rows"]
 
 
+def test_a_folder_resumes_on_the_same_set_elsewhere_and_refuses_an_edited_one(protocol, tmp_path, monkeypatch):
+    """Another clone (the same set at another path) finds every scan done; an edited set is refused."""
+    import shutil
+
+    from av_drake.paths import builtin_object_set
+
+    out, names, results = protocol
+    moved, clone = tmp_path / "moved", tmp_path / "clone"
+    shutil.copytree(out, moved)
+    shutil.copytree(builtin_object_set().parent, clone)
+
+    def must_not_run(params, **_):
+        raise AssertionError(f"rerun of a finished scan {params['object']} {params['split']}")
+
+    monkeypatch.setattr(learning_protocol, "learning_job", must_not_run)
+    kw = dict(only=names, train_views=12, test_views=16, width=W, height=H, rate_hz=4.0, scan_sec=6.0,
+              keep_windows=True, progress=False)
+    again = learning_protocol.run_learning_protocol(moved, object_set=clone / "objects.yaml", **kw)
+    assert again["rows"] == results["rows"]
+    texture = next((clone / names[0]).glob("*.png"))
+    texture.write_bytes(texture.read_bytes() + b"edited")
+    with pytest.raises(ValueError, match=r"holds runs of the object set .*objects.yaml, not .*clone/objects.yaml"):
+        learning_protocol.run_learning_protocol(moved, object_set=clone / "objects.yaml", **kw)
+
+
 def _rerun_recording_scans(folder, names, monkeypatch):
     """Rerun the fixture's protocol in ``folder``; ((object, split) of each scan run, results)."""
     real, ran = learning_protocol.learning_job, []
@@ -311,16 +336,20 @@ def test_learning_command_rejects_bad_options(tmp_path, capsys):
     for argv, needle in ((["--only", "no_such_object"], "no_such_object"),
                          (["--test-lighting", "disco"], "--test-lighting"),
                          (["--train-lighting", "nominal", "overhead"], "--train-lighting"),
-                         (["--train-views", "10", "--test-views", "1000", "--scan-sec", "10"], "test_views"),
+                         (["--train-views", "10", "--test-views", "1000", "--scan-sec", "10"],
+                          "--test-views must be in [4, --scan-sec x --rate = 100], got 1000"),
+                         (["--train-views", "3"], "--train-views must be in [4,"),
+                         (["--rate", "1e9"], "--rate must be in (0, 60] Hz"),
                          (["--objects", str(tmp_path / "missing.yaml")], "no such object-set file"),
                          (["--colour-weight", "-1"], "--colour-weight"),
                          (["--value-std", "0"], "--value-std"),
                          (["--blur-sigma", "-1"], "--blur-sigma"),
                          (["--colour-weight", "lots"], "--colour-weight")):
         with pytest.raises(SystemExit) as exc:
-            main(["experiments", "learning", "--out", str(tmp_path / "o"), *argv])
+            main(["experiments", "learning", "--out", str(tmp_path / "o" / "deeper"), *argv])
         assert exc.value.code == 2
         assert needle in capsys.readouterr().err
+        assert not (tmp_path / "o").exists()  # a refused command leaves no empty folder behind
 
 
 def test_colour_weight_fixed_or_off_and_scans_without_colour_blocks(protocol, tmp_path):

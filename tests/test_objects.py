@@ -240,6 +240,14 @@ def test_mesh_bounds_without_vertices(tmp_path):
         mesh_bounds(ObjectSpec(name="e", mesh=obj))
 
 
+@pytest.mark.parametrize("line", ["v 1 2 abc", "v 1 2"])
+def test_mesh_bounds_name_a_malformed_vertex_line(tmp_path, line):
+    obj = tmp_path / "bad.obj"
+    obj.write_text(f"v 0 0 0\n{line}\n")
+    with pytest.raises(ValueError, match=rf"bad\.obj, line 2: malformed vertex line '{line}'"):
+        mesh_bounds(ObjectSpec(name="b", mesh=obj))
+
+
 def test_object_sdf_parses_with_mass_com_and_inertia(tmp_path):
     from pydrake.geometry import Role, SceneGraph
     from pydrake.multibody.parsing import Parser

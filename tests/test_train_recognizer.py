@@ -190,3 +190,35 @@ def test_training_with_depth_edges_renders_the_depth_of_every_view(tmp_path):
     model = BagOfFeatures.load(report.model_dir)
     assert model.needs_depth and model.params.depth_edge_m == 0.03
     assert report.accuracy > 0.5 and model.metadata["fg_noise"]["views"] == len(names)
+
+
+def test_a_second_process_waits_for_the_training_and_takes_its_model(tmp_path, monkeypatch, capsys):
+    """While another process holds the training lock, ensure_recognizer waits, then returns the
+    model that process wrote, without training it again."""
+    import fcntl
+    import threading
+    import time
+
+    from av_drake.recognition import model_cache
+    from av_drake.station.scenario import CameraParams
+
+    monkeypatch.setenv("AV_DRAKE_CACHE", str(tmp_path / "cache"))
+    object_set = builtin_object_set()
+    folder = model_cache.recognizer_dir(object_set, CameraParams(), 0.35, model_cache.TrainingSize(),
+                                        model_cache.TrainingOptions())
+    folder.parent.mkdir(parents=True)
+    monkeypatch.setattr(model_cache, "_train_into", lambda *a, **k: pytest.fail("trained a second time"))
+    lock = open(folder.with_name(folder.name + ".lock"), "w")
+    fcntl.flock(lock, fcntl.LOCK_EX)
+
+    def the_other_process():
+        time.sleep(0.5)
+        folder.mkdir()
+        (folder / "COMPLETE").write_text("held-out accuracy 1.0\n")
+        lock.close()  # releases the lock
+
+    other = threading.Thread(target=the_other_process)
+    other.start()
+    assert model_cache.ensure_recognizer(object_set, CameraParams(), 0.35, progress=False) == folder
+    other.join()
+    assert "waiting for another process training the recognizer" in capsys.readouterr().out

@@ -11,7 +11,7 @@ from pathlib import Path
 from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, check_unique, finish_batch, folder_path,
-    make_out_dir, resolve_object_set)
+    make_out_dir, non_negative_int, resolve_object_set)
 from av_drake.grasping.params import (
     INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.protocol import (
@@ -150,7 +150,7 @@ def add_protocol_arguments(parser) -> None:
                         help=f"initial camera pose indices (of {list(range(len(INITIAL_POSES_DEG)))})")
     parser.add_argument("--budget", type=float, default=SEARCH_BUDGET_SEC,
                         help="viewpoint-search budget per run (simulated s)")
-    parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="base seed of the initial directions")
     parser.add_argument("--initial-views", default="hard", choices=INITIAL_VIEW_RULES,
                         help="hard (default): the lowest-quality reachable views of a grid (README); "
                              f"fixed: {_fixed_views_text()}")
@@ -165,7 +165,7 @@ def add_quality_arguments(parser) -> None:
     add_objects_argument(parser, "the household grasping set")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
     parser.add_argument("--grasps", type=int, default=60, help="number of grasps (random views and orientations)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the views and orientations")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the views and orientations")
     parser.add_argument("--bins", type=int, default=10, help="equal-count quality bins of the table (10: deciles)")
     parser.add_argument("--report-only", action="store_true",
                         help="only rewrite quality.md from the runs already in results.jsonl")

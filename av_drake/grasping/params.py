@@ -124,8 +124,9 @@ class GraspingParams:
         lo, hi = self.elevation_limits_deg
         el0 = self.initial_view_deg()[1]
         if not -89 < lo < el0 < hi < 89:
-            raise ValueError("need -89 < elevation_limits_deg[0] < initial elevation < elevation_limits_deg[1] "
-                             f"< 89, got {self.elevation_limits_deg!r} and {el0!r}")
+            where = "GraspingParams.initial_view" if self.initial_view is not None else "the initial pose's view"
+            raise ValueError(f"the initial elevation {el0!r} deg ({where}) must lie strictly inside the elevation "
+                             f"limits {self.elevation_limits_deg!r} (need -89 < lower < elevation < upper < 89)")
 
     def finger_clearance(self) -> FingerClearance:
         """The approach-clearance check of the scorer and the executor (the gripper model's

@@ -13,8 +13,13 @@ import json
 import math
 from pathlib import Path
 
-from av_drake.experiment_common import make_out_dir, non_negative_int, positive_int, resolve_object_set
+from av_drake.experiment_common import (
+    make_out_dir, non_negative_float, non_negative_int, positive_float, positive_int, resolve_object_set)
 from av_drake.station.scenario import CameraParams, Scenario, validate_scenario
+
+#: The highest camera and segmenter rate (Hz) the learning protocol takes (a rate far above
+#: the default 10 Hz only multiplies the frames rendered per simulated second).
+MAX_RATE_HZ = 60.0
 
 
 def _add_common(parser):
@@ -27,9 +32,9 @@ def _add_common(parser):
 
 def _scenario(args, *, width=320, height=240) -> Scenario:
     objects = args.objects
-    if objects is not None and not Path(objects).is_file():
-        raise ValueError(f"--objects {objects}: no such object-set file")
-    scenario = Scenario(robot="iiwa", object_set=str(Path(objects).resolve()) if objects else "",
+    if objects is not None:
+        objects = resolve_object_set(objects, None)  # an error naming a missing file or a folder
+    scenario = Scenario(robot="iiwa", object_set=str(objects) if objects else "",
                         object=args.object, seed=args.seed,
                         camera=CameraParams(width=width, height=height))
     validate_scenario(scenario)
@@ -39,6 +44,8 @@ def _scenario(args, *, width=320, height=240) -> Scenario:
 def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     _add_common(parser)
     parser.add_argument("--samples", type=int, default=150, help="images of the random arm motion")
+    parser.description = ("The calibration moves the empty hand (the marker on the flange, no object "
+                          "held): --objects and --object are checked but do not change the result.")
 
 
 def calibrate_from_args(args) -> int:
@@ -61,8 +68,8 @@ def add_scanning_arguments(parser: argparse.ArgumentParser) -> None:
     _add_common(parser)
     parser.add_argument("--feature", choices=("label", "projected"), default="label",
                         help="object centre/size from the label image (rendered) or projected (no render)")
-    parser.add_argument("--max-duration", type=float, default=240.0, help="longest scan (s)")
-    parser.add_argument("--stall", type=float, default=15.0,
+    parser.add_argument("--max-duration", type=positive_float, default=240.0, help="longest scan (s)")
+    parser.add_argument("--stall", type=non_negative_float, default=15.0,
                         help="end a scan when no new view direction was reached for this long (s); "
                              "0 = after 3 reversals of each rotation")
 
@@ -84,8 +91,8 @@ def add_scan_run_arguments(parser: argparse.ArgumentParser) -> None:
     _add_common(parser)
     parser.add_argument("--strategy", type=int, choices=(1, 2, 3), default=3, help="Sec. 5.1 strategy")
     parser.add_argument("--feature", choices=("label", "projected"), default="label")
-    parser.add_argument("--max-duration", type=float, default=240.0, help="longest scan (s)")
-    parser.add_argument("--stall", type=float, default=15.0,
+    parser.add_argument("--max-duration", type=positive_float, default=240.0, help="longest scan (s)")
+    parser.add_argument("--stall", type=non_negative_float, default=15.0,
                         help="end the scan when no new view direction was reached for this long (s)")
     parser.add_argument("--images", type=int, default=4, help="camera images to save during the scan")
     parser.add_argument("--meshcat", action="store_true", help="show the run in Meshcat")
@@ -239,8 +246,14 @@ def learning_from_args(args) -> int:
     if args.test_lighting in args.train_lighting or len(set(args.train_lighting)) != len(args.train_lighting):
         raise ValueError(f"--train-lighting must be distinct presets other than the test lighting "
                          f"{args.test_lighting!r}, got {args.train_lighting}")
-    if not (math.isfinite(args.rate) and args.rate > 0 and math.isfinite(args.scan_sec) and args.scan_sec > 0):
-        raise ValueError(f"--rate and --scan-sec must be finite and positive, got {args.rate}, {args.scan_sec}")
+    if not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE_HZ and math.isfinite(args.scan_sec)
+            and args.scan_sec > 0):
+        raise ValueError(f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz and --scan-sec finite and positive, got "
+                         f"{args.rate}, {args.scan_sec}")
+    views_max = int(round(args.scan_sec * args.rate))
+    for flag, n in (("--train-views", args.train_views), ("--test-views", args.test_views)):
+        if not 4 <= n <= views_max:
+            raise ValueError(f"{flag} must be in [4, --scan-sec x --rate = {views_max}], got {n}")
     if not (math.isfinite(args.blur_sigma) and args.blur_sigma >= 0):
         raise ValueError(f"--blur-sigma must be a finite number >= 0, got {args.blur_sigma}")
     for flag, n in (("--width", args.width), ("--height", args.height)):

@@ -33,13 +33,14 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from av_drake.batch.runner import run_batch
 from av_drake.batch.stats import wilson_interval
+from av_drake.experiment_common import check_folder_object_set
 from av_drake.object_learning.learning_report import PAPER_ROWS, ROWS, format_table, plot_fig4, plot_fig6  # noqa: F401
+from av_drake.object_learning.shared_views import shared_view_share, shows_only_shared  # noqa: F401 (re-exported)
 from av_drake.perception.model_files import sha256_of
-from av_drake.station.objects import load_object_set
+from av_drake.station.objects import load_object_set, object_set_digest
 from av_drake.station.scenario import CameraParams, Scenario
 
 #: The background model takes a missing disparity as evidence: the other processes give none with
@@ -72,6 +73,11 @@ def learning_scenario(object_set: str, name: str, *, seed: int, lighting: str, w
                     backdrop=True, camera=CameraParams(width=width, height=height, rate_hz=rate_hz))
 
 
+#: Job keys that say where an input lies, not what it is (``run_batch``'s ``relocatable``): a
+#: folder's scans resume from another clone, whose object set has another path.
+RELOCATABLE_KEYS = ("object_set",)
+
+
 def learning_job(params: dict, scans_dir) -> dict:
     """One scan (a batch job): learn the models, scan, save the snapshots into ``scans_dir``; the
     results line.  (The folder is not a job parameter: a moved run folder resumes.)"""
@@ -97,7 +103,10 @@ def learning_job(params: dict, scans_dir) -> dict:
                        work_dir=scans / stem, augment=p["split"] == "train",
                        view_phase=float(p.get("view_phase", 0.0)))
     path = snaps.save(scans / f"{stem}.npz")
-    return dict(snaps.summary, features_file=str(path.name), features_sha256=sha256_of(path))
+    # The set's content beside its path (a result, not a job key): a folder holds the scans of
+    # one object set (check_folder_object_set), found again from another clone (RELOCATABLE_KEYS).
+    return dict(snaps.summary, features_file=str(path.name), features_sha256=sha256_of(path),
+                object_set_sha256=object_set_digest(p["object_set"]))
 
 
 def _scan_file_present(scans_dir: Path, line: dict) -> bool:
@@ -221,6 +230,7 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
         if not 4 <= v <= int(round(scan_sec * rate_hz)):
             raise ValueError(f"{what} must be in [4, scan time x rate = {int(round(scan_sec * rate_hz))}], got {v}")
     out = Path(out_dir)
+    check_folder_object_set(out, object_set)
     (out / "scans").mkdir(parents=True, exist_ok=True)
     base = learning_scenario(str(object_set), names[0], seed=seed, lighting="nominal", width=width, height=height,
                              rate_hz=rate_hz)
@@ -233,8 +243,8 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
                          invalid_disparity_rate=invalid_disparity_rate, blur_sigma=blur_sigma,
                          value_std=value_std)
     job = functools.partial(learning_job, scans_dir=str((out / "scans").resolve()))
-    lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, still_valid=functools.partial(
-        _scan_file_present, out / "scans"), **batch)
+    lines = run_batch(job, jobs, out / "results.jsonl", progress=progress, relocatable=RELOCATABLE_KEYS,
+                      still_valid=functools.partial(_scan_file_present, out / "scans"), **batch)
     failed = [ln["run_id"] for ln in lines if ln.get("error")]
     if failed:
         raise RuntimeError(f"{len(failed)} scan(s) failed: {failed}; see {out / 'results.jsonl'} and rerun to retry")
@@ -475,46 +485,3 @@ def _within_scan_rate(data, names, key: str, seed: int, colour_weight: float = 0
         return None  # too few views per object to hold out calibration
     pred = np.argmax(model.decision_function(np.concatenate(xt)), axis=1)
     return float(100.0 * np.mean(pred == np.concatenate(yt)))
-
-
-def shows_only_shared(manifest: dict, v) -> bool:
-    """True when a view from direction ``v`` (3,) (object frame) shows no face unique to the object.
-
-    A box face is seen when its normal is within ~75 deg of ``v`` (``n . v > 0.25``); a
-    wrapped label's own arc is seen when a part of it faces the camera within 60 deg of
-    azimuth, unless the view is along the axis (``|v_z| > 0.9``: the lid only).
-    """
-    regions = manifest["regions"]
-    v = np.asarray(v, float)
-    own_seen = False
-    for face in manifest["faces"]:
-        region = regions[face["region"]]
-        unique = not region["shared"] and not region["plain"]
-        if not unique:
-            continue
-        if "normal" in face:
-            own_seen |= float(np.dot(face["normal"], v)) > 0.25
-        elif "azimuth_turns" in face and abs(v[2]) < 0.9:
-            a0, a1 = face["azimuth_turns"]
-            phi = np.arctan2(v[1], v[0]) / (2 * np.pi)
-            mid, half = 0.5 * (a0 + a1), 0.5 * (a1 - a0)
-            dist = abs((phi - mid + 0.5) % 1.0 - 0.5)
-            own_seen |= dist < half + 60.0 / 360.0
-    return not own_seen
-
-
-def shared_view_share(object_set, names, data) -> dict | None:
-    """Share of the test views that show only shared (or plain) faces, from each mesh's ``faces.yaml``."""
-    specs = {s.name: s for s in load_object_set(object_set)}
-    total = shared = 0
-    per, all_flags = {}, []
-    for n in names:
-        f = specs[n].mesh.parent / "faces.yaml"
-        if not f.is_file():
-            return None
-        manifest = yaml.safe_load(f.read_text())
-        flags = [shows_only_shared(manifest, v) for v in data[(n, "test")]["view_dirs"]]
-        all_flags += [bool(x) for x in flags]
-        per[n] = float(np.mean(flags)) if flags else None
-        total, shared = total + len(flags), shared + int(np.sum(flags))
-    return {"fraction": shared / total if total else None, "per_object": per, "flags": all_flags}

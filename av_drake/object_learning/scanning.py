@@ -91,7 +91,7 @@ class ScanParams:
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"scan {name} must be >= 0, got {getattr(self, name)!r}")
         if not (np.isfinite(self.stall_sec) and self.stall_sec >= 0):
-            raise ValueError(f"scan stall_sec must be >= 0, got {self.stall_sec!r}")
+            raise ValueError(f"scan stall_sec must be finite and >= 0, got {self.stall_sec!r}")
         if not (isinstance(self.coverage_cells, int) and self.coverage_cells >= 10):
             raise ValueError(f"scan coverage_cells must be an int >= 10, got {self.coverage_cells!r}")
         if not (isinstance(self.min_reversals, int) and self.min_reversals >= 1):

@@ -428,6 +428,10 @@ class EfdGraspScorer(LeafSystem):
     def _update(self, context, state):
         """Periodic update: recompute the grasp from the current inputs."""
         image = self._depth_image.Eval(context)
+        expected = (self._camera_info.width(), self._camera_info.height())
+        if (image.width(), image.height()) != expected:
+            raise ValueError(f"EfdGraspScorer: depth_image is {image.width()} x {image.height()} px, but the "
+                             f"scorer was built for a {expected[0]} x {expected[1]} camera (camera_info)")
         X_WC = self._X_WC.Eval(context)
         grasp = score_depth_image(image.data, self._camera_info, X_WC, self._params)
         state.get_mutable_abstract_state(self._grasp_state).set_value(grasp)

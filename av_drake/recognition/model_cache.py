@@ -6,6 +6,7 @@
 """
 
 import dataclasses as dc
+import fcntl
 import hashlib
 import json
 import os
@@ -155,13 +156,32 @@ def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = Tra
 
 def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize = TrainingSize(),
                       options: TrainingOptions = TrainingOptions(), progress=True) -> Path:
-    """Return the folder of a trained recognizer for this set, training one if none is cached."""
-    from av_drake.recognition.training import ViewSampling, train_recognizer
-    from av_drake.station.objects import load_object_set, object_set_warnings
-
+    """Return the folder of a trained recognizer for this set, training one if none is cached
+    (or waiting for another process that is training it)."""
     folder = recognizer_dir(object_set, scenario_camera, radius, size, options)
     if (folder / "COMPLETE").is_file():
         return folder
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    # One process trains a model, the others wait for it (an advisory lock on a file beside
+    # the folder): two commands started on a new set do not both render its views.
+    with open(folder.with_name(folder.name + ".lock"), "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(f"waiting for another process training the recognizer in {folder} ...", flush=True)
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        except OSError:  # a file system without locks: train unlocked, as before the lock
+            pass
+        if (folder / "COMPLETE").is_file():
+            return folder
+        return _train_into(folder, object_set, scenario_camera, radius, size, options, progress)
+
+
+def _train_into(folder, object_set, scenario_camera, radius, size, options, progress) -> Path:
+    """Train the recognizer into ``folder`` (via a temporary folder, moved at the end)."""
+    from av_drake.recognition.training import ViewSampling, train_recognizer
+    from av_drake.station.objects import load_object_set, object_set_warnings
+
     print(f"training a recognizer for {object_set} (cached in {folder}) ...", flush=True)
     for warning in object_set_warnings(load_object_set(object_set)):
         print(f"warning: {warning}", file=sys.stderr, flush=True)
@@ -177,7 +197,8 @@ def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize
     (tmp / "COMPLETE").write_text(f"held-out accuracy {report.accuracy:.4f}\n")
     print(f"held-out accuracy {report.accuracy:.3f} over {len(report.class_names)} classes"
           + "".join(f", {k} light {v:.3f}" for k, v in (report.accuracy_by_lighting or {}).items()), flush=True)
-    folder.parent.mkdir(parents=True, exist_ok=True)
+    if folder.exists():  # a folder without COMPLETE (a crashed earlier run); the lock is ours
+        shutil.rmtree(folder)
     try:
         os.replace(tmp, folder)
     except OSError:  # another process finished first: keep its model

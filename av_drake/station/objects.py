@@ -347,12 +347,16 @@ def _obj_vertices(mesh: Path) -> np.ndarray:
     """Return the (N, 3) ``v`` vertices of an OBJ file (unscaled)."""
     rows = []
     with open(mesh) as f:
-        for line in f:
+        for number, line in enumerate(f, start=1):
             if line.startswith("v "):
                 parts = line.split()
-                if len(parts) < 4:
-                    raise ValueError(f"mesh {mesh}: malformed vertex line {line.strip()!r}")
-                rows.append((float(parts[1]), float(parts[2]), float(parts[3])))
+                try:
+                    if len(parts) < 4:
+                        raise ValueError
+                    rows.append((float(parts[1]), float(parts[2]), float(parts[3])))
+                except ValueError:
+                    raise ValueError(f"mesh {mesh}, line {number}: malformed vertex line {line.strip()!r} "
+                                     "(need 'v x y z', three numbers)") from None
     if not rows:
         raise ValueError(f"mesh {mesh}: no 'v' vertex lines")
     return np.asarray(rows, dtype=float)

@@ -158,6 +158,21 @@ def _check_structure(raw, schema, prefix, where):
         sub = fields[key].type
         if dc.is_dataclass(sub):
             _check_structure(value, sub, f"{prefix}{key}.", where)
+        elif sub in (float, int) or sub == list[float]:
+            _check_numbers(value, sub, f"{prefix}{key}", where)
+
+
+def _check_numbers(value, kind, name, where):
+    """A number field (or a list of numbers) given as text or another non-number: a ValueError
+    naming the field, before Drake's reader says only which string it could not convert."""
+    if kind == list[float]:
+        if not isinstance(value, list):
+            return  # not a list at all: Drake's reader names the field
+        items, what = value, "a list of numbers"
+    else:
+        items, what = [value], ("an int" if kind is int else "a number")
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in items):
+        raise ValueError(f"{where}: scenario field {name} must be {what}, got {value!r}")
 
 
 def _finite(name, value, *, positive=False):

@@ -1,0 +1,25 @@
+"""The README's "Testing one system" block runs and prints what the README says it prints."""
+
+import contextlib
+import io
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _section_block(heading: str) -> str:
+    text = README.read_text()
+    section = text[text.index(heading):]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_testing_one_system_block_prints_the_directions_it_names():
+    block = _section_block("### Testing one system")
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(block, "README.md", "exec"), {})
+    printed = [" ".join(line.split()) for line in out.getvalue().splitlines()]
+    assert printed == ["[-0.02 0. ]", "[0.02 0. ]", "[0. 0.02]"]
+    prose = README.read_text().split("### Testing one system", 1)[1]
+    assert "prints `[-0.02 0.]`, `[0.02 0.]`, `[0. 0.02]`" in " ".join(prose.split())
