@@ -36,7 +36,7 @@ def test_unreachable_dask_scheduler_is_named(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv, match", [
     (["experiments", "grasping", "--out", "x", "--methods", "gradient"], "unknown method"),
-    (["experiments", "recognition", "--out", "x", "--duration", "0"], "duration_sec must be positive"),
+    (["experiments", "recognition", "--out", "x", "--duration", "0"], "argument --duration: must be a positive number, got 0"),
     (["grasp", "--optimizer", "gradient"], "unknown optimizer 'gradient'"),
     (["experiments", "recognition", "--out", "x", "--encoding", "fuzzy"], "encoding must be one of"),
     (["recognize", "--out", "x", "--blur-sigma", "-1"], "blur_sigma must be finite and >= 0"),
@@ -92,7 +92,7 @@ def test_learning_rate_and_scan_time_must_be_finite_and_positive(flag, value, tm
     with pytest.raises(SystemExit) as exit_info:
         main(["experiments", "learning", "--out", str(tmp_path / "out"), flag, value])
     assert exit_info.value.code == 2
-    assert "--rate and --scan-sec must be finite and positive" in capsys.readouterr().err
+    assert "--rate must be in (0, 60] Hz and --scan-sec finite and positive" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()  # refused before anything was made
 
 

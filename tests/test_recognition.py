@@ -129,6 +129,22 @@ def test_time_budget_ends_run(object_set, model):
     assert not summary["success"]
 
 
+def test_the_stop_rule_says_whose_probability_ends_the_run(model):
+    # soup_can is no class of the subset's model: with the true-class rule nothing can end the
+    # run before its budget, even at a 1% stop; with the best-class rule the first update does.
+    scenario = Scenario(object_set=str(builtin_object_set()), object="soup_can")
+    best = rec.run_recognition(scenario, rec.RecognitionParams(duration_sec=0.6, stop_probability=0.01,
+                                                               stop_on="best_class"), model)
+    assert best["stopped_at_95"] and best["time_to_95"] == pytest.approx(0.0) and best["stop_on"] == "best_class"
+    true = rec.run_recognition(scenario, rec.RecognitionParams(duration_sec=0.6, stop_probability=0.01), model)
+    assert true["stop_on"] == "true_class" and not true["stopped_at_95"] and true["time_to_95"] is None
+    assert true["sim_time"] == pytest.approx(0.6)
+    for stop_on, stops in (("best_class", True), ("true_class", False)):  # passive: the initial view's rule too
+        passive = rec.run_recognition(scenario, rec.RecognitionParams(optimizer="passive", stop_probability=0.01,
+                                                                      stop_on=stop_on), model)
+        assert passive["stopped_at_95"] is stops and passive["sim_time"] == 0.0
+
+
 def test_passive_uses_initial_view_only(object_set, model):
     summary = rec.run_recognition(_scenario(object_set, object="cracker_box"),
                                   rec.RecognitionParams(optimizer="passive"), model)
@@ -245,6 +261,7 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["recognize", "--noise-multiple", "0"], "nn_esc_noise_multiple"),
         (["recognize", "--optimizer", "viewpoint_sweep", "--noise-multiple", "6"], "--noise-multiple"),
         (["recognize", "--fg-class", "worst"], "--fg-class"),
+        (["recognize", "--stop-on", "any_class"], "--stop-on"),
         (["recognize", "--optimizer", "random_walk", "--fg-class", "max"], "--fg-class"),
         (["recognize", "--stall-sec", "-1"], "nn_esc_stall_sec"),
         (["recognize", "--leg-sec", "5"], "needs nn_esc_stall_sec > 0"),

@@ -70,6 +70,8 @@ def test_run_flags_override_the_scenario_file(tmp_path):
     ("occluder: {height: 3}\n", "height"),
     ("occluder: {shape: blob}\n", "blob"),
     ("camera: {width: 3}\n", "camera.width"),
+    ("platform_angle_deg: ninety\n", "scenario field platform_angle_deg must be a number, got 'ninety'"),
+    ("occluder: {xyz: [a, 0, 0]}\n", "scenario field occluder.xyz must be a list of numbers"),
 ])
 def test_bad_scenario_names_the_bad_field(text, needle, tmp_path, capsys):
     path = _scenario_file(tmp_path, text)
@@ -106,7 +108,7 @@ def test_protocol_jobs_carry_the_scene_and_the_default_carries_none(tmp_path):
     assert not {make_run_id(j) for j in plain} & {make_run_id(j) for j in moved}
     # A folder holds the runs of one scene.
     check_folder_options([{**j, "run_id": make_run_id(j)} for j in moved], None, None, tmp_path, scene)
-    with pytest.raises(ValueError, match="other options"):
+    with pytest.raises(ValueError, match=r"other options \(scene: \{.*\} there, the default in this batch\)"):
         check_folder_options([{**j, "run_id": make_run_id(j)} for j in moved], None, None, tmp_path, None)
 
 

@@ -225,8 +225,11 @@ def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     check_folder_options(old_lines, dict(fg_scale="margin", restart_mode="initial"), None, tmp_path)
     with pytest.raises(ValueError, match="other options"):
         check_folder_options(old_lines, dict(fg_scale="margin"), None, tmp_path)
-    with pytest.raises(ValueError, match="other options"):
+    with pytest.raises(ValueError, match="other options") as refused:
         check_folder_options(old_lines, {}, None, tmp_path)
+    # The message names what differs only, with the value a line without the key was made with.
+    assert "fg_scale: 'margin' there, 'auto' in this batch" in str(refused.value)
+    assert "output_form" not in str(refused.value)
     with pytest.raises(ValueError, match="other options"):
         check_folder_options(old_lines, dict(fg_scale="margin", output_form="paper"), None, tmp_path)
     with pytest.raises(ValueError, match="other options"):

@@ -12,8 +12,8 @@ from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.perception.augment import AUGMENTATIONS
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, finish_batch, folder_path,
-    make_out_dir, resolve_object_set)
-from av_drake.recognition.loop import FG_CLASSES, OPTIMIZERS
+    make_out_dir, non_negative_int, positive_float, resolve_object_set)
+from av_drake.recognition.loop import FG_CLASSES, OPTIMIZERS, STOP_RULES
 from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import (
     BUDGET_SEC, CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
@@ -41,7 +41,7 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--optimizer", default="nn_esc", help=f"one of {', '.join(OPTIMIZERS)}")
     parser.add_argument("--seed", type=int, default=None,
                         help="seeds the initial velocity direction (default: the scenario's, else 0)")
-    parser.add_argument("--duration", type=float, default=BUDGET_SEC, help="time budget (simulated s)")
+    parser.add_argument("--duration", type=positive_float, default=BUDGET_SEC, help="time budget (simulated s)")
     parser.add_argument("--out", type=folder_path, default=Path("runs/recognition"), help="run folder")
     add_recognizer_arguments(parser)
     add_option_arguments(parser)
@@ -108,6 +108,10 @@ def add_option_arguments(parser) -> None:
     parser.add_argument("--leg-sec", type=float, default=RUN_OPTIONS["nn_esc_leg_sec"], metavar="S",
                         help="NN-ESC only: the escape leg's duration at the NN-ESC's speed "
                              f"(default {RUN_OPTIONS['nn_esc_leg_sec']:g}; with --stall-sec)")
+    parser.add_argument("--stop-on", choices=STOP_RULES, default=RUN_OPTIONS["stop_on"],
+                        help="what ends a run before its budget: the object's own class at 95%% (true_class, "
+                             "the default: the paper's experiment, which knows the object) or the most "
+                             "probable class at 95%%, whichever it is (best_class: what a deployed system can do)")
     parser.add_argument("--class-margin", type=float, default=RUN_OPTIONS["class_margin"], metavar="P",
                         help="hysteresis of the most probable class: it changes only when a rival's filtered "
                              "probability leads by more than P (default 0: the arg-max)")
@@ -169,7 +173,7 @@ def run_options_of(args) -> dict:
                 nn_esc_class_restart=not args.no_class_restart, class_margin=args.class_margin,
                 nn_esc_evidence=args.evidence, occlusion_edge_m=args.occlusion_edge_m,
                 nn_esc_noise_multiple=args.noise_multiple, nn_esc_fg_class=args.fg_class,
-                nn_esc_stall_sec=args.stall_sec, nn_esc_leg_sec=args.leg_sec)
+                nn_esc_stall_sec=args.stall_sec, nn_esc_leg_sec=args.leg_sec, stop_on=args.stop_on)
 
 
 def training_options(args):
@@ -269,7 +273,8 @@ def summary_line(summary) -> str:
     verdict = ("correct" if summary["correct_final"] else "wrong") if known else "the object is not a class"
     return (f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} "
             f"({initial}), final guess {summary['final_guess']} ({verdict}), "
-            f"95% reached: {summary['stopped_at_95']} at t = {summary['time_to_95']}, "
+            f"95% reached ({summary.get('stop_on', 'best_class').replace('_', ' ')}): {summary['stopped_at_95']} "
+            f"at t = {summary['time_to_95']}, "
             f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s, "
             f"steps past a workspace bound: {summary['steps_past_bound']}")
 
@@ -285,8 +290,8 @@ def add_protocol_arguments(parser) -> None:
                         help="platform angles (deg)")
     parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS), metavar="CONDITION",
                         help="subset of " + " ".join(c.replace(" ", "-") for c in CONDITIONS) + " (default all)")
-    parser.add_argument("--duration", type=float, default=BUDGET_SEC, help="time budget per run (simulated s)")
-    parser.add_argument("--seed", type=int, default=0, help="base seed of the initial directions")
+    parser.add_argument("--duration", type=positive_float, default=BUDGET_SEC, help="time budget per run (simulated s)")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="base seed of the initial directions")
     add_recognizer_arguments(parser)
     add_option_arguments(parser)
     parser.add_argument("--report-only", action="store_true",

@@ -12,10 +12,12 @@ All Drake systems, wired in one DiagramBuilder::
     -> X_WC_desired -> CameraDiffIK(<robot>.position) -> <robot>.velocity_command
 
 The search chain (objective to diff IK) is :func:`av_drake.motion.esc_search.add_esc_search`.
-A ``RecognitionSupervisor`` (experiment logic, not part of the optimizer) restarts the
-optimizer and the time barrier when the most probable class changes, keeps the highest
-probability seen per class (the final guess), and flags the stop when the most probable
-class reaches ``stop_probability`` (95%); the run ends there or after ``duration_sec`` (30 s).
+A ``RecognitionSupervisor`` (:mod:`av_drake.recognition.supervisor`; experiment logic, not part
+of the optimizer) restarts the optimizer and the time barrier when the most probable class
+changes, keeps the highest probability seen per class (the guess of a run that runs out of
+time), and flags the stop when the object's own class (``stop_on="true_class"``, the default)
+or the most probable one (``"best_class"``) reaches ``stop_probability`` (95%); the run ends
+there or after ``duration_sec`` (30 s).
 """
 
 import dataclasses as dc
@@ -39,6 +41,9 @@ from av_drake.recognition.fg_terms import EvidenceTerm, TopScore  # noqa: F401 (
 from av_drake.recognition.fg_noise import FG_SCALES, NOISE_MULTIPLE, fg_scale, model_noise_std, resolve_fg_scale
 from av_drake.perception.recognizer import check_class_margin, check_occlusion_edge_m
 from av_drake.recognition.recognizers import add_recognizer, check_recognizer, recognizer_kind
+from av_drake.recognition.supervisor import (  # noqa: F401 (re-exported)
+    STOP_RULES, RecognitionSupervisor, check_stop_rule, restart_signal, stop_class_index, supervisor_initial_state,
+    supervisor_update)
 from av_drake.station import MakeStation, Scenario
 
 #: Whose hyperplane distance the NN-ESC's f_g is (``RecognitionParams.nn_esc_fg_class``): the default first.
@@ -107,6 +112,10 @@ class RecognitionParams:
     ``nn_esc``: the paper's recognition parameters with ``restart_mode="keep"``
     (:data:`RECOGNITION_NN_ESC`): a best-class restart restarts the reference and keeps the
     search direction (docs/recognition_studies.md, "The class restart keeps the direction").
+    ``stop_on`` (:data:`~av_drake.recognition.supervisor.STOP_RULES`): ``"true_class"`` (the
+    default, the paper's experiment) ends the run when the object's own class reaches
+    ``stop_probability``; ``"best_class"`` when the most probable class does, whichever it is
+    (what a system that does not know the object can do).
     """
 
     optimizer: str = "nn_esc"
@@ -135,9 +144,11 @@ class RecognitionParams:
     nn_esc_fg_class: str = "best"
     nn_esc_stall_sec: float = 0.0
     nn_esc_leg_sec: float = LEG_SEC
+    stop_on: str = "true_class"
 
     def __post_init__(self):
         check_class_margin(self.class_margin, "RecognitionParams.class_margin")
+        check_stop_rule(self.stop_on, "RecognitionParams.stop_on")
         k = self.nn_esc_noise_multiple
         if not (isinstance(k, (int, float)) and not isinstance(k, bool) and math.isfinite(k) and k > 0):
             raise ValueError(f"RecognitionParams.nn_esc_noise_multiple must be finite and > 0, got {k!r}")
@@ -185,92 +196,6 @@ class RecognitionParams:
                 f"got {self.elevation_limits_deg!r} and {self.initial_elevation_deg!r}")
         if self.nn_esc.U != self.speed:
             self.nn_esc = dc.replace(self.nn_esc, U=self.speed)
-
-
-# State of the supervisor: [previous best class, stop flag, stop time, K max probabilities].
-_PREVIOUS, _STOPPED, _T_STOP = 0, 1, 2
-
-
-def supervisor_initial_state(num_classes: int) -> np.ndarray:
-    """(3 + K,) state before the first update: no class seen, not stopped."""
-    return np.concatenate([[-1.0, 0.0, np.nan], np.zeros(int(num_classes))])
-
-
-def supervisor_update(state, probabilities, best_class: int, t: float, stop_probability: float) -> np.ndarray:
-    """One supervisor update (pure): the next (3 + K,) state.
-
-    Remembers ``best_class``, raises each class's maximum probability, and sets the stop
-    flag and time the first time the best class's probability reaches ``stop_probability``.
-
-    Parameters
-    ----------
-    state : (3 + K,) see :func:`supervisor_initial_state`.
-    probabilities : (K,) the recognizer's class probabilities.
-    best_class : index of the most probable class.
-    t : time of the update (s).
-    """
-    x = np.array(state, float, copy=True)
-    p = np.asarray(probabilities, float)
-    x[_PREVIOUS] = float(best_class)
-    x[3:] = np.maximum(x[3:], p)
-    if x[_STOPPED] == 0.0 and p[int(best_class)] >= stop_probability:
-        x[_STOPPED], x[_T_STOP] = 1.0, t
-    return x
-
-
-def restart_signal(previous_class: float, best_class: float) -> float:
-    """1 when the best class differs from the one of the previous update (none yet: 0)."""
-    return 1.0 if (previous_class >= 0 and best_class != previous_class) else 0.0
-
-
-class RecognitionSupervisor(LeafSystem):
-    """Restart on class change, track the best probability per class, flag the stop.
-
-    .. pydrake_system::
-
-        name: RecognitionSupervisor
-        input_ports:
-        - probabilities
-        - best_class
-        output_ports:
-        - restart
-        - max_probabilities
-
-    State (discrete, :func:`supervisor_initial_state`): [previous best class, stop flag,
-    stop time, K max probabilities], advanced by :func:`supervisor_update`. ``restart``
-    (:func:`restart_signal`) is 1 while the recognizer's best class differs from the one
-    seen at the previous update (so the optimizer's update at the same instant restarts).
-    """
-
-    def __init__(self, *, num_classes, period_sec, stop_probability):
-        super().__init__()
-        self._k = int(num_classes)
-        self._p_stop = float(stop_probability)
-        self._probabilities = self.DeclareVectorInputPort("probabilities", self._k)
-        self._best = self.DeclareVectorInputPort("best_class", 1)
-        self._state = self.DeclareDiscreteState(supervisor_initial_state(self._k))
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec, 0.0, self._update)
-        self.DeclareVectorOutputPort("restart", 1, self._calc_restart)
-        self.DeclareVectorOutputPort("max_probabilities", self._k, self._calc_max,
-                                     prerequisites_of_calc={self.xd_ticket()})
-
-    def _update(self, context, discrete_state):
-        x = supervisor_update(context.get_discrete_state(self._state).get_value(),
-                              self._probabilities.Eval(context), int(self._best.Eval(context)[0]),
-                              context.get_time(), self._p_stop)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
-
-    def _calc_restart(self, context, output):
-        previous = context.get_discrete_state(self._state).get_value()[_PREVIOUS]
-        output.SetAtIndex(0, restart_signal(previous, self._best.Eval(context)[0]))
-
-    def _calc_max(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._state).get_value()[3:])
-
-    def stopped(self, context):
-        """(stopped?, stop time or None)."""
-        x = context.get_discrete_state(self._state).get_value()
-        return bool(x[_STOPPED]), (float(x[_T_STOP]) if x[_STOPPED] else None)
 
 
 class RunSignals(LeafSystem):
@@ -355,8 +280,9 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
                                 time_constant=params.filter_time_constant, radius=params.radius,
                                 class_margin=params.class_margin, occlusion_edge_m=params.occlusion_edge_m)
 
-    supervisor = builder.AddSystem(RecognitionSupervisor(num_classes=len(names), period_sec=period,
-                                                         stop_probability=params.stop_probability))
+    supervisor = builder.AddSystem(RecognitionSupervisor(
+        num_classes=len(names), period_sec=period, stop_probability=params.stop_probability,
+        stop_class=stop_class_index(params.stop_on, true_class)))
     supervisor.set_name("supervisor")
     builder.Connect(recognizer.GetOutputPort("probabilities"), supervisor.GetInputPort("probabilities"))
     builder.Connect(recognizer.GetOutputPort("best_class"), supervisor.GetInputPort("best_class"))

@@ -107,7 +107,7 @@ RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_se
                "restart_mode": "keep", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
                "class_margin": 0.0, "nn_esc_evidence": 0.0, "occlusion_edge_m": 0.0,
                "nn_esc_noise_multiple": NOISE_MULTIPLE, "nn_esc_fg_class": "best",
-               "nn_esc_stall_sec": 0.0, "nn_esc_leg_sec": LEG_SEC}
+               "nn_esc_stall_sec": 0.0, "nn_esc_leg_sec": LEG_SEC, "stop_on": "true_class"}
 #: The run options that change only the NN-ESC: a job of another optimizer never carries them
 #: (its runs, and so its run ids, are the same whatever they are).
 NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "nn_esc_time_arc_deg",
@@ -116,9 +116,14 @@ NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "n
 #: The options a job's dict is relative to: a job carries an option only when it differs from
 #: these, and a job or results line without an option's key was made with this value. They are
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
-#: default, "auto"; the NN-ESC's class restart back to the first direction until "keep"), so
+#: default, "auto"; the NN-ESC's class restart back to the first direction until "keep"; the
+#: stop at the first class to reach 95% until the object's own, "true_class"), so
 #: the run ids and results lines of earlier versions keep their meaning.
-JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin", "restart_mode": "initial", "occlusion_edge_m": 0.0}
+JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin", "restart_mode": "initial", "occlusion_edge_m": 0.0,
+                    "stop_on": "best_class"}
+#: Run options that cannot change a ``passive`` run (the initial view only: the stop rule's
+#: class at t = 0 decides nothing the outcome does not), which its jobs never carry.
+NOT_PASSIVE_OPTIONS = ("stop_on",)
 
 
 def recognition_params(optimizer, recognizer="bof", duration_sec=BUDGET_SEC, run_options=None) -> RecognitionParams:
@@ -140,13 +145,15 @@ def recognition_params(optimizer, recognizer="bof", duration_sec=BUDGET_SEC, run
                              nn_esc_noise_multiple=float(options["nn_esc_noise_multiple"]),
                              nn_esc_fg_class=str(options["nn_esc_fg_class"]),
                              nn_esc_stall_sec=float(options["nn_esc_stall_sec"]),
-                             nn_esc_leg_sec=float(options["nn_esc_leg_sec"]))
+                             nn_esc_leg_sec=float(options["nn_esc_leg_sec"]),
+                             stop_on=str(options["stop_on"]))
 
 
 def job_option_keys(optimizer) -> list:
     """The ``RUN_OPTIONS`` a job of ``optimizer`` can carry: all for the NN-ESC, else all but
-    the ``NN_ESC_ONLY_OPTIONS``."""
-    return [k for k in RUN_OPTIONS if optimizer == "nn_esc" or k not in NN_ESC_ONLY_OPTIONS]
+    the ``NN_ESC_ONLY_OPTIONS`` (and for ``passive`` the ``NOT_PASSIVE_OPTIONS`` too)."""
+    return [k for k in RUN_OPTIONS if optimizer == "nn_esc" or k not in NN_ESC_ONLY_OPTIONS
+            if optimizer != "passive" or k not in NOT_PASSIVE_OPTIONS]
 
 
 def non_default_run_options(run_options, optimizer="nn_esc") -> dict:
@@ -346,7 +353,12 @@ def check_folder_options(results, run_options, training, out_dir, scene=None, du
             raise ValueError(f"--out {out_dir} holds runs with a time budget of {line_duration_sec(r)} s "
                              f"(this batch: --duration {duration_sec:g}): give each budget its own folder")
         if got != wanted:
-            raise ValueError(f"--out {out_dir} holds runs made with other options ({got}; this batch: {wanted}): "
+            def shown(key, value):  # a key a line lacks: the value it was made with
+                return repr(JOB_BASE_OPTIONS[key]) if value is None and key in JOB_BASE_OPTIONS else \
+                    ("the default" if value is None else repr(value))
+            said = "; ".join(f"{k}: {shown(k, got[k])} there, {shown(k, wanted[k])} in this batch"
+                             for k in wanted if got[k] != wanted[k])
+            raise ValueError(f"--out {out_dir} holds {optimizer} runs made with other options ({said}): "
                              f"give these options their own folder")
 
 
@@ -411,25 +423,26 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     trained = training.non_default() if recognizer == "bof" and model_dir is None else None
     camera = job_scenario(scene, object_set=object_set, object="", platform_angle_deg=0.0, occlusion=False,
                           lighting="nominal", seed=0).camera
-    if model_dir is None:
-        model_dir = ensure_recognizer(object_set, camera, RecognitionParams().radius, size=size,
-                                      options=training, progress=progress)
-    if recognition_params("nn_esc", recognizer, duration_sec, run_options).fg_scale == "noise":  # checks the options
-        # A model without an f_g noise estimate fails here, before any run, not in every run.
-        model_noise_std(load_recognizer_model(recognizer, model_dir))
+    noise_scale = recognition_params("nn_esc", recognizer, duration_sec, run_options).fg_scale == "noise"  # checks
     check_conditions(conditions)
-    out = make_out_dir(out_dir)
-    # A model given with --model is not retrained when the set is edited: the lines' digest
-    # tells the folder's runs of the old content from the new.
-    check_folder_object_set(out, object_set)
-    jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
-                         base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
-                         run_options=run_options, training=trained, conditions=conditions, scene=scene)
-    path = out / "results.jsonl"
-    before = load_results(path)
+    # The folder's own refusals (another set, options, scene or camera) before any training,
+    # which takes minutes. A model given with --model is not retrained when the set is edited:
+    # the lines' digest tells the folder's runs of the old content from the new.
+    path = Path(out_dir) / "results.jsonl"
+    check_folder_object_set(Path(out_dir), object_set)
+    before = load_results(path) if path.is_file() else []
     mine = [r for r in before if r.get("recognizer", "bof") == recognizer]
     check_folder_options(mine, run_options, trained, out_dir, scene, duration_sec)
     check_folder_exposure(mine, camera, out_dir)
+    if model_dir is None:
+        model_dir = ensure_recognizer(object_set, camera, RecognitionParams().radius, size=size,
+                                      options=training, progress=progress)
+    if noise_scale:  # a model without an f_g noise estimate fails here, before any run, not in every run
+        model_noise_std(load_recognizer_model(recognizer, model_dir))
+    out = make_out_dir(out_dir)
+    jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
+                         base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
+                         run_options=run_options, training=trained, conditions=conditions, scene=scene)
     check_one_model(mine, jobs, out_dir)
     finished_before = {r["run_id"] for r in before if r.get("error") is None}
     start = time.perf_counter()

@@ -33,6 +33,14 @@ def steps_past_bound(trajectory, center, params: RecognitionParams) -> int:
                                    np.deg2rad((az0 - half, az0 + half)))
 
 
+def final_guess_index(stopped: bool, best_class: int, max_probabilities) -> int:
+    """A run's guess: the class whose 95% ended the run (``best_class`` at the stop), else (the
+    budget ran out) the class with the highest probability measured during the run, the paper's
+    words for its failures. With the true-class stop another class may have been higher before
+    the object's own class reached 95%; the run still ended on the object's class."""
+    return int(best_class) if stopped else int(np.argmax(max_probabilities))
+
+
 def _prime_recognizer(loop: RecognitionLoop, context):
     """Run the recognizer once on the initial image so t = 0 already has a measurement."""
     rec_ctx = loop.recognizer.GetMyMutableContextFromRoot(context)
@@ -41,7 +49,7 @@ def _prime_recognizer(loop: RecognitionLoop, context):
 
 
 def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace=None):
-    """Simulate a built loop to the stop (95%) or the time budget.
+    """Simulate a built loop to the stop (95%, ``params.stop_on``) or the time budget.
 
     ``passive`` is the initial view only: nothing is simulated past t = 0. ``trace``: an
     optional :class:`~av_drake.recognition.trace.TraceRecorder`, called (read only) after
@@ -83,10 +91,12 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
     p_end = np.array(loop.recognizer.GetOutputPort("probabilities").Eval(rec_ctx))
     best_end = int(np.argmax(p_end))
     max_p = np.maximum(np.array(loop.supervisor.GetOutputPort("max_probabilities").Eval(sup_ctx)), p0)
-    final_guess = int(np.argmax(max_p))
-    if params.optimizer == "passive":
+    final_guess = final_guess_index(stopped, best_end, max_p)
+    if params.optimizer == "passive":  # the initial view only: the stop rule's class at t = 0
         final_guess = best0
-        stopped, t_stop = (p0[best0] >= params.stop_probability), (0.0 if p0[best0] >= params.stop_probability else None)
+        watched = best0 if loop.supervisor.stop_class() is None else loop.supervisor.stop_class()
+        stopped = bool(watched >= 0 and p0[watched] >= params.stop_probability)
+        t_stop = 0.0 if stopped else None
     trajectory = logged_trajectory(loop.log, context, len(TRAJECTORY_COLUMNS))
     names = loop.class_names
     t_final = context.get_time()
@@ -97,6 +107,7 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
         initial_success=bool(p0[best0] >= params.stop_probability and best0 == loop.true_class),
         success=bool(stopped and best_end == loop.true_class),
         stopped_at_95=bool(stopped),
+        stop_on=params.stop_on,
         time_to_95=t_stop,
         final_guess=names[final_guess],
         correct_final=bool(final_guess == loop.true_class),
