@@ -197,7 +197,7 @@ def _train_into(folder, object_set, scenario_camera, radius, size, options, prog
     (tmp / "COMPLETE").write_text(f"held-out accuracy {report.accuracy:.4f}\n")
     print(f"held-out accuracy {report.accuracy:.3f} over {len(report.class_names)} classes"
           + "".join(f", {k} light {v:.3f}" for k, v in (report.accuracy_by_lighting or {}).items()), flush=True)
-    if folder.exists():  # a folder without COMPLETE (a crashed earlier run); the lock is ours
+    if folder.exists() and not (folder / "COMPLETE").is_file():  # left by a crashed earlier run
         shutil.rmtree(folder)
     try:
         os.replace(tmp, folder)

@@ -12,6 +12,7 @@ from av_drake.experiment_common import (
     write_trajectory_csv)
 from av_drake.recognition.loop import (
     TRAJECTORY_COLUMNS, RecognitionLoop, RecognitionParams, build_recognition_loop, loop_fg_scale)
+from av_drake.recognition.supervisor import reaches_stop
 from av_drake.spatial import steps_outside_workspace
 from av_drake.station import Scenario
 
@@ -94,8 +95,7 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
     final_guess = final_guess_index(stopped, best_end, max_p)
     if params.optimizer == "passive":  # the initial view only: the stop rule's class at t = 0
         final_guess = best0
-        watched = best0 if loop.supervisor.stop_class() is None else loop.supervisor.stop_class()
-        stopped = bool(watched >= 0 and p0[watched] >= params.stop_probability)
+        stopped = reaches_stop(p0, best0, params.stop_probability, loop.supervisor.stop_class())
         t_stop = 0.0 if stopped else None
     trajectory = logged_trajectory(loop.log, context, len(TRAJECTORY_COLUMNS))
     names = loop.class_names

@@ -75,10 +75,16 @@ def supervisor_update(state, probabilities, best_class: int, t: float, stop_prob
     p = np.asarray(probabilities, float)
     x[_PREVIOUS] = float(best_class)
     x[3:] = np.maximum(x[3:], p)
-    watched = int(best_class) if stop_class is None else int(stop_class)
-    if x[_STOPPED] == 0.0 and watched >= 0 and p[watched] >= stop_probability:
+    if x[_STOPPED] == 0.0 and reaches_stop(p, best_class, stop_probability, stop_class):
         x[_STOPPED], x[_T_STOP] = 1.0, t
     return x
+
+
+def reaches_stop(probabilities, best_class: int, stop_probability: float, stop_class=None) -> bool:
+    """Whether these probabilities end a run: the stop class's (``stop_class``, see
+    :func:`supervisor_update`; None: the most probable class) reaches ``stop_probability``."""
+    watched = int(best_class) if stop_class is None else int(stop_class)
+    return bool(watched >= 0 and probabilities[watched] >= stop_probability)
 
 
 def restart_signal(previous_class: float, best_class: float) -> float:
