@@ -250,10 +250,10 @@ def learning_from_args(args) -> int:
             and args.scan_sec > 0):
         raise ValueError(f"--rate must be in (0, {MAX_RATE_HZ:g}] Hz and --scan-sec finite and positive, got "
                          f"{args.rate}, {args.scan_sec}")
-    views_max = int(round(args.scan_sec * args.rate))
-    for flag, n in (("--train-views", args.train_views), ("--test-views", args.test_views)):
-        if not 4 <= n <= views_max:
-            raise ValueError(f"{flag} must be in [4, --scan-sec x --rate = {views_max}], got {n}")
+    from av_drake.object_learning.learning_protocol import check_view_counts
+
+    check_view_counts(args.train_views, args.test_views, args.scan_sec, args.rate,
+                      names=("--train-views", "--test-views"), span="--scan-sec x --rate")
     if not (math.isfinite(args.blur_sigma) and args.blur_sigma >= 0):
         raise ValueError(f"--blur-sigma must be a finite number >= 0, got {args.blur_sigma}")
     for flag, n in (("--width", args.width), ("--height", args.height)):

@@ -182,6 +182,16 @@ def check_lightings(train_lighting, test_lighting) -> tuple:
     return lights
 
 
+def check_view_counts(train_views, test_views, scan_sec, rate_hz, *, names=("train_views", "test_views"),
+                      span="scan time x rate") -> None:
+    """ValueError naming the view count (``names``: how to call the two, e.g. their flags) that is
+    not in [4, the frames of a scan]: ``scan_sec`` x ``rate_hz`` (``span`` says so)."""
+    frames = int(round(scan_sec * rate_hz))
+    for what, v in zip(names, (train_views, test_views)):
+        if not 4 <= v <= frames:
+            raise ValueError(f"{what} must be in [4, {span} = {frames}], got {v}")
+
+
 def _hand_eye(out: Path, scenario: Scenario, seed: int):
     from av_drake.object_learning.hand_eye import calibrate_hand_eye_empty, load_hand_eye
 
@@ -226,9 +236,7 @@ def run_learning_protocol(out_dir, *, object_set=None, only=None, seed=0, train_
     from av_drake.perception.background_model import BackgroundParams
 
     BackgroundParams(blur_sigma=blur_sigma, value_std=value_std, invalid_disparity_rate=invalid_disparity_rate)  # checks
-    for what, v in (("train_views", train_views), ("test_views", test_views)):
-        if not 4 <= v <= int(round(scan_sec * rate_hz)):
-            raise ValueError(f"{what} must be in [4, scan time x rate = {int(round(scan_sec * rate_hz))}], got {v}")
+    check_view_counts(train_views, test_views, scan_sec, rate_hz)
     out = Path(out_dir)
     check_folder_object_set(out, object_set)
     (out / "scans").mkdir(parents=True, exist_ok=True)
