@@ -54,7 +54,8 @@ def test_bad_options_are_named_before_anything_runs(argv, match, tmp_path, capsy
 
 @pytest.mark.parametrize("signum", [2, 15])  # SIGINT, SIGTERM
 def test_interrupted_protocol_exits_with_the_signal_status_and_the_resume_command(tmp_path, capsys,
-                                                                                  monkeypatch, signum):
+                                                                                  monkeypatch, signum,
+                                                                                  sigint_raises):
     from av_drake.batch.runner import run_batch
     from av_drake.grasping import cli as grasping_cli
     from tests import _runner_jobs as jobs_mod

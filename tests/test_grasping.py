@@ -306,6 +306,26 @@ def test_protocol_runs_and_resumes(tmp_path):
     assert again[0]["run_id"] == first[0]["run_id"]
 
 
+def test_protocol_resumes_a_folder_made_in_another_clone(tmp_path):
+    # The same object set at another path (a folder copied from another clone): the finished
+    # run is found again, not rerun.
+    import shutil
+    src = gr.default_grasp_object_set().parent
+    set_a, set_b = tmp_path / "cloneA" / "objs", tmp_path / "cloneB" / "objs"
+    shutil.copytree(src, set_a)
+    shutil.copytree(src, set_b)
+    kw = dict(objects=["box"], methods=["none"], orientations=[0.0], initial_poses=[0], progress=False,
+              initial_views="fixed")
+    out = tmp_path / "out"
+    first = gr.run_grasp_protocol(out, object_set=set_a / "objects.yaml", **kw)
+    assert len(first) == 1 and first[0].get("error") is None
+    again = gr.run_grasp_protocol(out, object_set=set_b / "objects.yaml", **kw)
+    assert len(again) == 1
+    # Not rerun: the same line, its wall time included, and nothing appended.
+    assert again[0]["run_id"] == first[0]["run_id"] and again[0]["wall_time_s"] == first[0]["wall_time_s"]
+    assert len((out / "results.jsonl").read_text().splitlines()) == 1
+
+
 def test_a_runs_seed_does_not_depend_on_the_subset_or_the_order():
     # The same run (object, orientation, pose) gets the same seed in the full grid and in an
     # --only subset listed in another order; both methods of a condition share it.

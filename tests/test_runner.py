@@ -421,7 +421,7 @@ def test_ctrl_c_stops_process_pool_promptly(tmp_path, signum):
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_interrupt_in_process_says_how_far_it_got(tmp_path, signum):
+def test_interrupt_in_process_says_how_far_it_got(tmp_path, signum, sigint_raises):
     path = tmp_path / "r.jsonl"
     jobs = [dict(job, signal=int(signum)) for job in _grid(4, tmp_path, stop_at=2)]
     with pytest.raises(BatchInterrupted) as info:

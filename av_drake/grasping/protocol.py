@@ -86,6 +86,11 @@ def rule_initial_view(scenario, params: GraspingParams, rule: str):
 grasping_job_from_dict = grasping_job
 
 
+#: Job keys that say where an input lies, not what it is (``run_batch``'s ``relocatable``): a
+#: folder's runs resume from another clone, whose object set has another path.
+RELOCATABLE_KEYS = ("object_set",)
+
+
 def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
                         initial_poses=(0, 1), base_seed=0, optimize_budget_sec=SEARCH_BUDGET_SEC,
                         initial_views="hard") -> list:
@@ -203,7 +208,8 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
     jobs = grasp_protocol_jobs(object_set, objects=objects, methods=methods, orientations=orientations,
                                initial_poses=initial_poses, base_seed=base_seed,
                                optimize_budget_sec=optimize_budget_sec, initial_views=initial_views)
-    results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, **batch)
+    results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, relocatable=RELOCATABLE_KEYS,
+                        **batch)
     _write_table(out, results, object_set=object_set, n_runs=len(jobs), orientations=orientations,
                  budget=optimize_budget_sec, methods=[OPTIMIZER_ALIASES.get(m, m) for m in methods],
                  initial_views=initial_views)
