@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from av_drake.control.objective import ObjectiveValue, WorkspaceBound
+from av_drake._checks import is_real
 
 
 def cache_dir() -> Path:
@@ -57,7 +58,7 @@ def check_turns(flag: str, angles_deg) -> list:
     """``angles_deg`` as a list; ValueError naming ``flag`` when one is not finite or two are
     the same turntable angle (60 and 420: a batch would run one condition twice, under two names)."""
     angles = list(angles_deg)
-    if not all(isinstance(a, (int, float)) and math.isfinite(a) for a in angles):
+    if not all(is_real(a) and math.isfinite(a) for a in angles):
         raise ValueError(f"{flag} must be finite, got {angles!r}")
     turns = [a % 360.0 for a in angles]
     same = sorted({f"{a:g}" for a, t in zip(angles, turns) if turns.count(t) > 1})
@@ -90,7 +91,7 @@ def check_methods(methods, known, *, aliases=None) -> list:
 
 def check_positive_seconds(flag: str, value) -> float:
     """``value`` if it is a finite number > 0, else a ValueError naming ``flag``."""
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+    if not (is_real(value) and math.isfinite(value) and value > 0):
         raise ValueError(f"{flag} must be a positive number of seconds, got {value!r}")
     return float(value)
 

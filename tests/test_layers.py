@@ -6,19 +6,21 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "av_drake"
+# The bottom of every layer: type checks of parameters, importing nothing of av_drake.
+BASE = {"_checks"}
 # What each layer may import from av_drake (besides itself).
 ALLOWED = {
-    "control": set(),
-    "motion": {"spatial"},
-    "perception": set(),
-    "station": {"paths", "spatial"},
-    "batch": set(),
+    "control": BASE,
+    "motion": BASE | {"spatial"},
+    "perception": BASE,
+    "station": BASE | {"paths", "spatial"},
+    "batch": BASE,
 }
 # One folder per method: a method imports the layers below and the shared helpers,
 # never another method.
 METHODS = ("recognition", "grasping", "object_learning")
 BELOW_METHODS = {"batch", "station", "control", "motion", "perception", "experiment_common", "diagram_io",
-                 "paths", "spatial"}
+                 "paths", "spatial"} | BASE
 
 
 def _imports(path):
@@ -57,6 +59,11 @@ def test_shared_helpers_import_no_method():
     for name in ("experiment_common.py", "diagram_io.py", "paths.py", "spatial.py"):
         for module, target in _targets(PACKAGE / name):
             assert target not in METHODS, f"{name} imports {module}"
+
+
+def test_the_base_imports_nothing_of_av_drake():
+    for name in BASE:
+        assert not list(_imports(PACKAGE / f"{name}.py")), name
 
 
 def test_every_package_folder_is_a_known_layer_or_method():

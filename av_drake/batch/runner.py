@@ -52,6 +52,7 @@ from typing import Any
 from av_drake.batch.results_log import (
     RESERVED_KEYS, _dumps, _finished_records, _read_results, _relocated_records, _repair_tail, _write_line,
     expand_grid, load_results, make_run_id, run_seed)
+from av_drake._checks import is_integer
 
 __all__ = ["RESERVED_KEYS", "BatchInterrupted", "add_batch_arguments", "batch_options", "expand_grid",
            "load_results", "make_run_id", "run_batch", "run_seed"]
@@ -299,7 +300,7 @@ def run_batch(
         workers stopped; every line written so far is complete, so rerunning the same call
         resumes the batch. It says how many runs are done and which signal stopped it.
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+    if not is_integer(workers) or workers < 1:
         raise ValueError(f"workers must be a positive int, got workers={workers!r}")
     if executor is not None and dask_scheduler is not None:
         raise ValueError("pass either executor or dask_scheduler, not both")

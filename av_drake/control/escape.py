@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
+from av_drake._checks import is_integer, is_real, plain_numbers
 
 #: Viewpoints kept for the coverage (a ring buffer; 7 Hz x 30 s is 210).
 HISTORY = 1024
@@ -54,15 +55,16 @@ class EscapeParams:
     num_directions: int = 16
 
     def __post_init__(self):
+        plain_numbers(self)
         for name in ("stall_sec", "leg_sec", "speed", "radius"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"EscapeParams.{name} must be finite and > 0, got {v!r}")
         for name in ("threshold", "margin_rad"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if not (is_real(v) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"EscapeParams.{name} must be finite and >= 0, got {v!r}")
-        if not (isinstance(self.num_directions, int) and self.num_directions >= 4):
+        if not (is_integer(self.num_directions) and self.num_directions >= 4):
             raise ValueError(f"EscapeParams.num_directions must be an int >= 4, got {self.num_directions!r}")
         for name in ("elevation_limits", "azimuth_limits"):
             lo, hi = getattr(self, name)

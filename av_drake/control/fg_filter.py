@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from av_drake._checks import is_real
 
 __all__ = ["fg_filter_gain", "filter_fg_step", "filtered_noise_ratio"]
 
@@ -39,7 +40,7 @@ def fg_filter_gain(time_constant: float, period_sec: float) -> float:
 def filtered_noise_ratio(gain: float) -> float:
     """Standard deviation of the filtered f_g over that of white noise on f_g: sqrt(a / (2 - a))
     (the stationary variance of y_k = (1 - a) y_k-1 + a x_k is a / (2 - a) times x's)."""
-    if not (isinstance(gain, (int, float)) and 0.0 < gain <= 1.0):
+    if not (is_real(gain) and 0.0 < gain <= 1.0):
         raise ValueError(f"filter gain must be in (0, 1], got {gain!r}")
     return math.sqrt(gain / (2.0 - gain))
 

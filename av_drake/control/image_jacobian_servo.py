@@ -27,6 +27,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
+from av_drake._checks import is_real, plain_numbers
 
 #: ``status`` output codes.
 STATUS_OK = 0
@@ -228,10 +229,11 @@ class ImageJacobianServoParams:
     distance_time_constant_sec: float = 0.5
 
     def __post_init__(self):
+        plain_numbers(self)
         for name in ("period_sec", "position_gain", "size_gain", "desired_size", "max_speed",
                      "epsilon", "distance_time_constant_sec"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            if not (is_real(value) and np.isfinite(value) and value > 0):
                 raise ValueError(f"ImageJacobianServo {name} must be positive and finite, got {value!r}")
         if not (np.isfinite(self.lambda_max) and self.lambda_max >= 0):
             raise ValueError(f"ImageJacobianServo lambda_max must be >= 0, got {self.lambda_max!r}")

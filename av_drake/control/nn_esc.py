@@ -95,6 +95,7 @@ import math
 import numpy as np
 
 from av_drake.control._stepped_system import SteppedOptimizerSystem
+from av_drake._checks import is_integer, is_real, plain_numbers
 
 __all__ = [
     "GRASPING",
@@ -185,13 +186,14 @@ class NnEscParams:
     restart_mode: str = "initial"
 
     def __post_init__(self):
+        plain_numbers(self)
         if self.restart_mode not in RESTART_MODES:
             raise ValueError(f"NnEscParams.restart_mode must be one of {RESTART_MODES}, got {self.restart_mode!r}")
         if self.output_form not in OUTPUT_FORMS:
             raise ValueError(f"NnEscParams.output_form must be one of {OUTPUT_FORMS}, got {self.output_form!r}")
         for name in ("U", "delta1", "delta2", "delta3", "Delta", "M", "W"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"NnEscParams.{name} must be finite and > 0, got {value!r}")
         if not (self.delta1 < self.delta2 < self.delta3 < self.Delta):
             raise ValueError(
@@ -218,14 +220,14 @@ GRASPING = NnEscParams.grasping()
 
 def _check_period(period_sec) -> float:
     """Return period_sec as float or raise ValueError naming it."""
-    if not (isinstance(period_sec, (int, float)) and math.isfinite(period_sec) and period_sec > 0):
+    if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
         raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
     return float(period_sec)
 
 
 def _check_seed(seed) -> int:
     """Return seed as int or raise ValueError naming it."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not is_integer(seed) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     return int(seed)
 

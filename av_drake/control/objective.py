@@ -116,6 +116,7 @@ from av_drake.control.fg_filter import fg_filter_gain, filter_fg_step, filtered_
 from av_drake.control.nn_esc import NnEscParams
 from av_drake.control.time_barrier import (
     BARRIER_FLOOR, time_barrier, time_barrier_for_arc, time_since_improvement_step)
+from av_drake._checks import is_real, plain_numbers
 
 __all__ = [
     "BARRIER_FLOOR",
@@ -156,7 +157,8 @@ class WorkspaceBound:
     name: str = ""
 
     def __post_init__(self):
-        if not (isinstance(self.limit, (int, float)) and math.isfinite(self.limit)):
+        plain_numbers(self)
+        if not (is_real(self.limit) and math.isfinite(self.limit)):
             raise ValueError(f"WorkspaceBound.limit must be finite, got {self.limit!r}")
         if self.side not in ("lower", "upper"):
             raise ValueError(
@@ -194,9 +196,10 @@ class BarrierShape:
     onset: float
 
     def __post_init__(self):
+        plain_numbers(self)
         for name in ("mu_w", "linear_below", "onset"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"BarrierShape.{name} must be finite and > 0, got {value!r}")
         if self.onset < self.linear_below:
             raise ValueError(f"BarrierShape needs linear_below <= onset, got linear_below="
@@ -252,12 +255,12 @@ def barrier_for_nn_esc(nn_esc: NnEscParams, period_sec: float, speed: float | No
     """
     if not isinstance(nn_esc, NnEscParams):
         raise ValueError(f"nn_esc must be an NnEscParams, got {nn_esc!r}")
-    if not (isinstance(period_sec, (int, float)) and math.isfinite(period_sec) and period_sec > 0):
+    if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
         raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
     speed = nn_esc.U if speed is None else speed
-    if not (isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0):
+    if not (is_real(speed) and math.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be finite and > 0, got {speed!r}")
-    if not (isinstance(fg_rate, (int, float)) and math.isfinite(fg_rate) and 0 <= fg_rate < nn_esc.M):
+    if not (is_real(fg_rate) and math.isfinite(fg_rate) and 0 <= fg_rate < nn_esc.M):
         raise ValueError(f"fg_rate must be in [0, M={nn_esc.M!r}), got {fg_rate!r}")
     if not nn_esc.M < nn_esc.W:
         raise ValueError(f"barrier_for_nn_esc needs M < W (a reset must outrun the barrier), got "
@@ -352,17 +355,18 @@ class ObjectiveParams:
     reset_on_cycle: bool = False
 
     def __post_init__(self):
+        plain_numbers(self)
         if self.barrier is not None and not isinstance(self.barrier, BarrierShape):
             raise ValueError(f"ObjectiveParams.barrier must be a BarrierShape, got {self.barrier!r}")
         for name in ("mu_o", "tau_o"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"ObjectiveParams.{name} must be finite and > 0, got {value!r}")
         t = self.fg_time_constant
-        if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
+        if not (is_real(t) and math.isfinite(t) and t >= 0):
             raise ValueError(f"ObjectiveParams.fg_time_constant must be finite and >= 0, got {t!r}")
         t = self.improvement_threshold
-        if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
+        if not (is_real(t) and math.isfinite(t) and t >= 0):
             raise ValueError(f"ObjectiveParams.improvement_threshold must be finite and >= 0, got {t!r}")
         if not isinstance(self.reset_on_cycle, bool):
             raise ValueError(f"ObjectiveParams.reset_on_cycle must be a bool, got {self.reset_on_cycle!r}")
@@ -417,7 +421,7 @@ class ObjectiveValue(LeafSystem):
         super().__init__()
         if not isinstance(params, ObjectiveParams):
             raise ValueError(f"params must be an ObjectiveParams, got {params!r}")
-        if not (isinstance(period_sec, (int, float)) and math.isfinite(period_sec) and period_sec > 0):
+        if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
             raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
         self._params = params
         self._period = float(period_sec)

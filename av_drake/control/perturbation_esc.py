@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from av_drake.control._stepped_system import SteppedOptimizerSystem
+from av_drake._checks import is_real, plain_numbers
 
 __all__ = ["PerturbationEsc", "PerturbationEscCore", "PerturbationEscParams"]
 
@@ -65,10 +66,11 @@ class PerturbationEscParams:
     max_speed: float = 0.03
 
     def __post_init__(self):
+        plain_numbers(self)
         for name in ("amplitude", "omega"):
             value = getattr(self, name)
             if len(value) != 2 or not all(
-                isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in value
+                is_real(v) and math.isfinite(v) and v > 0 for v in value
             ):
                 raise ValueError(
                     f"PerturbationEscParams.{name} must be two finite values > 0, got {value!r}"
@@ -77,7 +79,7 @@ class PerturbationEscParams:
             raise ValueError(f"PerturbationEscParams.omega must be distinct, got {self.omega!r}")
         for name in ("omega_h", "omega_l", "gain", "max_speed"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"PerturbationEscParams.{name} must be finite and > 0, got {value!r}")
         if max(self.omega_h, self.omega_l) >= min(self.omega):
             raise ValueError(
@@ -90,7 +92,7 @@ def _check(params, period_sec) -> float:
     """Validate the pair; return period_sec as float."""
     if not isinstance(params, PerturbationEscParams):
         raise ValueError(f"params must be a PerturbationEscParams, got {params!r}")
-    if not (isinstance(period_sec, (int, float)) and math.isfinite(period_sec) and period_sec > 0):
+    if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
         raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
     if max(params.omega) >= math.pi / period_sec:
         raise ValueError(

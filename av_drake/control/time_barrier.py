@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from av_drake._checks import is_real
 
 #: No barrier term is below this; a non-finite argument gives it.
 BARRIER_FLOOR = -10.0
@@ -66,7 +67,7 @@ def time_barrier_for_arc(arc: float, speed: float, period_sec: float, drop: floa
     the horizon: mu_o ln(tau_o / h) = drop, h = ``period_sec``.
     """
     for name, v in (("arc", arc), ("speed", speed), ("period_sec", period_sec), ("drop", drop)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        if not (is_real(v) and math.isfinite(v) and v > 0):
             raise ValueError(f"time_barrier_for_arc needs {name} finite and > 0, got {v!r}")
     tau_o = float(arc) / float(speed)
     if not tau_o > 2.0 * period_sec:

@@ -19,6 +19,7 @@ from av_drake.grasping.protocol import (
 from av_drake.grasping.run import run_grasping
 from av_drake.paths import default_grasp_object_set
 from av_drake.station import Scenario, validate_scenario
+from av_drake._checks import is_real
 
 
 def add_run_arguments(parser) -> None:
@@ -126,7 +127,7 @@ def _fixed_views_text() -> str:
 
 def _params_from_args(optimizer, initial_pose, budget) -> GraspingParams:
     """GraspingParams from the options; its own checks, worded with the options' names."""
-    if not isinstance(budget, (int, float)) or not budget > 0:
+    if not is_real(budget) or not budget > 0:
         # optimize_budget_sec may be 0 inside (the passive baseline); the option may not.
         raise ValueError(f"--budget must be a positive number of seconds, got {budget!r}")
     try:

@@ -8,6 +8,7 @@ from av_drake.control.objective import ObjectiveParams
 from av_drake.perception.efd_grasp import EfdGraspParams
 from av_drake.perception.efd_grasp_system import FingerClearance
 from av_drake.station.grasp_station import GRIPPER_MAX_WIDTH, GraspStationParams
+from av_drake._checks import is_integer, is_real, plain_numbers
 
 #: The optimizers of a grasping run: NN-ESC, the passive baseline (the initial view), or a
 #: random walk at NN-ESC's speed for the same budget (then back to its best view).
@@ -88,6 +89,7 @@ class GraspingParams:
     station: GraspStationParams = dc.field(default_factory=GraspStationParams)
 
     def __post_init__(self):
+        plain_numbers(self)
         self.optimizer = OPTIMIZER_ALIASES.get(self.optimizer, self.optimizer)
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
@@ -97,16 +99,16 @@ class GraspingParams:
                      "move_speed", "turn_speed", "lift_height", "lift_speed", "close_sec", "hold_sec",
                      "success_height", "success_slip", "drop_depth"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"GraspingParams.{name} must be finite and > 0, got {v!r}")
         for name in ("optimize_budget_sec", "settle_sec", "tip_clearance", "quality_time_constant", "min_opening",
                      "pregrasp_margin", "max_backoff"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if not (is_real(v) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"GraspingParams.{name} must be finite and >= 0, got {v!r}")
-        if not (isinstance(self.accept_quality, (int, float)) and math.isfinite(self.accept_quality)):
+        if not (is_real(self.accept_quality) and math.isfinite(self.accept_quality)):
             raise ValueError(f"GraspingParams.accept_quality must be finite, got {self.accept_quality!r}")
-        if isinstance(self.min_cycles, bool) or not isinstance(self.min_cycles, int) or self.min_cycles < 1:
+        if not is_integer(self.min_cycles) or self.min_cycles < 1:
             raise ValueError(f"GraspingParams.min_cycles must be an integer >= 1, got {self.min_cycles!r}")
         if self.initial_pose not in range(len(INITIAL_POSES_DEG)):
             raise ValueError(f"GraspingParams.initial_pose must be one of "

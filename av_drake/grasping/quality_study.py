@@ -24,13 +24,14 @@ from av_drake.grasping.params import GraspingParams
 from av_drake.grasping.protocol import grasping_job
 from av_drake.paths import default_grasp_object_set, display_path
 from av_drake.station import load_object_set
+from av_drake._checks import is_integer
 
 TERM_NAMES = ("concavity", "force-closure margin", "centroid offset (negated)")
 
 
 def quality_study_jobs(object_set, grasps: int, seed: int, *, objects=None) -> list:
     """The ``grasps`` passive-grasp jobs of the study (module docstring), deterministic in seed."""
-    if isinstance(grasps, bool) or not isinstance(grasps, int) or grasps < 1:
+    if not is_integer(grasps) or grasps < 1:
         raise ValueError(f"--grasps must be an integer >= 1, got {grasps!r}")
     names = list(objects) if objects else list(load_object_set(object_set).names)
     p = GraspingParams()

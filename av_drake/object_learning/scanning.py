@@ -34,6 +34,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from av_drake.object_learning.plant_scratch import declare_scratch_plant_context
+from av_drake._checks import is_integer, plain_numbers
 
 
 # State layout of ScanSupervisor / scan_step.
@@ -78,6 +79,7 @@ class ScanParams:
     period_sec: float = 0.02
 
     def __post_init__(self):
+        plain_numbers(self)
         r = np.asarray(self.rates, float)
         if r.shape != (2,) or not np.all(np.isfinite(r)) or np.any(r <= 0) or np.any(r > 2.0):
             raise ValueError(f"scan rates must be two speeds in (0, 2] rad/s, got {self.rates!r}")
@@ -92,9 +94,9 @@ class ScanParams:
                 raise ValueError(f"scan {name} must be >= 0, got {getattr(self, name)!r}")
         if not (np.isfinite(self.stall_sec) and self.stall_sec >= 0):
             raise ValueError(f"scan stall_sec must be finite and >= 0, got {self.stall_sec!r}")
-        if not (isinstance(self.coverage_cells, int) and self.coverage_cells >= 10):
+        if not (is_integer(self.coverage_cells) and self.coverage_cells >= 10):
             raise ValueError(f"scan coverage_cells must be an int >= 10, got {self.coverage_cells!r}")
-        if not (isinstance(self.min_reversals, int) and self.min_reversals >= 1):
+        if not (is_integer(self.min_reversals) and self.min_reversals >= 1):
             raise ValueError(f"scan min_reversals must be an int >= 1, got {self.min_reversals!r}")
 
 

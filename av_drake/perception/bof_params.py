@@ -9,6 +9,7 @@ import numpy as np
 from av_drake.perception.bof_encoding import ENCODINGS
 from av_drake.perception.sift import NORMALIZATIONS
 from av_drake.perception.white_balance import WHITE_BALANCES
+from av_drake._checks import is_integer, is_real, plain_numbers
 
 
 MAX_COLOUR_WEIGHT = 100.0  # colour entries up to 100 x 512 fit in uint16 (descriptor_dtype)
@@ -111,33 +112,34 @@ class BagOfFeaturesParams:
     depth_edge_m: float = 0.0
 
     def __post_init__(self):
+        plain_numbers(self)
         if self.encoding not in ENCODINGS:
             raise ValueError(f"encoding must be one of {ENCODINGS}, got {self.encoding!r}")
-        if not (isinstance(self.soft_neighbours, (int, np.integer)) and self.soft_neighbours >= 1):
+        if not (is_integer(self.soft_neighbours) and self.soft_neighbours >= 1):
             raise ValueError(f"soft_neighbours must be an int >= 1, got {self.soft_neighbours!r}")
         for name in ("blur_sigma", "gamma_scale", "colour_weight", "depth_edge_m"):
             v = getattr(self, name)
             positive = name == "gamma_scale"
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)
+            if not (is_real(v) and np.isfinite(v)
                     and (v > 0 if positive else v >= 0)):
                 raise ValueError(f"{name} must be finite and {'> 0' if positive else '>= 0'}, got {v!r}")
         if self.colour_weight > MAX_COLOUR_WEIGHT:
             raise ValueError(f"colour_weight must be <= {MAX_COLOUR_WEIGHT} (its entries are stored in 16 bits), "
                              f"got {self.colour_weight!r}")
-        if not (isinstance(self.contrast_threshold, (int, float)) and 0.0 < float(self.contrast_threshold) < 1.0):
+        if not (is_real(self.contrast_threshold) and 0.0 < float(self.contrast_threshold) < 1.0):
             raise ValueError(f"contrast_threshold must be in (0, 1), got {self.contrast_threshold!r}")
         if self.normalize not in NORMALIZATIONS:
             raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {self.normalize!r}")
         if self.white_balance not in WHITE_BALANCES:
             raise ValueError(f"white_balance must be one of {WHITE_BALANCES}, got {self.white_balance!r}")
-        if not (isinstance(self.vocabulary_size, (int, np.integer)) and self.vocabulary_size >= 2):
+        if not (is_integer(self.vocabulary_size) and self.vocabulary_size >= 2):
             raise ValueError(f"vocabulary_size must be an int >= 2, got {self.vocabulary_size!r}")
-        if not (isinstance(self.max_features, (int, np.integer)) and self.max_features >= 0):
+        if not (is_integer(self.max_features) and self.max_features >= 0):
             raise ValueError(f"max_features must be an int >= 0, got {self.max_features!r}")
         if not (0.0 < float(self.image_scale) <= 1.0):
             raise ValueError(f"image_scale must be in (0, 1], got {self.image_scale!r}")
         if self.working_width is not None and not (
-            isinstance(self.working_width, (int, np.integer)) and self.working_width >= 8
+            is_integer(self.working_width) and self.working_width >= 8
         ):
             raise ValueError(f"working_width must be None or an int >= 8, got {self.working_width!r}")
         if not float(self.svm_c) > 0.0:
@@ -145,7 +147,7 @@ class BagOfFeaturesParams:
         if self.svm_gamma is not None and not float(self.svm_gamma) > 0.0:
             raise ValueError(f"svm_gamma must be positive or None, got {self.svm_gamma!r}")
         if not (
-            isinstance(self.max_kmeans_descriptors, (int, np.integer))
+            is_integer(self.max_kmeans_descriptors)
             and self.max_kmeans_descriptors >= self.vocabulary_size
         ):
             raise ValueError(

@@ -6,6 +6,7 @@ Kept apart so the search module stays readable; import them from either module.
 from dataclasses import dataclass
 
 import numpy as np
+from av_drake._checks import is_integer, is_real, plain_numbers
 
 
 class GraspStatus:
@@ -111,8 +112,9 @@ class EfdGraspParams:
     infeasibility_weight: float = 0.0
 
     def __post_init__(self):
+        plain_numbers(self)
         def is_int(x):
-            return not isinstance(x, bool) and isinstance(x, (int, np.integer))
+            return is_integer(x)
 
         if not is_int(self.order) or self.order < 1:
             raise ValueError(f"order must be an integer >= 1, got {self.order!r}")
@@ -141,7 +143,7 @@ class EfdGraspParams:
             raise ValueError(f"invalid_quality must be finite, got {self.invalid_quality!r}")
         for name in ("concavity_weight", "margin_weight", "offset_weight", "infeasibility_weight"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0.0):
+            if not (is_real(v) and np.isfinite(v) and v >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
         if self.max_concavity is not None and not np.isfinite(self.max_concavity):
             raise ValueError(f"max_concavity must be None or finite, got {self.max_concavity!r}")

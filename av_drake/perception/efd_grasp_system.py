@@ -17,6 +17,7 @@ from av_drake.perception.efd_grasp import (
     synthesize_grasp,
 )
 from av_drake.perception.silhouette import SilhouetteParams, depth_silhouette, intrinsic_matrix
+from av_drake._checks import is_real, plain_numbers
 
 __all__ = ["EfdGraspScorerParams", "EfdGraspScorer", "FingerClearance", "clearance_filter", "score_depth_image",
            "grasp_in_world"]
@@ -58,16 +59,17 @@ class FingerClearance:
     pad_tolerance: float | None = 0.003
 
     def __post_init__(self):
+        plain_numbers(self)
         for name in ("clearance", "reach", "half_width", "thickness", "pregrasp_margin", "max_opening",
                      "max_backoff"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0.0):
+            if not (is_real(v) and np.isfinite(v) and v >= 0.0):
                 raise ValueError(f"FingerClearance.{name} must be finite and >= 0, got {v!r}")
-        if not (isinstance(self.shortfall_scale, (int, float)) and np.isfinite(self.shortfall_scale)
+        if not (is_real(self.shortfall_scale) and np.isfinite(self.shortfall_scale)
                 and self.shortfall_scale > 0.0):
             raise ValueError(f"FingerClearance.shortfall_scale must be finite and > 0, got {self.shortfall_scale!r}")
         if self.pad_tolerance is not None and not (
-                isinstance(self.pad_tolerance, (int, float)) and np.isfinite(self.pad_tolerance)
+                is_real(self.pad_tolerance) and np.isfinite(self.pad_tolerance)
                 and self.pad_tolerance >= 0.0):
             raise ValueError(
                 f"FingerClearance.pad_tolerance must be None or finite and >= 0, got {self.pad_tolerance!r}")
@@ -237,6 +239,7 @@ class EfdGraspScorerParams:
     fingers: FingerClearance | None = None
 
     def __post_init__(self):
+        plain_numbers(self)
         if not isinstance(self.grasp, EfdGraspParams):
             raise ValueError(f"grasp must be an EfdGraspParams, got {self.grasp!r}")
         if not isinstance(self.silhouette, SilhouetteParams):

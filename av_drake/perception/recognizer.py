@@ -17,18 +17,19 @@ from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.perception.bag_of_features import BagOfFeatures, RecognitionResult
 from av_drake.perception.sift import depth_edge_filter
+from av_drake._checks import is_real, plain_numbers
 
 
 def check_class_margin(margin, name: str = "class_margin") -> float:
     """``margin`` as a float if it is in [0, 1), else a ValueError naming ``name``."""
-    if not (isinstance(margin, (int, float)) and np.isfinite(margin) and 0.0 <= margin < 1.0):
+    if not (is_real(margin) and np.isfinite(margin) and 0.0 <= margin < 1.0):
         raise ValueError(f"{name} must be in [0, 1), got {margin!r}")
     return float(margin)
 
 
 def check_occlusion_edge_m(m, name: str = "occlusion_edge_m") -> float:
     """``m`` as a float if it is finite and >= 0 (metres), else a ValueError naming ``name``."""
-    if not (isinstance(m, (int, float)) and not isinstance(m, bool) and np.isfinite(m) and m >= 0):
+    if not (is_real(m) and np.isfinite(m) and m >= 0):
         raise ValueError(f"{name} must be finite and >= 0, got {m!r}")
     return float(m)
 
@@ -85,6 +86,7 @@ class RecognizerParams:
     occlusion_edge_m: float = 0.0
 
     def __post_init__(self):
+        plain_numbers(self)
         check_class_margin(self.class_margin)
         check_occlusion_edge_m(self.occlusion_edge_m)
         if not (np.isfinite(self.period_sec) and self.period_sec > 0.0):

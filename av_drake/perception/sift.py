@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from av_drake.perception.white_balance import white_balance
+from av_drake._checks import is_real
 
 DESCRIPTOR_SIZE = 128  # SIFT descriptor length
 COLOUR_BINS = 8  # hue bins appended per keypoint when colour_weight > 0
@@ -221,7 +222,7 @@ def depth_edge_filter(depth, max_range_m: float, mask=None):
     the object) drops a keypoint, the object's outline against the background does not.
     Not in the paper (whose camera has no depth); ``BagOfFeaturesParams.depth_edge_m`` trains a
     model with it, ``tools/depth_edge_keypoints.py`` applies it to a model trained without."""
-    if not (isinstance(max_range_m, (int, float)) and np.isfinite(max_range_m) and max_range_m > 0):
+    if not (is_real(max_range_m) and np.isfinite(max_range_m) and max_range_m > 0):
         raise ValueError(f"max_range_m must be finite and > 0, got {max_range_m!r}")
     d = np.asarray(depth, dtype=np.float64)
     if d.ndim != 2 or min(d.shape) < 1:

@@ -41,6 +41,7 @@ import math
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.common.eigen_geometry import AngleAxis
+from av_drake._checks import is_real
 
 #: Jitter bounds: the diff-IK tracking errors printed by benchmarks/motion_speed.py.
 JITTER_POSITION_M = 0.06e-3
@@ -114,7 +115,7 @@ def noise_summary(per_view: dict, *, n_frames: int) -> dict:
 def fg_scale_from_noise(noise_std: float, delta1: float, multiple: float = NOISE_MULTIPLE) -> float:
     """s = delta1 / (multiple * noise_std): after scaling, delta1 is ``multiple`` noise stds."""
     for name, v in (("noise_std", noise_std), ("delta1", delta1), ("multiple", multiple)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        if not (is_real(v) and math.isfinite(v) and v > 0):
             raise ValueError(f"fg_scale_from_noise needs {name} finite and > 0, got {v!r}")
     return float(delta1) / (float(multiple) * float(noise_std))
 

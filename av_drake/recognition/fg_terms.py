@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
+from av_drake._checks import is_integer
 
 
 class EvidenceTerm(LeafSystem):
@@ -31,7 +32,7 @@ class TopScore(LeafSystem):
 
     def __init__(self, num_classes: int):
         super().__init__()
-        if isinstance(num_classes, bool) or not isinstance(num_classes, (int, np.integer)) or num_classes < 1:
+        if not is_integer(num_classes) or num_classes < 1:
             raise ValueError(f"num_classes must be an integer >= 1, got {num_classes!r}")
         self.DeclareVectorInputPort("scores", int(num_classes))
         self.DeclareVectorOutputPort("f_g", 1, self._calc)

@@ -45,6 +45,7 @@ from av_drake.recognition.supervisor import (  # noqa: F401 (re-exported)
     STOP_RULES, RecognitionSupervisor, check_stop_rule, restart_signal, stop_class_index, supervisor_initial_state,
     supervisor_update)
 from av_drake.station import MakeStation, Scenario
+from av_drake._checks import is_real, plain_numbers
 
 #: Whose hyperplane distance the NN-ESC's f_g is (``RecognitionParams.nn_esc_fg_class``): the default first.
 FG_CLASSES = ("best", "max")
@@ -147,17 +148,18 @@ class RecognitionParams:
     stop_on: str = "true_class"
 
     def __post_init__(self):
+        plain_numbers(self)
         check_class_margin(self.class_margin, "RecognitionParams.class_margin")
         check_stop_rule(self.stop_on, "RecognitionParams.stop_on")
         k = self.nn_esc_noise_multiple
-        if not (isinstance(k, (int, float)) and not isinstance(k, bool) and math.isfinite(k) and k > 0):
+        if not (is_real(k) and math.isfinite(k) and k > 0):
             raise ValueError(f"RecognitionParams.nn_esc_noise_multiple must be finite and > 0, got {k!r}")
         edge_m = check_occlusion_edge_m(self.occlusion_edge_m, "RecognitionParams.occlusion_edge_m")
         if edge_m > 0 and self.recognizer != "bof":
             raise ValueError(f"RecognitionParams.occlusion_edge_m applies to the bof recognizer only, got "
                              f"recognizer {self.recognizer!r}")
         k = self.nn_esc_evidence
-        if not (isinstance(k, (int, float)) and math.isfinite(k) and k >= 0):
+        if not (is_real(k) and math.isfinite(k) and k >= 0):
             raise ValueError(f"RecognitionParams.nn_esc_evidence must be finite and >= 0, got {k!r}")
         if not isinstance(self.nn_esc_class_restart, bool):
             raise ValueError(f"RecognitionParams.nn_esc_class_restart must be a bool, got {self.nn_esc_class_restart!r}")
@@ -170,22 +172,22 @@ class RecognitionParams:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; use one of {OPTIMIZERS}")
         check_recognizer(self.recognizer)
         s, leg = self.nn_esc_stall_sec, self.nn_esc_leg_sec
-        if not (isinstance(s, (int, float)) and math.isfinite(s) and s >= 0):
+        if not (is_real(s) and math.isfinite(s) and s >= 0):
             raise ValueError(f"RecognitionParams.nn_esc_stall_sec must be finite and >= 0, got {s!r}")
-        if not (isinstance(leg, (int, float)) and math.isfinite(leg) and leg > 0):
+        if not (is_real(leg) and math.isfinite(leg) and leg > 0):
             raise ValueError(f"RecognitionParams.nn_esc_leg_sec must be finite and > 0, got {leg!r}")
         if self.nn_esc_stall_sec == 0 and self.nn_esc_leg_sec != LEG_SEC:
             raise ValueError(f"RecognitionParams.nn_esc_leg_sec={self.nn_esc_leg_sec!r} needs nn_esc_stall_sec > 0 "
                              "(the escape leg is off)")
         t = self.nn_esc_fg_filter_sec
-        if not (isinstance(t, (int, float)) and math.isfinite(t) and t >= 0):
+        if not (is_real(t) and math.isfinite(t) and t >= 0):
             raise ValueError(f"RecognitionParams.nn_esc_fg_filter_sec must be finite and >= 0, got {t!r}")
         a = self.nn_esc_time_arc_deg
-        if not (isinstance(a, (int, float)) and math.isfinite(a) and 0 <= a < 360):
+        if not (is_real(a) and math.isfinite(a) and 0 <= a < 360):
             raise ValueError(f"RecognitionParams.nn_esc_time_arc_deg must be in [0, 360), got {a!r}")
         for name in ("duration_sec", "loop_hz", "motion_hz", "radius", "speed"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"RecognitionParams.{name} must be positive, got {v!r}")
         if not 0 < self.stop_probability <= 1:
             raise ValueError(f"stop_probability must be in (0, 1], got {self.stop_probability!r}")

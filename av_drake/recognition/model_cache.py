@@ -18,6 +18,7 @@ from av_drake.experiment_common import cache_dir
 from av_drake.perception.bag_of_features import FORMAT_VERSION as BOF_FORMAT_VERSION
 from av_drake.perception.bag_of_features import BagOfFeatures
 from av_drake.perception.sift import LOW_CONTRAST_THRESHOLD
+from av_drake._checks import is_integer, plain_numbers
 
 # Training views cover (a little more than) the elevations the arm can reach: the barrier
 # band of RecognitionParams (5-80 deg) and 5 deg beyond it on either side.
@@ -101,12 +102,13 @@ class TrainingOptions:
     depth_edge_m: float = 0.0
 
     def __post_init__(self):
+        plain_numbers(self)
         from av_drake.perception.augment import check_augment
         from av_drake.recognition.training import check_lighting
 
         object.__setattr__(self, "lighting", check_lighting(self.lighting, "TrainingOptions.lighting"))
         object.__setattr__(self, "augment", check_augment(self.augment, "TrainingOptions.augment"))
-        if not (isinstance(self.noise_frames, int) and (self.noise_frames == 0 or self.noise_frames >= 2)):
+        if not (is_integer(self.noise_frames) and (self.noise_frames == 0 or self.noise_frames >= 2)):
             raise ValueError(f"TrainingOptions.noise_frames must be 0 or an int >= 2, got {self.noise_frames!r}")
         try:  # normalize, contrast_threshold and the BoF options: BagOfFeaturesParams' own checks
             self.bof_params()

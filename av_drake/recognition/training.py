@@ -32,6 +32,7 @@ from av_drake.perception.bof_training import NO_CLASS
 from av_drake.perception.sift import descriptor_dtype
 from av_drake.recognition.plots import plot_recognizability
 from av_drake.station.objects import load_object_set, object_set_digest  # noqa: F401  (re-exported)
+from av_drake._checks import is_integer, plain_numbers
 
 _SPLITS = ("train", "calib", "test")
 REPORT_FILE = "training_report.json"
@@ -64,6 +65,7 @@ class ViewSampling:
     n_platform_angles: int = 4
 
     def __post_init__(self):
+        plain_numbers(self)
         if not (int(self.width) > 0 and int(self.height) > 0):
             raise ValueError(f"image size must be positive, got {self.width!r}x{self.height!r}")
         if not 0.0 < float(self.fov_y_deg) < 180.0:
@@ -239,7 +241,7 @@ def check_training_objects(object_set, objects) -> list:
 def check_view_counts(n_train, n_calib, n_test, plot_azimuths, plot_elevations) -> None:
     """ValueError naming a view count < 1 or a negative plot grid."""
     for name, n in (("n_train", n_train), ("n_calib", n_calib), ("n_test", n_test)):
-        if not (isinstance(n, (int, np.integer)) and n >= 1):
+        if not (is_integer(n) and n >= 1):
             raise ValueError(f"{name} must be an int >= 1, got {n!r}")
     if plot_azimuths < 0 or plot_elevations < 0:
         raise ValueError(

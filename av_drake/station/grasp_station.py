@@ -84,6 +84,7 @@ from av_drake.station.station import (  # the grasping cell's own geometry: GRAS
     model_parser,
     object_label,
 )
+from av_drake._checks import is_real, plain_numbers
 
 ROBOT_SPECS = GRASP_CELL.specs()
 
@@ -141,17 +142,18 @@ class GraspStationParams:
     contact_dissipation: float = 5.0
 
     def __post_init__(self):
-        if not (isinstance(self.collision_slab, (int, float)) and np.isfinite(self.collision_slab)
+        plain_numbers(self)
+        if not (is_real(self.collision_slab) and np.isfinite(self.collision_slab)
                 and self.collision_slab >= 0):
             raise ValueError(f"GraspStationParams.collision_slab must be finite and >= 0, "
                              f"got {self.collision_slab!r}")
-        if not (isinstance(self.support_tile, (int, float)) and np.isfinite(self.support_tile)
+        if not (is_real(self.support_tile) and np.isfinite(self.support_tile)
                 and self.support_tile >= 0):
             raise ValueError(f"GraspStationParams.support_tile must be finite and >= 0, got {self.support_tile!r}")
         for name in ("time_step", "arm_kp", "arm_kd", "finger_kp", "finger_kd", "integrator_period",
                      "contact_stiffness", "contact_dissipation"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            if not (is_real(v) and np.isfinite(v) and v > 0):
                 raise ValueError(f"GraspStationParams.{name} must be finite and > 0, got {v!r}")
         if self.contact_approximation not in CONTACT_APPROXIMATIONS:
             raise ValueError(f"GraspStationParams.contact_approximation={self.contact_approximation!r} "

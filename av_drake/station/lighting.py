@@ -12,11 +12,12 @@ recognition_landscape.py --exposure``; the scenes use 1).
 import math
 
 from pydrake.geometry import LightParameter, Rgba
+from av_drake._checks import is_real
 
 
 def lighting_parameters(preset: str, exposure: float = 1.0) -> list:
     """The RenderEngineVtk lights of a lighting preset (``LIGHTING_PRESETS``), scaled by ``exposure``."""
-    if not (isinstance(exposure, (int, float)) and math.isfinite(exposure) and exposure > 0):
+    if not (is_real(exposure) and math.isfinite(exposure) and exposure > 0):
         raise ValueError(f"exposure must be finite and > 0, got {exposure!r}")
     lights = _preset_lights(preset)
     for light in lights:

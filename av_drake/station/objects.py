@@ -34,6 +34,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 import yaml
+from av_drake._checks import is_real
 
 __all__ = [
     "ObjectSpec",
@@ -121,7 +122,7 @@ class ObjectSet:
 
 def _positive_float(value, where: str, key: str) -> float:
     """Return ``value`` as a finite positive float, else ValueError naming ``where``/``key``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if not is_real(value):
         raise ValueError(f"{where}: {key} must be a number, got {value!r}")
     v = float(value)
     if not math.isfinite(v) or v <= 0.0:

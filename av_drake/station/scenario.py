@@ -24,6 +24,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from av_drake.paths import builtin_object_set
 from av_drake.station.cells import PLATFORM_RISER_HEIGHT
+from av_drake._checks import is_integer, is_real
 
 ROBOTS = ("ur5", "iiwa")
 #: nominal, and the protocol's dim and extreme side light; low and grazing are for training
@@ -171,12 +172,12 @@ def _check_numbers(value, kind, name, where):
         items, what = value, "a list of numbers"
     else:
         items, what = [value], ("an int" if kind is int else "a number")
-    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in items):
+    if any(not is_real(v) for v in items):
         raise ValueError(f"{where}: scenario field {name} must be {what}, got {value!r}")
 
 
 def _finite(name, value, *, positive=False):
-    if not isinstance(value, (int, float)) or not math.isfinite(value):
+    if not is_real(value) or not math.isfinite(value):
         raise ValueError(f"scenario field {name} must be a finite number, got {value!r}")
     if positive and not value > 0:
         raise ValueError(f"scenario field {name} must be positive, got {value!r}")
@@ -197,13 +198,13 @@ def validate_scenario(scenario: Scenario) -> None:
             f"scenario field lighting={scenario.lighting!r} is not one of {LIGHTING_PRESETS}"
         )
     _finite("platform_angle_deg", scenario.platform_angle_deg)
-    if isinstance(scenario.seed, bool) or not isinstance(scenario.seed, int) or scenario.seed < 0:
+    if not is_integer(scenario.seed) or scenario.seed < 0:
         raise ValueError(f"scenario field seed must be a non-negative int (--seed), got {scenario.seed!r}")
     _finite("time_step", scenario.time_step, positive=True)
     cam = scenario.camera
     for name in ("width", "height"):
         value = getattr(cam, name)
-        if not isinstance(value, int) or not 16 <= value <= 4096:
+        if not is_integer(value) or not 16 <= value <= 4096:
             raise ValueError(f"scenario field camera.{name} must be an int in [16, 4096], got {value!r}")
     _finite("camera.fov_y_deg", cam.fov_y_deg, positive=True)
     if not cam.fov_y_deg < 170:

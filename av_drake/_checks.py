@@ -1,0 +1,46 @@
+"""Type checks shared by the parameter classes: NumPy's scalars count as numbers.
+
+``np.float32(0.02)``, ``np.int64(60)`` (what ``np.arange`` or a NumPy computation hands a user)
+are accepted wherever a Python number is, and stored as the Python number, so parameters print,
+compare, hash and serialise (JSON, run ids) the same whichever the user passed. ``True`` and
+``False`` are not numbers here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import numbers
+
+import numpy as np
+
+__all__ = ["is_integer", "is_real", "plain_numbers"]
+
+
+def is_real(value) -> bool:
+    """A real number (Python or NumPy int or float), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def is_integer(value) -> bool:
+    """An integer (Python or NumPy), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, tuple):
+        return tuple(_plain(v) for v in value)
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def plain_numbers(obj) -> None:
+    """Replace the NumPy scalars among a (frozen) dataclass's fields, also inside tuples and
+    lists, by the Python numbers of the same value (call first in ``__post_init__``)."""
+    for field in dataclasses.fields(obj):
+        value = getattr(obj, field.name)
+        plain = _plain(value)
+        if plain is not value:
+            object.__setattr__(obj, field.name, plain)

@@ -1,0 +1,68 @@
+"""NumPy scalars are numbers wherever the parameters take numbers; bools are not."""
+
+import json
+import dataclasses as dc
+
+import numpy as np
+import pytest
+
+from av_drake._checks import is_integer, is_real, plain_numbers
+from av_drake.control.nn_esc import NnEscParams
+from av_drake.control.objective import ObjectiveParams
+from av_drake.perception.bof_params import BagOfFeaturesParams
+from av_drake.recognition import RecognitionParams
+from av_drake.experiment_common import check_turns
+from av_drake.grasping.protocol import grasp_protocol_jobs
+from av_drake.paths import default_grasp_object_set
+
+
+def test_numpy_scalars_are_numbers_and_bools_are_not():
+    assert is_real(np.float32(0.5)) and is_real(np.int64(3)) and is_real(2) and is_real(0.1)
+    assert not is_real(True) and not is_real(np.bool_(False)) and not is_real("1") and not is_real(None)
+    assert is_integer(np.int32(3)) and is_integer(7)
+    assert not is_integer(3.0) and not is_integer(np.float64(3)) and not is_integer(True)
+
+
+def test_parameters_take_numpy_scalars_and_store_python_numbers():
+    p = NnEscParams(U=np.float32(0.02), delta1=np.float64(0.08))
+    assert type(p.U) is float and p.U == pytest.approx(0.02) and type(p.delta1) is float
+    assert p == NnEscParams(U=float(np.float32(0.02)))
+    r = RecognitionParams(duration_sec=np.int64(10), elevation_limits_deg=(np.float32(10), np.int64(70)))
+    assert type(r.duration_sec) is int and r.duration_sec == 10
+    assert [type(v) for v in r.elevation_limits_deg] == [float, int]
+    json.dumps(dc.asdict(r))  # serialisable as the run's summary is
+    b = BagOfFeaturesParams(vocabulary_size=np.int64(50))
+    assert type(b.vocabulary_size) is int
+    o = ObjectiveParams(tau_o=np.float32(12.0))
+    assert type(o.tau_o) is float
+
+
+@pytest.mark.parametrize("make, name", [
+    (lambda: NnEscParams(U=True), "NnEscParams.U"),
+    (lambda: RecognitionParams(duration_sec=np.float32("nan")), "duration_sec"),
+    (lambda: BagOfFeaturesParams(vocabulary_size=np.float64(50)), "vocabulary_size"),
+])
+def test_bad_numbers_are_still_named(make, name):
+    with pytest.raises(ValueError, match=name):
+        make()
+
+
+def test_protocols_take_numpy_angles():
+    assert check_turns("--angles", np.arange(0, 360, 120)) == [0, 120, 240]
+    with pytest.raises(ValueError, match="--angles 0 360 are the same orientation"):
+        check_turns("--angles", np.array([0, 360]))
+    jobs = grasp_protocol_jobs(default_grasp_object_set(), objects=["box"], orientations=np.arange(0, 360, 120))
+    assert sorted({j["orientation_deg"] for j in jobs}) == [0, 120, 240]
+    json.dumps(jobs)
+
+
+def test_plain_numbers_leaves_other_values_alone():
+    @dc.dataclass(frozen=True)
+    class P:
+        a: object
+        b: object
+
+    arr = np.zeros(3)
+    p = P(a=arr, b=("x", np.int8(2), [np.float16(0.5)]))
+    plain_numbers(p)
+    assert p.a is arr and p.b == ("x", 2, [0.5]) and type(p.b[1]) is int and type(p.b[2][0]) is float
