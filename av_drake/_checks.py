@@ -27,12 +27,13 @@ def is_integer(value) -> bool:
 
 
 def _plain(value):
+    """``value`` with its NumPy scalars as Python numbers; ``value`` itself when it has none."""
     if isinstance(value, np.generic):
         return value.item()
-    if isinstance(value, tuple):
-        return tuple(_plain(v) for v in value)
-    if isinstance(value, list):
-        return [_plain(v) for v in value]
+    if isinstance(value, (tuple, list)):
+        items = [_plain(v) for v in value]
+        if any(a is not b for a, b in zip(items, value)):
+            return type(value)(items)
     return value
 
 

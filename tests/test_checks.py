@@ -66,3 +66,9 @@ def test_plain_numbers_leaves_other_values_alone():
     p = P(a=arr, b=("x", np.int8(2), [np.float16(0.5)]))
     plain_numbers(p)
     assert p.a is arr and p.b == ("x", 2, [0.5]) and type(p.b[1]) is int and type(p.b[2][0]) is float
+    # Without NumPy scalars a field keeps its own object (a list the user holds stays theirs).
+    held = [1, 2.5]
+    q = P(a=held, b=("x", 3))
+    b = q.b
+    plain_numbers(q)
+    assert q.a is held and q.b is b

@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
+
 from av_drake._checks import is_integer, is_real, plain_numbers
 
 #: Viewpoints kept for the coverage (a ring buffer; 7 Hz x 30 s is 210).

@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from av_drake._checks import is_real
 
 __all__ = ["fg_filter_gain", "filter_fg_step", "filtered_noise_ratio"]

@@ -27,6 +27,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
+
 from av_drake._checks import is_real, plain_numbers
 
 #: ``status`` output codes.

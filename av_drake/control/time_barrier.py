@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from av_drake._checks import is_real
 
 #: No barrier term is below this; a non-finite argument gives it.

@@ -6,6 +6,7 @@ Kept apart so the search module stays readable; import them from either module.
 from dataclasses import dataclass
 
 import numpy as np
+
 from av_drake._checks import is_integer, is_real, plain_numbers
 
 

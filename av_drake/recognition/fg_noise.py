@@ -41,6 +41,7 @@ import math
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.common.eigen_geometry import AngleAxis
+
 from av_drake._checks import is_real
 
 #: Jitter bounds: the diff-IK tracking errors printed by benchmarks/motion_speed.py.

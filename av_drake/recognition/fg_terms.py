@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
+
 from av_drake._checks import is_integer
 
 

@@ -12,6 +12,7 @@ recognition_landscape.py --exposure``; the scenes use 1).
 import math
 
 from pydrake.geometry import LightParameter, Rgba
+
 from av_drake._checks import is_real
 
 

@@ -34,6 +34,7 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 import yaml
+
 from av_drake._checks import is_real
 
 __all__ = [
