@@ -9,11 +9,12 @@ compare, hash and serialise (JSON, run ids) the same whichever the user passed. 
 from __future__ import annotations
 
 import dataclasses
+import math
 import numbers
 
 import numpy as np
 
-__all__ = ["is_integer", "is_real", "plain_numbers"]
+__all__ = ["check_period", "is_integer", "is_real", "plain_numbers"]
 
 
 def is_real(value) -> bool:
@@ -24,6 +25,13 @@ def is_real(value) -> bool:
 def is_integer(value) -> bool:
     """An integer (Python or NumPy), not a bool."""
     return isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_))
+
+
+def check_period(period_sec) -> float:
+    """``period_sec`` as a float, or a ValueError naming it unless it is a finite number > 0."""
+    if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
+        raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
+    return float(period_sec)
 
 
 def _plain(value):

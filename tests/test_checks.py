@@ -72,3 +72,21 @@ def test_plain_numbers_leaves_other_values_alone():
     b = q.b
     plain_numbers(q)
     assert q.a is held and q.b is b
+
+
+@pytest.mark.parametrize("bad", [0, -0.1, float("inf"), float("nan"), True, "0.1", None])
+def test_every_stepped_system_refuses_a_bad_period_by_name(bad):
+    from av_drake.control.nn_esc import NnEsc
+    from av_drake.control.objective import ObjectiveValue, barrier_for_nn_esc
+    from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
+
+    for make in (lambda: NnEsc(NnEscParams(), period_sec=bad), lambda: ObjectiveValue(period_sec=bad),
+                 lambda: barrier_for_nn_esc(NnEscParams(), bad),
+                 lambda: PerturbationEsc(PerturbationEscParams(), period_sec=bad)):
+        with pytest.raises(ValueError, match="period_sec must be finite and > 0"):
+            make()
+
+
+def test_a_numpy_period_is_a_float():
+    from av_drake._checks import check_period
+    assert type(check_period(np.float32(0.25))) is float and check_period(np.int64(1)) == 1.0

@@ -95,7 +95,7 @@ import math
 import numpy as np
 
 from av_drake.control._stepped_system import SteppedOptimizerSystem
-from av_drake._checks import is_integer, is_real, plain_numbers
+from av_drake._checks import check_period, is_integer, is_real, plain_numbers
 
 __all__ = [
     "GRASPING",
@@ -216,13 +216,6 @@ class NnEscParams:
 
 RECOGNITION = NnEscParams.recognition()
 GRASPING = NnEscParams.grasping()
-
-
-def _check_period(period_sec) -> float:
-    """Return period_sec as float or raise ValueError naming it."""
-    if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
-        raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
-    return float(period_sec)
 
 
 def _check_seed(seed) -> int:
@@ -373,7 +366,7 @@ class NnEscCore:
         if not isinstance(params, NnEscParams):
             raise ValueError(f"params must be an NnEscParams, got {params!r}")
         self._params = params
-        self._period = _check_period(period_sec)
+        self._period = check_period(period_sec)
         self._seed = _check_seed(seed)
         self._x = initial_state()
 
@@ -510,7 +503,7 @@ class NnEsc(SteppedOptimizerSystem):
     def __init__(self, params: NnEscParams = NnEscParams(), period_sec: float = 0.1, seed: int = 0):
         if not isinstance(params, NnEscParams):
             raise ValueError(f"params must be an NnEscParams, got {params!r}")
-        super().__init__(params=params, period_sec=_check_period(period_sec), x0=initial_state(),
+        super().__init__(params=params, period_sec=check_period(period_sec), x0=initial_state(),
                          step=step_state,
                          restart=functools.partial(restart_state, mode=params.restart_mode, seed=_check_seed(seed)),
                          velocity_slice=slice(_UX, _UY + 1), cycles_index=_CYCLES)

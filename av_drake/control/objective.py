@@ -116,7 +116,7 @@ from av_drake.control.fg_filter import fg_filter_gain, filter_fg_step, filtered_
 from av_drake.control.nn_esc import NnEscParams
 from av_drake.control.time_barrier import (
     BARRIER_FLOOR, time_barrier, time_barrier_for_arc, time_since_improvement_step)
-from av_drake._checks import is_real, plain_numbers
+from av_drake._checks import check_period, is_real, plain_numbers
 
 __all__ = [
     "BARRIER_FLOOR",
@@ -255,8 +255,7 @@ def barrier_for_nn_esc(nn_esc: NnEscParams, period_sec: float, speed: float | No
     """
     if not isinstance(nn_esc, NnEscParams):
         raise ValueError(f"nn_esc must be an NnEscParams, got {nn_esc!r}")
-    if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
-        raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
+    check_period(period_sec)
     speed = nn_esc.U if speed is None else speed
     if not (is_real(speed) and math.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be finite and > 0, got {speed!r}")
@@ -421,10 +420,8 @@ class ObjectiveValue(LeafSystem):
         super().__init__()
         if not isinstance(params, ObjectiveParams):
             raise ValueError(f"params must be an ObjectiveParams, got {params!r}")
-        if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
-            raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
         self._params = params
-        self._period = float(period_sec)
+        self._period = check_period(period_sec)
         self._f_g = self.DeclareVectorInputPort(name="f_g", size=1)
         n = len(params.bounds)
         self._workspace = (

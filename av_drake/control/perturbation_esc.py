@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from av_drake.control._stepped_system import SteppedOptimizerSystem
-from av_drake._checks import is_real, plain_numbers
+from av_drake._checks import check_period, is_real, plain_numbers
 
 __all__ = ["PerturbationEsc", "PerturbationEscCore", "PerturbationEscParams"]
 
@@ -92,14 +92,13 @@ def _check(params, period_sec) -> float:
     """Validate the pair; return period_sec as float."""
     if not isinstance(params, PerturbationEscParams):
         raise ValueError(f"params must be a PerturbationEscParams, got {params!r}")
-    if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
-        raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
+    period_sec = check_period(period_sec)
     if max(params.omega) >= math.pi / period_sec:
         raise ValueError(
             f"dither omega={params.omega!r} must be below the Nyquist rate "
             f"pi/period_sec={math.pi / period_sec:.3f} rad/s"
         )
-    return float(period_sec)
+    return period_sec
 
 
 def step_state(params: PerturbationEscParams, period_sec: float, x: np.ndarray, f: float) -> np.ndarray:
