@@ -87,6 +87,30 @@ def test_every_stepped_system_refuses_a_bad_period_by_name(bad):
             make()
 
 
+@pytest.mark.parametrize("bad", [0, -0.1, float("inf"), float("nan"), True, "0.1", None])
+def test_every_other_periodic_system_refuses_a_bad_period_by_name(bad):
+    import math
+
+    from av_drake.control.escape import EscapeParams, StallEscape
+    from av_drake.motion.viewsphere import ViewsphereIntegratorParams
+    from av_drake.object_learning.features import LabelImageFeature
+    from av_drake.perception.recognizer import RecognizerParams
+    from av_drake.station.exposure import AutoExposure
+    from av_drake.station.station import JointVelocityIntegrator
+
+    escape = EscapeParams(stall_sec=1.0, leg_sec=2.0, threshold=0.1, speed=0.02, radius=0.35,
+                          elevation_limits=(0.1, 1.4), azimuth_limits=(0.2, 6.1))
+    for make in (lambda: StallEscape(escape, period_sec=bad),
+                 lambda: JointVelocityIntegrator(q0=[0.0], q_lower=[-1], q_upper=[1], v_limit=[1], period_sec=bad),
+                 lambda: LabelImageFeature(width=8, height=6, object_label=1, period_sec=bad),
+                 lambda: AutoExposure(period_sec=bad),
+                 lambda: RecognizerParams(period_sec=bad),
+                 lambda: ViewsphereIntegratorParams(center=(0, 0, 0), radius=0.3, initial_elevation=math.radians(30),
+                                                    period_sec=bad)):
+        with pytest.raises(ValueError, match="period_sec must be finite and > 0"):
+            make()
+
+
 def test_a_numpy_period_is_a_float():
     from av_drake._checks import check_period
     assert type(check_period(np.float32(0.25))) is float and check_period(np.int64(1)) == 1.0

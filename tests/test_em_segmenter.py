@@ -179,6 +179,13 @@ def test_em_segmenter_system_tracks_from_previous_frame(scene):
     assert dut.GetOutputPort("size").Eval(context)[0] == 0.0
 
 
+@pytest.mark.parametrize("bad", [0.0, float("inf"), "0.1"])
+def test_em_segmenter_refuses_a_bad_period_by_name(scene, bad):
+    _, background, hand, _ = scene
+    with pytest.raises(ValueError, match="period_sec must be finite and > 0"):
+        EmSegmenter(background, hand, period_sec=bad)
+
+
 def test_segmenter_rejects_mismatched_frame(scene):
     _, background, hand, _ = scene
     with pytest.raises(ValueError, match="background model"):

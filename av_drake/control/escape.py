@@ -28,7 +28,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from av_drake._checks import is_integer, is_real, plain_numbers
+from av_drake._checks import check_period, is_integer, is_real, plain_numbers
 
 #: Viewpoints kept for the coverage (a ring buffer; 7 Hz x 30 s is 210).
 HISTORY = 1024
@@ -187,9 +187,7 @@ class StallEscape(LeafSystem):
 
     def __init__(self, params: EscapeParams, *, period_sec: float):
         super().__init__()
-        if not (math.isfinite(period_sec) and period_sec > 0):
-            raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
-        self._params, self._period = params, float(period_sec)
+        self._params, self._period = params, check_period(period_sec)
         self._velocity_in = self.DeclareVectorInputPort(name="velocity_in", size=2)
         self._objective = self.DeclareVectorInputPort(name="objective", size=1)
         self._coordinates = self.DeclareVectorInputPort(name="viewsphere_coordinates", size=2)

@@ -47,6 +47,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
+from av_drake._checks import check_period
 from av_drake.spatial import viewsphere_coordinates, viewsphere_pose
 
 #: Elevation limits must keep this far (rad) from the poles, where the azimuth is undefined.
@@ -91,8 +92,7 @@ class ViewsphereIntegratorParams:
         object.__setattr__(self, "center", tuple(float(c) for c in center))
         if not (np.isfinite(self.radius) and self.radius > 0.0):
             raise ValueError(f"radius must be positive and finite, got {self.radius!r}")
-        if not (np.isfinite(self.period_sec) and self.period_sec > 0.0):
-            raise ValueError(f"period_sec must be positive, got {self.period_sec!r}")
+        check_period(self.period_sec)
         limits = tuple(float(x) for x in np.asarray(self.elevation_limits, float).ravel())
         if len(limits) != 2:
             raise ValueError(f"elevation_limits must be (lo, hi), got {self.elevation_limits!r}")

@@ -17,6 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageLabel16I
 
+from av_drake._checks import check_period
 from av_drake.object_learning.plant_scratch import declare_scratch_plant_context
 
 
@@ -49,8 +50,7 @@ class LabelImageFeature(LeafSystem):
 
     def __init__(self, *, width: int, height: int, object_label: int, period_sec: float):
         super().__init__()
-        if not period_sec > 0:
-            raise ValueError(f"period_sec must be positive, got {period_sec!r}")
+        period_sec = check_period(period_sec)
         self._label_value = int(object_label)
         self._label = self.DeclareAbstractInputPort(
             "label_image", AbstractValue.Make(ImageLabel16I(width, height)))

@@ -53,6 +53,7 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
+from av_drake._checks import check_period
 from av_drake.perception.background_model import BackgroundModel, chroma_planes
 from av_drake.perception.hand_model import HandColourModel
 from av_drake.perception.mask_boundary import check_refine_params, refine_boundary
@@ -463,8 +464,7 @@ class EmSegmenter(LeafSystem):
             raise ValueError(f"background must be a BackgroundModel, got {type(background).__name__}")
         if hand is not None and not isinstance(hand, HandColourModel):
             raise ValueError(f"hand must be a HandColourModel or None, got {type(hand).__name__}")
-        if not period_sec > 0.0:
-            raise ValueError(f"period_sec must be positive, got {period_sec!r}")
+        period_sec = check_period(period_sec)
         self.params = params or EmParams()
         self._background, self._hand = background, hand
         self._depth_to_disparity = depth_to_disparity

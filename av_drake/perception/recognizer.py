@@ -17,7 +17,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.perception.bag_of_features import BagOfFeatures, RecognitionResult
 from av_drake.perception.sift import depth_edge_filter
-from av_drake._checks import is_real, plain_numbers
+from av_drake._checks import check_period, is_real, plain_numbers
 
 
 def check_class_margin(margin, name: str = "class_margin") -> float:
@@ -89,8 +89,7 @@ class RecognizerParams:
         plain_numbers(self)
         check_class_margin(self.class_margin)
         check_occlusion_edge_m(self.occlusion_edge_m)
-        if not (np.isfinite(self.period_sec) and self.period_sec > 0.0):
-            raise ValueError(f"period_sec must be positive, got {self.period_sec!r}")
+        check_period(self.period_sec)
         if not (np.isfinite(self.time_constant) and self.time_constant >= 0.0):
             raise ValueError(f"time_constant must be >= 0, got {self.time_constant!r}")
         if (self.width is None) != (self.height is None):

@@ -27,6 +27,8 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
+from av_drake._checks import check_period
+
 #: Exposures of the bank, in stops (exposure ``2 ** stop``; 0 is the scene's own light).
 EXPOSURE_STOPS = (-2, -1, 0, 1, 2)
 #: The metering target: middle grey (18% reflectance) in 8-bit sRGB.
@@ -120,8 +122,7 @@ class AutoExposure(LeafSystem):
         stops = tuple(int(s) for s in stops)
         if len(stops) < 1 or 0 not in stops or list(stops) != sorted(set(stops)):
             raise ValueError(f"exposure stops must be distinct, increasing and include 0, got {stops!r}")
-        if not (np.isfinite(period_sec) and period_sec > 0):
-            raise ValueError(f"period_sec must be positive, got {period_sec!r}")
+        period_sec = check_period(period_sec)
         self.stops = stops
         model = Value(ImageRgba8U(width, height)) if width else Value(ImageRgba8U())
         self._inputs = [self.DeclareAbstractInputPort(f"color_image_ev{s:+d}", model) for s in stops]

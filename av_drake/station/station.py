@@ -51,6 +51,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
+from av_drake._checks import check_period
 from av_drake.paths import models_dir, package_xml
 from av_drake.spatial import look_at
 from av_drake.station.cells import (  # noqa: F401  (re-exported: the station's geometry)
@@ -112,8 +113,7 @@ class JointVelocityIntegrator(LeafSystem):
         self._vmax = np.abs(np.asarray(v_limit, float))
         if not (self._lo.size == self._hi.size == self._vmax.size == n):
             raise ValueError("JointVelocityIntegrator: limits must match q0's size")
-        if not period_sec > 0:
-            raise ValueError(f"period_sec must be positive, got {period_sec!r}")
+        period_sec = check_period(period_sec)
         self._n = n
         self._dt = float(period_sec)
         self._command = self.DeclareVectorInputPort(name="velocity_command", size=n)
