@@ -1,4 +1,4 @@
-"""Inspecting a diagram: graphviz export and Meshcat recordings."""
+"""Inspecting a diagram: graphviz export and Meshcat recordings; freeing a finished one."""
 
 import shutil
 from pathlib import Path
@@ -22,6 +22,31 @@ def write_graphviz(diagram, out_dir, *, name="diagram", max_depth=2) -> dict:
         svg_path = out_dir / f"{name}.svg"
         svg_path.write_bytes(graph.create(format="svg"))
     return {"dot": dot_path, "svg": svg_path}
+
+
+#: pydrake's attribute holding the Python peers a system and its diagram keep alive.
+_PEERS = "_pydrake_internal_ref_cycle_peers"
+
+
+def release_diagram(diagram) -> None:
+    """Let Python free ``diagram`` (and its plant, scene graph, renderers) with its last reference.
+
+    pydrake 1.51 never frees a diagram that holds a ``LeafSystem`` written in Python: the
+    diagram and each such system keep each other in a reference cycle that Python's garbage
+    collector cannot see through the C++ ownership (drake#23161, drake#23930), so every run that
+    builds a diagram keeps its memory (about 90 MB for a recognition run) until the process
+    ends. This clears those peer references in ``diagram`` and its subsystems, recursively.
+    Call it when the run is over: afterwards the systems live only as long as the diagram
+    itself, so keep no system of it past the diagram's last reference.
+    """
+    from pydrake.systems.framework import Diagram
+
+    if isinstance(diagram, Diagram):
+        for system in diagram.GetSystems():
+            release_diagram(system)
+    peers = getattr(diagram, "__dict__", {}).get(_PEERS)
+    if isinstance(peers, set):
+        peers.clear()
 
 
 def start_meshcat():

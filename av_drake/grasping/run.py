@@ -10,6 +10,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
+from av_drake.diagram_io import release_diagram
 from av_drake.experiment_common import (
     finish_run_folder, logged_trajectory, pyplot, start_run_folder, timing_and_search_summary, write_summary,
     write_trajectory_csv)
@@ -140,6 +141,8 @@ def run_grasping(scenario: Scenario, params: GraspingParams, *, out_dir=None, me
         **summary,
     )
     finish_run_folder(out, lambda out: _write_run_folder(out, loop, summary, trajectory, x), recording, html)
+    del simulator
+    release_diagram(loop.diagram)  # a batch's runs in one process do not pile up their diagrams
     return summary
 
 

@@ -7,6 +7,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import EventStatus
 
+from av_drake.diagram_io import release_diagram
 from av_drake.experiment_common import (
     finish_run_folder, logged_trajectory, start_run_folder, timing_and_search_summary, write_summary,
     write_trajectory_csv)
@@ -166,6 +167,8 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
         from av_drake.recognition.trace import write_trace_csv
 
         write_trace_csv(out, recorder.array(), loop.class_names)
+    del simulator, recorder
+    release_diagram(loop.diagram)  # a batch's runs in one process do not pile up their diagrams
     return summary
 
 
