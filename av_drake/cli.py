@@ -137,6 +137,7 @@ def main(argv=None) -> int:
         # Every finished run is in the results file: say so and how to go on, no traceback.
         parser.exit(e.exit_code, interrupted_message(e, shlex.join(["av-drake", *argv])) + "\n")
     except KeyboardInterrupt:
+        remove_empty_created_dirs()  # e.g. Ctrl-C while a recognizer trains, before the run wrote anything
         parser.exit(130, "av-drake: interrupted\n")
 
 

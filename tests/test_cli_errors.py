@@ -74,6 +74,20 @@ def test_interrupted_protocol_exits_with_the_signal_status_and_the_resume_comman
     assert f"resume with: av-drake experiments grasping --out {tmp_path} --only box --no-progress" in err
 
 
+def test_a_run_interrupted_before_writing_leaves_no_empty_out(tmp_path, capsys, monkeypatch):
+    from av_drake.recognition import cli as recognition_cli
+
+    def interrupted(*args, **kwargs):  # Ctrl-C while the recognizer of a new set trains
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(recognition_cli, "ensure_recognizer", interrupted)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["recognize", "--out", str(tmp_path / "run" / "one"), "--no-progress"])
+    assert exit_info.value.code == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("argv", [
     ["calibrate-hand-eye"], ["experiments", "scanning"], ["experiments", "learning"],
 ])

@@ -87,7 +87,7 @@ def test_warnings_name_twins_unit_slips_and_an_off_centre_origin(tmp_path):
     centred = tmp_path / "cube" / "cube.obj"
     centred.write_text(OBJ.replace("v 0 0 0\n", "v 0 0 -0.05\n"))
     path.write_text("objects:\n  - {name: sunk, mesh: cube/cube.obj}\n")
-    (w,) = object_set_warnings(load_object_set(path))
+    (w,) = [w for w in object_set_warnings(load_object_set(path)) if "one object only" not in w]
     assert w.startswith("sunk: the mesh's bottom centre") and "-0.050" in w
 
 
@@ -104,6 +104,16 @@ def test_check_objects_prints_nothing_before_a_bad_mesh(tmp_path, capsys):
     assert cli.main(["check-objects", str(path)]) == 0
     out = capsys.readouterr()
     assert "2 objects" in out.out and "warning: cube and cube_b" in out.err
+
+
+def test_check_objects_warns_that_one_object_trains_no_recognizer(tmp_path, capsys):
+    from av_drake import cli
+
+    path = _set(tmp_path)
+    path.write_text("objects:\n  - {name: cube, mesh: cube/cube.obj}\n")
+    assert cli.main(["check-objects", str(path)]) == 0
+    out = capsys.readouterr()
+    assert "1 object" in out.out and "warning: one object only (cube)" in out.err
 
 
 def test_a_jpeg_texture_is_refused_naming_it(tmp_path):

@@ -657,8 +657,11 @@ def test_summary_line_of_an_object_the_model_does_not_know():
                    correct_final=False, stopped_at_95=False, time_to_95=None, sim_time=3.0, wall_time=2.0,
                    steps_past_bound=0)
     line = summary_line(summary)
-    assert "not a class of the model" in line and "None" not in line.split("t = ")[0]
+    assert "not a class of the model" in line and "None" not in line
+    assert "95% not reached (best class)" in line
     assert "p_true 0.42" in summary_line({**summary, "initial_p_true": 0.42})
+    reached = summary_line({**summary, "stopped_at_95": True, "time_to_95": 6.7142857, "stop_on": "true_class"})
+    assert "95% reached at t = 6.71 s (true class), 3.0 s simulated in 2.0 s" in reached
 
 
 def test_recognize_records_its_model_and_warns_about_another_radius(object_set, model_dir, tmp_path, capsys):

@@ -222,3 +222,17 @@ def test_a_second_process_waits_for_the_training_and_takes_its_model(tmp_path, m
     assert model_cache.ensure_recognizer(object_set, CameraParams(), 0.35, progress=False) == folder
     other.join()
     assert "waiting for another process training the recognizer" in capsys.readouterr().out
+
+
+def test_a_set_of_one_object_is_refused_before_the_cache_is_touched(tmp_path, monkeypatch, capsys):
+    from av_drake.recognition import model_cache
+    from av_drake.station.scenario import CameraParams
+
+    monkeypatch.setenv("AV_DRAKE_CACHE", str(tmp_path / "cache"))
+    one = tmp_path / "one.yaml"
+    mesh = (builtin_object_set().parent / "cereal_box" / "cereal_box.obj").resolve()
+    one.write_text(f"objects:\n  - {{name: cereal_box, mesh: {mesh}}}\n")
+    with pytest.raises(ValueError, match=r"need at least 2 objects to train a recognizer, got \['cereal_box'\]"):
+        model_cache.ensure_recognizer(one, CameraParams(), 0.35, progress=False)
+    assert "training" not in capsys.readouterr().out
+    assert not (tmp_path / "cache").exists()

@@ -271,10 +271,11 @@ def summary_line(summary) -> str:
     known = p_true is not None
     initial = f"p_true {p_true:.2f}" if known else "not a class of the model"
     verdict = ("correct" if summary["correct_final"] else "wrong") if known else "the object is not a class"
+    t95 = summary["time_to_95"]
+    reached = f"reached at t = {t95:.2f} s" if summary["stopped_at_95"] and t95 is not None else "not reached"
     return (f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} "
             f"({initial}), final guess {summary['final_guess']} ({verdict}), "
-            f"95% reached ({summary.get('stop_on', 'best_class').replace('_', ' ')}): {summary['stopped_at_95']} "
-            f"at t = {summary['time_to_95']}, "
+            f"95% {reached} ({summary.get('stop_on', 'best_class').replace('_', ' ')}), "
             f"{summary['sim_time']:.1f} s simulated in {summary['wall_time']:.1f} s, "
             f"steps past a workspace bound: {summary['steps_past_bound']}")
 

@@ -17,10 +17,12 @@ def plot_recognition_run(out_dir, trajectory, summary, class_names) -> list:
     out = Path(out_dir)
     t = trajectory[:, 0]
     paths = []
+    # A run that ended at its first sample (t = 0) has one point: a line alone would draw nothing.
+    dot = {"marker": "o"} if len(t) < 2 else {}
 
     fig, ax = plt.subplots(figsize=(6, 3.2))
-    ax.plot(t, trajectory[:, 14], label=f"p(true = {summary.get('true_class')})")
-    ax.plot(t, trajectory[:, 13], "--", label="p(most probable class)")
+    ax.plot(t, trajectory[:, 14], label=f"p(true = {summary.get('true_class')})", **dot)
+    ax.plot(t, trajectory[:, 13], "--", label="p(most probable class)", **dot)
     ax.axhline(0.95, color="grey", lw=0.8, ls=":")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("probability")
@@ -33,12 +35,12 @@ def plot_recognition_run(out_dir, trajectory, summary, class_names) -> list:
     plt.close(fig)
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6, 4.5), sharex=True)
-    a1.plot(t, trajectory[:, 8], label="objective f")
-    a1.plot(t, trajectory[:, 9], "--", label="success value f_g")
+    a1.plot(t, trajectory[:, 8], label="objective f", **dot)
+    a1.plot(t, trajectory[:, 9], "--", label="success value f_g", **dot)
     a1.set_ylabel("value")
     a1.legend(fontsize=8)
-    a2.step(t, trajectory[:, 10], where="post", label="u_x")
-    a2.step(t, trajectory[:, 11], where="post", label="u_y")
+    a2.step(t, trajectory[:, 10], where="post", label="u_x", **dot)
+    a2.step(t, trajectory[:, 11], where="post", label="u_y", **dot)
     a2.set_ylabel("velocity ref. (m/s)")
     a2.set_xlabel("time (s)")
     a2.legend(fontsize=8)

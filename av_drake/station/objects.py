@@ -392,9 +392,13 @@ def object_set_warnings(object_set: ObjectSet, radius: float = 0.35, fov_y_deg: 
     ``PLAUSIBLE_SIZE_M`` (a unit slip in ``scale``), one larger than the camera sees at the
     viewsphere's ``radius`` (``2 radius tan(fov_y / 2)``; the defaults are the recognition and
     grasping cells': its silhouette is cut by the image border, so no grasp can be found), a
-    mesh whose origin is not at its bottom centre (the objects stand on their frame's origin)."""
+    mesh whose origin is not at its bottom centre (the objects stand on their frame's origin), a
+    set of one object (what grasping takes, but no recognizer can be trained on it)."""
     view = 2.0 * radius * np.tan(np.deg2rad(fov_y_deg) / 2.0)
     warnings = []
+    if len(object_set) == 1:
+        warnings.append(f"one object only ({object_set.names[0]}): grasping works with it, but training a "
+                        "recognizer (active recognition, the learning protocol) needs at least 2")
     seen = {}
     for spec in object_set:
         key = (Path(spec.mesh), float(spec.scale))
