@@ -19,8 +19,12 @@ install: $(STAMP)
 demo: $(STAMP)
 	MPLBACKEND=Agg $(PY) examples/recognition_diagram.py --platform-angle 90 --seed 3 --out runs/demo
 
+# The suite on TEST_WORKERS processes (pytest-xdist), one test file per process at a time
+# (--dist loadfile: a module's fixtures, e.g. a trained recognizer, are built once).
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	MPLBACKEND=Agg $(PY) -m pytest -q
+	MPLBACKEND=Agg $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info
