@@ -84,6 +84,21 @@ def test_a_run_frees_its_diagram(object_set, model, monkeypatch):
     assert len(released) == 1 and released[0]() is None
 
 
+def test_a_run_saves_its_meshcat_recording(object_set, model, tmp_path):
+    """``--html``: the run's Meshcat recording as a standalone page, written before the run's
+    diagram is released."""
+    from pydrake.geometry import Meshcat
+
+    page = tmp_path / "page" / "run.html"
+    rec.run_recognition(_scenario(object_set, object="rice_box", seed=3),
+                        rec.RecognitionParams(duration_sec=0.3, stop_probability=1.0), model,
+                        out_dir=tmp_path / "run", meshcat=Meshcat(), html=page)
+    text = page.read_text()
+    assert text.lstrip().lower().startswith("<!doctype html")
+    # Beyond Meshcat's own page (its viewer's code): the scene's meshes and the recorded frames.
+    assert len(text) > len(Meshcat().StaticHtml()) + 100_000
+
+
 def test_smoke_run_writes_consistent_run_folder(object_set, model, tmp_path):
     params = rec.RecognitionParams(duration_sec=1.5, stop_probability=1.0)
     summary = rec.run_recognition(_scenario(object_set, object="rice_box", seed=3), params, model,
