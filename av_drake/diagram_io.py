@@ -34,8 +34,9 @@ def release_diagram(diagram) -> None:
     pydrake 1.51 never frees a diagram that holds a ``LeafSystem`` written in Python: the
     diagram and each such system keep each other in a reference cycle that Python's garbage
     collector cannot see through the C++ ownership (drake#23161, drake#23930), so every run that
-    builds a diagram keeps its memory (about 90 MB for a recognition run) until the process
-    ends. This clears those peer references in ``diagram`` and its subsystems, recursively.
+    builds a diagram keeps its memory (about 60 MiB a recognition run: benchmarks/batch_memory.py)
+    until the process ends. This clears those peer references in ``diagram`` and its
+    subsystems, recursively.
     Call it when the run is over: afterwards the systems live only as long as the diagram
     itself, so keep no system of it past the diagram's last reference.
     """

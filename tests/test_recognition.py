@@ -65,7 +65,7 @@ def test_recognizer_is_cached(object_set, model_dir):
 
 
 def test_a_run_frees_its_diagram(object_set, model, monkeypatch):
-    """run_recognition releases its diagram (pydrake 1.51 would keep ~90 MB per run of a batch)."""
+    """run_recognition releases its diagram (pydrake 1.51 would keep ~60 MiB per run of a batch)."""
     import gc
     import weakref
 
