@@ -12,6 +12,7 @@ import dataclasses as dc
 import json
 import math
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -194,6 +195,9 @@ def start_run_folder(out_dir, diagram, *, meshcat=None, visualizer=None, html=No
 
     out = make_out_dir(out_dir) if out_dir is not None else None
     if out is not None:
+        if (out / "summary.json").is_file():
+            print(f"warning: {out} holds an earlier run (summary.json): this run replaces the files it writes, "
+                  "any other file of the earlier run stays", file=sys.stderr)
         write_graphviz(diagram, out)
     recording = MeshcatRecording(meshcat, visualizer) if (html and meshcat is not None) else None
     return out, recording

@@ -77,3 +77,13 @@ def test_a_released_diagram_is_freed_with_its_plant():
         refs = _run_and_release(nested)
         gc.collect()
         assert refs[0]() is None and refs[1]() is None, f"nested={nested}: the diagram or its plant is still alive"
+
+
+def test_a_run_folder_that_holds_an_earlier_run_is_named(tmp_path, capsys):
+    from av_drake.experiment_common import start_run_folder
+
+    out, _ = start_run_folder(tmp_path / "run", _diagram())
+    assert (out / "diagram.dot").is_file() and "earlier run" not in capsys.readouterr().err
+    (out / "summary.json").write_text("{}")
+    start_run_folder(tmp_path / "run", _diagram())
+    assert f"warning: {out} holds an earlier run (summary.json)" in capsys.readouterr().err
