@@ -1,4 +1,5 @@
-"""The README's "Testing one system" block runs and prints what the README says it prints."""
+"""The README: its "Testing one system" block runs and prints what the README says it prints, and
+its links to its own sections resolve."""
 
 import contextlib
 import io
@@ -23,3 +24,16 @@ def test_testing_one_system_block_prints_the_directions_it_names():
     assert printed == ["[-0.02 0. ]", "[0.02 0. ]", "[0. 0.02]"]
     prose = README.read_text().split("### Testing one system", 1)[1]
     assert "prints `[-0.02 0.]`, `[0.02 0.]`, `[0. 0.02]`" in " ".join(prose.split())
+
+
+def _github_anchor(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation dropped, spaces to '-'."""
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def test_every_link_within_the_readme_names_one_of_its_headings():
+    text = README.read_text()
+    anchors = {_github_anchor(h) for h in re.findall(r"^#{1,6} (.+)$", text, re.M)}
+    links = re.findall(r"\]\(#([^)\s]+)\)", text)
+    assert len(links) >= 8  # the contents line and the links in the text
+    assert sorted(set(links) - anchors) == []
