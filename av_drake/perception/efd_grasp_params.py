@@ -114,14 +114,11 @@ class EfdGraspParams:
 
     def __post_init__(self):
         plain_numbers(self)
-        def is_int(x):
-            return is_integer(x)
-
-        if not is_int(self.order) or self.order < 1:
+        if not is_integer(self.order) or self.order < 1:
             raise ValueError(f"order must be an integer >= 1, got {self.order!r}")
         if not (np.isfinite(self.mu) and self.mu >= 0.0):
             raise ValueError(f"mu must be finite and >= 0, got {self.mu!r}")
-        if not is_int(self.n_samples) or self.n_samples < 8:
+        if not is_integer(self.n_samples) or self.n_samples < 8:
             raise ValueError(f"n_samples must be an integer >= 8, got {self.n_samples!r}")
         if not (np.isfinite(self.min_width_px) and self.min_width_px >= 0.0):
             raise ValueError(f"min_width_px must be finite and >= 0, got {self.min_width_px!r}")
@@ -132,11 +129,11 @@ class EfdGraspParams:
                 f"max_width_px must be None or finite and > min_width_px={self.min_width_px!r}, "
                 f"got {self.max_width_px!r}"
             )
-        if not is_int(self.min_contour_points) or self.min_contour_points < 3:
+        if not is_integer(self.min_contour_points) or self.min_contour_points < 3:
             raise ValueError(
                 f"min_contour_points must be an integer >= 3, got {self.min_contour_points!r}"
             )
-        if not is_int(self.border_margin_px) or self.border_margin_px < 0:
+        if not is_integer(self.border_margin_px) or self.border_margin_px < 0:
             raise ValueError(
                 f"border_margin_px must be an integer >= 0, got {self.border_margin_px!r}"
             )

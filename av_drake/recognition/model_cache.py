@@ -163,11 +163,10 @@ def ensure_recognizer(object_set, scenario_camera, radius, *, size: TrainingSize
     folder = recognizer_dir(object_set, scenario_camera, radius, size, options)
     if (folder / "COMPLETE").is_file():
         return folder
+    from av_drake.recognition.training import check_training_objects
     from av_drake.station.objects import load_object_set
 
-    names = load_object_set(object_set).names
-    if len(names) < 2:  # refused before a lock file or a "training ..." line
-        raise ValueError(f"need at least 2 objects to train a recognizer, got {list(names)!r} in {object_set}")
+    check_training_objects(load_object_set(object_set), None)  # before a lock file or a "training ..." line
     folder.parent.mkdir(parents=True, exist_ok=True)
     # One process trains a model, the others wait for it (an advisory lock on a file beside
     # the folder): two commands started on a new set do not both render its views.
