@@ -1,6 +1,8 @@
 """Fixtures shared by several test modules."""
 
+import gc
 import signal
+import weakref
 
 import pytest
 
@@ -13,3 +15,33 @@ def sigint_raises():
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     yield
     signal.signal(signal.SIGINT, previous)
+
+
+class ReleaseWatch:
+    """The diagrams a module's ``release_diagram`` was called with (weak references)."""
+
+    def __init__(self):
+        self.refs = []
+
+    def freed(self) -> bool:
+        """Collect garbage; True if every diagram released so far is gone."""
+        gc.collect()
+        return all(ref() is None for ref in self.refs)
+
+
+@pytest.fixture
+def released_diagrams(monkeypatch):
+    """``watch(module)`` -> a :class:`ReleaseWatch`: from then on ``module.release_diagram``
+    still releases, and the watch gains a weak reference to each diagram it releases."""
+
+    def watch(module):
+        seen, real_release = ReleaseWatch(), module.release_diagram
+
+        def release(diagram):
+            seen.refs.append(weakref.ref(diagram))
+            real_release(diagram)
+
+        monkeypatch.setattr(module, "release_diagram", release)
+        return seen
+
+    return watch

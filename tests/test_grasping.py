@@ -109,20 +109,14 @@ def test_grasp_success_check():
 
 # --- physics ---------------------------------------------------------------------------
 
-def test_box_grasp_from_good_view_succeeds(monkeypatch):
+def test_box_grasp_from_good_view_succeeds(released_diagrams):
     """The issue's required test: a short grasp of the box in physics from a good view. The run
     releases its diagram (a batch's runs in one process do not keep theirs)."""
-    import gc
-    import weakref
-
     from av_drake.grasping import run as run_module
 
-    released, real_release = [], run_module.release_diagram
-    monkeypatch.setattr(run_module, "release_diagram",
-                        lambda diagram: (released.append(weakref.ref(diagram)), real_release(diagram)))
+    watch = released_diagrams(run_module)
     summary = gr.run_grasping(_scenario(object="box"), gr.GraspingParams(optimizer="none"))
-    gc.collect()
-    assert len(released) == 1 and released[0]() is None
+    assert len(watch.refs) == 1 and watch.freed()
     assert summary["final_valid"] and summary["final_phase"] == "done"
     assert summary["success"], summary
     # Lifted by about the commanded 10 cm and not slipping.

@@ -64,24 +64,14 @@ def test_recognizer_is_cached(object_set, model_dir):
     assert again == model_dir and (model_dir / "COMPLETE").is_file()
 
 
-def test_a_run_frees_its_diagram(object_set, model, monkeypatch):
+def test_a_run_frees_its_diagram(object_set, model, released_diagrams):
     """run_recognition releases its diagram (pydrake 1.51 would keep ~60 MiB per run of a batch)."""
-    import gc
-    import weakref
-
     from av_drake.recognition import run as run_module
 
-    released, real_release = [], run_module.release_diagram
-
-    def release(diagram):
-        released.append(weakref.ref(diagram))
-        real_release(diagram)
-
-    monkeypatch.setattr(run_module, "release_diagram", release)
+    watch = released_diagrams(run_module)
     rec.run_recognition(_scenario(object_set, object="rice_box", seed=3),
                         rec.RecognitionParams(duration_sec=0.3, stop_probability=1.0), model)
-    gc.collect()
-    assert len(released) == 1 and released[0]() is None
+    assert len(watch.refs) == 1 and watch.freed()
 
 
 def test_a_run_saves_its_meshcat_recording(object_set, model, tmp_path):
