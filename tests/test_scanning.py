@@ -137,6 +137,18 @@ def test_scan_respects_joint_limits(strategies):
     assert sum(summary["reversals"]) >= 2
 
 
+def test_a_released_scan_frees_its_diagram(estimate, released_diagrams):
+    from av_drake.object_learning import loop as loop_module
+
+    scenario, X_WC = estimate
+    watch = released_diagrams(loop_module)
+    obs = build_observation_diagram(scenario, X_WC, ObservationParams(strategy=None, feature="label"))
+    rec = simulate(obs, duration_sec=0.5, release=True)
+    assert len(rec.times) > 0 and len(watch.refs) == 1
+    del obs
+    assert watch.freed()
+
+
 # --- bad input ---
 
 def test_object_out_of_view_at_start_holds_still(estimate):

@@ -482,7 +482,7 @@ def learn_scan(scenario, X_WC, *, num_views: int, scan_sec: float = 60.0, params
     servo = ImageJacobianServoParams(min_distance_m=params.nearest_m + params.held_object_reach_m)
     obs = build_observation_diagram(scenario, X_WC, ObservationParams(strategy=3, scan=scan, servo=servo),
                                     feature_builder=add_segmenter)
-    record = simulate(obs, duration_sec=scan.start_sec + scan.max_duration_sec + 0.5 * period)
+    record = simulate(obs, duration_sec=scan.start_sec + scan.max_duration_sec + 0.5 * period, release=True)
     iou = np.asarray(ious, float)
     f, tt = record.feature, record.times
     valid = f[:, 3] > 0.5

@@ -24,6 +24,7 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import VectorLogSink
 
 from av_drake.control.image_jacobian_servo import ImageJacobianServo, ImageJacobianServoParams
+from av_drake.diagram_io import release_diagram
 from av_drake.motion.manipulability import ManipulabilityNullSpace
 from av_drake.object_learning.features import LabelImageFeature, ProjectedObjectFeature
 from av_drake.object_learning.scanning import (
@@ -220,11 +221,13 @@ class ScanRecord:
 
 
 def simulate(obs: ObservationDiagram, *, duration_sec: Optional[float] = None, initial_q=None,
-             on_publish=None) -> ScanRecord:
+             on_publish=None, release: bool = False) -> ScanRecord:
     """Run the diagram until the scan ends (or ``duration_sec``); return its record.
 
     ``on_publish(diagram_context)`` is called every ``log_period_sec`` when given (e.g. to
-    save camera images).
+    save camera images). ``release``: once the record is taken, let Python free the diagram
+    with its last reference (:func:`~av_drake.diagram_io.release_diagram`: the scans of a
+    batch do not pile up); keep no system of ``obs`` past it then.
     """
     diagram, station = obs.diagram, obs.station
     simulator = Simulator(diagram)
@@ -254,7 +257,10 @@ def simulate(obs: ObservationDiagram, *, duration_sec: Optional[float] = None, i
             on_publish(context)
             if status.reason() == status.ReturnReason.kReachedTerminationCondition:
                 break
-    return _record(obs, context)
+    record = _record(obs, context)
+    if release:
+        release_diagram(diagram)
+    return record
 
 
 def _record(obs: ObservationDiagram, context) -> ScanRecord:
