@@ -72,6 +72,8 @@ def test_run_flags_override_the_scenario_file(tmp_path):
     ("camera: {width: 3}\n", "camera.width"),
     ("platform_angle_deg: ninety\n", "scenario field platform_angle_deg must be a number, got 'ninety'"),
     ("occluder: {xyz: [a, 0, 0]}\n", "scenario field occluder.xyz must be a list of numbers"),
+    ("occluder: {min_gap_m: wide}\n", "scenario field occluder.min_gap_m must be a number, got 'wide'"),
+    ("occluder: {min_gap_m: -0.01}\n", "scenario field occluder.min_gap_m must be >= 0 or null"),
 ])
 def test_bad_scenario_names_the_bad_field(text, needle, tmp_path, capsys):
     path = _scenario_file(tmp_path, text)

@@ -116,6 +116,7 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
         final_p_best=float(p_end[best_end]),
         steps_past_bound=steps_past_bound(trajectory, loop.center, params),
         initial_exposure=exposure0,
+        occluder_xyz=loop.station.occluder_xyz,  # where it stood (moved clear of a wide object), or None
         **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
                                     seed=loop.station.scenario.seed),
     )

@@ -56,13 +56,18 @@ class OccluderParams:
 
     The default stands 7 cm from the turntable's axis towards the home view (azimuth 180
     deg), on the level of the turntable's bottom (the riser's top), hiding part of the object
-    from the home view.
+    from the home view. ``min_gap_m``: where the object on the turntable (a wide one, or a box
+    turned so that a corner sweeps towards the occluder) would come nearer than this, the
+    occluder is moved away from the turntable's axis until it is this far clear
+    (:mod:`av_drake.station.occluder`; the station's ``occluder_xyz`` says where it stands);
+    null: it stays at ``xyz`` and an overlap is refused.
     """
 
     enabled: bool = False
     shape: str = "panel"
     xyz: list[float] = dc.field(default_factory=lambda: [-0.07, 0.05, PLATFORM_RISER_HEIGHT])
     yaw_deg: float = 90.0
+    min_gap_m: typing.Optional[float] = 0.01
 
 
 @dc.dataclass
@@ -161,6 +166,8 @@ def _check_structure(raw, schema, prefix, where):
             _check_structure(value, sub, f"{prefix}{key}.", where)
         elif sub in (float, int) or sub == list[float]:
             _check_numbers(value, sub, f"{prefix}{key}", where)
+        elif sub == typing.Optional[float] and value is not None:
+            _check_numbers(value, float, f"{prefix}{key}", where)
 
 
 def _check_numbers(value, kind, name, where):
@@ -225,6 +232,10 @@ def validate_scenario(scenario: Scenario) -> None:
     for i, v in enumerate(occ.xyz):
         _finite(f"occluder.xyz[{i}]", v)
     _finite("occluder.yaw_deg", occ.yaw_deg)
+    if occ.min_gap_m is not None:
+        _finite("occluder.min_gap_m", occ.min_gap_m)
+        if occ.min_gap_m < 0:
+            raise ValueError(f"scenario field occluder.min_gap_m must be >= 0 or null, got {occ.min_gap_m!r}")
     grasp = scenario.held_grasp
     for name in ("max_offset_m", "max_yaw_deg", "max_tilt_deg"):
         _finite(f"held_grasp.{name}", getattr(grasp, name))
