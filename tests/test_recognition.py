@@ -710,3 +710,26 @@ def test_protocol_folder_refuses_runs_of_the_fixed_camera(object_set, model_dir,
     scene = {"camera": {"auto_exposure": False}}
     (fixed,) = rec.run_protocol(tmp_path / "fixed", object_set=object_set, scene=scene, **kw)
     assert fixed["run_id"] != line["run_id"] and fixed["initial_exposure"] == 1.0
+
+
+def test_protocol_refuses_a_model_that_does_not_know_the_objects(object_set, model_dir, tmp_path):
+    """A --model trained on another set: every run of an object it does not know would fail;
+    refused before any run, naming the objects (and no folder is made)."""
+    other = tmp_path / "other.yaml"
+    library = load_object_set(builtin_object_set())
+    other.write_text("objects:\n" + "".join(f"  - {{name: {n}, mesh: {library.get(n).mesh}}}\n"
+                                             for n in (SUBSET[0], "soup_can")))
+    with pytest.raises(ValueError, match=r"knows the classes .* not the objects \['soup_can'\]"):
+        rec.run_protocol(tmp_path / "out", object_set=other, model_dir=model_dir, methods=("passive",),
+                         angles=(0,), conditions=("no occlusion",), progress=False)
+    assert not (tmp_path / "out").exists()
+
+
+def test_recognize_warns_when_the_model_does_not_know_the_object(object_set, model_dir, tmp_path, capsys):
+    other = tmp_path / "other.yaml"
+    library = load_object_set(builtin_object_set())
+    other.write_text("objects:\n" + "".join(f"  - {{name: {n}, mesh: {library.get(n).mesh}}}\n"
+                                             for n in (SUBSET[0], "soup_can")))
+    cli.main(["recognize", "--objects", str(other), "--object", "soup_can", "--model", str(model_dir),
+              "--optimizer", "passive", "--duration", "0.3", "--out", str(tmp_path / "run"), "--no-progress"])
+    assert "'soup_can' is not one of the classes of the model" in capsys.readouterr().err

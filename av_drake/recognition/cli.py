@@ -19,6 +19,7 @@ from av_drake.recognition.protocol import (
     BUDGET_SEC, CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
     recognition_params, run_protocol, write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
+from av_drake.station import load_object_set
 from av_drake.recognition.run import run_recognition, training_mismatch
 from av_drake.recognition.scene import check_recognition_scene, job_scenario, scene_overrides
 from av_drake.station import Scenario, load_scenario
@@ -225,6 +226,10 @@ def run_from_args(args) -> dict:
         model_dir = ensure_recognizer(scenario.object_set_path(), scenario.camera, params.radius,
                                       options=options, progress=not args.no_progress)
     model = load_recognizer_model(params.recognizer, model_dir)
+    name = scenario.object or load_object_set(scenario.object_set_path()).names[0]
+    if name not in model.class_names:
+        print(f"warning: {name!r} is not one of the classes of the model in {model_dir} "
+              f"({', '.join(model.class_names)}): the run cannot succeed", file=sys.stderr)
     mismatch = training_mismatch(model, scenario, params)
     if mismatch:
         print(f"warning: the model in {model_dir} was trained on other views than this run's camera "

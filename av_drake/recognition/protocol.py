@@ -400,6 +400,17 @@ def latest_finished(lines) -> list:
     return list(newest.values())
 
 
+def check_model_classes(model, model_dir, object_set, objects=None) -> None:
+    """ValueError if an object the protocol runs is not a class of ``model`` (a ``--model``
+    trained on another set: every run of that object would fail, and the table say nothing)."""
+    names = list(objects) if objects else load_object_set(object_set).names
+    missing = [n for n in names if n not in model.class_names]
+    if missing:
+        raise ValueError(f"--model {model_dir} knows the classes {list(model.class_names)}, not the objects "
+                         f"{missing} of {display_path(object_set)}: give a model trained on this set (or leave "
+                         "--model out: the set's cached recognizer)")
+
+
 def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, angles=PLATFORM_ANGLES,
                  duration_sec=BUDGET_SEC, base_seed=0, size: TrainingSize = TrainingSize(), progress=True,
                  recognizer="bof", model_dir=None, run_options=None,
@@ -437,8 +448,10 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     if model_dir is None:
         model_dir = ensure_recognizer(object_set, camera, RecognitionParams().radius, size=size,
                                       options=training, progress=progress)
+    model = load_recognizer_model(recognizer, model_dir)
+    check_model_classes(model, model_dir, object_set, objects)
     if noise_scale:  # a model without an f_g noise estimate fails here, before any run, not in every run
-        model_noise_std(load_recognizer_model(recognizer, model_dir))
+        model_noise_std(model)
     out = make_out_dir(out_dir)
     jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
                          base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,

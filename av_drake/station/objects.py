@@ -24,6 +24,7 @@ Each object becomes one SDF model named ``spec.name`` holding a single body name
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -121,6 +122,26 @@ class ObjectSet:
         return iter(self.objects)
 
 
+#: The folders of ``models/`` holding the scene's own models (robots, gripper, table, ...).
+_SCENE_MODEL_FOLDERS = ("scene", "ur5", "iiwa", "gripper")
+
+
+@functools.lru_cache(maxsize=1)
+def reserved_model_names() -> frozenset:
+    """Model instance names the stations use themselves, which no object may take: the
+    ``<model name>`` / ``<robot name>`` of the scene's model files, the generated turntable
+    riser's, and Drake's own."""
+    from av_drake.paths import models_dir
+    from av_drake.station.cells import riser_sdf
+
+    pattern = re.compile(r'<(?:model|robot)\s+name="([^"]+)"')
+    texts = [riser_sdf(0.1)] + [f.read_text() for folder in _SCENE_MODEL_FOLDERS
+                                for f in sorted((models_dir() / folder).rglob("*"))
+                                if f.suffix.lower() in (".sdf", ".urdf")]
+    return frozenset({"WorldModelInstance", "DefaultModelInstance"} |
+                     {m for text in texts for m in pattern.findall(text)})
+
+
 def _positive_float(value, where: str, key: str) -> float:
     """Return ``value`` as a finite positive float, else ValueError naming ``where``/``key``."""
     if not is_real(value):
@@ -150,6 +171,9 @@ def _parse_entry(entry, index: int, base: Path, path: Path) -> ObjectSpec:
             f"{where}: name must be a non-empty string of letters, digits, '_', '.', '-', "
             f"got {name!r}"
         )
+    if name in reserved_model_names():
+        raise ValueError(f"{where}: name {name!r} is the name of a model of the scene (an object's model is "
+                         f"named after it); reserved: {', '.join(sorted(reserved_model_names()))}")
     where = f"object set {path}: object {name!r}"
     mesh = entry["mesh"]
     if not isinstance(mesh, str) or not mesh:
