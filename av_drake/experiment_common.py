@@ -330,3 +330,27 @@ def check_folder_object_set(out_dir, object_set) -> None:
                          "use another --out")
     raise ValueError(f"--out {out_dir} holds runs of {theirs} with other content (SHA-256 {digest[:12]}...; "
                      f"{object_set} now: {mine[:12]}...): the set was edited; use another --out")
+
+
+def warn_about_object(scenario) -> None:
+    """Print (to stderr) the object-set warnings about the run's object (see
+    :func:`~av_drake.station.objects.object_set_warnings`: a size or an origin that would
+    leave the object sunk into the turntable, cut by the image, ...), which ``check-objects``
+    and a recognizer's training print too: a single run shows them as well."""
+    from av_drake.station.objects import load_object_set, object_set_warnings
+
+    object_set = load_object_set(scenario.object_set_path())
+    name = scenario.object or object_set.names[0]
+    for warning in object_set_warnings(object_set):
+        if warning.startswith((f"{name} ", f"{name}:")):
+            print(f"warning: {warning}", file=sys.stderr, flush=True)
+
+
+def check_camera_rate(scenario, loop_hz: float, what: str) -> None:
+    """ValueError if the scenario's ``camera.rate_hz`` is not the loop's rate: on the UR5
+    cells the loop samples the camera (every ``1 / loop_hz``; ``what`` names that parameter)
+    and the rate only sets the auto exposure's period, so another value would be ignored."""
+    rate = scenario.camera.rate_hz
+    if not math.isclose(rate, loop_hz):
+        raise ValueError(f"scenario field camera.rate_hz={rate:g}: the loop samples the camera at {what} = "
+                         f"{loop_hz:g} Hz (the paper's); set camera.rate_hz to {loop_hz:g} or leave it out")

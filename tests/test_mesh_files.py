@@ -142,3 +142,42 @@ def test_notes_and_hidden_files_beside_a_mesh_leave_the_digest(tmp_path):
     assert object_set_digest(path) == before
     (tmp_path / "cube" / "faces.yaml").write_text("a: 1\n")  # a YAML beside a mesh may describe it
     assert object_set_digest(path) != before
+
+
+def test_a_run_prints_the_warnings_about_its_own_object(tmp_path, capsys):
+    """recognize and grasp show an object's warnings too (not only check-objects), and only
+    those about the run's object."""
+    from av_drake.experiment_common import warn_about_object
+    from av_drake.station.scenario import Scenario
+
+    path = _set(tmp_path)
+    (tmp_path / "cube" / "cube.obj").write_text(OBJ.replace("v 0 0 0\n", "v 0 0 -0.05\n"))
+    path.write_text("objects:\n  - {name: sunk, mesh: cube/cube.obj}\n"
+                    "  - {name: huge, mesh: cube/cube.obj, scale: 20}\n")
+    warn_about_object(Scenario(object_set=str(path), object="sunk"))
+    err = capsys.readouterr().err
+    assert "warning: sunk: the mesh's bottom centre" in err and "huge" not in err
+    warn_about_object(Scenario(object_set=str(path), object="huge"))
+    err = capsys.readouterr().err
+    assert "warning: huge is 1.000 x" in err and "sunk" not in err
+
+
+@pytest.mark.parametrize("command, stub", [("recognize", "av_drake.recognition.cli.ensure_recognizer"),
+                                           ("grasp", "av_drake.grasping.cli.run_grasping")])
+def test_recognize_and_grasp_print_them_before_running(tmp_path, capsys, monkeypatch, command, stub):
+    from av_drake import cli
+
+    class Stop(Exception):
+        pass
+
+    def stop(*args, **kwargs):
+        raise Stop
+
+    path = _set(tmp_path)
+    (tmp_path / "cube" / "cube.obj").write_text(OBJ.replace("v 0 0 0\n", "v 0 0 -0.05\n"))
+    path.write_text("objects:\n  - {name: sunk, mesh: cube/cube.obj}\n  - {name: other, mesh: cube/cube.obj, "
+                    "scale: 2}\n")
+    monkeypatch.setattr(stub, stop)
+    with pytest.raises(Stop):
+        cli.main([command, "--objects", str(path), "--object", "sunk", "--out", str(tmp_path / "run")])
+    assert "warning: sunk: the mesh's bottom centre" in capsys.readouterr().err

@@ -381,6 +381,9 @@ def test_generator_only_subset_and_unknown_name(tmp_path):
     assert load_object_set(tmp_path / "objects.yaml").names == (name,)
     with pytest.raises(SystemExit):
         make_objects.main(["--out", str(tmp_path), "--only", "no_such_object"])
+    with pytest.raises(SystemExit):  # --count is the distinct set's: refused, not ignored
+        make_objects.main(["--out", str(tmp_path / "c"), "--count", "3"])
+    assert not (tmp_path / "c").exists()
 
 
 @pytest.mark.parametrize("kind", ["cylinder", "bottle"])

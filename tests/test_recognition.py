@@ -349,7 +349,7 @@ def test_jobs_name_their_model_by_content_and_take_a_subset_of_conditions(tmp_pa
                             conditions=["no-occlusion", "dim_light"])
     assert sorted({condition_name(j["occlusion"], j["lighting"]) for j in two}) == \
         ["dim light", "no occlusion"]
-    with pytest.raises(ValueError, match="conditions must be a non-empty subset"):
+    with pytest.raises(ValueError, match=r"--conditions must be a non-empty subset of \['no-occlusion', .*got \['fog'\]"):
         rec.protocol_jobs("set.yaml", b, objects=["x"], conditions=["fog"])
     with pytest.raises(ValueError, match="no readable arrays_sha256"):
         rec.protocol_jobs("set.yaml", tmp_path / "nothing", objects=["x"])

@@ -236,3 +236,24 @@ def test_a_set_of_one_object_is_refused_before_the_cache_is_touched(tmp_path, mo
         model_cache.ensure_recognizer(one, CameraParams(), 0.35, progress=False)
     assert "training" not in capsys.readouterr().out
     assert not (tmp_path / "cache").exists()
+
+
+def test_train_recognizer_refuses_a_folder_of_other_files_and_warns_when_it_replaces_a_model(tmp_path, capsys,
+                                                                                               monkeypatch):
+    from av_drake import cli
+    from av_drake.recognition import training_cli
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "summary.json").write_text("{}")
+    with pytest.raises(SystemExit):
+        cli.main(["train-recognizer", "--out", str(run), "--no-progress"])
+    assert "holds other files (summary.json)" in capsys.readouterr().err
+    assert sorted(p.name for p in run.iterdir()) == ["summary.json"]
+    model = tmp_path / "model"
+    model.mkdir()
+    (model / "model.json").write_text("{}")
+    training_cli.check_model_out(model)
+    assert f"replacing the model in {model}" in capsys.readouterr().err
+    training_cli.check_model_out(tmp_path / "new")  # a new folder: nothing to say
+    assert capsys.readouterr().err == ""

@@ -947,6 +947,9 @@ def main(argv=None) -> int:
                         help="output folder (default models/objects, models/grasp_objects or models/distinct_objects)")
     parser.add_argument("--only", nargs="*", default=None, help="generate only these catalogue names")
     args = parser.parse_args(argv)
+    if args.set != "distinct" and args.count != parser.get_default("count"):
+        parser.error(f"--count sets the size of the distinct set only; the {args.set} set is its whole catalogue "
+                     "(--only NAME ... picks some of it)")
     if args.set == "distinct":
         return _make_distinct_set(args.out or Path("models/distinct_objects"), args.seed, args.count)
     names = [c[1] for c in CATALOGUE] if args.set == "textured" else [c[0] for c in GRASP_CATALOGUE]

@@ -11,7 +11,7 @@ from pathlib import Path
 from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, check_unique, finish_batch, folder_path,
-    make_out_dir, non_negative_int, resolve_object_set)
+    make_out_dir, non_negative_int, resolve_object_set, warn_about_object)
 from av_drake.grasping.params import (
     INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.protocol import (
@@ -74,6 +74,7 @@ def run_from_args(args) -> dict:
         except ValueError as e:
             raise ValueError(str(e).replace("GraspingParams.initial_view", "--initial-view")) from None
     make_out_dir(args.out)
+    warn_about_object(scenario)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_grasping(scenario, params, out_dir=args.out, meshcat=meshcat, html=args.html)
     print(run_summary_line(summary))

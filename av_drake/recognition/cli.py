@@ -12,7 +12,7 @@ from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.perception.augment import AUGMENTATIONS
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, finish_batch, folder_path,
-    make_out_dir, non_negative_int, positive_float, resolve_object_set)
+    make_out_dir, non_negative_int, positive_float, resolve_object_set, warn_about_object)
 from av_drake.recognition.loop import FG_CLASSES, OPTIMIZERS, STOP_RULES
 from av_drake.recognition.model_cache import ensure_recognizer
 from av_drake.recognition.protocol import (
@@ -222,6 +222,7 @@ def run_from_args(args) -> dict:
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
     make_out_dir(args.out)
+    warn_about_object(scenario)
     if model_dir is None:
         model_dir = ensure_recognizer(scenario.object_set_path(), scenario.camera, params.radius,
                                       options=options, progress=not args.no_progress)

@@ -65,7 +65,8 @@ def check_conditions(conditions) -> list:
     chosen = [str(c).replace("-", " ").replace("_", " ") for c in conditions]
     unknown = [c for c in chosen if c not in CONDITIONS]
     if unknown or not chosen:
-        raise ValueError(f"conditions must be a non-empty subset of {list(CONDITIONS)}, got {chosen}")
+        raise ValueError(f"--conditions must be a non-empty subset of "
+                         f"{[c.replace(' ', '-') for c in CONDITIONS]}, got {list(conditions)}")
     return chosen
 
 

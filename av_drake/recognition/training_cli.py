@@ -6,6 +6,7 @@ Imports the training module inside the functions: ``training`` re-exports these 
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from av_drake.experiment_common import folder_path
@@ -98,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise ValueError(f"--seed must be a non-negative int, got {args.seed}")
+    check_model_out(Path(args.out))
     if check_recognizer(args.recognizer) == "gabor":
         from av_drake.recognition.gabor_training import run_gabor
 
@@ -147,6 +149,19 @@ def run(args: argparse.Namespace) -> int:
         augment=args.augment,
     )
     return print_report(report)
+
+
+def check_model_out(out: Path) -> None:
+    """``--out`` must be a new or empty folder, or a model folder (whose model is then replaced,
+    with a warning): a folder of other files (a run's, say) is refused before any rendering."""
+    if not out.is_dir():
+        return
+    files = sorted(p.name for p in out.iterdir())
+    if "model.json" in files:
+        print(f"warning: replacing the model in {out}", file=sys.stderr)
+    elif files:
+        raise ValueError(f"--out {out} holds other files ({', '.join(files[:4])}{', ...' if len(files) > 4 else ''}), "
+                         "not a model: give a new or empty folder, or a model folder to replace")
 
 
 def print_report(report) -> int:

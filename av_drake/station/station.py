@@ -34,9 +34,9 @@ auto exposure (the UR5's default, ``scenario.camera.auto_exposure``) ``camera.co
 The held object sits at a grasp pose drawn with ``scenario.seed``
 (``scenario.held_grasp``; :func:`held_grasp_pose`).
 
-Images are rendered when a consumer evaluates a camera port (RgbdSensor caches
-them per state), so the loop's sampling rate (``scenario.camera.rate_hz``) is
-the camera rate and unused images cost nothing.
+Images are rendered when a consumer evaluates a camera port (RgbdSensor caches them per
+state): the camera's rate is its consumer's (the UR5 loops' ``loop_hz``, which
+``camera.rate_hz`` must equal; it sets the auto exposure's period), unused images cost nothing.
 """
 
 import dataclasses as dc
