@@ -128,6 +128,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = _build_parser()
     args = parser.parse_args(argv)
+    args.argv = argv  # what was given, for a command that tells a flag given from its default
     try:
         return args.func(args)
     except ValueError as e:

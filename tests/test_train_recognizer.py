@@ -257,3 +257,32 @@ def test_train_recognizer_refuses_a_folder_of_other_files_and_warns_when_it_repl
     assert f"replacing the model in {model}" in capsys.readouterr().err
     training_cli.check_model_out(tmp_path / "new")  # a new folder: nothing to say
     assert capsys.readouterr().err == ""
+
+
+def test_like_runs_trains_as_the_cache_does_and_refuses_its_own_options(tmp_path, monkeypatch, capsys):
+    """--like-runs: the cached recognizer's options and a UR5 run's views (so recognize --model
+    warns about nothing); an option it sets itself, given too, is named."""
+    from av_drake import cli
+    from av_drake.recognition import training_cli
+    from av_drake.recognition.gabor_training import default_sampling
+    from av_drake.recognition.model_cache import TEST_LIGHTING, TrainingOptions
+
+    with pytest.raises(SystemExit):
+        cli.main(["train-recognizer", "--like-runs", "--out", str(tmp_path / "a"), "--radius", "0.3",
+                  "--colour-weight", "0"])
+    err = capsys.readouterr().err
+    assert "--like-runs sets the training itself; drop --radius, --colour-weight" in err
+    seen = {}
+
+    def fake_train(object_set, out, **kw):
+        seen.update(kw)
+        raise SystemExit(0)
+
+    monkeypatch.setattr("av_drake.recognition.training.train_recognizer", fake_train)
+    with pytest.raises(SystemExit):
+        cli.main(["train-recognizer", "--like-runs", "--out", str(tmp_path / "b"), "--n-train", "5"])
+    options = TrainingOptions()
+    assert seen["sampling"] == default_sampling() and seen["params"] == options.bof_params()
+    assert seen["lighting"] == options.lighting and seen["test_lighting"] == TEST_LIGHTING
+    assert seen["noise_frames"] == options.noise_frames and seen["n_train"] == 5
+    assert training_cli._LIKE_RUNS_FREE  # the options it leaves alone are listed

@@ -86,8 +86,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="augmentations of the training and calibration views: photometric (random "
                              "exposure), erase (random erasing, a grey rectangle), erase_colour (a rectangle of a random colour); "
                              "each adds one copy per view (default none)")
+    parser.add_argument("--like-runs", action="store_true",
+                        help="bof: train as a run's cached recognizer is trained (its features, lighting, noise "
+                             "estimate, and a UR5 run's camera, radius and elevation band), so that "
+                             "`recognize --model DIR` uses it without a warning; only --objects, --only, --seed, "
+                             "--n-train/--n-calib/--n-test and --plot-grid may be given with it")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.set_defaults(func=run)
+    parser.set_defaults(func=run, option_defaults={a.dest: a.default for a in parser._actions},
+                        option_flags={f: a.dest for a in parser._actions for f in a.option_strings})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -107,6 +113,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--augment applies to the bof recognizer only, not --recognizer gabor")
 
         return print_report(run_gabor(args))
+    if args.like_runs:
+        return print_report(_train_like_runs(args))
     d, s = BagOfFeaturesParams(), ViewSampling()
     report = train_recognizer(
         args.objects if args.objects is not None else builtin_object_set(),
@@ -149,6 +157,48 @@ def run(args: argparse.Namespace) -> int:
         augment=args.augment,
     )
     return print_report(report)
+
+
+#: The options ``--like-runs`` leaves as they are (the rest it sets: it refuses them given).
+_LIKE_RUNS_FREE = ("recognizer", "objects", "out", "only", "seed", "n_train", "n_calib", "n_test", "plot_grid",
+                   "no_progress", "like_runs", "func", "option_defaults", "help", "command")
+
+
+def _given_options(args) -> list:
+    """The options given on the command line (``args.argv``, set by ``av-drake``'s main; a
+    flag's unique prefix counts, as argparse takes it), else those that differ from their
+    defaults, in the parser's order."""
+    flags = args.option_flags
+    argv = getattr(args, "argv", None)
+    if argv is None:
+        return [k for k, v in vars(args).items() if v != args.option_defaults.get(k, v)]
+    given = set()
+    for token in argv:
+        name = token.split("=", 1)[0]
+        hits = {flags[f] for f in flags if f == name} or {flags[f] for f in flags
+                                                          if name.startswith("--") and f.startswith(name)}
+        if len(hits) == 1:
+            given |= hits
+    return [d for d in dict.fromkeys(flags.values()) if d in given]
+
+
+def _train_like_runs(args):
+    """The ``--like-runs`` training: the cached recognizer's options and a UR5 run's views."""
+    from av_drake.paths import builtin_object_set
+    from av_drake.recognition.gabor_training import default_sampling
+    from av_drake.recognition.model_cache import TEST_LIGHTING, TrainingOptions
+    from av_drake.recognition.training import train_recognizer
+
+    given = [k for k in _given_options(args) if k not in _LIKE_RUNS_FREE]
+    if given:
+        raise ValueError(f"--like-runs sets the training itself; drop {', '.join('--' + k.replace('_', '-') for k in given)}")
+    options = TrainingOptions()
+    return train_recognizer(
+        args.objects if args.objects is not None else builtin_object_set(), args.out, n_train=args.n_train,
+        n_calib=args.n_calib, n_test=args.n_test, seed=args.seed, sampling=default_sampling(),
+        params=options.bof_params(), objects=args.only, plot_azimuths=args.plot_grid[0],
+        plot_elevations=args.plot_grid[1], progress=not args.no_progress, lighting=options.lighting,
+        test_lighting=TEST_LIGHTING, noise_frames=options.noise_frames, augment=options.augment)
 
 
 def check_model_out(out: Path) -> None:
