@@ -74,6 +74,7 @@ def test_run_flags_override_the_scenario_file(tmp_path):
     ("occluder: {xyz: [a, 0, 0]}\n", "scenario field occluder.xyz must be a list of numbers"),
     ("camera: {rate_hz: 3.0}\n", "scenario field camera.rate_hz=3: the loop samples the camera at "
                                   "RecognitionParams.loop_hz = 7 Hz"),
+    ("lighting: sunny\n", "scene.yaml: scenario field lighting='sunny' is not one of"),
     ("occluder: {min_gap_m: wide}\n", "scenario field occluder.min_gap_m must be a number, got 'wide'"),
     ("occluder: {min_gap_m: -0.01}\n", "scenario field occluder.min_gap_m must be >= 0 or null"),
 ])

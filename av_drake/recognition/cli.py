@@ -42,7 +42,7 @@ def add_run_arguments(parser) -> None:
     parser.add_argument("--optimizer", default="nn_esc", help=f"one of {', '.join(OPTIMIZERS)}")
     parser.add_argument("--seed", type=int, default=None,
                         help="seeds the initial velocity direction (default: the scenario's, else 0)")
-    parser.add_argument("--duration", type=positive_float, default=BUDGET_SEC, help="time budget (simulated s)")
+    parser.add_argument("--duration", type=positive_float, default=BUDGET_SEC, help=f"time budget (simulated s; default {BUDGET_SEC:g}, the paper's)")
     parser.add_argument("--out", type=folder_path, default=Path("runs/recognition"), help="run folder")
     add_recognizer_arguments(parser)
     add_option_arguments(parser)
@@ -297,7 +297,7 @@ def add_protocol_arguments(parser) -> None:
                         help="platform angles (deg)")
     parser.add_argument("--conditions", nargs="+", default=list(CONDITIONS), metavar="CONDITION",
                         help="subset of " + " ".join(c.replace(" ", "-") for c in CONDITIONS) + " (default all)")
-    parser.add_argument("--duration", type=positive_float, default=BUDGET_SEC, help="time budget per run (simulated s)")
+    parser.add_argument("--duration", type=positive_float, default=BUDGET_SEC, help=f"time budget per run (simulated s; default {BUDGET_SEC:g}, the paper's)")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="base seed of the initial directions")
     add_recognizer_arguments(parser)
     add_option_arguments(parser)

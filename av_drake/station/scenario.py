@@ -147,7 +147,10 @@ def load_scenario(filename=None, *, data=None, child_name=None) -> Scenario:
         raise ValueError(f"malformed {where}: {e}") from None
     if filename is not None and scenario.object_set and not Path(scenario.object_set).is_absolute():
         scenario.object_set = str((Path(filename).parent / scenario.object_set).resolve())
-    validate_scenario(scenario)
+    try:
+        validate_scenario(scenario)
+    except ValueError as e:  # a bad value: say which file holds it
+        raise ValueError(f"{where}: {e}") from None
     return scenario
 
 
