@@ -20,7 +20,16 @@ f 1/1/1 2/2/1 4/3/1
 """
 
 
-def _set(tmp_path, texture_line="map_Kd tex/skin.png", png=b"\x89PNG one"):
+def _png() -> bytes:
+    """A real 2 x 2 opaque PNG (the object-set warnings read the textures)."""
+    import cv2
+    import numpy as np
+
+    return cv2.imencode(".png", np.full((2, 2, 3), 200, np.uint8))[1].tobytes()
+
+
+def _set(tmp_path, texture_line="map_Kd tex/skin.png", png=None):
+    png = _png() if png is None else png
     folder = tmp_path / "cube"
     (folder / "tex").mkdir(parents=True, exist_ok=True)
     (folder / "cube.obj").write_text(OBJ)
@@ -181,3 +190,21 @@ def test_recognize_and_grasp_print_them_before_running(tmp_path, capsys, monkeyp
     with pytest.raises(Stop):
         cli.main([command, "--objects", str(path), "--object", "sunk", "--out", str(tmp_path / "run")])
     assert "warning: sunk: the mesh's bottom centre" in capsys.readouterr().err
+
+
+def test_warnings_name_a_transparent_or_16_bit_texture(tmp_path):
+    import cv2
+    import numpy as np
+
+    from av_drake.station.objects import object_set_warnings
+
+    path = _set(tmp_path)
+    texture = [f for f in mesh_files(tmp_path / "cube" / "cube.obj") if f.suffix == ".png"][0]
+    assert not [w for w in object_set_warnings(load_object_set(path)) if "texture" in w]
+    rgba = np.full((8, 8, 4), 255, np.uint8)
+    rgba[..., 3] = 128
+    cv2.imwrite(str(texture), rgba)
+    assert any(w.startswith(f"cube: its texture {texture.name} is partly transparent")
+               for w in object_set_warnings(load_object_set(path)))
+    cv2.imwrite(str(texture), np.full((8, 8, 3), 40000, np.uint16))
+    assert any("16 bits per channel" in w for w in object_set_warnings(load_object_set(path)))

@@ -24,7 +24,6 @@ Each object becomes one SDF model named ``spec.name`` holding a single body name
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import math
 import os
@@ -37,6 +36,7 @@ import numpy as np
 import yaml
 
 from av_drake._checks import is_real
+from av_drake.station.model_names import reserved_model_names
 
 __all__ = [
     "ObjectSpec",
@@ -120,26 +120,6 @@ class ObjectSet:
 
     def __iter__(self):
         return iter(self.objects)
-
-
-#: The folders of ``models/`` holding the scene's own models (robots, gripper, table, ...).
-_SCENE_MODEL_FOLDERS = ("scene", "ur5", "iiwa", "gripper")
-
-
-@functools.lru_cache(maxsize=1)
-def reserved_model_names() -> frozenset:
-    """Model instance names the stations use themselves, which no object may take: the
-    ``<model name>`` / ``<robot name>`` of the scene's model files, the generated turntable
-    riser's, and Drake's own."""
-    from av_drake.paths import models_dir
-    from av_drake.station.cells import riser_sdf
-
-    pattern = re.compile(r'<(?:model|robot)\s+name="([^"]+)"')
-    texts = [riser_sdf(0.1)] + [f.read_text() for folder in _SCENE_MODEL_FOLDERS
-                                for f in sorted((models_dir() / folder).rglob("*"))
-                                if f.suffix.lower() in (".sdf", ".urdf")]
-    return frozenset({"WorldModelInstance", "DefaultModelInstance"} |
-                     {m for text in texts for m in pattern.findall(text)})
 
 
 def _positive_float(value, where: str, key: str) -> float:
@@ -446,7 +426,23 @@ def object_set_warnings(object_set: ObjectSet, radius: float = 0.35, fov_y_deg: 
         if abs(lo[2]) > tolerance or np.abs(centre).max() > tolerance:
             warnings.append(f"{spec.name}: the mesh's bottom centre is at ({centre[0]:.3f}, {centre[1]:.3f}, "
                             f"{lo[2]:.3f}) m, not at its origin: it will stand that far off its support")
+        warnings += [f"{spec.name}: its texture {f.name} {problem}" for f in mesh_files(spec.mesh)
+                     if f.suffix.lower() == ".png" for problem in _texture_problems(f)]
     return warnings
+
+
+def _texture_problems(path: Path) -> list:
+    """What in a PNG texture the cameras will not show as meant: transparency, 16-bit channels."""
+    import cv2
+
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        return ["cannot be read as an image"]
+    problems = ["has 16 bits per channel, which Drake's renderer does not read: save it with 8"] \
+        if image.dtype != np.uint8 else []
+    if image.ndim == 3 and image.shape[2] == 4 and (image[..., 3] < np.iinfo(image.dtype).max).any():
+        problems.append("is partly transparent (alpha below opaque): the cameras see through the object there")
+    return problems
 
 
 def object_body_name(spec: ObjectSpec) -> str:
