@@ -38,10 +38,10 @@ def test_unreachable_dask_scheduler_is_named(tmp_path, capsys):
     (["experiments", "grasping", "--out", "x", "--methods", "gradient"], "unknown method"),
     (["experiments", "recognition", "--out", "x", "--duration", "0"], "argument --duration: must be a positive number, got 0"),
     (["grasp", "--optimizer", "gradient"], "unknown optimizer 'gradient'"),
-    (["experiments", "recognition", "--out", "x", "--encoding", "fuzzy"], "encoding must be one of"),
-    (["recognize", "--out", "x", "--blur-sigma", "-1"], "blur_sigma must be finite and >= 0"),
-    (["experiments", "recognition", "--out", "x", "--vocabulary-size", "1"], "vocabulary_size must be an int >= 2"),
-    (["recognize", "--out", "x", "--augment", "blur"], "TrainingOptions.augment must be distinct names"),
+    (["experiments", "recognition", "--out", "x", "--encoding", "fuzzy"], "--encoding must be one of"),
+    (["recognize", "--out", "x", "--blur-sigma", "-1"], "--blur-sigma must be finite and >= 0"),
+    (["experiments", "recognition", "--out", "x", "--vocabulary-size", "1"], "--vocabulary-size must be an int >= 2"),
+    (["recognize", "--out", "x", "--augment", "blur"], "--augment must be distinct names"),
     (["train-recognizer", "--out", "x", "--recognizer", "gabor", "--augment", "erase"], "bof recognizer only"),
 ])
 def test_bad_options_are_named_before_anything_runs(argv, match, tmp_path, capsys, monkeypatch):

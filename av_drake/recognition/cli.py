@@ -5,6 +5,7 @@ Options are checked before anything is trained or simulated, each error naming t
 option; the numeric checks are the parameters' own (``RecognitionParams``).
 """
 
+import dataclasses as dc
 import sys
 from pathlib import Path
 
@@ -14,7 +15,7 @@ from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, finish_batch, folder_path,
     make_out_dir, non_negative_int, positive_float, resolve_object_set, warn_about_object)
 from av_drake.recognition.loop import FG_CLASSES, OPTIMIZERS, STOP_RULES
-from av_drake.recognition.model_cache import ensure_recognizer
+from av_drake.recognition.model_cache import TrainingOptions, ensure_recognizer
 from av_drake.recognition.protocol import (
     BUDGET_SEC, CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
     recognition_params, run_protocol, write_report)
@@ -126,8 +127,6 @@ def add_option_arguments(parser) -> None:
                         help="bof recognizer: drop the SIFT keypoints on a depth edge of M (m) or more between two "
                              "surfaces of the viewsphere's object region, e.g. an occluder's rim "
                              f"(default {RUN_OPTIONS['occlusion_edge_m']:g}; 0: every keypoint, as the paper)")
-    from av_drake.recognition.model_cache import TrainingOptions
-
     d = TrainingOptions()
     parser.add_argument("--train-lighting", nargs="+", default=list(d.lighting), metavar="PRESET",
                         help="lighting presets of the cached bof recognizer's training views "
@@ -177,10 +176,29 @@ def run_options_of(args) -> dict:
                 nn_esc_stall_sec=args.stall_sec, nn_esc_leg_sec=args.leg_sec, stop_on=args.stop_on)
 
 
-def training_options(args):
-    """The TrainingOptions of the parsed options (ValueError naming a bad one)."""
-    from av_drake.recognition.model_cache import TrainingOptions
+def flag_names(message: str) -> str:
+    """``message`` with the parameter fields the flags set named by their flags
+    (``RecognitionParams.nn_esc_stall_sec`` -> ``--stall-sec``)."""
+    flags = {**NN_ESC_ONLY_FLAGS, "fg_scale": "--fg-scale", "class_margin": "--class-margin",
+             "occlusion_edge_m": "--occlusion-edge-m", "stop_on": "--stop-on", "duration_sec": "--duration"}
+    for field, flag in sorted(flags.items(), key=lambda kv: -len(kv[0])):
+        for owner in ("RecognitionParams", "NnEscParams"):
+            message = message.replace(f"{owner}.{field}", flag)
+    for field in sorted((f.name for f in dc.fields(TrainingOptions)), key=len, reverse=True):
+        flag = "--train-lighting" if field == "lighting" else "--" + field.replace("_", "-")
+        message = message.replace(f"TrainingOptions.{field}", flag).replace(f"TrainingOptions: {field}", flag)
+    return message
 
+
+def training_options(args):
+    """The TrainingOptions of the parsed options (ValueError naming a bad one by its flag)."""
+    try:
+        return _training_options(args)
+    except ValueError as e:
+        raise ValueError(flag_names(str(e))) from None
+
+
+def _training_options(args):
     return TrainingOptions(lighting=tuple(args.train_lighting), normalize=args.normalize,
                            contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames,
                            vocabulary_size=args.vocabulary_size, max_features=args.max_features,
@@ -191,8 +209,6 @@ def training_options(args):
 
 def check_training_options_for(recognizer, model_dir, options) -> None:
     """Training options need the cached bof recognizer: refuse them with a given model or gabor."""
-    from av_drake.recognition.model_cache import TrainingOptions
-
     if options != TrainingOptions() and (recognizer != "bof" or model_dir is not None):
         raise ValueError("--train-lighting, --normalize, --contrast-threshold, --noise-frames, --vocabulary-size, "
                          "--max-features, --encoding, --blur-sigma, --gamma-scale, --augment, --colour-weight, "
@@ -215,8 +231,10 @@ def run_from_args(args) -> dict:
 
     scenario = run_scenario(args)
     check_bof_only_options(args)
-    params = recognition_params(args.optimizer, args.recognizer, args.duration,
-                                run_options_of(args))
+    try:
+        params = recognition_params(args.optimizer, args.recognizer, args.duration, run_options_of(args))
+    except ValueError as e:
+        raise ValueError(flag_names(str(e))) from None
     check_nn_esc_only_options(args)
     model_dir = check_model_dir(params.recognizer, args.model)
     options = training_options(args)
@@ -322,7 +340,10 @@ def protocol_from_args(args) -> int:
         return 0
     run_options = run_options_of(args)
     check_bof_only_options(args)
-    recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
+    try:
+        recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
+    except ValueError as e:
+        raise ValueError(flag_names(str(e))) from None
     model_dir = check_model_dir(args.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(args.recognizer, model_dir, options)

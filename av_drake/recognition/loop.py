@@ -177,7 +177,7 @@ class RecognitionParams:
         if not (is_real(leg) and math.isfinite(leg) and leg > 0):
             raise ValueError(f"RecognitionParams.nn_esc_leg_sec must be finite and > 0, got {leg!r}")
         if self.nn_esc_stall_sec == 0 and self.nn_esc_leg_sec != LEG_SEC:
-            raise ValueError(f"RecognitionParams.nn_esc_leg_sec={self.nn_esc_leg_sec!r} needs nn_esc_stall_sec > 0 "
+            raise ValueError(f"RecognitionParams.nn_esc_leg_sec={self.nn_esc_leg_sec!r} needs RecognitionParams.nn_esc_stall_sec > 0 "
                              "(the escape leg is off)")
         t = self.nn_esc_fg_filter_sec
         if not (is_real(t) and math.isfinite(t) and t >= 0):
