@@ -482,3 +482,20 @@ def test_job_seeds_do_not_depend_on_workers(tmp_path):
     one = run_batch(jobs_mod.seeded_draw, jobs, tmp_path / "a.jsonl", progress=False)
     two = run_batch(jobs_mod.seeded_draw, jobs[::-1], tmp_path / "b.jsonl", workers=2, progress=False)
     assert {r["x"]: r["draw"] for r in one} == {r["x"]: r["draw"] for r in two}
+
+
+def test_killing_the_pool_silences_the_abandoned_executors_log():
+    """After an interrupt the abandoned loky executor may log its manager thread's failure
+    (the interpreter exiting) as a traceback; kill() turns that logger off first."""
+    import logging
+
+    from av_drake.batch import runner
+
+    pool = runner._LokyPool(2)
+    logger = logging.getLogger("concurrent.futures")
+    try:
+        pool._live()
+        pool.kill()
+        assert logger.disabled and pool._executor is None
+    finally:
+        logger.disabled = False

@@ -39,6 +39,7 @@ import collections
 import contextlib
 import concurrent.futures as cf
 import json
+import logging
 import os
 import pickle
 import signal
@@ -467,6 +468,10 @@ class _LokyPool:
     def kill(self) -> None:
         """Stop the workers now, abandoning their runs (after an interrupt)."""
         if self._executor is not None:
+            # The abandoned executor's manager thread can fail as the interpreter exits (a
+            # queue's feeder thread cannot start then, python/cpython#109047), which loky logs
+            # on concurrent.futures' logger as a traceback after the interrupt's message.
+            logging.getLogger("concurrent.futures").disabled = True
             self._executor.shutdown(wait=False, kill_workers=True)
             self._executor = None
 

@@ -449,15 +449,15 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
     if model_dir is None:
         model_dir = ensure_recognizer(object_set, camera, RecognitionParams().radius, size=size,
                                       options=training, progress=progress)
+    jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
+                         base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
+                         run_options=run_options, training=trained, conditions=conditions, scene=scene)
+    check_one_model(mine, jobs, out_dir)
     model = load_recognizer_model(recognizer, model_dir)
     check_model_classes(model, model_dir, object_set, objects)
     if noise_scale:  # a model without an f_g noise estimate fails here, before any run, not in every run
         model_noise_std(model)
     out = make_out_dir(out_dir)
-    jobs = protocol_jobs(object_set, model_dir, objects=objects, methods=methods, angles=angles,
-                         base_seed=base_seed, duration_sec=duration_sec, recognizer=recognizer,
-                         run_options=run_options, training=trained, conditions=conditions, scene=scene)
-    check_one_model(mine, jobs, out_dir)
     finished_before = {r["run_id"] for r in before if r.get("error") is None}
     start = time.perf_counter()
     # The paths of the object set and of the model do not name a run (model_sha256 names the
