@@ -59,3 +59,10 @@ def test_an_occluder_on_the_turntable_axis_is_refused():
 def test_a_bad_gap_is_named(gap):
     with pytest.raises(ValueError, match="occluder.min_gap_m"):
         MakeStation(_scenario(CLEAR_ANGLE, min_gap_m=gap))
+
+
+def test_the_station_records_the_clearance():
+    assert MakeStation(_scenario(CLEAR_ANGLE)).occluder_clearance == pytest.approx(0.028, abs=1e-3)
+    assert MakeStation(Scenario(object=WIDE)).occluder_clearance is None  # no occluder
+    far = MakeStation(_scenario(CLEAR_ANGLE, xyz=[1.0, 1.0, OccluderParams().xyz[2]]))
+    assert far.occluder_clearance > 1.0

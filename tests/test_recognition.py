@@ -733,3 +733,14 @@ def test_recognize_warns_when_the_model_does_not_know_the_object(object_set, mod
     cli.main(["recognize", "--objects", str(other), "--object", "soup_can", "--model", str(model_dir),
               "--optimizer", "passive", "--duration", "0.3", "--out", str(tmp_path / "run"), "--no-progress"])
     assert "'soup_can' is not one of the classes of the model" in capsys.readouterr().err
+
+
+def test_an_occluder_farther_than_the_camera_is_warned(object_set, model, capsys):
+    from av_drake.station.scenario import OccluderParams
+
+    far = OccluderParams(enabled=True, xyz=[1.0, 1.0, OccluderParams().xyz[2]])
+    rec.build_recognition_loop(_scenario(object_set, object=SUBSET[0], occluder=far), rec.RecognitionParams(), model)
+    assert "warning: the occluder stands" in capsys.readouterr().err
+    rec.build_recognition_loop(_scenario(object_set, object=SUBSET[0], occluder=OccluderParams(enabled=True)),
+                               rec.RecognitionParams(), model)
+    assert "occluder stands" not in capsys.readouterr().err

@@ -22,6 +22,7 @@ there or after ``duration_sec`` (30 s).
 
 import dataclasses as dc
 import math
+import sys
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -275,6 +276,9 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
     check_camera_rate(scenario, params.loop_hz, "RecognitionParams.loop_hz")
     builder = DiagramBuilder()
     station = builder.AddSystem(MakeStation(scenario, meshcat=meshcat))
+    if station.occluder_clearance is not None and station.occluder_clearance > params.radius:
+        print(f"warning: the occluder stands {station.occluder_clearance:.2f} m from the object, farther than the "
+              f"camera ({params.radius:g} m): it hides nothing of it (scenario field occluder.xyz)", file=sys.stderr)
     robot = station.robot
     true_class = names.index(station.object_spec.name) if station.object_spec.name in names else -1
     period = 1.0 / params.loop_hz

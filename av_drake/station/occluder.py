@@ -115,14 +115,15 @@ def occluder_clearance(station) -> float | None:
     return min(query.ComputeSignedDistancePairClosestPoints(a, b).distance for a in obj for b in occluder)
 
 
-def check_occluder_clear(station) -> None:
-    """ValueError naming the occluder's fields when it overlaps the object."""
+def check_occluder_clear(station) -> float | None:
+    """ValueError naming the occluder's fields when it overlaps the object; else its
+    clearance (m; None without an occluder)."""
     scenario = station.scenario
     if not scenario.occluder.enabled:
-        return
+        return None
     d = occluder_clearance(station)
     if d is None or d >= 0:
-        return
+        return d
     occ = scenario.occluder
     raise ValueError(
         f"scenario field occluder.xyz={list(occ.xyz)!r} (shape {occ.shape!r}, yaw_deg {occ.yaw_deg!r}, "

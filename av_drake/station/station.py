@@ -473,7 +473,7 @@ class Station(Diagram):
         self.home_q = home_q
         self.meshcat = meshcat
         self.visualizer = visualizer
-        check_occluder_clear(self)  # an occluder inside the object: refused, naming its fields
+        self.occluder_clearance = check_occluder_clear(self)  # refused inside the object; m, or None
 
     @property
     def robot(self) -> str:
