@@ -5,12 +5,12 @@ from the turntable's axis, towards the home view). An object wider than that, or
 turned by the platform so that a corner sweeps towards it, would have the occluder standing
 *inside* it: a scene no camera could see (the renderer draws both, the recognizer sees a
 mixture, and the protocol's occlusion rows would measure nothing real). So, with
-``OccluderParams.min_gap_m`` set (the default, 1 cm), :func:`occluder_position` moves the
+``OccluderParams.min_gap_m`` set (the default, 1 cm), :func:`place_occluder` moves the
 occluder horizontally away from the turntable's axis, along the axis-to-occluder direction,
 just far enough that Drake's signed distance between the two collision geometries (a mesh's is
 its convex hull: conservative for a concave object) is at least the gap; where it is already
 clear it stays at ``xyz``. With ``min_gap_m: null`` it always stays at ``xyz`` and
-:func:`check_occluder_clear` refuses an overlap, naming the fields to change.
+:func:`place_occluder` refuses an overlap, naming the fields to change.
 """
 
 from __future__ import annotations
@@ -69,17 +69,26 @@ def _distance_fn(spec, X_W_top, occluder):
     return distance
 
 
-def occluder_position(occluder, spec, X_W_top: RigidTransform) -> list:
-    """Where the occluder stands (world xyz, m): ``occluder.xyz``, moved away from the
+def place_occluder(occluder, spec, X_W_top: RigidTransform, platform_angle_deg: float = 0.0) -> tuple:
+    """(xyz, clearance): where the occluder stands (world, m) and how far it is from the object
+    ``spec`` on the turntable (m, Drake's signed distance): ``occluder.xyz``, moved away from the
     turntable's axis (the z axis through ``X_W_top``) until it is ``occluder.min_gap_m`` clear
-    of the object ``spec`` on the turntable (module notes); ``xyz`` itself without a gap."""
+    (module notes). Without a gap it stays at ``xyz``, and an overlap is a ValueError naming the
+    occluder's fields (``platform_angle_deg`` only names the turn in it)."""
     xyz = [float(v) for v in occluder.xyz]
-    if occluder.min_gap_m is None:
-        return xyz
-    gap = float(occluder.min_gap_m)
     distance = _distance_fn(spec, X_W_top, occluder)
-    if distance(xyz) >= gap:
-        return xyz
+    d = distance(xyz)
+    if occluder.min_gap_m is None:
+        if d < 0:
+            raise ValueError(
+                f"scenario field occluder.xyz={xyz!r} (shape {occluder.shape!r}, yaw_deg {occluder.yaw_deg!r}, "
+                f"min_gap_m None): the occluder overlaps the object {spec.name!r} by {-100 * d:.1f} cm at "
+                f"platform angle {platform_angle_deg:g} deg; move it farther from the turntable's axis, or set "
+                "occluder.min_gap_m (it then moves itself clear)")
+        return xyz, d
+    gap = float(occluder.min_gap_m)
+    if d >= gap:
+        return xyz, d
     radial = np.array(xyz[:2]) - X_W_top.translation()[:2]
     if np.linalg.norm(radial) < 1e-9:
         raise ValueError(f"scenario field occluder.xyz={xyz!r} stands on the turntable's axis, inside the object "
@@ -97,12 +106,13 @@ def occluder_position(occluder, spec, X_W_top: RigidTransform) -> list:
     for _ in range(30):  # bisection to 1e-11 m of the first clear shift
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if distance(moved(mid)) < gap else (lo, mid)
-    return moved(hi)
+    return moved(hi), distance(moved(hi))
 
 
 def occluder_clearance(station) -> float | None:
     """The smallest signed distance (m; < 0: overlap) between the occluder's and the object's
-    collision geometries in ``station``'s default context; None without an occluder."""
+    collision geometries in ``station``'s default context (the built scene, measured again: the
+    tests' check of :func:`place_occluder`); None without an occluder."""
     plant, scene_graph = station.plant, station.scene_graph
     bodies = [plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies())]
     occluder = [g for b in bodies if plant.GetModelInstanceName(b.model_instance()).startswith("occluder_")
@@ -113,20 +123,3 @@ def occluder_clearance(station) -> float | None:
     context = station.CreateDefaultContext()
     query = scene_graph.get_query_output_port().Eval(scene_graph.GetMyContextFromRoot(context))
     return min(query.ComputeSignedDistancePairClosestPoints(a, b).distance for a in obj for b in occluder)
-
-
-def check_occluder_clear(station) -> float | None:
-    """ValueError naming the occluder's fields when it overlaps the object; else its
-    clearance (m; None without an occluder)."""
-    scenario = station.scenario
-    if not scenario.occluder.enabled:
-        return None
-    d = occluder_clearance(station)
-    if d is None or d >= 0:
-        return d
-    occ = scenario.occluder
-    raise ValueError(
-        f"scenario field occluder.xyz={list(occ.xyz)!r} (shape {occ.shape!r}, yaw_deg {occ.yaw_deg!r}, "
-        f"min_gap_m {occ.min_gap_m!r}): the occluder overlaps the object {station.object_spec.name!r} by "
-        f"{-100 * d:.1f} cm at platform angle {scenario.platform_angle_deg:g} deg; move it farther from the "
-        "turntable's axis, or set occluder.min_gap_m (it then moves itself clear)")

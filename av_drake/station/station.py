@@ -71,7 +71,7 @@ from av_drake.station.cells import (  # noqa: F401  (re-exported: the station's 
 from av_drake.station.exposure import EXPOSURE_STOPS, AutoExposure, renderer_name
 from av_drake.station.lighting import lighting_parameters
 from av_drake.station.objects import ObjectSpec, load_object_set, mesh_bounds, object_sdf
-from av_drake.station.occluder import check_occluder_clear, occluder_position
+from av_drake.station.occluder import place_occluder
 from av_drake.station.scenario import Scenario, validate_scenario
 
 # Fixed camera for the iiwa station, looking at the hand from the front.
@@ -153,7 +153,7 @@ class SceneInfo:
     object_center_W: object  # (3,) centre of the object's bounding box in the world (None: held)
     object_size: np.ndarray  # extent of its bounding box (3,)
     X_mount_center: object = None  # held object: its centre's pose in the mount frame
-    occluder_xyz: object = None  # where the occluder stands (None: no occluder)
+    occluder: object = None  # (xyz, clearance m) of the occluder (place_occluder's); None: no occluder
 
 
 def model_parser(plant):
@@ -311,16 +311,17 @@ def add_scene(plant: MultibodyPlant, scene_graph: SceneGraph, scenario: Scenario
     if scenario.backdrop:
         (wall,) = parser.AddModels(str(models_dir() / "scene" / "backdrop" / "backdrop.sdf"))
         plant.WeldFrames(world, plant.GetFrameByName("__model__", wall), RigidTransform(BACKDROP_XYZ))
-    occ, occ_xyz = scenario.occluder, None
+    occ, placed = scenario.occluder, None
     if occ.enabled:  # on the platform it stands clear of the object (station/occluder.py)
-        occ_xyz = list(occ.xyz) if spec.object_mount and with_robot else occluder_position(occ, obj, X_W_top)
+        placed = ((list(occ.xyz), None) if spec.object_mount and with_robot
+                  else place_occluder(occ, obj, X_W_top, scenario.platform_angle_deg))
         (occ_instance,) = parser.AddModels(str(models_dir() / "scene" / f"occluder_{occ.shape}.sdf"))
         plant.WeldFrames(world, plant.GetFrameByName("__model__", occ_instance),
-                         RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(occ.yaw_deg)), occ_xyz))
+                         RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(occ.yaw_deg)), placed[0]))
     center = None if (spec.object_mount and with_robot) else np.asarray(X_W_top @ (0.5 * (lo + hi)))
     return SceneInfo(robot_instance=robot, object_spec=obj, X_W_platform_top=X_W_top,
                      object_center_W=center, object_size=np.asarray(hi - lo),
-                     X_mount_center=X_mount_center, occluder_xyz=occ_xyz)
+                     X_mount_center=X_mount_center, occluder=placed)
 
 
 def held_grasp_pose(params, seed: int) -> RigidTransform:
@@ -469,11 +470,10 @@ class Station(Diagram):
         self.object_center = info.object_center_W
         self.object_size = info.object_size
         self.X_W_platform_top = info.X_W_platform_top
-        self.occluder_xyz = info.occluder_xyz
+        self.occluder_xyz, self.occluder_clearance = info.occluder or (None, None)  # m; None: no occluder
         self.home_q = home_q
         self.meshcat = meshcat
         self.visualizer = visualizer
-        self.occluder_clearance = check_occluder_clear(self)  # refused inside the object; m, or None
 
     @property
     def robot(self) -> str:
