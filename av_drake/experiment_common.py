@@ -332,11 +332,12 @@ def check_folder_object_set(out_dir, object_set) -> None:
                      f"{object_set} now: {mine[:12]}...): the set was edited; use another --out")
 
 
-def warn_about_object(scenario) -> None:
+def warn_about_object(scenario) -> str:
     """Print (to stderr) the object-set warnings about the run's object (see
     :func:`~av_drake.station.objects.object_set_warnings`: a size or an origin that would
     leave the object sunk into the turntable, cut by the image, ...), which ``check-objects``
-    and a recognizer's training print too: a single run shows them as well."""
+    and a recognizer's training print too: a single run shows them as well. Returns the
+    object's name (the scenario's, else the set's first, as the station takes it)."""
     from av_drake.station.objects import load_object_set, object_set_warnings
 
     object_set = load_object_set(scenario.object_set_path())
@@ -344,6 +345,7 @@ def warn_about_object(scenario) -> None:
     for warning in object_set_warnings(object_set):
         if warning.startswith((f"{name} ", f"{name}:")):
             print(f"warning: {warning}", file=sys.stderr, flush=True)
+    return name
 
 
 def check_camera_rate(scenario, loop_hz: float, what: str) -> None:

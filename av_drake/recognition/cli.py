@@ -5,6 +5,7 @@ Options are checked before anything is trained or simulated, each error naming t
 option; the numeric checks are the parameters' own (``RecognitionParams``).
 """
 
+import contextlib
 import dataclasses as dc
 import sys
 from pathlib import Path
@@ -20,7 +21,6 @@ from av_drake.recognition.protocol import (
     BUDGET_SEC, CONDITIONS, METHODS, PLATFORM_ANGLES, RUN_OPTIONS, check_conditions, check_lighting_methods,
     recognition_params, run_protocol, write_report)
 from av_drake.recognition.recognizers import RECOGNIZERS, check_model_dir, load_recognizer_model
-from av_drake.station import load_object_set
 from av_drake.recognition.run import run_recognition, training_mismatch
 from av_drake.recognition.scene import check_recognition_scene, job_scenario, scene_overrides
 from av_drake.station import Scenario, load_scenario
@@ -190,21 +190,24 @@ def flag_names(message: str) -> str:
     return message
 
 
-def training_options(args):
-    """The TrainingOptions of the parsed options (ValueError naming a bad one by its flag)."""
+@contextlib.contextmanager
+def errors_by_flag():
+    """A ValueError inside names the parameter fields by their flags (:func:`flag_names`)."""
     try:
-        return _training_options(args)
+        yield
     except ValueError as e:
         raise ValueError(flag_names(str(e))) from None
 
 
-def _training_options(args):
-    return TrainingOptions(lighting=tuple(args.train_lighting), normalize=args.normalize,
-                           contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames,
-                           vocabulary_size=args.vocabulary_size, max_features=args.max_features,
-                           encoding=args.encoding, blur_sigma=args.blur_sigma, gamma_scale=args.gamma_scale,
-                           augment=tuple(args.augment), colour_weight=args.colour_weight,
-                           white_balance=args.white_balance, depth_edge_m=args.depth_edge_m)
+def training_options(args):
+    """The TrainingOptions of the parsed options (ValueError naming a bad one by its flag)."""
+    with errors_by_flag():
+        return TrainingOptions(lighting=tuple(args.train_lighting), normalize=args.normalize,
+                               contrast_threshold=args.contrast_threshold, noise_frames=args.noise_frames,
+                               vocabulary_size=args.vocabulary_size, max_features=args.max_features,
+                               encoding=args.encoding, blur_sigma=args.blur_sigma, gamma_scale=args.gamma_scale,
+                               augment=tuple(args.augment), colour_weight=args.colour_weight,
+                               white_balance=args.white_balance, depth_edge_m=args.depth_edge_m)
 
 
 def check_training_options_for(recognizer, model_dir, options) -> None:
@@ -231,21 +234,18 @@ def run_from_args(args) -> dict:
 
     scenario = run_scenario(args)
     check_bof_only_options(args)
-    try:
+    with errors_by_flag():
         params = recognition_params(args.optimizer, args.recognizer, args.duration, run_options_of(args))
-    except ValueError as e:
-        raise ValueError(flag_names(str(e))) from None
     check_nn_esc_only_options(args)
     model_dir = check_model_dir(params.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
     make_out_dir(args.out)
-    warn_about_object(scenario)
+    name = warn_about_object(scenario)
     if model_dir is None:
         model_dir = ensure_recognizer(scenario.object_set_path(), scenario.camera, params.radius,
                                       options=options, progress=not args.no_progress)
     model = load_recognizer_model(params.recognizer, model_dir)
-    name = scenario.object or load_object_set(scenario.object_set_path()).names[0]
     if name not in model.class_names:
         print(f"warning: {name!r} is not one of the classes of the model in {model_dir} "
               f"({', '.join(model.class_names)}): the run cannot succeed", file=sys.stderr)
@@ -340,10 +340,8 @@ def protocol_from_args(args) -> int:
         return 0
     run_options = run_options_of(args)
     check_bof_only_options(args)
-    try:
+    with errors_by_flag():
         recognition_params("nn_esc", args.recognizer, args.duration, run_options)  # its checks name bad values
-    except ValueError as e:
-        raise ValueError(flag_names(str(e))) from None
     model_dir = check_model_dir(args.recognizer, args.model)
     options = training_options(args)
     check_training_options_for(args.recognizer, model_dir, options)
