@@ -22,7 +22,7 @@ from av_drake.recognition.fg_noise import (
     NOISE_MULTIPLE, fg_noise_of_view, fg_scale, fg_scale_from_noise, fg_std_of_frames, model_noise_std,
     resolve_fg_scale)
 from av_drake.recognition.model_cache import (
-    BOF_FORMAT_VERSION, LEGACY_OPTIONS, TRAINING_ELEVATIONS_DEG, TrainingOptions, TrainingSize, recognizer_dir)
+    BOF_FORMAT_VERSION, LEGACY_OPTIONS, TRAINING_ELEVATIONS_DEG, TRAINING_VERSION, TrainingOptions, TrainingSize, recognizer_dir)
 from av_drake.recognition.training import ViewSampling, object_set_digest, train_recognizer
 from av_drake.station import Scenario, load_object_set
 from av_drake.station.scenario import CameraParams
@@ -110,7 +110,7 @@ def test_cache_key_is_the_old_one_only_for_the_legacy_options():
     s = builtin_object_set()
     old_key = json.dumps(dict(set=object_set_digest(s), w=camera.width, h=camera.height, fov=camera.fov_y_deg,
                               r=0.35, el=TRAINING_ELEVATIONS_DEG, format=BOF_FORMAT_VERSION,
-                              **dc.asdict(TrainingSize())), sort_keys=True)
+                              training=TRAINING_VERSION, **dc.asdict(TrainingSize())), sort_keys=True)
     legacy = recognizer_dir(s, camera, 0.35, options=LEGACY_OPTIONS)
     assert legacy.name == hashlib.sha256(old_key.encode()).hexdigest()[:16]
     # Every option is in the key: the defaults and each change from them retrain.
@@ -136,6 +136,19 @@ def test_cache_key_is_the_old_one_only_for_the_legacy_options():
         BagOfFeaturesParams(contrast_threshold=-1.0)
     with pytest.raises(ValueError, match="lighting"):
         TrainingOptions(lighting=("nominal", "moonlight"))
+
+
+def test_a_new_training_version_moves_every_cached_recognizer(monkeypatch):
+    # A cache filled by older training code is not served to newer code: the version is in the key
+    # of the default recognizer, the legacy one and one with other options alike.
+    from av_drake.recognition import model_cache
+    camera, s = CameraParams(), builtin_object_set()
+    variants = (TrainingOptions(), LEGACY_OPTIONS, dc.replace(TrainingOptions(), noise_frames=3))
+    now = [recognizer_dir(s, camera, 0.35, options=o) for o in variants]
+    monkeypatch.setattr(model_cache, "TRAINING_VERSION", TRAINING_VERSION + 1)
+    bumped = [recognizer_dir(s, camera, 0.35, options=o) for o in variants]
+    assert all(a.parent == b.parent and a.name != b.name for a, b in zip(now, bumped))
+    assert len(set(now) | set(bumped)) == 2 * len(variants)
 
 
 # ---- the f_g noise and its scale ----------------------------------------------------------

@@ -20,6 +20,15 @@ from av_drake.perception.bag_of_features import BagOfFeatures
 from av_drake.perception.sift import LOW_CONTRAST_THRESHOLD
 from av_drake._checks import is_integer, plain_numbers
 
+#: The version of the training's numerics (view sampling, rendering of the training views, the
+#: features, k-means, the SVMs, calibration, the noise estimate), part of every cache key. Bump it
+#: with any change that makes the same options train other arrays: a cache filled by older code
+#: then trains again instead of serving a model today's code would not make (a fresh clone and an
+#: old cache would otherwise disagree silently). 1: every cache before 2026-12-25 (no version in
+#: the key); 2: the code since (the built-in set's protocol recognizer trains to arrays
+#: ``5d0aa420...``, where caches filled a few days earlier hold ``0588aeb6...``).
+TRAINING_VERSION = 2
+
 # Training views cover (a little more than) the elevations the arm can reach: the barrier
 # band of RecognitionParams (5-80 deg) and 5 deg beyond it on either side.
 TRAINING_ELEVATIONS_DEG = (0.0, 85.0)
@@ -127,8 +136,8 @@ class TrainingOptions:
 
     def non_default(self) -> dict:
         """The options that differ from ``LEGACY_OPTIONS`` (the part of the cache key they add),
-        so the legacy recognizer keeps the folder of earlier versions and any other, the
-        defaults included, gets its own."""
+        so the legacy recognizer's key is that of the versions before the options (with
+        ``TRAINING_VERSION``) and any other, the defaults included, gets its own."""
         return {f.name: (list(v) if isinstance(v, tuple) else v)
                 for f in dc.fields(self) if (v := getattr(self, f.name)) != getattr(LEGACY_OPTIONS, f.name)}
 
@@ -145,14 +154,16 @@ def recognizer_dir(object_set, scenario_camera, radius, size: TrainingSize = Tra
                    options: TrainingOptions = TrainingOptions()) -> Path:
     """The cache folder of the recognizer for an object set (by content) and camera.
 
-    ``options`` enter the key only where they differ from ``LEGACY_OPTIONS``, so the legacy
-    recognizer keeps the folder (and the trained model) of earlier versions.
+    ``options`` enter the key only where they differ from ``LEGACY_OPTIONS`` (the key of a
+    legacy recognizer is that of the versions before the options, with ``TRAINING_VERSION``);
+    a new ``TRAINING_VERSION`` moves every recognizer to a new folder, trained on first use.
     """
     from av_drake.station.objects import object_set_digest
 
     key = json.dumps(dict(set=object_set_digest(object_set), w=scenario_camera.width, h=scenario_camera.height,
                           fov=scenario_camera.fov_y_deg, r=radius, el=TRAINING_ELEVATIONS_DEG,
-                          format=BOF_FORMAT_VERSION, **dc.asdict(size), **options.non_default()), sort_keys=True)
+                          format=BOF_FORMAT_VERSION, training=TRAINING_VERSION, **dc.asdict(size),
+                          **options.non_default()), sort_keys=True)
     return cache_dir() / "recognizers" / hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
