@@ -356,3 +356,14 @@ def check_camera_rate(scenario, loop_hz: float, what: str) -> None:
     if not math.isclose(rate, loop_hz):
         raise ValueError(f"scenario field camera.rate_hz={rate:g}: the loop samples the camera at {what} = "
                          f"{loop_hz:g} Hz (the paper's); set camera.rate_hz to {loop_hz:g} or leave it out")
+
+
+def check_depth_range(scenario, radius: float, what: str) -> None:
+    """ValueError if the viewsphere's centre, ``radius`` from the camera (``what`` names that
+    parameter), lies outside the scenario's ``camera.depth_range``: the depth image would hold
+    no object, and beyond twice ``far`` (the colour camera's clipping range) neither would the
+    colour image, with no error from the renderer."""
+    near, far = scenario.camera.depth_range
+    if not near < radius < far:
+        raise ValueError(f"scenario field camera.depth_range={list(scenario.camera.depth_range)!r} does not hold "
+                         f"the object, {radius:g} m from the camera ({what}): use near < {radius:g} < far")

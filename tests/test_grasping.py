@@ -426,3 +426,14 @@ def test_a_folder_resumed_from_another_clone_is_one_object_set(tmp_path):
     gr_protocol.folder_object_set([line, dict(line, object_set=str(gr.default_grasp_object_set()))], tmp_path)
     with pytest.raises(ValueError, match="more than one object set"):
         gr_protocol.folder_object_set([line, dict(line, object_set="/mine/objects.yaml")], tmp_path)
+
+
+def test_a_depth_range_without_the_object_is_refused_before_the_scene_is_built():
+    # The colour camera clips beyond twice `far`: an object outside the depth range would leave
+    # the grasp scorer a silhouette of nothing, with no error from the renderer.
+    from av_drake.grasping.loop import build_grasping_loop
+    from av_drake.station.scenario import CameraParams
+    scenario = Scenario(camera=CameraParams(depth_range=[0.02, 0.2]))
+    with pytest.raises(ValueError, match=r"camera.depth_range=\[0.02, 0.2\] does not hold the object, 0.35 m "
+                                         r"from the camera \(GraspingParams.radius\)"):
+        build_grasping_loop(scenario, gr.GraspingParams())

@@ -208,3 +208,15 @@ def test_warnings_name_a_transparent_or_16_bit_texture(tmp_path):
                for w in object_set_warnings(load_object_set(path)))
     cv2.imwrite(str(texture), np.full((8, 8, 3), 40000, np.uint16))
     assert any("16 bits per channel" in w for w in object_set_warnings(load_object_set(path)))
+
+
+def test_a_texture_name_with_spaces_is_read_to_the_end_of_the_line(tmp_path):
+    # Drake's OBJ reader takes the rest of the line as the name: `map_Kd tex/my skin.png` is one
+    # file, not `skin.png` (which exists here too, and must not be the one checked and digested).
+    path = _set(tmp_path, texture_line="map_Kd -s 1 1 1 tex/my skin.png")
+    (tmp_path / "cube" / "tex" / "my skin.png").write_bytes(_png())
+    (spec, _) = load_object_set(path)
+    assert [f.name for f in mesh_files(spec.mesh)] == ["cube.mtl", "my skin.png"]
+    (tmp_path / "cube" / "tex" / "my skin.png").unlink()
+    with pytest.raises(ValueError, match="names .kin.png."):  # neither tail is a file: the last word named
+        load_object_set(_set(tmp_path / "again", texture_line="map_Kd tex/my kin.png"))

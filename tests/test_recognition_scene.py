@@ -59,6 +59,11 @@ def test_run_flags_override_the_scenario_file(tmp_path):
                                             "--lighting", "nominal", "--seed", "1"]))
     assert (flags.object, flags.platform_angle_deg, flags.lighting, flags.seed) == (first, 0.0, "nominal", 1)
     assert flags.occluder.yaw_deg == 30.0
+    assert flags.occluder.enabled  # the file's occluder stays unless a flag says otherwise
+    # --no-occlusion takes the file's occluder out (its pose kept, not placed); --occlusion puts one in.
+    off = run_scenario(parser.parse_args(["--scenario", str(path), "--no-occlusion"]))
+    assert not off.occluder.enabled and off.occluder.xyz == [0.05, -0.09, 0.08]
+    assert run_scenario(parser.parse_args(["--occlusion"])).occluder.enabled
     # No scenario: the defaults of before (first object, angle 0, nominal, seed 0, no occluder).
     plain = run_scenario(parser.parse_args([]))
     assert (plain.object, plain.platform_angle_deg, plain.lighting, plain.seed, plain.occluder.enabled) == (
@@ -75,6 +80,9 @@ def test_run_flags_override_the_scenario_file(tmp_path):
     ("camera: {rate_hz: 3.0}\n", "scenario field camera.rate_hz=3: the loop samples the camera at "
                                   "RecognitionParams.loop_hz = 7 Hz"),
     ("lighting: sunny\n", "scene.yaml: scenario field lighting='sunny' is not one of"),
+    ("camera: {depth_range: [0.02, 0.3]}\n", "camera.depth_range=[0.02, 0.3] does not hold the object, 0.35 m "
+                                             "from the camera (RecognitionParams.radius)"),
+    ("camera: {depth_range: [0.4, 3.0]}\n", "camera.depth_range=[0.4, 3.0] does not hold the object"),
     ("occluder: {min_gap_m: wide}\n", "scenario field occluder.min_gap_m must be a number, got 'wide'"),
     ("occluder: {min_gap_m: -0.01}\n", "scenario field occluder.min_gap_m must be >= 0 or null"),
 ])

@@ -5,6 +5,7 @@ Options are checked before anything is trained or simulated, each error naming t
 option; the numeric checks are the parameters' own (``RecognitionParams``).
 """
 
+import argparse
 import contextlib
 import dataclasses as dc
 import sys
@@ -35,8 +36,9 @@ def add_run_arguments(parser) -> None:
     add_objects_argument(parser, "the scenario's, else the built-in set")
     parser.add_argument("--platform-angle", type=float, default=None,
                         help="platform rotation (deg; default: the scenario's, else 0)")
-    parser.add_argument("--occlusion", action="store_true",
-                        help="put the occluder in front of the object (default: the scenario's occluder.enabled)")
+    parser.add_argument("--occlusion", action=argparse.BooleanOptionalAction, default=None,
+                        help="put the occluder in front of the object, or (--no-occlusion) leave it out "
+                             "(default: the scenario's occluder.enabled, else none)")
     parser.add_argument("--lighting", default=None,
                         help="a lighting preset: nominal, dim, side (the protocol's), low, grazing, overhead "
                              "(default: the scenario's, else nominal)")
@@ -73,7 +75,7 @@ def run_scenario(args) -> Scenario:
                         object=base.object if args.object is None else args.object,
                         platform_angle_deg=base.platform_angle_deg if args.platform_angle is None
                         else args.platform_angle,
-                        occlusion=args.occlusion or base.occluder.enabled,
+                        occlusion=base.occluder.enabled if args.occlusion is None else args.occlusion,
                         lighting=base.lighting if args.lighting is None else args.lighting,
                         seed=base.seed if args.seed is None else args.seed)
 

@@ -280,12 +280,21 @@ def mesh_files(mesh) -> list:
             for line in lines:
                 words = line.split()
                 if len(words) >= 2 and words[0].lower().startswith(_MTL_MAPS):
-                    f = add(mtl.parent, words[-1], f"material {mtl.name}: {words[0]}")
+                    name = _texture_name(mtl.parent, words)
+                    f = add(mtl.parent, name, f"material {mtl.name}: {words[0]}")
                     if words[0].lower() == "map_kd" and not _is_png(f):
-                        raise ValueError(f"mesh {mesh}: material {mtl.name}: map_Kd names {words[-1]!r}, which is "
+                        raise ValueError(f"mesh {mesh}: material {mtl.name}: map_Kd names {name!r}, which is "
                                          "not a PNG file (Drake's RenderEngineVtk reads PNG textures only; "
                                          "convert it to PNG)")
     return files
+
+
+def _texture_name(base: Path, words) -> str:
+    """The file a texture statement names, as Drake's OBJ reader reads it (the rest of the line
+    after options such as ``-s 1 1 1``: ``map_Kd my label.png``): the longest such tail that
+    is a file, else the last word."""
+    tails = (" ".join(words[k:]) for k in range(1, len(words) - 1))
+    return next((name for name in tails if (base / name).is_file()), words[-1])
 
 
 def _is_png(path: Path) -> bool:
