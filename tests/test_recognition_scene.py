@@ -148,8 +148,18 @@ def test_a_folder_holds_one_time_budget_and_a_pooled_report_says_so(tmp_path):
     check_folder_options(lines, {"fg_scale": "auto"}, lines[0].get("training"), tmp_path, None, 30.0)
     (tmp_path / "results.jsonl").write_text("\n".join(json.dumps(r) for r in lines) + "\n")
     write_report(tmp_path)
-    assert "time budget 30 s per run" in (tmp_path / "table.md").read_text()
+    assert "time budget 30 s per run; scene: the default cell)" in (tmp_path / "table.md").read_text()
     lines[1]["duration_sec"] = 10.0
     (tmp_path / "results.jsonl").write_text("\n".join(json.dumps(r) for r in lines) + "\n")
     write_report(tmp_path)
     assert "WARNING: runs of several time budgets (10, 30 s)" in (tmp_path / "table.md").read_text()
+
+
+def test_the_table_names_the_scene_it_was_run_in():
+    from av_drake.recognition.protocol import scene_text
+
+    assert scene_text(None) == scene_text({}) == "scene: the default cell"
+    scene = scene_overrides(Scenario(occluder=MOVED, camera=dc.replace(Scenario().camera, fov_y_deg=50.0)))
+    text = scene_text(scene)
+    assert text.startswith("scene: camera.fov_y_deg=50.0, occluder.")
+    assert "occluder.xyz=[0.05, -0.09, 0.08]" in text and "occluder.yaw_deg=30.0" in text

@@ -475,11 +475,20 @@ def run_protocol(out_dir, *, object_set=None, objects=None, methods=OPTIMIZERS, 
         TABLE_TITLE
         + f"Object set: `{display_path(object_set)}`; "
         + "; ".join(f"recognizer {k} (model `{v}`)" for k, v in models.items()) + "; "
-        + f"{len(jobs)} runs in this batch; time budget {duration_sec:g} s per run.\n\n"
+        + f"{len(jobs)} runs in this batch; time budget {duration_sec:g} s per run; {scene_text(scene)}.\n\n"
         + table + "\n\n"
         f"Last invocation: {len(jobs) - min(done_before, len(jobs))} runs in {wall:.0f} s wall "
         f"with workers={workers} ({done_before} already finished before it).\n")
     return results
+
+
+def scene_text(scene) -> str:
+    """The table's words for a job's ``scene`` (:func:`~av_drake.recognition.scene.scene_overrides`):
+    its fields that differ from the default cell, flattened (``camera.fov_y_deg=50``)."""
+    def flat(d, prefix=""):
+        return [x for k, v in sorted(d.items())
+                for x in (flat(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}={v}"])]
+    return "scene: " + (", ".join(flat(scene)) if scene else "the default cell")
 
 
 def write_report(out_dir) -> str:
@@ -495,7 +504,8 @@ def write_report(out_dir) -> str:
     else:
         budget = f"time budget {budgets[0]:g} s per run" if budgets else "no finished runs"
     table = protocol_table(lines)
-    (Path(out_dir) / "table.md").write_text(TABLE_TITLE + f"(report of the runs finished so far; {budget})\n\n"
+    scene = scene_text(lines[0].get("scene")) if lines else "no scene"
+    (Path(out_dir) / "table.md").write_text(TABLE_TITLE + f"(report of the runs finished so far; {budget}; {scene})\n\n"
                                             + table + "\n")
     if len(budgets) > 1:
         print(budget, file=sys.stderr)
