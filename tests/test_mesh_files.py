@@ -220,3 +220,35 @@ def test_a_texture_name_with_spaces_is_read_to_the_end_of_the_line(tmp_path):
     (tmp_path / "cube" / "tex" / "my skin.png").unlink()
     with pytest.raises(ValueError, match="names .kin.png."):  # neither tail is a file: the last word named
         load_object_set(_set(tmp_path / "again", texture_line="map_Kd tex/my kin.png"))
+
+
+def test_a_texture_is_read_beside_the_obj_even_when_its_material_is_elsewhere(tmp_path):
+    # Drake's renderer reads `map_Kd tex.png` of `mtllib ../mtl/cube.mtl` as <obj folder>/tex.png
+    # (checked by a render): a texture beside such a material is refused, naming where it must be.
+    (tmp_path / "obj").mkdir()
+    (tmp_path / "mtl").mkdir()
+    (tmp_path / "obj" / "cube.obj").write_text(OBJ.replace("mtllib cube.mtl", "mtllib ../mtl/cube.mtl"))
+    (tmp_path / "mtl" / "cube.mtl").write_text("newmtl skin\nKd 1 1 1\nmap_Kd tex.png\n")
+    (tmp_path / "mtl" / "tex.png").write_bytes(_png())
+    path = tmp_path / "set.yaml"
+    path.write_text("objects:\n  - {name: cube, mesh: obj/cube.obj}\n")
+    with pytest.raises(ValueError, match=r"beside the material.*relative to the OBJ's folder") as e:
+        load_object_set(path)
+    assert str(tmp_path / "obj" / "tex.png") in str(e.value)
+    (tmp_path / "mtl" / "tex.png").rename(tmp_path / "obj" / "tex.png")
+    (spec,) = load_object_set(path)
+    assert [f.name for f in mesh_files(spec.mesh)] == ["cube.mtl", "tex.png"]
+    assert mesh_files(spec.mesh)[1].parent == (tmp_path / "obj").resolve()
+
+
+@pytest.mark.parametrize("obj, needle", [
+    ("v 0 0 0\nvn 0 0 1\n", "no 'f' face lines"),                                        # a point, no faces
+    (OBJ.replace("v 0 0 0.05", "v 0.05 0.05 0"), "is flat: its vertices span 0 m along z"),  # a plane
+])
+def test_a_mesh_without_faces_or_volume_is_refused_at_load(tmp_path, obj, needle):
+    # Before, `check-objects` passed both; a grasp then failed deep in the run, and a flat object
+    # gave an empty silhouette.
+    path = _set(tmp_path)
+    (tmp_path / "cube" / "cube.obj").write_text(obj)
+    with pytest.raises(ValueError, match=needle):
+        load_object_set(path)

@@ -37,6 +37,7 @@ import yaml
 
 from av_drake._checks import is_real
 from av_drake.station.model_names import reserved_model_names
+from av_drake.station.obj_files import check_obj_mesh, mesh_files, obj_vertices
 
 __all__ = [
     "ObjectSpec",
@@ -168,7 +169,7 @@ def _parse_entry(entry, index: int, base: Path, path: Path) -> ObjectSpec:
         raise ValueError(f"{where}: mesh file {mesh_path} does not exist")
     try:
         mesh_files(mesh_path)
-        check_obj_normals(mesh_path)
+        check_obj_mesh(mesh_path)
     except (OSError, ValueError) as e:
         raise ValueError(f"{where}: {e}") from None
     kwargs = {}
@@ -208,7 +209,9 @@ def load_object_set(path) -> ObjectSet:
         missing or empty ``objects``, an entry that is not a mapping, a missing
         ``name`` or ``mesh``, duplicate names, unknown keys, a missing or non-OBJ
         mesh file, a material or texture the mesh names that is missing
-        (:func:`mesh_files`), a non-positive or non-finite ``scale``/``mass``/``friction``.
+        (:func:`mesh_files`), a mesh without normals, faces or volume
+        (:func:`~av_drake.station.obj_files.check_obj_mesh`), a non-positive or non-finite
+        ``scale``/``mass``/``friction``.
     """
     path = Path(path).resolve()
     try:
@@ -246,75 +249,6 @@ def load_object_set(path) -> ObjectSet:
         specs.append(spec)
     _LOADED[key] = ObjectSet(path=path, objects=tuple(specs))
     return _LOADED[key]
-
-
-#: MTL statements that name a texture file (its path is the statement's last token).
-_MTL_MAPS = ("map_", "bump", "disp", "decal", "norm", "refl")
-
-
-def mesh_files(mesh) -> list:
-    """The files an OBJ mesh reads besides itself: its ``mtllib`` materials and the textures
-    they name (``map_Kd`` ...), resolved, in order of appearance, without repeats.
-
-    Raises ValueError naming the mesh, the statement and the file when a file is missing
-    (Drake would render the object without it and only log a warning per view), or when a
-    ``map_Kd`` texture is not a PNG file (RenderEngineVtk reads PNG textures only: a JPEG
-    leaves the object out of every camera image, with VTK errors but no failure).
-    """
-    mesh = Path(mesh)
-    files = []
-
-    def add(base: Path, token: str, where: str):
-        f = (base / token).resolve()
-        if not f.is_file():
-            raise ValueError(f"mesh {mesh}: {where} names {token!r}, and {f} does not exist")
-        if f not in files:
-            files.append(f)
-        return f
-
-    with open(mesh, errors="replace") as lines:
-        materials = [add(mesh.parent, name, "mtllib") for line in lines if line.startswith("mtllib ")
-                     for name in line.split()[1:]]
-    for mtl in materials:
-        with open(mtl, errors="replace") as lines:
-            for line in lines:
-                words = line.split()
-                if len(words) >= 2 and words[0].lower().startswith(_MTL_MAPS):
-                    name = _texture_name(mtl.parent, words)
-                    f = add(mtl.parent, name, f"material {mtl.name}: {words[0]}")
-                    if words[0].lower() == "map_kd" and not _is_png(f):
-                        raise ValueError(f"mesh {mesh}: material {mtl.name}: map_Kd names {name!r}, which is "
-                                         "not a PNG file (Drake's RenderEngineVtk reads PNG textures only; "
-                                         "convert it to PNG)")
-    return files
-
-
-def _texture_name(base: Path, words) -> str:
-    """The file a texture statement names, as Drake's OBJ reader reads it (the rest of the line
-    after options such as ``-s 1 1 1``: ``map_Kd my label.png``): the longest such tail that
-    is a file, else the last word."""
-    tails = (" ".join(words[k:]) for k in range(1, len(words) - 1))
-    return next((name for name in tails if (base / name).is_file()), words[-1])
-
-
-def _is_png(path: Path) -> bool:
-    with open(path, "rb") as f:
-        return f.read(4) == b"\x89PNG"
-
-
-def check_obj_normals(mesh) -> None:
-    """ValueError naming the mesh when its OBJ has no ``vn`` normals (Drake's parser refuses
-    such a mesh only when a scene is built: a traceback deep in a run)."""
-    vertices = normals = False
-    with open(mesh, errors="replace") as lines:
-        for line in lines:
-            vertices = vertices or line.startswith("v ")
-            normals = normals or line.startswith("vn ")
-            if vertices and normals:
-                return
-    if not vertices:
-        raise ValueError(f"mesh {mesh}: no 'v' vertex lines")
-    raise ValueError(f"mesh {mesh} has no 'vn' normals, which Drake needs; export the OBJ with normals")
 
 
 def object_set_digest(object_set_path) -> str:
@@ -358,25 +292,6 @@ def _model_file(path: Path) -> bool:
     return not path.name.startswith(".") and path.suffix.lower() in _MODEL_SUFFIXES
 
 
-def _obj_vertices(mesh: Path) -> np.ndarray:
-    """Return the (N, 3) ``v`` vertices of an OBJ file (unscaled)."""
-    rows = []
-    with open(mesh) as f:
-        for number, line in enumerate(f, start=1):
-            if line.startswith("v "):
-                parts = line.split()
-                try:
-                    if len(parts) < 4:
-                        raise ValueError
-                    rows.append((float(parts[1]), float(parts[2]), float(parts[3])))
-                except ValueError:
-                    raise ValueError(f"mesh {mesh}, line {number}: malformed vertex line {line.strip()!r} "
-                                     "(need 'v x y z', three numbers)") from None
-    if not rows:
-        raise ValueError(f"mesh {mesh}: no 'v' vertex lines")
-    return np.asarray(rows, dtype=float)
-
-
 def mesh_bounds(spec: ObjectSpec) -> tuple:
     """Axis-aligned bounds of the scaled mesh vertices in the object frame.
 
@@ -390,7 +305,7 @@ def mesh_bounds(spec: ObjectSpec) -> tuple:
     ValueError
         If the OBJ file has no vertex lines.
     """
-    v = _obj_vertices(Path(spec.mesh)) * spec.scale
+    v = obj_vertices(Path(spec.mesh)) * spec.scale
     return v.min(axis=0), v.max(axis=0)
 
 
