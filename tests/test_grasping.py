@@ -311,6 +311,19 @@ def test_protocol_runs_and_resumes(tmp_path):
     assert again[0]["run_id"] == first[0]["run_id"]
 
 
+def test_a_batch_that_adds_runs_writes_the_table_of_the_whole_folder(tmp_path):
+    # A second batch into the folder (another orientation here; another method alike) used to
+    # write a table.md of its own runs only, the first batch's left out until --report-only.
+    kw = dict(objects=["box"], methods=["none"], initial_poses=[0], progress=False, initial_views="fixed")
+    gr.run_grasp_protocol(tmp_path, orientations=[0.0], **kw)
+    assert "; 1 runs; orientations [0.0] deg" in (tmp_path / "table.md").read_text()
+    second = gr.run_grasp_protocol(tmp_path, orientations=[120.0], **kw)
+    assert len(second) == 1
+    table = (tmp_path / "table.md").read_text()
+    assert "; 2 runs; orientations [0.0, 120.0] deg" in table
+    assert table == gr_protocol.write_report(tmp_path)  # what --report-only writes from the folder
+
+
 def test_protocol_resumes_a_folder_made_in_another_clone(tmp_path):
     # The same object set at another path (a folder copied from another clone): the finished
     # run is found again, not rerun.

@@ -210,9 +210,18 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
                                optimize_budget_sec=optimize_budget_sec, initial_views=initial_views)
     results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, relocatable=RELOCATABLE_KEYS,
                         **batch)
-    _write_table(out, results, object_set=object_set, n_runs=len(jobs), orientations=orientations,
-                 budget=optimize_budget_sec, methods=[OPTIMIZER_ALIASES.get(m, m) for m in methods],
-                 initial_views=initial_views)
+    # The table holds the folder's other runs of the same budget and initial views too (an earlier
+    # batch's methods, objects or orientations), each run's newest line once.
+    mine = {_placement_free_key(r) for r in results}
+    others = {_placement_free_key(r): r for r in load_results(out / "results.jsonl")
+              if r.get("error") is None and _placement_free_key(r) not in mine
+              and r.get("optimize_budget_sec", 40.0) == optimize_budget_sec
+              and r.get("initial_views", "fixed") == initial_views}
+    lines = [*results, *others.values()]
+    used = {OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]) for r in lines}
+    _write_table(out, lines, object_set=object_set, n_runs=len(lines),
+                 orientations=sorted({*orientations, *(r["orientation_deg"] for r in lines)}),
+                 budget=optimize_budget_sec, methods=[m for m in METHODS if m in used], initial_views=initial_views)
     return results
 
 
