@@ -166,6 +166,18 @@ def test_user_set_with_relative_and_absolute_meshes(tmp_path):
     assert dut.get("abs").scale == 1.0 and dut.get("abs").mass == 0.2
 
 
+def test_numbers_in_exponent_notation_are_numbers(tmp_path):
+    # PyYAML (YAML 1.1) reads `1e-3` as a string; a millimetre mesh's `scale: 1e-3` is a number.
+    _write_cube(tmp_path / "meshes")
+    path = _write_set(tmp_path, "objects:\n  - {name: mm, mesh: meshes/cube.obj, scale: 2e0, mass: 5E-1}\n")
+    spec = load_object_set(path).get("mm")
+    assert (spec.scale, spec.mass) == (2.0, 0.5)
+    (tmp_path / "bad").mkdir()
+    bad = _write_set(tmp_path / "bad", "objects:\n  - {name: mm, mesh: ../meshes/cube.obj, scale: 1e}\n")
+    with pytest.raises(ValueError, match="scale must be a number, got '1e'"):
+        load_object_set(bad)
+
+
 def test_get_unknown_name_lists_known_names(tmp_path):
     _write_cube(tmp_path)
     dut = load_object_set(_write_set(tmp_path, "objects: [{name: a, mesh: cube.obj}, {name: b, mesh: cube.obj}]\n"))

@@ -247,6 +247,13 @@ def test_missing_scenario_file(tmp_path):
         load_scenario(tmp_path / "nope.yaml")
 
 
+def test_an_empty_scenario_file_is_the_default_scene_and_exponents_are_numbers(tmp_path):
+    (tmp_path / "empty.yaml").write_text("# nothing changed\n")
+    assert load_scenario(tmp_path / "empty.yaml") == Scenario()
+    assert load_scenario(data="camera: {fov_y_deg: 5e1}\nplatform_angle_deg: 1.2E+2\n").camera.fov_y_deg == 50.0
+
+
+
 def test_scenario_object_set_relative_to_file(tmp_path):
     (tmp_path / "sets").mkdir()
     (tmp_path / "sets" / "cube.obj").write_text(

@@ -36,6 +36,7 @@ import numpy as np
 import yaml
 
 from av_drake._checks import is_real
+from av_drake._yaml import safe_load
 from av_drake.station.model_names import reserved_model_names
 from av_drake.station.obj_files import check_obj_mesh, mesh_files, obj_vertices
 
@@ -223,7 +224,7 @@ def load_object_set(path) -> ObjectSet:
     except (OSError, UnicodeDecodeError) as e:
         raise ValueError(f"object set {path}: cannot read file ({e})") from e
     try:
-        data = yaml.safe_load(text)
+        data = safe_load(text)
     except yaml.YAMLError as e:
         raise ValueError(f"object set {path}: malformed YAML ({e})") from e
     if not isinstance(data, dict):

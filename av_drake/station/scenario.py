@@ -25,6 +25,7 @@ from pydrake.common.yaml import yaml_load_typed
 from av_drake.paths import builtin_object_set
 from av_drake.station.cells import PLATFORM_RISER_HEIGHT
 from av_drake._checks import is_integer, is_real
+from av_drake._yaml import safe_load
 
 ROBOTS = ("ur5", "iiwa")
 #: nominal, and the protocol's dim and extreme side light; low and grazing are for training
@@ -130,7 +131,7 @@ def load_scenario(filename=None, *, data=None, child_name=None) -> Scenario:
             raise ValueError(f"scenario file {filename} does not exist")
         data = Path(filename).read_text()
     try:
-        raw = yaml.safe_load(data)
+        raw = safe_load(data)
     except yaml.YAMLError as e:
         raise ValueError(f"malformed {where}: {e}") from None
     if child_name is not None:
@@ -139,8 +140,10 @@ def load_scenario(filename=None, *, data=None, child_name=None) -> Scenario:
         raw = raw[child_name]
     _check_structure(raw if raw is not None else {}, Scenario, "", where)
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=data, defaults=Scenario(),
-                                   child_name=child_name)
+        # An empty file (or only comments) gives no field: the default scene, as a file that
+        # changes nothing should (Drake's reader wants a mapping at the root).
+        scenario = Scenario() if raw is None else yaml_load_typed(schema=Scenario, data=data, defaults=Scenario(),
+                                                                  child_name=child_name)
     except (RuntimeError, TypeError, AssertionError, KeyError) as e:
         # The structure is checked above; what is left are value types, which
         # Drake's reader names in its message.
