@@ -289,9 +289,10 @@ def test_batch_interrupted_and_rerun_has_every_run_once(object_set, model_dir, t
         (["recognize", "--stop-on", "any_class"], "--stop-on"),
         (["recognize", "--optimizer", "random_walk", "--fg-class", "max"], "--fg-class"),
         (["recognize", "--stall-sec", "-1"], "--stall-sec must be finite"),
-        (["recognize", "--leg-sec", "5"], "--leg-sec=5.0 needs --stall-sec > 0"),
+        (["recognize", "--stall-sec", "0", "--leg-sec", "5"], "--leg-sec=5.0 needs --stall-sec > 0"),
         (["recognize", "--stall-sec", "5", "--leg-sec", "0"], "--leg-sec must be finite"),
-        (["recognize", "--optimizer", "viewpoint_sweep", "--stall-sec", "5"], "--stall-sec"),
+        (["recognize", "--optimizer", "viewpoint_sweep", "--stall-sec", "3"], "--stall-sec"),
+        (["recognize", "--optimizer", "viewpoint_sweep", "--stall-sec", "0"], "--stall-sec"),
         (["recognize", "--recognizer", "gabor", "--model", "x", "--occlusion-edge-m", "0.03"],
          "--occlusion-edge-m applies to the bof recognizer only"),
         (["experiments", "recognition", "--out", "x", "--only", "tea_box", "tea_box"], "tea_box"),
@@ -524,6 +525,8 @@ def test_top_score_is_the_largest_class_distance_and_feeds_the_nn_esc_only(objec
 
 
 def test_the_escape_leg_sits_between_the_nn_esc_and_the_viewsphere_only_when_asked(object_set, model):
+    # On by default (STALL_SEC; docs/recognition_studies.md), off with 0, never for another optimizer.
+    assert rec.RecognitionParams().nn_esc_stall_sec == 5.0
     for optimizer, stall, wired in (("nn_esc", 0.0, False), ("nn_esc", 5.0, True), ("random_walk", 5.0, False)):
         params = rec.RecognitionParams(optimizer=optimizer, nn_esc_stall_sec=stall)
         loop = rec.build_recognition_loop(_scenario(object_set, object="tea_box"), params, model)

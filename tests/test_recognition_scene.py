@@ -143,9 +143,11 @@ def test_a_folder_holds_one_time_budget_and_a_pooled_report_says_so(tmp_path):
 
     committed = Path(__file__).resolve().parents[1] / "results" / "recognition" / "results.jsonl"
     lines = [json.loads(s) for s in committed.read_text().splitlines()[:2]]
+    # The options those lines were made with (a line without a key has its JOB_BASE_OPTIONS value).
+    options = {"fg_scale": "auto", "nn_esc_stall_sec": lines[0].get("nn_esc_stall_sec", 0.0)}
     with pytest.raises(ValueError, match="time budget of 30.0 s"):
-        check_folder_options(lines, {"fg_scale": "auto"}, lines[0].get("training"), tmp_path, None, 10.0)
-    check_folder_options(lines, {"fg_scale": "auto"}, lines[0].get("training"), tmp_path, None, 30.0)
+        check_folder_options(lines, options, lines[0].get("training"), tmp_path, None, 10.0)
+    check_folder_options(lines, options, lines[0].get("training"), tmp_path, None, 30.0)
     (tmp_path / "results.jsonl").write_text("\n".join(json.dumps(r) for r in lines) + "\n")
     write_report(tmp_path)
     assert "time budget 30 s per run; scene: the default cell)" in (tmp_path / "table.md").read_text()

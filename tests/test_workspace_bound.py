@@ -235,6 +235,15 @@ def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     with pytest.raises(ValueError, match="other options"):
         check_folder_options(old_lines, {}, {"normalize": "clahe"}, tmp_path)
     check_folder_options([changed[0]], dict(output_form="paper"), {"normalize": "clahe"}, tmp_path)
+    # The escape leg is today's NN-ESC default: its jobs carry it, a line without the key is the
+    # NN-ESC of before (no leg), and a folder of those refuses today's NN-ESC runs.
+    assert default[0]["nn_esc_stall_sec"] == 5.0 == RecognitionParams().nn_esc_stall_sec
+    no_leg = {k: v for k, v in default[0].items() if k != "nn_esc_stall_sec"}
+    assert job_recognition_params(no_leg).nn_esc_stall_sec == 0.0
+    assert protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(nn_esc_stall_sec=0.0), **kw) == [
+        {k: v for k, v in job.items() if k != "nn_esc_stall_sec"} for job in default]
+    with pytest.raises(ValueError, match="nn_esc_stall_sec: 0.0 there, 5.0 in this batch"):
+        check_folder_options([dict(no_leg, success=True)], {}, None, tmp_path)
 
 
 def _occluded_jobs(tmp_path, baseline, run_options=None) -> dict:

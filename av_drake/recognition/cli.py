@@ -108,7 +108,8 @@ def add_option_arguments(parser) -> None:
                              "(the evidence f_g rests on; default 0: off, eq. 14)")
     parser.add_argument("--stall-sec", type=float, default=RUN_OPTIONS["nn_esc_stall_sec"], metavar="S",
                         help="NN-ESC only: after S s without the objective rising by delta_1, an escape leg "
-                             "towards the least visited part of the workspace (not in the paper; default 0: off)")
+                             "towards the least visited part of the workspace (not in the paper; default "
+                             f"{RUN_OPTIONS['nn_esc_stall_sec']:g}; 0: off, the paper's NN-ESC)")
     parser.add_argument("--leg-sec", type=float, default=RUN_OPTIONS["nn_esc_leg_sec"], metavar="S",
                         help="NN-ESC only: the escape leg's duration at the NN-ESC's speed "
                              f"(default {RUN_OPTIONS['nn_esc_leg_sec']:g}; with --stall-sec)")

@@ -55,6 +55,9 @@ FG_CLASSES = ("best", "max")
 OPTIMIZERS = ("nn_esc", "passive", "random_walk", "viewpoint_sweep", "perturbation_esc")
 #: The escape leg's default duration (s; ``RecognitionParams.nn_esc_leg_sec``): 26 deg of arc at 0.02 m/s, r 0.35 m.
 LEG_SEC = 8.0
+#: The stall before an escape leg (s; ``RecognitionParams.nn_esc_stall_sec``): both chosen before
+#: any run and not varied since; the recognition default since 2026-12-25.
+STALL_SEC = 5.0
 #: The recognition loop's NN-ESC: the paper's parameters; a class restart keeps the direction.
 RECOGNITION_NN_ESC = NnEscParams(restart_mode="keep")
 
@@ -107,10 +110,11 @@ class RecognitionParams:
     classes in the current image (:class:`TopScore`), whichever class it belongs to. The noise
     scale is still the model's estimate for the best class's distance; the largest of K noisy
     distances has a somewhat different (upward-biased) noise.
-    ``nn_esc_stall_sec`` (NN-ESC only; 0, the default: off): a coverage escape leg
-    (:class:`~av_drake.control.escape.StallEscape`, not in the paper): after this long without
-    the objective rising by delta_1, ``nn_esc_leg_sec`` straight towards the least visited part
-    of the workspace, at the NN-ESC's speed.
+    ``nn_esc_stall_sec`` (NN-ESC only; ``STALL_SEC`` = 5, the default; 0: off, the paper's
+    NN-ESC): a coverage escape leg (:class:`~av_drake.control.escape.StallEscape`, not in the
+    paper): after this long without the objective rising by delta_1, ``nn_esc_leg_sec``
+    straight towards the least visited part of the workspace, at the NN-ESC's speed
+    (docs/recognition_studies.md, "The escape leg becomes the default").
     ``nn_esc``: the paper's recognition parameters with ``restart_mode="keep"``
     (:data:`RECOGNITION_NN_ESC`): a best-class restart restarts the reference and keeps the
     search direction (docs/recognition_studies.md, "The class restart keeps the direction").
@@ -144,7 +148,7 @@ class RecognitionParams:
     occlusion_edge_m: float = 0.0
     nn_esc_noise_multiple: float = NOISE_MULTIPLE
     nn_esc_fg_class: str = "best"
-    nn_esc_stall_sec: float = 0.0
+    nn_esc_stall_sec: float = STALL_SEC
     nn_esc_leg_sec: float = LEG_SEC
     stop_on: str = "true_class"
 

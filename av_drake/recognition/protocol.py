@@ -18,7 +18,7 @@ from av_drake.batch.runner import load_results, run_batch, run_seed
 from av_drake.experiment_common import check_folder_object_set, make_out_dir
 from av_drake.paths import builtin_object_set, display_path
 from av_drake.recognition.fg_noise import NOISE_MULTIPLE, model_noise_std
-from av_drake.recognition.loop import LEG_SEC, OPTIMIZERS, RecognitionParams
+from av_drake.recognition.loop import LEG_SEC, OPTIMIZERS, STALL_SEC, RecognitionParams
 from av_drake.control.nn_esc import NnEscParams
 from av_drake.recognition.model_cache import TrainingOptions, TrainingSize, ensure_recognizer
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
@@ -108,7 +108,7 @@ RUN_OPTIONS = {"fg_scale": "auto", "output_form": "nested", "nn_esc_fg_filter_se
                "restart_mode": "keep", "nn_esc_time_arc_deg": 0.0, "nn_esc_class_restart": True,
                "class_margin": 0.0, "nn_esc_evidence": 0.0, "occlusion_edge_m": 0.0,
                "nn_esc_noise_multiple": NOISE_MULTIPLE, "nn_esc_fg_class": "best",
-               "nn_esc_stall_sec": 0.0, "nn_esc_leg_sec": LEG_SEC, "stop_on": "true_class"}
+               "nn_esc_stall_sec": STALL_SEC, "nn_esc_leg_sec": LEG_SEC, "stop_on": "true_class"}
 #: The run options that change only the NN-ESC: a job of another optimizer never carries them
 #: (its runs, and so its run ids, are the same whatever they are).
 NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "nn_esc_time_arc_deg",
@@ -118,10 +118,11 @@ NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "n
 #: these, and a job or results line without an option's key was made with this value. They are
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
 #: default, "auto"; the NN-ESC's class restart back to the first direction until "keep"; the
-#: stop at the first class to reach 95% until the object's own, "true_class"), so
-#: the run ids and results lines of earlier versions keep their meaning.
+#: stop at the first class to reach 95% until the object's own, "true_class"; the NN-ESC without
+#: the escape leg until ``STALL_SEC``), so the run ids and results lines of earlier versions keep
+#: their meaning.
 JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin", "restart_mode": "initial", "occlusion_edge_m": 0.0,
-                    "stop_on": "best_class"}
+                    "stop_on": "best_class", "nn_esc_stall_sec": 0.0}
 #: Run options that cannot change a ``passive`` run (the initial view only: the stop rule's
 #: class at t = 0 decides nothing the outcome does not), which its jobs never carry.
 NOT_PASSIVE_OPTIONS = ("stop_on",)
