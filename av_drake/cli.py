@@ -120,26 +120,14 @@ def _build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    import shlex
-
-    from av_drake.batch.runner import BatchInterrupted, interrupted_message
-    from av_drake.experiment_common import remove_empty_created_dirs
+    from av_drake.experiment_common import command_errors
 
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = _build_parser()
     args = parser.parse_args(argv)
     args.argv = argv  # what was given, for a command that tells a flag given from its default
-    try:
+    with command_errors(parser, argv, prog="av-drake"):
         return args.func(args)
-    except ValueError as e:
-        remove_empty_created_dirs()  # a refused command leaves no empty --out behind
-        parser.exit(2, f"av-drake: error: {e}\n")
-    except BatchInterrupted as e:
-        # Every finished run is in the results file: say so and how to go on, no traceback.
-        parser.exit(e.exit_code, interrupted_message(e, shlex.join(["av-drake", *argv])) + "\n")
-    except KeyboardInterrupt:
-        remove_empty_created_dirs()  # e.g. Ctrl-C while a recognizer trains, before the run wrote anything
-        parser.exit(130, "av-drake: interrupted\n")
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ backend, the end of a protocol batch, and one object set per run folder.
 """
 
 import argparse
+import contextlib
 import csv
 import dataclasses as dc
 import json
@@ -166,6 +167,32 @@ def remove_empty_created_dirs() -> None:
             _CREATED_DIRS.pop().rmdir()
         except OSError:
             pass
+
+
+@contextlib.contextmanager
+def command_errors(parser, argv=None, prog=None):
+    """How every command (``av-drake`` and the examples) ends on bad input or an interrupt:
+    a ValueError is ``prog: error: ...`` with exit code 2 (and no empty ``--out`` left behind),
+    an interrupted batch says what is finished and the command that resumes it (exit 130 or
+    143), Ctrl-C elsewhere ``prog: interrupted`` (130); never a traceback. ``argv``: the
+    command's arguments, for the resume line."""
+    import shlex
+
+    from av_drake.batch.runner import BatchInterrupted, interrupted_message
+
+    prog = prog or parser.prog
+    try:
+        yield
+    except ValueError as e:
+        remove_empty_created_dirs()
+        parser.exit(2, f"{prog}: error: {e}\n")
+    except BatchInterrupted as e:
+        # Every finished run is in the results file: say so and how to go on.
+        command = shlex.join([prog, *(sys.argv[1:] if argv is None else argv)])
+        parser.exit(e.exit_code, interrupted_message(e, command) + "\n")
+    except KeyboardInterrupt:
+        remove_empty_created_dirs()  # e.g. Ctrl-C while a recognizer trains, before anything was written
+        parser.exit(130, f"{prog}: interrupted\n")
 
 
 def objective_factory(objective_params, period_sec):

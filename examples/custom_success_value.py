@@ -35,7 +35,7 @@ from av_drake.control.nn_esc import NnEsc, NnEscParams
 from av_drake.control.objective import ObjectiveParams, barrier_for_nn_esc
 from av_drake.diagram_io import write_graphviz
 from av_drake.experiment_common import (
-    make_out_dir, objective_factory, remove_empty_created_dirs, resolve_object_set)
+    command_errors, make_out_dir, objective_factory, resolve_object_set)
 from av_drake.motion.esc_search import add_esc_search, initial_heading
 from av_drake.paths import builtin_object_set
 from av_drake.spatial import viewsphere_coordinates
@@ -145,17 +145,14 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=15.0, help="simulated seconds")
     parser.add_argument("--out", type=Path, default=Path("runs/custom_success_value"))
     args = parser.parse_args(argv)
-    try:
+    with command_errors(parser, argv):  # bad input or Ctrl-C: a message, no traceback
         if not (math.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration must be a positive number of seconds, got {args.duration!r}")
         object_set = resolve_object_set(args.objects, builtin_object_set())
         scenario = Scenario(object_set=str(object_set), object=args.object, platform_angle_deg=args.platform_angle,
                             seed=args.seed)
         validate_scenario(scenario)
-    except ValueError as err:
-        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
-        parser.error(str(err))
-    r = run(scenario, seed=args.seed, duration=args.duration, out=args.out)
+        r = run(scenario, seed=args.seed, duration=args.duration, out=args.out)
     print(f"success value {r['start']:.3f} at the start view (azimuth {r['start_view_deg'][0]:.0f}, elevation "
           f"{r['start_view_deg'][1]:.0f} deg), best {r['best']:.3f}, last {r['end']:.3f} at azimuth "
           f"{r['end_view_deg'][0]:.0f}, elevation {r['end_view_deg'][1]:.0f} deg after {r['path_m']:.2f} m of camera "

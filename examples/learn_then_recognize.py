@@ -50,7 +50,7 @@ from pathlib import Path
 import numpy as np
 
 from av_drake.experiment_common import (
-    check_object_names, make_out_dir, non_negative_int, positive_float, positive_int, remove_empty_created_dirs,
+    check_object_names, command_errors, make_out_dir, non_negative_int, positive_float, positive_int,
     resolve_object_set)
 from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, run_learning_protocol
 from av_drake.paths import builtin_object_set, display_path
@@ -311,11 +311,8 @@ def run(args) -> dict:
 def main(argv=None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
-    try:
+    with command_errors(parser, argv):  # bad input or Ctrl-C: a message, no traceback
         run(args)
-    except ValueError as e:
-        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
-        parser.error(str(e))
     return 0
 
 

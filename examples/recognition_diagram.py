@@ -15,7 +15,7 @@ summary.json, trajectory.csv, plots, first/last images and diagram.dot into --ou
 import argparse
 import sys
 
-from av_drake.experiment_common import remove_empty_created_dirs
+from av_drake.experiment_common import command_errors
 from av_drake.recognition.cli import add_run_arguments, run_from_args
 
 
@@ -23,11 +23,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_run_arguments(parser)
     args = parser.parse_args(argv)
-    try:
+    with command_errors(parser, argv):  # bad input or Ctrl-C: a message, no traceback
         run_from_args(args)
-    except ValueError as e:
-        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
-        parser.error(str(e))
     return 0
 
 

@@ -14,7 +14,7 @@ camera_<t>s.png images and diagram.dot (+ .svg when graphviz is installed) into 
 import argparse
 import sys
 
-from av_drake.experiment_common import remove_empty_created_dirs
+from av_drake.experiment_common import command_errors
 from av_drake.object_learning.cli import add_scan_run_arguments, scan_run_from_args
 
 
@@ -22,11 +22,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scan_run_arguments(parser)
     args = parser.parse_args(argv)
-    try:
+    with command_errors(parser, argv):  # bad input or Ctrl-C: a message, no traceback
         scan_run_from_args(args)
-    except ValueError as e:
-        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
-        parser.error(str(e))
     return 0
 
 

@@ -21,7 +21,7 @@ from pydrake.systems.primitives import VectorLogSink
 
 from av_drake.diagram_io import MeshcatRecording, start_meshcat, write_graphviz
 from av_drake.experiment_common import (
-    add_objects_argument, positive_float, remove_empty_created_dirs, resolve_object_set)
+    add_objects_argument, command_errors, positive_float, resolve_object_set)
 from av_drake.station import MakeStation, Scenario, load_scenario, validate_scenario
 from av_drake.station.sweep import JointSweep
 
@@ -90,13 +90,10 @@ def make_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
-    try:
+    with command_errors(parser, argv):  # bad input or Ctrl-C: a message, no traceback
         scenario = demo_scenario(args)
-    except ValueError as e:
-        remove_empty_created_dirs()  # a refused run leaves no empty --out behind
-        parser.error(str(e))
-    meshcat = start_meshcat() if (args.meshcat or args.html) else None
-    result = run(scenario=scenario, out=args.out, duration=args.duration, meshcat=meshcat, html=args.html)
+        meshcat = start_meshcat() if (args.meshcat or args.html) else None
+        result = run(scenario=scenario, out=args.out, duration=args.duration, meshcat=meshcat, html=args.html)
     print(f"results in {args.out}/")
     if args.meshcat:
         input("Meshcat is serving; press Enter to quit.") if sys.stdin.isatty() else None

@@ -125,7 +125,9 @@ def test_the_learned_classifier_drives_nn_esc_up_from_a_poor_view(result, names)
     # the initial view's); from there a short NN-ESC run, the learned classifier its black box.
     out, _ = result
     model = load_recognizer_model("gabor", out / "learning" / "classifier_em")
-    base = RecognitionParams(recognizer="gabor", duration_sec=30.0, stop_probability=0.999)  # the protocol's budget
+    # The protocol's budget; the paper's NN-ESC (no escape leg: the leg leaves a maximum that makes
+    # no more progress, by design, and the second half's mean below says nothing of the climb then).
+    base = RecognitionParams(recognizer="gabor", duration_sec=30.0, stop_probability=0.999, nn_esc_stall_sec=0.0)
     passive = dc.replace(base, optimizer="passive", duration_sec=0.1)
     camera = CameraParams(width=W, height=H)
     p0 = {(n, a): run_recognition(Scenario(object=n, platform_angle_deg=a, camera=camera), passive,

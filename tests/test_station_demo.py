@@ -52,3 +52,21 @@ def test_a_short_sweep_shows_an_object_of_the_given_set(demo, tmp_path, capsys):
                       "--out", str(tmp_path / "out")]) == 0
     assert f"object {names[2]!r}" in capsys.readouterr().out
     assert len(list((tmp_path / "out").glob("camera_*.png"))) == 4 and (tmp_path / "out" / "diagram.dot").is_file()
+
+
+def test_errors_in_the_run_and_ctrl_c_end_with_a_message_not_a_traceback(demo, tmp_path, capsys, monkeypatch):
+    # A scenario error found only when the station is built (an occluder inside the object with
+    # min_gap_m: null) was a traceback; Ctrl-C too. Both now end as `av-drake` commands do.
+    scenario_file = tmp_path / "inside.yaml"
+    scenario_file.write_text("occluder: {enabled: true, xyz: [0.0, 0.0, 0.1], min_gap_m: null}\n")
+    with pytest.raises(SystemExit) as e:
+        demo.main(["--scenario", str(scenario_file), "--duration", "0.2", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "error: " in err and "overlaps the object" in err and "Traceback" not in err
+
+    def interrupted(**_):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(demo, "run", interrupted)
+    with pytest.raises(SystemExit) as e:
+        demo.main(["--duration", "0.2", "--out", str(tmp_path / "again")])
+    assert e.value.code == 130 and "interrupted" in capsys.readouterr().err
