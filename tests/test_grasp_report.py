@@ -42,6 +42,11 @@ def test_line_of_a_decided_grasp_that_was_not_executed_says_why():
     assert "not executed: touches_border" in line and "image border" in line, line
     ok = run_summary_line(dict(BASE, success=True, final_phase="done", decision_time=4.1, grasp_status="ok"))
     assert "not executed" not in ok
+    # Why the search ended: the paper's cycle rule or the budget (a summary without it says neither).
+    assert run_summary_line(dict(BASE, decision_time=4.1, search_ended_by="cycle")).count("the cycle rule") == 1
+    assert "search budget of 40 s reached" in run_summary_line(
+        dict(BASE, decision_time=40.2, search_ended_by="budget", search_budget_sec=40.0))
+    assert "budget" not in ok and "cycle rule" not in ok
 
 
 def test_line_names_the_optimizer_and_a_diverged_solve():

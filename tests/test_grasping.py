@@ -148,6 +148,8 @@ def test_example_writes_consistent_run_folder(tmp_path, monkeypatch):
     assert summary["object"] == "box" and summary["seed"] == 3 and summary["optimizer"] == "nn_esc"
     # The 1 s budget ends the search (no cycle completes that fast at 2 cm/s) ...
     assert summary["decision_time"] >= 1.0 and summary["cycles"] == 0
+    assert summary["search_ended_by"] == "budget" and summary["search_budget_sec"] == 1.0
+    assert "the search budget of 1 s reached" in gr_cli.run_summary_line(summary)
     with open(out / "trajectory.csv") as f:
         rows = list(csv.reader(f))
     assert tuple(rows[0]) == gr.TRAJECTORY_COLUMNS

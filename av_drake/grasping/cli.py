@@ -104,8 +104,10 @@ def run_summary_line(summary: dict) -> str:
         f"{cycles} cycle(s) of {summary.get('optimizer')}"
     decision = summary.get("decision_time")
     if decision is not None and decision >= 0:
+        ended = {"cycle": ", the cycle rule", "budget": f", the search budget of "
+                 f"{summary.get('search_budget_sec', 0):g} s reached"}.get(summary.get("search_ended_by"), "")
         search = (f"grasp quality {summary['initial_quality']:.3f} -> {summary['final_quality']:.3f}, "
-                  f"decided at t = {decision:.2f} s after {cycles_text}")
+                  f"decided at t = {decision:.2f} s after {cycles_text}{ended}")
     else:
         search = (f"initial grasp quality {summary['initial_quality']:.3f}; no grasp decided "
                   f"(after {cycles_text})")

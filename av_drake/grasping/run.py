@@ -114,11 +114,25 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
         # None when no grasp was decided (the object fell, the run was cut first).
         decision_time=float(x.decision_time) if x.decision_time >= 0 else None,
         search_retries=int(x.retries),
+        search_budget_sec=float(budget),
+        search_ended_by=search_end(params, x),
         cycles=int(cycles if x.decision_time < 0 else x.decision_cycles),
         **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
                                     seed=loop.station.scenario.seed),
     )
     return summary, trajectory, simulator, x
+
+
+def search_end(params: GraspingParams, x: ExecutorState):
+    """Why the view search ended: ``"no search"`` (passive: the initial view), ``"cycle"`` (the
+    NN-ESC completed ``min_cycles`` cycles after a view of an acceptable grasp: the paper's rule),
+    ``"budget"`` (``search_budget_sec`` ran out first), None when no grasp was decided."""
+    if x.decision_time < 0:
+        return None
+    if params.search_budget_sec() <= 0:
+        return "no search"
+    acceptable = x.best_quality > params.grasp.invalid_quality and x.best_quality >= params.accept_quality
+    return "cycle" if x.decision_cycles >= params.min_cycles and acceptable else "budget"
 
 
 def run_grasping(scenario: Scenario, params: GraspingParams, *, out_dir=None, meshcat=None, html=None) -> dict:
@@ -162,11 +176,14 @@ def plot_grasping_run(out_dir, trajectory, summary) -> Path:
     a1.plot(t, trajectory[:, col["f"]], label="objective f")
     a1.plot(t, trajectory[:, col["f_g_objective"]], "--", label="sign(f_g) log(1 + |f_g|), filtered")
     a1.set_ylabel("value")
-    a2.step(t, trajectory[:, col["u_x"]], where="post", label="u_x")
-    a2.step(t, trajectory[:, col["u_y"]], where="post", label="u_y")
+    # The optimizer keeps running after the decision, but the executor moves the camera then:
+    # its velocity references are drawn only while they drive the search.
+    decision = summary.get("decision_time")
+    searching = t <= decision if decision is not None and decision >= 0 else np.ones(len(t), bool)
+    a2.step(t[searching], trajectory[searching, col["u_x"]], where="post", label="u_x")
+    a2.step(t[searching], trajectory[searching, col["u_y"]], where="post", label="u_y")
     a2.set_ylabel("velocity ref. (m/s)")
     a2.set_xlabel("time (s)")
-    decision = summary.get("decision_time")
     for ax in (a0, a1, a2):
         if decision is not None and decision >= 0:
             ax.axvline(decision, color="grey", lw=0.8, ls=":")
