@@ -52,7 +52,7 @@ import numpy as np
 from av_drake.experiment_common import (
     check_object_names, command_errors, make_out_dir, non_negative_int, positive_float, positive_int,
     resolve_object_set)
-from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, run_learning_protocol
+from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, check_view_counts, run_learning_protocol
 from av_drake.paths import builtin_object_set, display_path
 from av_drake.recognition.protocol import recognition_params
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
@@ -76,8 +76,10 @@ def make_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=Path("runs/learn_then_recognize"), help="output folder")
     parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="seeds the grasps, the platform angles and the initial search directions")
-    parser.add_argument("--train-views", type=positive_int, default=24, help="training snapshots per object")
-    parser.add_argument("--test-views", type=positive_int, default=24, help="held-out test snapshots per object")
+    parser.add_argument("--train-views", type=positive_int, default=24,
+                        help="training snapshots per object and training light (>= 4, at most --scan-sec x --rate)")
+    parser.add_argument("--test-views", type=positive_int, default=24,
+                        help="held-out test snapshots per object (>= 4, at most --scan-sec x --rate)")
     parser.add_argument("--scan-sec", type=positive_float, default=12.0, help="length of each scan (s)")
     parser.add_argument("--width", type=positive_int, default=320, help="camera width of both stations (px)")
     parser.add_argument("--height", type=positive_int, default=240, help="camera height of both stations (px)")
@@ -107,6 +109,8 @@ def chosen_objects(object_set: Path, only, first: int) -> list:
         check_object_names(object_set, only)
         chosen = [n for n in names if n in set(only)]
     else:
+        if first > len(names):
+            raise ValueError(f"--first {first}: the set {object_set} has {len(names)} objects")
         chosen = names[:first]
     if len(chosen) < 2:
         raise ValueError(f"the classifier needs at least 2 objects, got {chosen} "
@@ -252,6 +256,8 @@ def run(args) -> dict:
                              camera=camera) for i, (n, a) in enumerate(zip(names, angles))}
     for scenario in scenarios.values():
         validate_scenario(scenario)
+    check_view_counts(args.train_views, args.test_views, args.scan_sec, args.rate,
+                      names=("--train-views", "--test-views"), span="--scan-sec x --rate")
     if args.transfer_views < 0:
         raise ValueError(f"--transfer-views must be >= 0, got {args.transfer_views}")
     params = recognition_params("nn_esc", "gabor", args.duration)

@@ -42,7 +42,7 @@ def add_run_arguments(parser) -> None:
                         help=f"one of {', '.join(OPTIMIZERS)} ('none' is an old name of 'passive'; default nn_esc)")
     parser.add_argument("--budget", type=float, default=SEARCH_BUDGET_SEC,
                         help=f"viewpoint-search time budget (simulated s, default {SEARCH_BUDGET_SEC:g})")
-    parser.add_argument("--seed", type=int, default=0, help="seeds the initial velocity direction")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seeds the initial velocity direction")
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
 

@@ -121,8 +121,8 @@ class GraspingParams:
                              f"{GRIPPER_MAX_WIDTH}, got {self.max_opening!r} + {self.pregrasp_margin!r}")
         if self.initial_view is not None and not (
                 len(self.initial_view) == 2 and all(math.isfinite(float(v)) for v in self.initial_view)):
-            raise ValueError(f"GraspingParams.initial_view must be None or finite (azimuth, elevation) deg, "
-                             f"got {self.initial_view!r}")
+            raise ValueError(f"GraspingParams.initial_view must be two finite numbers (azimuth, elevation, deg) "
+                             f"or left out, got {self.initial_view!r}")
         lo, hi = self.elevation_limits_deg
         el0 = self.initial_view_deg()[1]
         if not -89 < lo < el0 < hi < 89:

@@ -193,8 +193,10 @@ def add_learning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="only these objects of the set")
     parser.add_argument("--seed", type=non_negative_int, default=0,
                         help="grasp seed of the training scans (the test scans use seed + 1)")
-    parser.add_argument("--train-views", type=positive_int, default=104, help="snapshots per object and training light")
-    parser.add_argument("--test-views", type=positive_int, default=552, help="snapshots per object for testing")
+    parser.add_argument("--train-views", type=positive_int, default=104,
+                        help="snapshots per object and training light (default 104; >= 4, at most --scan-sec x --rate)")
+    parser.add_argument("--test-views", type=positive_int, default=552,
+                        help="snapshots per object for testing (default 552; >= 4, at most --scan-sec x --rate)")
     parser.add_argument("--width", type=positive_int, default=320, help="camera width (px)")
     parser.add_argument("--height", type=positive_int, default=240, help="camera height (px)")
     parser.add_argument("--rate", type=float, default=10.0, help="camera and segmenter rate (Hz)")

@@ -187,9 +187,13 @@ def check_view_counts(train_views, test_views, scan_sec, rate_hz, *, names=("tra
     """ValueError naming the view count (``names``: how to call the two, e.g. their flags) that is
     not in [4, the frames of a scan]: ``scan_sec`` x ``rate_hz`` (``span`` says so)."""
     frames = int(round(scan_sec * rate_hz))
+    given = f"{scan_sec:g} s x {rate_hz:g} Hz"
+    if frames < 4:
+        raise ValueError(f"a scan of {span} = {given} = {frames} frames is too short: the view counts need at "
+                         "least 4 frames; make the scan longer or the rate higher")
     for what, v in zip(names, (train_views, test_views)):
         if not 4 <= v <= frames:
-            raise ValueError(f"{what} must be in [4, {span} = {frames}], got {v}")
+            raise ValueError(f"{what} must be in [4, {span} = {given} = {frames}], got {v}")
 
 
 def _hand_eye(out: Path, scenario: Scenario, seed: int):

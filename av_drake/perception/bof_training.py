@@ -44,7 +44,8 @@ def fit_descriptors(cls, train_descriptors: Sequence[np.ndarray], train_labels: 
     if all_desc.shape[0] < v:
         raise ValueError(
             f"training images give {all_desc.shape[0]} descriptors, fewer than "
-            f"vocabulary_size={v}"
+            f"vocabulary_size={v}: the views show too little texture (an object far from the camera or "
+            f"out of view, untextured meshes, or too few views)"
         )
     rng = np.random.default_rng(params.seed)
     if all_desc.shape[0] > params.max_kmeans_descriptors:
