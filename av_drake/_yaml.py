@@ -3,7 +3,7 @@
 PyYAML follows YAML 1.1, where ``1e-3`` (an exponent without a dot) is a string, not a
 number; Drake's YAML reader, YAML 1.2 and most users read it as 0.001. :func:`safe_load` reads
 such literals as floats, so an object's ``scale: 1e-3`` means what it says (the scenario's
-Drake-typed fields already did).
+Drake-typed fields already did), and refuses a key given twice (``{name: a, name: b}``).
 """
 
 import re
@@ -12,7 +12,22 @@ import yaml
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader with YAML 1.2's float literals (``1e-3``, ``5E+1``, ``.5e2``)."""
+    """SafeLoader with YAML 1.2's float literals (``1e-3``, ``5E+1``, ``.5e2``) that refuses a
+    key given twice in one mapping (PyYAML keeps the last silently; YAML forbids it)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                hash(key)
+            except TypeError:  # an unhashable key: PyYAML's own message below names it
+                continue
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} appears twice in one mapping", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
 
 
 _Loader.add_implicit_resolver(

@@ -426,3 +426,11 @@ def test_distinct_lathe_objects_have_artwork_on_every_side(kind, tmp_path):
     H, W = atlas.shape[:2]
     inside = ((vts[:, 0] * W > x) & (vts[:, 0] * W < x + w) & ((1 - vts[:, 1]) * H > y) & ((1 - vts[:, 1]) * H < y + h))
     assert inside.sum() > 10
+
+
+def test_a_key_given_twice_is_refused_naming_it(tmp_path):
+    # PyYAML keeps the last of two equal keys without a word; a typo'd duplicate meant a silent change.
+    _write_cube(tmp_path / "meshes")
+    path = _write_set(tmp_path, "objects:\n  - {name: a, name: b, mesh: meshes/cube.obj}\n")
+    with pytest.raises(ValueError, match="malformed YAML .key 'name' appears twice in one mapping"):
+        load_object_set(path)

@@ -251,6 +251,8 @@ def test_an_empty_scenario_file_is_the_default_scene_and_exponents_are_numbers(t
     (tmp_path / "empty.yaml").write_text("# nothing changed\n")
     assert load_scenario(tmp_path / "empty.yaml") == Scenario()
     assert load_scenario(data="camera: {fov_y_deg: 5e1}\nplatform_angle_deg: 1.2E+2\n").camera.fov_y_deg == 50.0
+    with pytest.raises(ValueError, match="key 'lighting' appears twice"):
+        load_scenario(data="lighting: dim\nlighting: side\n")
 
 
 
