@@ -27,7 +27,7 @@ def _check_objects(args) -> int:
     rows = []
     for spec in object_set:  # every mesh is read before anything is printed
         lo, hi = mesh_bounds(spec)
-        rows.append(f"  {spec.name:<20} {' x '.join(f'{v:.3f}' for v in (hi - lo))} m  mass {spec.mass:g} kg  "
+        rows.append(f"  {spec.name:<20} {' x '.join(f'{v:.3g}' for v in (hi - lo))} m  mass {spec.mass:g} kg  "
                     f"{spec.mesh}")
     warnings = object_set_warnings(object_set)
     print(f"{args.file}: {len(object_set)} object{'s' if len(object_set) != 1 else ''}")

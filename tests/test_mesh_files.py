@@ -86,8 +86,8 @@ def test_warnings_name_twins_unit_slips_and_an_off_centre_origin(tmp_path):
     path.write_text("objects:\n  - {name: tiny, mesh: cube/cube.obj, scale: 0.01}\n"
                     "  - {name: huge, mesh: cube/cube.obj, scale: 20}\n")
     warnings = object_set_warnings(load_object_set(path))
-    assert any(w.startswith("tiny is 0.001 x") for w in warnings)
-    assert any(w.startswith("huge is 1.000 x") for w in warnings)
+    assert any(w.startswith("tiny is 0.0005 x") for w in warnings)
+    assert any(w.startswith("huge is 1 x") for w in warnings)
     # 0.4 m: plausible, but more than the camera sees at the cells' radius.
     path.write_text("objects:\n  - {name: big, mesh: cube/cube.obj, scale: 8}\n")
     (w,) = [w for w in object_set_warnings(load_object_set(path)) if "across" in w]
@@ -168,7 +168,7 @@ def test_a_run_prints_the_warnings_about_its_own_object(tmp_path, capsys):
     assert "warning: sunk: the mesh's bottom centre" in err and "huge" not in err
     warn_about_object(Scenario(object_set=str(path), object="huge"))
     err = capsys.readouterr().err
-    assert "warning: huge is 1.000 x" in err and "sunk" not in err
+    assert "warning: huge is 1 x" in err and "sunk" not in err
 
 
 @pytest.mark.parametrize("command, stub", [("recognize", "av_drake.recognition.cli.ensure_recognizer"),

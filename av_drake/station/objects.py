@@ -339,7 +339,7 @@ def object_set_warnings(object_set: ObjectSet, radius: float = 0.35, fov_y_deg: 
         size = hi - lo
         extent = float(size.max())
         if not PLAUSIBLE_SIZE_M[0] <= extent <= PLAUSIBLE_SIZE_M[1]:
-            warnings.append(f"{spec.name} is {' x '.join(f'{v:.3f}' for v in size)} m, its largest extent outside "
+            warnings.append(f"{spec.name} is {' x '.join(f'{v:.3g}' for v in size)} m, its largest extent outside "
                             f"the {PLAUSIBLE_SIZE_M[0]:g}-{PLAUSIBLE_SIZE_M[1]:g} m the cells are built for "
                             f"(scale {spec.scale:g}: metres expected)")
         elif extent > view:
