@@ -376,6 +376,11 @@ def test_colour_weight_fixed_or_off_and_scans_without_colour_blocks(protocol, tm
         learning_protocol.evaluate(copy, names, results["object_set"], seed=0,
                                    train_lighting=learning_protocol.TRAIN_LIGHTING, colour_weight=None)
     assert learning_protocol.evaluate(copy, names, results["object_set"], seed=0, colour_weight=0.0)["rows"]
+    # 'auto' with one training light: the grey jets, and the result (so the table) says why.
+    one = learning_protocol.evaluate(copy, names, results["object_set"], seed=0, colour_weight=None)
+    assert one["colour_weight"]["value"] == 0.0 and "one training light" in one["colour_weight"]["selected_by"]
+    from av_drake.object_learning.learning_report import format_table
+    assert "one training light: no light to select a weight on" in format_table(dict(results, **one))
 
 
 def test_training_scans_keep_turned_views_test_scans_do_not(protocol):

@@ -373,7 +373,9 @@ def evaluate(out: Path, names, object_set, *, seed: int, mask_object: bool = Fal
         if len(tuple(train_lighting)) >= 2:
             colour = select_colour_weight(out, names, seed=seed, train_lighting=train_lighting)
             colour_weight = colour["value"]
-        else:
+        else:  # nothing to validate a weight on: the paper's grey jets, and the table says why
+            colour = {"value": 0.0, "selected_by": "one training light: no light to select a weight on, the "
+                                                   "grey jets alone (give --colour-weight W, or two training lights)"}
             colour_weight = 0.0
     if not (np.isfinite(colour_weight) and colour_weight >= 0.0):
         raise ValueError(f"colour_weight must be >= 0 or None, got {colour_weight!r}")

@@ -40,6 +40,8 @@ def format_table(results: dict) -> str:
         if "validation_rates" in cw:
             text += (f"; the weight selected {cw['selected_by']}: EM-row rate "
                      + ", ".join(f"{float(w):g}: {r:.1f}%" for w, r in cw["validation_rates"].items()))
+        elif cw["selected_by"] != "given":  # 'auto' with nothing to select on says so
+            text += f" ({cw['selected_by']})"
         lines.append(text + ".")
         grey = results.get("rows_jets_only")
         if grey:
