@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "av_drake"
-# The bottom of every layer: type checks of parameters, importing nothing of av_drake.
-BASE = {"_checks"}
+# The bottom of every layer: type checks of parameters and the YAML reader, importing nothing of av_drake.
+BASE = {"_checks", "_yaml"}
 # What each layer may import from av_drake (besides itself).
 ALLOWED = {
     "control": BASE,
