@@ -106,6 +106,8 @@ def test_smoke_run_writes_consistent_run_folder(object_set, model, tmp_path):
                 "correct_final", "viewsphere_center", "viewsphere_radius", "steps_past_bound"):
         assert key in on_disk, key
     assert on_disk["object"] == "rice_box" and on_disk["optimizer"] == "nn_esc"
+    # The escape leg is on by default; no 5 s stall fits in 1.5 s, so no leg began.
+    assert on_disk["escape_legs"] == 0
     # The default f_g scale ("auto") is the noise scale of a cached model (it carries an estimate).
     from av_drake.recognition.fg_noise import fg_scale_from_noise, model_noise_std
 
@@ -531,6 +533,9 @@ def test_the_escape_leg_sits_between_the_nn_esc_and_the_viewsphere_only_when_ask
         params = rec.RecognitionParams(optimizer=optimizer, nn_esc_stall_sec=stall)
         loop = rec.build_recognition_loop(_scenario(object_set, object="tea_box"), params, model)
         assert loop.diagram.HasSubsystemNamed("stall_escape") == wired, (optimizer, stall)
+        from av_drake.recognition.run import _escape_legs
+        legs = _escape_legs(loop.diagram, loop.diagram.CreateDefaultContext())
+        assert legs == (0 if wired else None), (optimizer, stall, legs)  # the summary's escape_legs
         if wired:  # the leg's threshold is the NN-ESC's delta_1 and its speed the NN-ESC's U
             escape = loop.diagram.GetSubsystemByName("stall_escape")
             assert escape.params.threshold == params.nn_esc.delta1 and escape.params.speed == params.nn_esc.U

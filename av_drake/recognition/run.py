@@ -115,12 +115,21 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
         final_best_class=names[best_end],
         final_p_best=float(p_end[best_end]),
         steps_past_bound=steps_past_bound(trajectory, loop.center, params),
+        escape_legs=_escape_legs(loop.diagram, context),
         initial_exposure=exposure0,
         occluder_xyz=loop.station.occluder_xyz,  # where it stood (moved clear of a wide object), or None
         **timing_and_search_summary(sim_time=t_final, wall_time=wall, center=loop.center, radius=params.radius,
                                     seed=loop.station.scenario.seed),
     )
     return summary, trajectory, simulator
+
+
+def _escape_legs(diagram, context):
+    """How many escape legs the NN-ESC's StallEscape began (None: the run has none)."""
+    if not diagram.HasSubsystemNamed("stall_escape"):
+        return None
+    escape = diagram.GetSubsystemByName("stall_escape")
+    return int(escape.GetOutputPort("escapes").Eval(escape.GetMyContextFromRoot(context))[0])
 
 
 def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
