@@ -2,7 +2,7 @@
 
     python examples/learn_then_recognize.py [--objects FILE] [--only NAMES | --first N]
         [--out DIR] [--seed N] [--train-views N] [--test-views N] [--scan-sec S]
-        [--width W] [--height H] [--rate HZ] [--disparity sgbm|depth] [--duration S]
+        [--width W] [--height H] [--rate HZ] [--disparity sgbm|depth] [--duration S] [--stall-sec S]
         [--transfer-views N] [--compare-model DIR] [--paper-window]
 
 Neither paper does this; it is what their two halves ask for (issue #12):
@@ -44,6 +44,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -54,7 +55,7 @@ from av_drake.experiment_common import (
     resolve_object_set)
 from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, check_view_counts, run_learning_protocol
 from av_drake.paths import builtin_object_set, display_path
-from av_drake.recognition.protocol import recognition_params
+from av_drake.recognition.protocol import RUN_OPTIONS, recognition_params
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
 from av_drake.station import Scenario, load_object_set, validate_scenario
@@ -88,6 +89,9 @@ def make_parser() -> argparse.ArgumentParser:
                         help="iiwa: stereo matching (default) or the depth-image shortcut f B / Z")
     parser.add_argument("--duration", type=positive_float, default=30.0,
                         help="time budget of each recognition run (simulated s)")
+    parser.add_argument("--stall-sec", type=float, default=RUN_OPTIONS["nn_esc_stall_sec"], metavar="S",
+                        help="the NN-ESC's escape leg after S s without progress (the recognition default "
+                             f"{RUN_OPTIONS['nn_esc_stall_sec']:g}; 0: the paper's NN-ESC, no leg)")
     parser.add_argument("--transfer-views", type=int, default=20,
                         help="rendered UR5 views per object on which the learned classifier's accuracy is "
                              "measured (the transfer from the iiwa's camera; 0: skip)")
@@ -260,7 +264,9 @@ def run(args) -> dict:
                       names=("--train-views", "--test-views"), span="--scan-sec x --rate")
     if args.transfer_views < 0:
         raise ValueError(f"--transfer-views must be >= 0, got {args.transfer_views}")
-    params = recognition_params("nn_esc", "gabor", args.duration)
+    if not (math.isfinite(args.stall_sec) and args.stall_sec >= 0):
+        raise ValueError(f"--stall-sec must be finite and >= 0, got {args.stall_sec!r}")
+    params = recognition_params("nn_esc", "gabor", args.duration, {"nn_esc_stall_sec": args.stall_sec})
     compare = None
     if args.compare_model is not None:
         compare = load_recognizer_model("gabor", check_model_dir("gabor", args.compare_model, "--compare-model"))

@@ -178,6 +178,7 @@ def test_learned_snapshots_sum_over_every_training_scan(example, tmp_path):
     (["--only", "no_such_object"], "no_such_object"),
     (["--first", "1"], "at least 2 objects"),
     (["--first", "100"], "--first 100: the set"),
+    (["--stall-sec", "-1"], "--stall-sec must be finite and >= 0"),
     (["--train-views", "3"], "--train-views must be in [4, --scan-sec x --rate = 12 s x 5 Hz = 60], got 3"),
     (["--objects", "/nonexistent/set.yaml"], "/nonexistent/set.yaml"),
     (["--transfer-views", "-1"], "--transfer-views"),
