@@ -156,6 +156,13 @@ class ExecutorState:
     decision_X_WC: np.ndarray | None = None
 
 
+def cycle_rule_met(params, best_quality: float, cycles: float) -> bool:
+    """The paper's end of the search: ``min_cycles`` NN-ESC cycles completed once some view had a
+    grasp of at least the acceptable quality (above the invalid one); the budget ends it otherwise."""
+    acceptable = best_quality > params.grasp.invalid_quality and best_quality >= params.accept_quality
+    return cycles >= params.min_cycles and acceptable
+
+
 def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, X_WC: RigidTransform,
                   params: GraspingParams, X_CG: RigidTransform, decide) -> ExecutorState:
     """One periodic update of the executor (pure): the next state.
@@ -180,8 +187,7 @@ def executor_step(x: ExecutorState, t: float, *, quality: float, cycles: float, 
             x = dc.replace(x, best_quality=quality, X_best=X_WC.GetAsMatrix4())
         # A completed cycle ends the search only once some view had a grasp of at least the
         # acceptable quality (above the invalid one); the budget always ends it.
-        seen_acceptable = x.best_quality > p.grasp.invalid_quality and x.best_quality >= p.accept_quality
-        if (cycles >= p.min_cycles and seen_acceptable) or t >= budget:
+        if cycle_rule_met(p, x.best_quality, cycles) or t >= budget:
             if p.grasp_view == "best" and budget > 0:
                 return dc.replace(
                     x, phase=RETURN, t0=t, X_start=X_WC.GetAsMatrix4(), X_goal=x.X_best,

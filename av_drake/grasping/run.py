@@ -14,7 +14,7 @@ from av_drake.diagram_io import release_diagram
 from av_drake.experiment_common import (
     finish_run_folder, logged_trajectory, pyplot, start_run_folder, timing_and_search_summary, write_summary,
     write_trajectory_csv)
-from av_drake.grasping.executor import DONE, FAILED, HOLD, PHASE_NAMES, ExecutorState
+from av_drake.grasping.executor import DONE, FAILED, HOLD, PHASE_NAMES, ExecutorState, cycle_rule_met
 from av_drake.grasping.loop import (
     TRAJECTORY_COLUMNS, GraspingLoop, build_grasping_loop, compress_quality, grasp_success)
 from av_drake.grasping.params import GraspingParams
@@ -131,8 +131,7 @@ def search_end(params: GraspingParams, x: ExecutorState):
         return None
     if params.search_budget_sec() <= 0:
         return "no search"
-    acceptable = x.best_quality > params.grasp.invalid_quality and x.best_quality >= params.accept_quality
-    return "cycle" if x.decision_cycles >= params.min_cycles and acceptable else "budget"
+    return "cycle" if cycle_rule_met(params, x.best_quality, x.decision_cycles) else "budget"
 
 
 def run_grasping(scenario: Scenario, params: GraspingParams, *, out_dir=None, meshcat=None, html=None) -> dict:
