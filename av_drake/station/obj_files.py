@@ -95,7 +95,6 @@ def check_obj_mesh(mesh) -> None:
                              f"(extent {extent[0]:g} x {extent[1]:g} x {extent[2]:g}); an object needs a volume")
 
 
-
 def obj_vertices(mesh: Path) -> np.ndarray:
     """Return the (N, 3) ``v`` vertices of an OBJ file (unscaled)."""
     rows = []
