@@ -394,3 +394,11 @@ def check_depth_range(scenario, radius: float, what: str) -> None:
     if not near < radius < far:
         raise ValueError(f"scenario field camera.depth_range={list(scenario.camera.depth_range)!r} does not hold "
                          f"the object, {radius:g} m from the camera ({what}): use near < {radius:g} < far")
+
+
+def check_loop_camera(scenario, loop_hz: float, radius: float, owner: str) -> None:
+    """The checks of a UR5 loop's camera (:func:`check_camera_rate`, :func:`check_depth_range`),
+    against the loop's rate and viewsphere radius; ``owner`` names the parameters' class
+    (``"RecognitionParams"``: its ``loop_hz`` and ``radius``)."""
+    check_camera_rate(scenario, loop_hz, f"{owner}.loop_hz")
+    check_depth_range(scenario, radius, f"{owner}.radius")

@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -55,6 +54,7 @@ from av_drake.experiment_common import (
     resolve_object_set)
 from av_drake.object_learning.learning_protocol import TRAIN_LIGHTING, check_view_counts, run_learning_protocol
 from av_drake.paths import builtin_object_set, display_path
+from av_drake.recognition.cli import errors_by_flag
 from av_drake.recognition.protocol import RUN_OPTIONS, recognition_params
 from av_drake.recognition.recognizers import check_model_dir, load_recognizer_model
 from av_drake.recognition.run import run_recognition
@@ -264,9 +264,8 @@ def run(args) -> dict:
                       names=("--train-views", "--test-views"), span="--scan-sec x --rate")
     if args.transfer_views < 0:
         raise ValueError(f"--transfer-views must be >= 0, got {args.transfer_views}")
-    if not (math.isfinite(args.stall_sec) and args.stall_sec >= 0):
-        raise ValueError(f"--stall-sec must be finite and >= 0, got {args.stall_sec!r}")
-    params = recognition_params("nn_esc", "gabor", args.duration, {"nn_esc_stall_sec": args.stall_sec})
+    with errors_by_flag():  # RecognitionParams' own checks, naming --stall-sec and --duration
+        params = recognition_params("nn_esc", "gabor", args.duration, {"nn_esc_stall_sec": args.stall_sec})
     compare = None
     if args.compare_model is not None:
         compare = load_recognizer_model("gabor", check_model_dir("gabor", args.compare_model, "--compare-model"))

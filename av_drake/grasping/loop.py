@@ -32,7 +32,7 @@ from pydrake.systems.primitives import LinearSystem
 
 from av_drake.control.baselines import Passive, RandomWalk
 from av_drake.control.nn_esc import NnEsc
-from av_drake.experiment_common import add_trajectory_log, check_camera_rate, check_depth_range, objective_factory
+from av_drake.experiment_common import add_trajectory_log, check_loop_camera, objective_factory
 from av_drake.grasping.executor import GraspExecutor
 from av_drake.grasping.params import GraspingParams
 from av_drake.motion.esc_search import add_esc_search, initial_heading
@@ -149,8 +149,7 @@ def scorer_params_for(station, params: GraspingParams) -> EfdGraspScorerParams:
 
 def build_grasping_loop(scenario: Scenario, params: GraspingParams, *, meshcat=None) -> GraspingLoop:
     """Wire grasp station, scorer, objective, optimizer, viewsphere, executor and diff IK."""
-    check_camera_rate(scenario, params.loop_hz, "GraspingParams.loop_hz")
-    check_depth_range(scenario, params.radius, "GraspingParams.radius")
+    check_loop_camera(scenario, params.loop_hz, params.radius, "GraspingParams")
     builder = DiagramBuilder()
     station = builder.AddSystem(MakeStation(scenario, meshcat=meshcat, physics=params.station))
     robot = station.robot

@@ -36,7 +36,7 @@ from av_drake.control.nn_esc import NnEsc, NnEscParams
 from av_drake.control.objective import (
     ObjectiveParams, barrier_for_nn_esc, fg_filter_gain, filtered_noise_ratio, time_barrier_for_arc)
 from av_drake.control.perturbation_esc import PerturbationEsc, PerturbationEscParams
-from av_drake.experiment_common import add_trajectory_log, check_camera_rate, check_depth_range, objective_factory
+from av_drake.experiment_common import add_trajectory_log, check_loop_camera, objective_factory
 from av_drake.motion.esc_search import add_esc_search, initial_heading
 from av_drake.recognition.fg_terms import EvidenceTerm, TopScore  # noqa: F401 (re-exported)
 from av_drake.recognition.fg_noise import FG_SCALES, NOISE_MULTIPLE, fg_scale, model_noise_std, resolve_fg_scale
@@ -277,8 +277,7 @@ def build_recognition_loop(scenario: Scenario, params: RecognitionParams, model,
         raise ValueError(f"RecognitionParams.recognizer is {params.recognizer!r} but the model is a "
                          f"{type(model).__name__} (recognizer {kind!r})")
     names = list(model.class_names)
-    check_camera_rate(scenario, params.loop_hz, "RecognitionParams.loop_hz")
-    check_depth_range(scenario, params.radius, "RecognitionParams.radius")
+    check_loop_camera(scenario, params.loop_hz, params.radius, "RecognitionParams")
     builder = DiagramBuilder()
     station = builder.AddSystem(MakeStation(scenario, meshcat=meshcat))
     if station.occluder_clearance is not None and station.occluder_clearance > params.radius:

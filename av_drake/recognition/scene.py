@@ -30,11 +30,10 @@ def check_recognition_scene(scenario: Scenario) -> Scenario:
     if scenario.robot != "ur5":
         raise ValueError(f"active recognition runs on the UR5 cell: scenario field robot must be 'ur5', "
                          f"got {scenario.robot!r}")
-    from av_drake.experiment_common import check_camera_rate, check_depth_range
+    from av_drake.experiment_common import check_loop_camera
     from av_drake.recognition.loop import RecognitionParams
 
-    check_camera_rate(scenario, RecognitionParams().loop_hz, "RecognitionParams.loop_hz")
-    check_depth_range(scenario, RecognitionParams().radius, "RecognitionParams.radius")
+    check_loop_camera(scenario, RecognitionParams().loop_hz, RecognitionParams().radius, "RecognitionParams")
     return scenario
 
 
