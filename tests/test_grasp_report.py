@@ -91,3 +91,9 @@ def test_final_silhouette_draws_the_decided_grasp_on_the_decision_image(tmp_path
     # Without a decision there is no final figure.
     assert "final" not in gr_run.silhouette_views(_fake_loop(np.zeros((240, 320, 1), np.float32)),
                                                   ExecutorState())
+
+
+def test_decision_time_prints_as_the_step_it_is():
+    assert gr_run.decision_time_of(ExecutorState(decision_time=11.120000000000001)) == 11.12
+    assert gr_run.decision_time_of(ExecutorState(decision_time=0.0)) == 0.0
+    assert gr_run.decision_time_of(ExecutorState()) is None  # no decision (the executor's -1)

@@ -192,6 +192,44 @@ def test_recognize_and_grasp_print_them_before_running(tmp_path, capsys, monkeyp
     assert "warning: sunk: the mesh's bottom centre" in capsys.readouterr().err
 
 
+def test_an_object_wider_than_the_gripper_everywhere_is_named_for_grasping_only(tmp_path, capsys, monkeypatch):
+    """The narrowest width is along a hull facet's normal: the test mesh's corner tetrahedron
+    (legs 5 cm) is 5 / sqrt(3) cm wide across its slanted face, narrower than along any axis."""
+    import math
+
+    from av_drake import cli
+    from av_drake.grasping.params import GraspingParams
+    from av_drake.station.objects import grasp_width_warnings, min_width, object_set_warnings
+
+    path = _set(tmp_path)
+    path.write_text("objects:\n  - {name: small, mesh: cube/cube.obj, scale: 2}\n"
+                    "  - {name: wide, mesh: cube/cube.obj, scale: 4}\n")
+    small, wide = load_object_set(path)
+    assert min_width(small) == pytest.approx(0.1 / math.sqrt(3))
+    assert min_width(wide) == pytest.approx(0.2 / math.sqrt(3))  # 0.115 m > the widest grasp 0.085 m
+    (warning,) = grasp_width_warnings(load_object_set(path), GraspingParams().max_opening)
+    assert warning.startswith("wide is 0.115 m wide at its narrowest") and "0.085 m" in warning
+    assert not any("narrowest" in w for w in object_set_warnings(load_object_set(path)))  # recognition: silent
+    assert cli.main(["check-objects", str(path)]) == 0
+    assert "warning: wide is 0.115 m wide" in capsys.readouterr().err
+
+    class Stop(Exception):
+        pass
+
+    def stop(*args, **kwargs):
+        raise Stop
+
+    monkeypatch.setattr("av_drake.grasping.cli.run_grasping", stop)
+    for name, warned in (("wide", True), ("small", False)):
+        with pytest.raises(Stop):
+            cli.main(["grasp", "--objects", str(path), "--object", name, "--out", str(tmp_path / name)])
+        assert ("warning: wide is 0.115 m wide" in capsys.readouterr().err) == warned
+    monkeypatch.setattr("av_drake.grasping.cli.run_grasp_protocol", stop)
+    with pytest.raises(Stop):
+        cli.main(["experiments", "grasping", "--objects", str(path), "--out", str(tmp_path / "protocol")])
+    assert "warning: wide is 0.115 m wide" in capsys.readouterr().err
+
+
 def test_warnings_name_a_transparent_or_16_bit_texture(tmp_path):
     import cv2
     import numpy as np

@@ -111,8 +111,7 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
         grasp_width_m=decision.get("width_m"),
         grasp_contacts_W=decision.get("contacts_W"),
         alignment_angle=decision.get("alignment_angle"),
-        # None when no grasp was decided (the object fell, the run was cut first).
-        decision_time=float(x.decision_time) if x.decision_time >= 0 else None,
+        decision_time=decision_time_of(x),
         search_retries=int(x.retries),
         search_budget_sec=float(budget),
         search_ended_by=search_end(params, x),
@@ -121,6 +120,13 @@ def simulate_grasping(loop: GraspingLoop, params: GraspingParams):
                                     seed=loop.station.scenario.seed),
     )
     return summary, trajectory, simulator, x
+
+
+def decision_time_of(x) -> float | None:
+    """The executor state's decision time (s) as the summary reports it: None without a
+    decision (the object fell, the run was cut first), else rounded to 1e-9 s so that the
+    simulator's float sums print as the step they are (11.12, not 11.120000000000001)."""
+    return round(float(x.decision_time), 9) if x.decision_time >= 0 else None
 
 
 def search_end(params: GraspingParams, x: ExecutorState):

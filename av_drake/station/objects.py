@@ -46,6 +46,7 @@ __all__ = [
     "load_object_set",
     "mesh_bounds",
     "mesh_files",
+    "min_width",
     "object_body_name",
     "object_sdf",
     "object_set_digest",
@@ -313,6 +314,28 @@ def mesh_bounds(spec: ObjectSpec) -> tuple:
 #: The object sizes the cells are built for (largest extent, m): the recognition viewsphere
 #: is 0.35 m and the grippers open to about 0.1 m.
 PLAUSIBLE_SIZE_M = (0.02, 0.5)
+
+
+def min_width(spec: ObjectSpec) -> float:
+    """The object's smallest width (m): the least extent of its scaled mesh along a facet normal
+    of its convex hull (exact where the minimum is face against vertex, as for boxes, cylinders
+    and bottles; an edge-against-edge minimum of an odd polyhedron is overestimated by a few %).
+    A parallel gripper that opens less than this closes across the object nowhere."""
+    from scipy.spatial import ConvexHull
+
+    v = obj_vertices(Path(spec.mesh)) * spec.scale
+    normals = ConvexHull(v).equations[:, :3]
+    return float(min(np.ptp(v @ n) for n in np.unique(np.round(normals, 9), axis=0)))
+
+
+def grasp_width_warnings(object_set: ObjectSet, max_opening: float) -> list:
+    """One sentence per object wider than ``max_opening`` (m; the grasping cell's widest grasp)
+    in every direction: no view shows a grasp the gripper can close (the grasping protocol's
+    runs of it fail, every method alike)."""
+    return [f"{spec.name} is {w:.3g} m wide at its narrowest, more than the widest grasp "
+            f"{max_opening:g} m (GraspingParams.max_opening): the grasping cell cannot close its gripper "
+            "across it (recognition is not affected)"
+            for spec in object_set for w in [min_width(spec)] if w > max_opening]
 
 
 def object_set_warnings(object_set: ObjectSet, radius: float = 0.35, fov_y_deg: float = 45.0) -> list:
