@@ -14,7 +14,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["check_period", "is_integer", "is_real", "plain_numbers"]
+__all__ = ["check_number", "check_period", "is_integer", "is_real", "plain_numbers"]
 
 
 def is_real(value) -> bool:
@@ -32,6 +32,24 @@ def check_period(period_sec) -> float:
     if not (is_real(period_sec) and math.isfinite(period_sec) and period_sec > 0):
         raise ValueError(f"period_sec must be finite and > 0, got {period_sec!r}")
     return float(period_sec)
+
+
+def check_number(name: str, value, lo: float = -math.inf, hi: float = math.inf, *, open_lo: bool = False,
+                 open_hi: bool = False, integer: bool = False):
+    """``value`` unless it is not a finite number (an integer with ``integer``) within
+    [lo, hi] (``open_lo`` / ``open_hi``: the end excluded): then a ValueError naming ``name``
+    and the range, e.g. ``EmParams.mask_threshold must be a finite number in (0, 1), got 1.5``."""
+    if not ((is_integer(value) if integer else is_real(value)) and math.isfinite(value)
+            and (lo < value if open_lo else lo <= value) and (value < hi if open_hi else value <= hi)):
+        kind = "an integer" if integer else "a finite number"
+        if hi == math.inf:
+            where = f"{'>' if open_lo else '>='} {lo:g}"
+        elif lo == -math.inf:
+            where = f"{'<' if open_hi else '<='} {hi:g}"
+        else:
+            where = f"in {'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
+        raise ValueError(f"{name} must be {kind} {where}, got {value!r}")
+    return value
 
 
 def _plain(value):

@@ -48,12 +48,18 @@ SPEED = 0.02  # the paper's U
 
 class SaturatedShare(LeafSystem):
     """Success value: the share of the image's pixels with HSV saturation above 0.5 and value above
-    0.2, sampled at ``rate_hz`` (discrete state, so the NN-ESC sees one value per image)."""
+    0.2, sampled at ``rate_hz`` (discrete state, so the NN-ESC sees one value per image).
+
+    The state starts at NaN, "no image yet": the update at t = 0 and the NN-ESC's run at the
+    same instant, and Drake computes both from the state before it, so the NN-ESC's first
+    sample is this initial value. NaN is skipped (the NN-ESC and the objective ignore a
+    non-finite sample), where a 0 would start the search from a made-up value. Keep it so
+    in your own system: its output lags the image by one period, like a real camera's."""
 
     def __init__(self, rate_hz: float = RATE_HZ):
         super().__init__()
         self._image = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
-        self._state = self.DeclareDiscreteState(1)
+        self._state = self.DeclareDiscreteState(np.array([np.nan]))  # no image yet (see above)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
         self.DeclareStateOutputPort("success", self._state)
 
@@ -119,7 +125,7 @@ def run(scenario: Scenario, *, seed: int = 3, duration: float = 15.0, out=None) 
     context = simulator.get_mutable_context()
     station.set_joint_positions(station.GetMyMutableContextFromRoot(context), search.q0)
     simulator.AdvanceTo(duration)
-    # The first sample (t = 0) is the state before the first image: skip it.
+    # The first sample (t = 0) is the state before the first image (NaN): skip it.
     values = log.FindLog(context).data()[0][1:]
     positions = pose_log.FindLog(context).data().T[1:]
     center = station.object_center

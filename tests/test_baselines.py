@@ -55,3 +55,21 @@ def test_sweep_viewpoints_start_nearest_the_initial_view():
     assert len(points) == 10
     nearest = min(points, key=lambda p: np.hypot(p[0] - np.pi, p[1] - 0.7))
     assert points[0] == nearest
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: RandomWalk(speed=0.0, period_sec=0.1), "RandomWalk speed must be a finite number > 0"),
+    (lambda: RandomWalk(speed=0.02, period_sec=0.1, seed=-1), "RandomWalk seed must be an integer >= 0"),
+    (lambda: RandomWalk(speed=0.02, period_sec=0.1, seed=1.5), "RandomWalk seed"),
+    (lambda: RandomWalk(speed=0.02, period_sec=0.1, max_turn=float("nan")), "RandomWalk max_turn"),
+    (lambda: RandomWalk(speed=0.02, period_sec=0.1, initial_heading=float("nan")), "RandomWalk initial_heading"),
+    (lambda: RandomWalk(speed=0.02, period_sec=0.0), "period_sec"),
+    (lambda: ViewpointSweep(viewpoints=[], radius=0.35, speed=0.02, period_sec=0.1), "viewpoints"),
+    (lambda: ViewpointSweep(viewpoints=[(0.0, 0.5, 1.0)], radius=0.35, speed=0.02, period_sec=0.1), "viewpoints"),
+    (lambda: ViewpointSweep(viewpoints=[(0.0, 0.5)], radius=-0.35, speed=0.02, period_sec=0.1), "radius"),
+    (lambda: ViewpointSweep(viewpoints=[(0.0, 0.5)], radius=0.35, speed=float("nan"), period_sec=0.1), "speed"),
+    (lambda: ViewpointSweep(viewpoints=[(0.0, 0.5)], radius=0.35, speed=0.02, period_sec=0.0), "period_sec"),
+])
+def test_bad_baseline_arguments_are_named_when_built(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()

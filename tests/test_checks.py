@@ -114,3 +114,20 @@ def test_every_other_periodic_system_refuses_a_bad_period_by_name(bad):
 def test_a_numpy_period_is_a_float():
     from av_drake._checks import check_period
     assert type(check_period(np.float32(0.25))) is float and check_period(np.int64(1)) == 1.0
+
+
+def test_check_number_names_the_value_and_its_range():
+    from av_drake._checks import check_number
+
+    assert check_number("x", 0.5, 0.0, 1.0) == 0.5 and check_number("n", np.int64(3), 1, integer=True) == 3
+    for value, kwargs, message in [
+        (1.0, dict(lo=0.0, hi=1.0, open_hi=True), r"x must be a finite number in \[0, 1\), got 1.0"),
+        (0.0, dict(lo=0.0, open_lo=True), "x must be a finite number > 0, got 0.0"),
+        (2.0, dict(hi=1.0), "x must be a finite number <= 1, got 2.0"),
+        (float("nan"), {}, "x must be a finite number"),
+        (True, {}, "x must be a finite number"),
+        ("1", {}, "x must be a finite number"),
+        (1.5, dict(lo=0, integer=True), "x must be an integer >= 0, got 1.5"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            check_number("x", value, **kwargs)

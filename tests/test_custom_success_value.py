@@ -23,6 +23,8 @@ def test_saturated_share_is_the_share_of_colourful_pixels(example):
     from pydrake.systems.analysis import Simulator
 
     system = example.SaturatedShare(rate_hz=10.0)
+    # Before the first image: NaN, which the NN-ESC skips (a 0 would be its first sample).
+    assert np.isnan(system.GetOutputPort("success").Eval(system.CreateDefaultContext())[0])
     simulator = Simulator(system)
     image = ImageRgba8U(8, 4)
     image.mutable_data[:, :, :3] = pixels

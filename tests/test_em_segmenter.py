@@ -186,6 +186,32 @@ def test_em_segmenter_refuses_a_bad_period_by_name(scene, bad):
         EmSegmenter(background, hand, period_sec=bad)
 
 
+@pytest.mark.parametrize("field, bad, message", [
+    ("max_iterations", 2.5, "EmParams.max_iterations must be an integer >= 1, got 2.5"),
+    ("max_iterations", "5", "EmParams.max_iterations must be an integer"),
+    ("tolerance_px", float("nan"), "EmParams.tolerance_px must be a finite number >= 0"),
+    ("min_object_pixels", -5, "EmParams.min_object_pixels must be an integer >= 0"),
+    ("close_kernel_px", 1.5, "EmParams.close_kernel_px"),
+    ("hand_spread_px", -1, "EmParams.hand_spread_px"),
+    ("mask_threshold", 1.0, r"EmParams.mask_threshold must be a finite number in \(0, 1\)"),
+    ("initial_weights", (0.5, 0.1, float("nan"), 0.1), "initial_weights"),
+])
+def test_bad_em_params_are_named(field, bad, message):
+    with pytest.raises(ValueError, match=message):
+        EmParams(**{field: bad})
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(params={"max_iterations": 3}), "params must be an EmParams or None, got dict"),
+    (dict(depth_to_disparity=(500.0,)), r"depth_to_disparity must be \(f_px, baseline_m\)"),
+    (dict(depth_to_disparity=(500.0, 0.0)), "depth_to_disparity"),
+])
+def test_em_segmenter_refuses_bad_arguments_when_built(scene, kwargs, message):
+    _, background, hand, _ = scene
+    with pytest.raises(ValueError, match=message):  # not at the first frame, deep in a simulation
+        EmSegmenter(background, hand, **kwargs)
+
+
 def test_segmenter_rejects_mismatched_frame(scene):
     _, background, hand, _ = scene
     with pytest.raises(ValueError, match="background model"):

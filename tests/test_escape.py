@@ -101,6 +101,8 @@ def test_the_history_is_a_ring_buffer():
     ("threshold", -0.1),             # a negative rise
     ("num_directions", 3),           # too few headings
     ("elevation_limits", (0.5, 0.55)),  # narrower than two margins
+    ("elevation_limits", 1.0),       # not a pair
+    ("elevation_limits", (0.5, 2.0)),  # past the pole
 ])
 def test_bad_parameters_name_themselves(field, value):
     with pytest.raises(ValueError, match=field):
@@ -123,3 +125,5 @@ def test_stall_escape_system_passes_through_then_takes_over():
     assert dut.GetOutputPort("escapes").Eval(context)[0] == 1
     with pytest.raises(ValueError, match="period_sec"):
         esc.StallEscape(p, period_sec=0.0)
+    with pytest.raises(ValueError, match="params must be an EscapeParams, got dict"):
+        esc.StallEscape(dict(stall_sec=0.3), period_sec=0.1)

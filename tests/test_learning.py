@@ -2,7 +2,6 @@
 
 import dataclasses as dc
 import json
-import re
 
 import cv2
 import numpy as np
@@ -19,6 +18,7 @@ from av_drake.perception.background_model import learn_background
 from av_drake.perception.hand_model import learn_hand_model
 from av_drake.station.scenario import CameraParams, Scenario
 from av_drake.station.station import MakeStation, model_render_labels
+from tests._tools import check_documented_ports
 
 W, H = 160, 120
 
@@ -238,19 +238,6 @@ def test_hand_out_of_view_gives_an_empty_hand_model_error(tmp_path, station):
         learn_hand(away, X_WC, params, tmp_path)
 
 
-def _documented_ports(cls):
-    doc = cls.__doc__
-    block = doc[doc.index(".. pydrake_system::"):]
-
-    def names(key):
-        m = re.search(rf"{key}:(.*?)(\n\s*\w+_ports:|\n\s*\n)", block + "\n\n", re.S)
-        if m.group(1).strip() == "[]":
-            return []
-        return [re.sub(r"\s*\(optional\)", "", ln.strip()[2:]) for ln in m.group(1).strip().splitlines()]
-
-    return names("input_ports"), names("output_ports")
-
-
 def test_pydrake_system_blocks_match_the_ports(station):
     st, X_WC, K = station
     background = learn_background([np.full((H, W, 3), 120, np.uint8)] * 3)
@@ -261,9 +248,7 @@ def test_pydrake_system_blocks_match_the_ports(station):
                SnapshotRecorder(W, H, 0.25, lambda t, f: None), DepthDisparity(W, H, 100.0, 0.07),
                HandRegionEmSegmenter(background, hand)]
     for dut in systems:
-        inputs, outputs = _documented_ports(type(dut))
-        assert inputs == [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())], type(dut)
-        assert outputs == [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())], type(dut)
+        check_documented_ports(dut)
 
 
 def test_holes_in_the_disparity_go_with_their_measured_border():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
 from av_drake.control.nn_esc import NnEscParams
@@ -93,10 +93,28 @@ def test_barrier_for_nn_esc_follows_the_derivation():
 
 
 def test_time_barrier_values_and_floor():
+    # max_rate inf: eq. 16 as printed, up to a cliff to the floor at tau_o.
     assert time_barrier(0.0, 20.0, 0.05) == pytest.approx(0.05 * math.log(20.0))
     assert time_barrier(19.0, 20.0, 0.05) == pytest.approx(0.0)
     assert time_barrier(20.0, 20.0, 0.05) == BARRIER_FLOOR
     assert time_barrier(25.0, 20.0, 0.05) == BARRIER_FLOOR
+
+
+def test_time_barrier_is_relaxed_past_its_knee_not_a_cliff():
+    """The objective's default (rate M = 0.2 per s): the log until it falls at 0.2 per s
+    (knee 20 - 0.05 / 0.2 = 19.75 s), then linear with its value and slope there."""
+    rate, knee = 0.2, 19.75
+    assert ObjectiveParams().time_barrier_rate == rate == NnEscParams().M == NnEscParams.recognition().M
+    assert time_barrier(19.0, 20.0, 0.05, rate) == pytest.approx(0.0)  # the paper's log before the knee
+    assert time_barrier(knee, 20.0, 0.05, rate) == pytest.approx(0.05 * math.log(0.25))
+    assert time_barrier(25.0, 20.0, 0.05, rate) == pytest.approx(0.05 * math.log(0.25) - rate * (25.0 - knee))
+    t = np.arange(0.0, 60.0, 1.0 / 7.0)
+    f_o = np.array([time_barrier(tau, 20.0, 0.05, rate) for tau in t])
+    assert np.all(np.diff(f_o) <= 0) and np.all(np.diff(f_o) >= -rate / 7.0 - 1e-12)  # never faster than M h
+    assert f_o.min() > BARRIER_FLOOR  # 60 s without progress: still on the slope, not the floor
+    assert time_barrier(200.0, 20.0, 0.05, rate) == BARRIER_FLOOR  # the floor only far beyond
+    with pytest.raises(ValueError, match="time_barrier_rate"):
+        ObjectiveParams(time_barrier_rate=0.0)
 
 
 def test_time_since_improvement_resets_on_new_maximum():
@@ -212,9 +230,12 @@ def test_time_barrier_makes_nn_esc_reset_a_stale_region():
     assert esc.GetOutputPort("cycles").Eval(esc_context)[0] == 0.0
     simulator.AdvanceTo(19.55)
     assert esc.GetOutputPort("cycles").Eval(esc_context)[0] == 1.0
-    simulator.AdvanceTo(25.0)  # past tau_o: the time barrier sits on its floor
     obj_context = diagram.GetSubsystemContext(objective, simulator.get_context())
-    assert objective.GetOutputPort("f_o").Eval(obj_context)[0] == BARRIER_FLOOR
+    simulator.AdvanceTo(19.95)  # past the knee (19.75 s): linear, no floor
+    assert BARRIER_FLOOR < objective.GetOutputPort("f_o").Eval(obj_context)[0] < time_barrier(19.75, 20.0, 0.05, 0.2)
+    simulator.AdvanceTo(25.0)  # at tau_o it re-armed: the best forgotten, tau_p from 0 again
+    assert objective.GetOutputPort("f_o").Eval(obj_context)[0] == pytest.approx(
+        time_barrier(25.0 - 20.0 - 2 / 7.0, 20.0, 0.05, 0.2), abs=0.01)
     assert np.all(np.isfinite(esc.GetOutputPort("velocity").Eval(esc_context)))
 
 
@@ -328,3 +349,52 @@ def test_leaf_system_reset_on_cycle_forgets_the_maximum_when_the_cycle_changes()
     assert [update(0.0) for _ in range(4)] == pytest.approx([0.0, 0.1, 0.2, 0.3])
     assert update(1.0) == 0.0  # a new NN-ESC cycle: the maximum of the old one is forgotten
     assert update(1.0) == pytest.approx(0.1)
+
+
+class _Bowl(LeafSystem):
+    """f_g = 1 - 100 |x - peak|^2 of a 2-D position x (m): one maximum, at ``peak``."""
+
+    PEAK = np.array([0.05, -0.03])
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("x", 2)
+        self.DeclareVectorOutputPort("f_g", 1, lambda c, o: o.SetAtIndex(
+            0, 1.0 - 100.0 * np.sum((self.get_input_port().Eval(c) - self.PEAK) ** 2)))
+
+
+def _bowl_search(objective_params, seconds):
+    """NN-ESC + ObjectiveValue on the bowl for ``seconds``: the distances to the peak (m) at 1 Hz."""
+    from pydrake.systems.primitives import DiscreteTimeIntegrator
+
+    from av_drake.control.nn_esc import NnEsc
+
+    builder = DiagramBuilder()
+    esc = builder.AddSystem(NnEsc(NnEscParams(), period_sec=1.0 / 7.0))
+    objective = builder.AddSystem(ObjectiveValue(objective_params, period_sec=1.0 / 7.0))
+    plant = builder.AddSystem(DiscreteTimeIntegrator(2, 0.01))
+    bowl = builder.AddSystem(_Bowl())
+    builder.Connect(esc.GetOutputPort("velocity"), plant.get_input_port())
+    builder.Connect(plant.get_output_port(), bowl.get_input_port())
+    builder.Connect(bowl.get_output_port(), objective.GetInputPort("f_g"))
+    builder.Connect(objective.GetOutputPort("objective"), esc.GetInputPort("objective"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    plant_context = plant.GetMyContextFromRoot(simulator.get_context())
+    distances = []
+    for t in range(1, seconds + 1):
+        simulator.AdvanceTo(float(t))
+        distances.append(float(np.linalg.norm(plant.get_output_port().Eval(plant_context) - _Bowl.PEAK)))
+    return np.array(distances)
+
+
+def test_a_search_longer_than_tau_o_stays_at_its_maximum():
+    """At the maximum no sample beats the best, so tau_p reaches tau_o: the relaxed barrier
+    pushes the search on smoothly and re-arms, and the search comes back to the maximum. The
+    cliff of before (rate inf: -10 at tau_o, for good) sent it off for good."""
+    relaxed = _bowl_search(ObjectiveParams(), 80)
+    cliff = _bowl_search(ObjectiveParams(time_barrier_rate=math.inf), 80)
+    # Started 0.058 m from the peak, within 0.035 m (f_g within about delta_2 of it) before tau_o ...
+    assert relaxed[:20].min() < 0.035
+    assert relaxed[20:].max() < 0.08  # ... and kept there for 60 s past it
+    assert cliff[20:].max() > 0.5  # the cliff: a reset of tens of seconds in one direction

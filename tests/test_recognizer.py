@@ -61,7 +61,35 @@ def test_outputs_before_first_update_are_defined(model):
     dut = Recognizer(model)
     out = outputs(dut, dut.CreateDefaultContext())
     assert out["probabilities"].sum() == pytest.approx(1.0)
-    assert np.all(np.isfinite(out["f_g"])) and out["num_features"][0] == 0
+    assert out["num_features"][0] == 0 and np.all(np.isfinite(out["scores"]))
+    # f_g is NaN, "no measurement": an NN-ESC updated at t = 0 reads it and skips it,
+    # instead of starting its search from an empty view's score.
+    assert np.isnan(out["f_g"][0])
+
+
+def test_an_nn_esc_at_the_same_instants_starts_from_the_first_image(model, views):
+    """The Recognizer and the NN-ESC update together: at t = 0 the NN-ESC reads the state
+    before the first image, skips its NaN and initialises on the first image's f_g."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from av_drake.control.nn_esc import NnEsc, NnEscCore, NnEscParams
+
+    builder = DiagramBuilder()
+    rec = builder.AddSystem(Recognizer(model, width=W, height=H, period_sec=0.1))
+    nn = builder.AddSystem(NnEsc(NnEscParams.recognition(), period_sec=0.1))
+    builder.Connect(rec.GetOutputPort("f_g"), nn.GetInputPort("objective"))
+    builder.ExportInput(rec.GetInputPort("color_image"), "color_image")
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    diagram.GetInputPort("color_image").FixValue(context, to_image(views[1]))
+    simulator.AdvanceTo(0.15)  # updates at t = 0 and 0.1
+    nn_context = nn.GetMyContextFromRoot(context)
+    first_f_g = rec.GetOutputPort("f_g").Eval(rec.GetMyContextFromRoot(context))[0]
+    core = NnEscCore(NnEscParams.recognition(), period_sec=0.1)
+    core.unpack(nn_context.get_discrete_state_vector().CopyToVector())
+    assert core.invalid_samples == 1  # t = 0: NaN, skipped
+    assert core.initialized and core.f_p == pytest.approx(first_f_g)  # from the first image, not a made-up one
 
 
 def test_first_update_matches_core_and_initialises_filter(model, views):

@@ -24,6 +24,7 @@ from av_drake.object_learning.scanning import (
 )
 from av_drake.station.scenario import CameraParams, Scenario, load_scenario
 from av_drake.station.station import MakeStation
+from tests._tools import check_documented_ports
 
 SMALL = CameraParams(width=160, height=120, rate_hz=10.0)
 
@@ -292,17 +293,6 @@ def test_example_writes_one_scan_folder(tmp_path):
     assert "image_jacobian_servo" in (out / "diagram.dot").read_text()
 
 
-def _documented_ports(cls):
-    import re
-
-    doc = cls.__doc__
-    block = doc[doc.index(".. pydrake_system::"):]
-    def names(section):
-        part = re.search(section + r":\n((?:\s+- .*\n)+)", block).group(1)
-        return [re.sub(r"\s*\(optional\)", "", line.strip()[2:]) for line in part.strip().splitlines()]
-    return names("input_ports"), names("output_ports")
-
-
 def test_pydrake_system_blocks_match_the_ports(estimate):
     from av_drake.motion.manipulability import ManipulabilityNullSpace
     from av_drake.object_learning.features import LabelImageFeature, ProjectedObjectFeature
@@ -321,9 +311,7 @@ def test_pydrake_system_blocks_match_the_ports(estimate):
                                height=16, extent=0.1),
     ]
     for dut in systems:
-        inputs, outputs = _documented_ports(type(dut))
-        assert inputs == [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())], type(dut)
-        assert outputs == [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())], type(dut)
+        check_documented_ports(dut)
 
 
 def test_a_user_object_set_is_calibrated_centred_and_scanned(tmp_path):

@@ -11,19 +11,26 @@ count like ``NnEsc``, so an experiment swaps them in by name:
   95%, as for every strategy).
 """
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import LeafSystem
+
+from av_drake._checks import check_number, check_period
 
 
 class Passive(LeafSystem):
     """The camera stays where it is: zero velocity, whatever the objective.
 
+    The baselines share the optimizers' interface; their ``objective`` and ``restart`` inputs
+    are read by nothing (unconnected is fine).
+
     .. pydrake_system::
 
         name: Passive
         input_ports:
-        - objective (unused)
-        - restart (unused)
+        - objective (optional)
+        - restart (optional)
         output_ports:
         - velocity
         - cycles
@@ -44,8 +51,8 @@ class RandomWalk(LeafSystem):
 
         name: RandomWalk
         input_ports:
-        - objective (unused)
-        - restart (unused)
+        - objective (optional)
+        - restart (optional)
         output_ports:
         - velocity
         - cycles
@@ -57,8 +64,12 @@ class RandomWalk(LeafSystem):
 
     def __init__(self, *, speed, period_sec, seed=0, hold_sec=1.0, max_turn=np.pi / 2, initial_heading=0.0):
         super().__init__()
-        if not speed > 0 or not period_sec > 0 or not hold_sec > 0:
-            raise ValueError(f"speed, period_sec, hold_sec must be positive, got {speed}, {period_sec}, {hold_sec}")
+        check_period(period_sec)
+        for name, value in (("speed", speed), ("hold_sec", hold_sec)):
+            check_number(f"RandomWalk {name}", value, 0.0, open_lo=True)
+        check_number("RandomWalk seed", seed, 0, integer=True)  # numpy's generators take seeds >= 0
+        check_number("RandomWalk max_turn", max_turn, 0.0, math.pi)
+        check_number("RandomWalk initial_heading", initial_heading)
         self._speed = float(speed)
         self._seed = int(seed)
         self._max_turn = float(max_turn)
@@ -101,8 +112,8 @@ class ViewpointSweep(LeafSystem):
 
         name: ViewpointSweep
         input_ports:
-        - objective (unused)
-        - restart (unused)
+        - objective (optional)
+        - restart (optional)
         - viewsphere_coordinates
         output_ports:
         - velocity
@@ -117,9 +128,14 @@ class ViewpointSweep(LeafSystem):
 
     def __init__(self, *, viewpoints, radius, speed, period_sec, tolerance=0.03):
         super().__init__()
-        if len(viewpoints) == 0:
-            raise ValueError("ViewpointSweep needs at least one viewpoint")
-        self._points = np.asarray(viewpoints, float)
+        points = np.asarray(viewpoints, float)
+        if points.ndim != 2 or points.shape[0] == 0 or points.shape[1] != 2 or not np.all(np.isfinite(points)):
+            raise ValueError(f"ViewpointSweep viewpoints must be one or more finite (azimuth, elevation) pairs (rad), "
+                             f"got shape {points.shape}")
+        check_period(period_sec)
+        for name, value in (("radius", radius), ("speed", speed), ("tolerance", tolerance)):
+            check_number(f"ViewpointSweep {name}", value, 0.0, open_lo=True)
+        self._points = points
         self._radius = float(radius)
         self._speed = float(speed)
         self._tol = float(tolerance)

@@ -68,10 +68,16 @@ class EscapeParams:
         if not (is_integer(self.num_directions) and self.num_directions >= 4):
             raise ValueError(f"EscapeParams.num_directions must be an int >= 4, got {self.num_directions!r}")
         for name in ("elevation_limits", "azimuth_limits"):
-            lo, hi = getattr(self, name)
+            limits = getattr(self, name)
+            if not (isinstance(limits, (tuple, list)) and len(limits) == 2 and all(is_real(v) for v in limits)):
+                raise ValueError(f"EscapeParams.{name} must be (lo, hi) in rad, got {limits!r}")
+            lo, hi = limits
             if not (math.isfinite(lo) and math.isfinite(hi) and hi - lo > 2 * self.margin_rad):
                 raise ValueError(f"EscapeParams.{name} must be finite with hi - lo > 2 margin_rad, "
                                  f"got {(lo, hi)!r} and margin_rad {self.margin_rad!r}")
+        lo, hi = self.elevation_limits
+        if not -math.pi / 2 <= lo < hi <= math.pi / 2:
+            raise ValueError(f"EscapeParams.elevation_limits must lie within the poles (+-pi/2 rad), got {(lo, hi)!r}")
 
 
 def initial_state() -> np.ndarray:
@@ -187,6 +193,8 @@ class StallEscape(LeafSystem):
 
     def __init__(self, params: EscapeParams, *, period_sec: float):
         super().__init__()
+        if not isinstance(params, EscapeParams):
+            raise ValueError(f"params must be an EscapeParams, got {type(params).__name__}")
         self._params, self._period = params, check_period(period_sec)
         self._velocity_in = self.DeclareVectorInputPort(name="velocity_in", size=2)
         self._objective = self.DeclareVectorInputPort(name="objective", size=1)

@@ -72,7 +72,16 @@ Against the paper (Calli et al. 2018, eqs. 14-16, text in ``shared/papers/``)
   to the paper's words (issue #13): ``reset_on_cycle`` (the maximum belongs to the NN-ESC's
   current W-switch cycle), ``improvement_threshold`` (a new maximum must beat the old by more
   than the noise) and :func:`~av_drake.control.time_barrier.time_barrier_for_arc` (tau_o the
-  time to travel a stated arc). Past tau_o the term is floored at ``BARRIER_FLOOR``.
+  time to travel a stated arc). The paper's log has no value at and past tau_o; here it is
+  *relaxed* as the workspace barrier is: from the knee tau_o - mu_o / rate on (``rate``:
+  ``time_barrier_rate``, the NN-ESC's M by default) it continues linearly with the log's
+  value and slope there, so f_o never falls faster than the peak detector follows (eq. 4);
+  at tau_o (0.12 below 0) the barrier has pushed the optimizer on, and ``ObjectiveValue``
+  forgets the best f_g as at a restart: tau_p counts again from the next sample (f_o back
+  to mu_o ln tau_o), so it can push again 20 s later. Before 2026-12-25 it jumped to
+  ``BARRIER_FLOOR`` (-10) at tau_o and stayed there: the NN-ESC answered the cliff with a
+  W-switch reset that ran ~20 s in one direction, and the barrier never acted again
+  (``time_barrier_rate=math.inf`` keeps that).
 
 The f_g filter (an option; off by default)
 ------------------------------------------
@@ -90,15 +99,16 @@ Floors
 ------
 A non-finite value gives ``BARRIER_FLOOR`` for its term, and no term is below it, so the
 barriers are always finite. The linear part reaches the floor (-10) only about 320 samples
-(0.9 m, with the defaults) past a bound. The time barrier is floored at and past tau_o.
+(0.9 m, with the defaults) past a bound, the time barrier's about 50 s past its knee.
 
 Defaults
 --------
 ``ObjectiveParams()`` leaves the barrier to the loop, which derives it from its own NN-ESC
 and rate (the recognition loop does); alone it is ``RECOGNITION_BARRIER``, the paper's
-recognition NN-ESC at 7 Hz and U = 0.02 m/s (``barrier_for_nn_esc(NnEscParams(), 1 / 7)``). ``tau_o = 20 s``, ``mu_o = 0.05``: f_o drops by 0.15 between
-tau_p = 0 and 19 s and by 0.27 at 19.9 s, more than the recognition Delta (0.17), so a region
-that has not improved f_g for about 20 s (two thirds of the 30 s recognition budget) is left.
+recognition NN-ESC at 7 Hz and U = 0.02 m/s (``barrier_for_nn_esc(NnEscParams(), 1 / 7)``). ``tau_o = 20 s``, ``mu_o = 0.05``, ``time_barrier_rate = 0.2``: f_o drops by 0.15 between
+tau_p = 0 and 19 s, by the recognition Delta (0.17) at 19.33 s and by 0.22 at the knee
+(19.75 s), then by 0.2 per second (0.029 per sample at 7 Hz), so a region that has not
+improved f_g for about 20 s (two thirds of the 30 s recognition budget) is left.
 A tau_o above the budget would make the time barrier inert in the experiment.
 """
 
@@ -328,7 +338,12 @@ class ObjectiveParams:
     mu_o : float
         Time barrier weight (> 0).
     tau_o : float
-        Time without improvement (s) at which the time barrier reaches its floor (> 0).
+        Eq. 16's horizon: time without improvement (s) at which the log would reach -inf (> 0).
+    time_barrier_rate : float
+        The fastest fall of the time barrier (per s, > 0; :func:`time_barrier`): near tau_o the
+        log is continued linearly at this slope. Default 0.2, the paper's M of both NN-ESCs
+        (eq. 4: the peak detector follows a fall at most this fast); ``math.inf``: the log up
+        to tau_o and a cliff to ``BARRIER_FLOOR`` there (before 2026-12-25).
     bounds : tuple of WorkspaceBound
         The workspace bounds; the ``workspace`` input port has one entry per bound.
     fg_time_constant : float
@@ -348,6 +363,7 @@ class ObjectiveParams:
     barrier: BarrierShape | None = None
     mu_o: float = 0.05
     tau_o: float = 20.0
+    time_barrier_rate: float = 0.2
     bounds: tuple = ()
     fg_time_constant: float = 0.0
     improvement_threshold: float = 0.0
@@ -361,6 +377,9 @@ class ObjectiveParams:
             value = getattr(self, name)
             if not (is_real(value) and math.isfinite(value) and value > 0):
                 raise ValueError(f"ObjectiveParams.{name} must be finite and > 0, got {value!r}")
+        rate = self.time_barrier_rate
+        if not (is_real(rate) and rate > 0):
+            raise ValueError(f"ObjectiveParams.time_barrier_rate must be > 0 (inf: no relaxation), got {rate!r}")
         t = self.fg_time_constant
         if not (is_real(t) and math.isfinite(t) and t >= 0):
             raise ValueError(f"ObjectiveParams.fg_time_constant must be finite and >= 0, got {t!r}")
@@ -383,7 +402,7 @@ def objective_value(f_g: float, workspace_values: Sequence[float], tau_p: float,
                     params: ObjectiveParams) -> tuple[float, float, float]:
     """Eq. 14: return (f, f_s, f_o) with f = f_g + f_s + f_o."""
     f_s = workspace_barrier(workspace_values, params.bounds, params.barrier_shape)
-    f_o = time_barrier(tau_p, params.tau_o, params.mu_o)
+    f_o = time_barrier(tau_p, params.tau_o, params.mu_o, params.time_barrier_rate)
     return f_g + f_s + f_o, f_s, f_o
 
 
@@ -395,18 +414,18 @@ class ObjectiveValue(LeafSystem):
         name: ObjectiveValue
         input_ports:
         - f_g
-        - workspace (only if params.bounds is not empty)
+        - workspace (optional)
         - restart (optional)
-        - cycles (only if params.reset_on_cycle)
+        - cycles (optional)
         output_ports:
         - objective
         - f_s
         - f_o
 
-    ``f_g`` (size 1) is the success value; ``workspace`` (size ``len(params.bounds)``) the
-    bounded values, entry n for bound n; ``restart`` (size 1, optional, unconnected = never):
+    ``f_g`` (size 1) is the success value; ``workspace`` (size ``len(params.bounds)``, declared
+    only when ``params.bounds`` is not empty) the bounded values, entry n for bound n; ``restart`` (size 1, optional, unconnected = never):
     > 0.5 at an update forgets the best f_g so tau_p restarts from 0 (connect it to the same
-    signal as the NN-ESC's restart); ``cycles`` (size 1, with ``params.reset_on_cycle``): the
+    signal as the NN-ESC's restart); ``cycles`` (size 1, declared only with ``params.reset_on_cycle``): the
     optimizer's cycle count, whose change at an update forgets the best f_g too (connect the
     NN-ESC's ``cycles`` output). The time-since-improvement state [initialized, best f_g,
     tau_p] is discrete state updated every ``period_sec`` from t = 0. The outputs are direct
@@ -469,7 +488,10 @@ class ObjectiveValue(LeafSystem):
         state = full[0:3]
         cycles = float(self._cycles.Eval(context)[0]) if self._cycles is not None else np.nan
         new_cycle = math.isfinite(full[5]) and math.isfinite(cycles) and cycles != full[5]
-        if self._restarting(context) or new_cycle:
+        # At tau_o the barrier has done its work (the optimizer was pushed on): the best is
+        # forgotten and tau_p counts from the next sample, so it can push again (relaxed only).
+        rearm = self._params.time_barrier_rate < math.inf and state[2] >= self._params.tau_o - 1e-9
+        if self._restarting(context) or new_cycle or rearm:
             state = np.zeros(3)
         f_g, filter_state = self._filtered_f_g(context)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(np.concatenate([
@@ -488,4 +510,5 @@ class ObjectiveValue(LeafSystem):
             self._workspace_values(context), self._params.bounds, self._params.barrier_shape))
 
     def _calc_f_o(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, time_barrier(self._tau_p(context), self._params.tau_o, self._params.mu_o))
+        p = self._params
+        output.SetAtIndex(0, time_barrier(self._tau_p(context), p.tau_o, p.mu_o, p.time_barrier_rate))

@@ -1,7 +1,8 @@
 """The time barrier of the active-vision objective (Calli et al. 2018, eq. 16).
 
 f_o = mu_o ln(tau_o - tau_p), tau_p the time since the maximum of f_g was measured "in the
-current state of the optimizer"; :mod:`av_drake.control.objective` composes it into eq. 14
+current state of the optimizer" (relaxed near tau_o: linear where the log would fall faster
+than the optimizer follows, instead of a cliff to the floor; :func:`time_barrier`); :mod:`av_drake.control.objective` composes it into eq. 14
 and says which "state" its ``ObjectiveValue`` uses (the restart, optionally the NN-ESC's
 W-switch cycle). Here: the term itself, the tau_p recursion (with an optional noise
 threshold on what counts as a new maximum) and a stated rule for (tau_o, mu_o).
@@ -26,8 +27,17 @@ def _log_term(weight: float, margin: float) -> float:
     return max(weight * math.log(margin), BARRIER_FLOOR)
 
 
-def time_barrier(tau_p: float, tau_o: float, mu_o: float) -> float:
-    """Eq. 16: f_o = mu_o * ln(tau_o - tau_p), BARRIER_FLOOR once tau_p >= tau_o."""
+def time_barrier(tau_p: float, tau_o: float, mu_o: float, max_rate: float = math.inf) -> float:
+    """Eq. 16, relaxed: f_o = mu_o ln(tau_o - tau_p) until the log falls at ``max_rate`` per
+    second (at the knee tau_p = tau_o - mu_o / max_rate), then on linearly with the log's
+    value and slope at the knee: no cliff at tau_o, f_o falls no faster than ``max_rate``
+    (the NN-ESC's M, so the peak detector follows it, eq. 4). ``max_rate`` = inf: the log as
+    printed up to the horizon and BARRIER_FLOOR at and past it (a cliff of about 10). Never
+    below BARRIER_FLOOR."""
+    if max_rate < math.inf:
+        knee = tau_o - mu_o / max_rate
+        if tau_p > knee:
+            return max(mu_o * math.log(mu_o / max_rate) - max_rate * (tau_p - knee), BARRIER_FLOOR)
     return _log_term(mu_o, tau_o - tau_p)
 
 

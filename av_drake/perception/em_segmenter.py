@@ -53,89 +53,13 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
-from av_drake._checks import check_period
+from av_drake._checks import check_period, is_real
 from av_drake.perception.background_model import BackgroundModel, chroma_planes
+from av_drake.perception.em_params import EmParams
 from av_drake.perception.hand_model import HandColourModel
-from av_drake.perception.mask_boundary import check_refine_params, refine_boundary
+from av_drake.perception.mask_boundary import refine_boundary
 
 PROCESSES = ("background", "hand", "object", "outlier")  # order of the weight vectors
-
-
-@dataclass(frozen=True)
-class EmParams:
-    """Parameters of the EM segmenter.
-
-    Attributes
-    ----------
-    max_iterations : int
-        EM iterations per frame at most.
-    tolerance_px : float
-        Stop when neither the centre nor the standard deviations along the image axes
-        change by more than this (px) in an iteration.
-    initial_std_fraction : float
-        Initial object standard deviations as fractions of the image width and height.
-    initial_weights : (4,) floats
-        Initial ``(w_b, w_h, w_o, w_t)`` (normalised; ``w_h`` is 0 without a hand model).
-    estimate_weights : bool
-        Re-estimate the mixture weights with eq. 19 (else keep ``initial_weights``).
-    min_weight : float
-        Floor of every estimated weight, so no process is switched off for good.
-    min_object_std_px : float
-        Added in quadrature to the object's standard deviations (keeps ``Sigma`` invertible).
-    mask_threshold : float
-        Threshold on ``P(u | Theta_o)`` for the mask.
-    close_kernel_px : int
-        Size of the elliptical structuring element of the morphological close (0: none).
-    fill_holes : bool
-        Fill the mask's holes (see the module notes).
-    min_object_pixels : int
-        Fewer object pixels than this: no object (see the module notes).
-    hand_spread_px : int or None
-        Radius (px) of the grey dilation of the hand likelihood (see the module notes);
-        None: ``ceil(2 blur_sigma)`` of the background model; 0: none.
-    hand_border_px : int
-        Growth (px) of the mask into the hand's border band (module notes; 0: off).
-    boundary_px, boundary_window_px, boundary_min_contrast :
-        The mask's pixels within ``boundary_px`` of its edge decided again by their unsmoothed
-        colour (:mod:`~av_drake.perception.mask_boundary`; not in the paper; 0: off).
-    """
-
-    max_iterations: int = 10
-    tolerance_px: float = 0.05
-    initial_std_fraction: float = 0.25
-    initial_weights: tuple = (0.5, 0.1, 0.3, 0.1)
-    estimate_weights: bool = True
-    min_weight: float = 1e-3
-    min_object_std_px: float = 1.0
-    mask_threshold: float = 0.5
-    close_kernel_px: int = 7
-    fill_holes: bool = False
-    min_object_pixels: int = 30
-    hand_spread_px: int | None = None
-    hand_border_px: int = 0
-    boundary_px: int = 0
-    boundary_window_px: int = 7
-    boundary_min_contrast: float = 20.0
-
-    def __post_init__(self):
-        if self.max_iterations < 1:
-            raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations!r}")
-        w = np.asarray(self.initial_weights, float)
-        if w.shape != (4,) or np.any(w < 0) or w[2] <= 0 or w[3] <= 0:
-            raise ValueError(
-                f"initial_weights must be 4 values (b, h, o, t) >= 0 with o, t > 0, got {self.initial_weights!r}"
-            )
-        if not 0.0 < self.initial_std_fraction <= 2.0:
-            raise ValueError(f"initial_std_fraction must be in (0, 2], got {self.initial_std_fraction!r}")
-        if not 0.0 < self.mask_threshold < 1.0:
-            raise ValueError(f"mask_threshold must be in (0, 1), got {self.mask_threshold!r}")
-        if not 0.0 < self.min_weight < 0.25:
-            raise ValueError(f"min_weight must be in (0, 0.25), got {self.min_weight!r}")
-        if not isinstance(self.hand_border_px, (int, np.integer)) or self.hand_border_px < 0:
-            raise ValueError(f"hand_border_px must be an integer >= 0, got {self.hand_border_px!r}")
-        check_refine_params(self.boundary_px, self.boundary_window_px, self.boundary_min_contrast)
-        if self.min_object_std_px <= 0.0:
-            raise ValueError(f"min_object_std_px must be positive, got {self.min_object_std_px!r}")
 
 
 @dataclass(frozen=True)
@@ -246,9 +170,7 @@ def prepare_frame(image, disparity, background: BackgroundModel, hand: HandColou
     """
     blur = background.params.blur_sigma
     if hand is not None and hand.params.blur_sigma != blur:
-        raise ValueError(
-            f"hand model smoothed with blur_sigma={hand.params.blur_sigma}, background with {blur}"
-        )
+        raise ValueError(f"hand model smoothed with blur_sigma={hand.params.blur_sigma}, background with {blur}")
     if background.uses_value:
         idx, cx, cy, v = chroma_planes(image, blur, with_value=True)
     else:
@@ -431,6 +353,7 @@ class EmSegmenter(LeafSystem):
         input_ports:
         - color_image
         - disparity (optional)
+        - depth (optional)
         - arm_mask (optional)
         output_ports:
         - object_present
@@ -464,6 +387,11 @@ class EmSegmenter(LeafSystem):
             raise ValueError(f"background must be a BackgroundModel, got {type(background).__name__}")
         if hand is not None and not isinstance(hand, HandColourModel):
             raise ValueError(f"hand must be a HandColourModel or None, got {type(hand).__name__}")
+        if not isinstance(params, (EmParams, type(None))):
+            raise ValueError(f"params must be an EmParams or None, got {type(params).__name__}")
+        if depth_to_disparity is not None and not (
+                len(depth_to_disparity) == 2 and all(is_real(v) and 0 < v < np.inf for v in depth_to_disparity)):
+            raise ValueError(f"depth_to_disparity must be (f_px, baseline_m), both > 0, got {depth_to_disparity!r}")
         period_sec = check_period(period_sec)
         self.params = params or EmParams()
         self._background, self._hand = background, hand

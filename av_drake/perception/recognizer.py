@@ -200,7 +200,8 @@ class RecognizerBase(LeafSystem):
             filtered,
             result.probabilities,
             result.scores,
-            [best, float(result.scores[best]), result.num_features, float(initialised)],
+            # f_g is NaN before the first image, which the NN-ESC and the objective skip.
+            [best, float(result.scores[best]) if initialised else np.nan, result.num_features, float(initialised)],
         ])
 
     def _update(self, context, discrete_state):
@@ -239,11 +240,11 @@ class Recognizer(RecognizerBase):
         - object_mask (optional)
         output_ports:
         - probabilities
+        - raw_probabilities
+        - scores
         - best_class
         - f_g
         - num_features
-        - raw_probabilities
-        - scores
 
     - ``color_image``: ImageRgba8U (abstract).
     - ``depth_image``: ImageDepth32F (abstract) of the same camera, declared only for a model
@@ -252,18 +253,23 @@ class Recognizer(RecognizerBase):
       :class:`~av_drake.perception.gabor_recognizer.DepthObjectRegion`), declared only with
       ``occlusion_edge_m`` > 0: keypoints on depth edges inside it are dropped.
     - ``probabilities`` (K): low-pass filtered class probabilities (sum 1).
+    - ``raw_probabilities`` (K), ``scores`` (K): the latest unfiltered probabilities and
+      hyperplane distances.
     - ``best_class`` (1): index of the arg-max of the filtered probabilities (with
       ``class_margin`` > 0: kept until a rival leads by that margin, :func:`most_probable_class`).
     - ``f_g`` (1): success value, the current image's signed hyperplane distance for
       ``best_class`` (the most probable class after filtering, so f_g does not jump when
       a single frame's arg-max flips).
     - ``num_features`` (1): local features found in the latest image.
-    - ``raw_probabilities`` (K), ``scores`` (K): the latest unfiltered probabilities and
-      hyperplane distances.
 
     Outputs depend only on the state (no direct feedthrough), so the Recognizer can sit in
-    a feedback loop.  Before the first update the outputs are those of an image without
-    features; the first update starts the filter at the raw probabilities.  No ``restart``
+    a feedback loop; they lag the image by one period (the update at t_k reads the image at
+    t_k, a system updated at t_k reads the state before it).  Before the first update the
+    outputs are those of an image without features, except ``f_g``, which is NaN (no
+    measurement: the NN-ESC and the objective skip it, so a search does not start from a
+    made-up value); the first update starts the filter at the raw probabilities.  The
+    recognition loop primes it with the first image before t = 0
+    (``EvalUniquePeriodicDiscreteUpdate``, :func:`av_drake.recognition.run.simulate_recognition`).  No ``restart``
     port is needed: a new run starts from a fresh Context.
 
     Parameters

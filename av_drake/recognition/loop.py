@@ -393,7 +393,8 @@ def loop_objective_params(params: RecognitionParams, model=None) -> ObjectivePar
     ``NOISE_MULTIPLE`` standard deviations of the f_g noise the objective sees (the model's
     own estimate, times the f_g scale and the filter's noise ratio; needs ``model``); and
     (tau_o, mu_o) = :func:`~av_drake.control.objective.time_barrier_for_arc` of that arc on the
-    viewsphere at the run's speed, f_o falling by the NN-ESC's Delta one sample before tau_o.
+    viewsphere at the run's speed, f_o falling by about the NN-ESC's Delta one sample before tau_o
+    (exactly with ``time_barrier_rate`` inf; the relaxed default continues the log linearly from its knee).
     """
     objective = params.objective
     nn = params.optimizer == "nn_esc"
