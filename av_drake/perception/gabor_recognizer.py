@@ -342,11 +342,11 @@ class GaborJetRecognizer(RecognizerBase):
         - object_mask
         output_ports:
         - probabilities
+        - raw_probabilities
+        - scores
         - best_class
         - f_g
         - num_features
-        - raw_probabilities
-        - scores
 
     - ``color_image``: ImageRgba8U; ``object_mask``: ImageGrey8U, non-zero on the object
       (the EM segmenter's ``object_mask``); its pixels' mean and covariance give the
