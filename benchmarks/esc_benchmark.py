@@ -174,8 +174,8 @@ def main(argv=None) -> int:
         print(f"  {name + ' core':<28} {_core_cost_us(make):8.1f} us/step")
     plant = _system_cost_us(None, plant_only=True)
     print(f"  {'plant alone (Simulator)':<28} {plant:8.1f} us/step")
-    for name, system in (("NnEsc", NnEsc(NnEscParams(), PERIOD)),
-                         ("PerturbationEsc", PerturbationEsc(PerturbationEscParams(), PERIOD))):
+    for name, system in (("NnEsc", NnEsc(NnEscParams(), period_sec=PERIOD)),
+                         ("PerturbationEsc", PerturbationEsc(PerturbationEscParams(), period_sec=PERIOD))):
         total = _system_cost_us(system)
         print(f"  {name + ' + plant (Simulator)':<28} {total:8.1f} us/step "
               f"({total - plant:.1f} us for the controller)")

@@ -74,11 +74,13 @@ def saturated_share(rgb) -> float:
     return float(((hsv[:, :, 1] > 127) & (hsv[:, :, 2] > 51)).mean())
 
 
-def build(scenario: Scenario, seed: int):
-    """The diagram, its station and the success system (angles of the search in rad)."""
+def build(scenario: Scenario, seed: int, make_success=SaturatedShare):
+    """The diagram, its station and the success system (angles of the search in rad).
+    ``make_success()``: your success value, a LeafSystem with an ImageRgba8U input
+    ``color_image`` and a 1-vector output ``success`` (as ``SaturatedShare``)."""
     builder = DiagramBuilder()
     station = builder.AddSystem(MakeStation(scenario))
-    success = builder.AddNamedSystem("success_value", SaturatedShare())
+    success = builder.AddNamedSystem("success_value", make_success())
     builder.Connect(station.GetOutputPort("camera.color_image"), success.GetInputPort("color_image"))
     period = 1.0 / RATE_HZ
     nn_params = NnEscParams.recognition()
@@ -118,9 +120,9 @@ class _CameraPosition(LeafSystem):
         self.DeclareVectorOutputPort("p_WC", 3, lambda c, o: o.SetFromVector(self._pose.Eval(c).translation()))
 
 
-def run(scenario: Scenario, *, seed: int = 3, duration: float = 15.0, out=None) -> dict:
+def run(scenario: Scenario, *, seed: int = 3, duration: float = 15.0, out=None, make_success=SaturatedShare) -> dict:
     """Simulate the search for ``duration`` s; the success value's start and best, the camera's path."""
-    diagram, station, search, log, pose_log = build(scenario, seed)
+    diagram, station, search, log, pose_log = build(scenario, seed, make_success)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
     station.set_joint_positions(station.GetMyMutableContextFromRoot(context), search.q0)

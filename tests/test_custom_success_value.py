@@ -50,3 +50,23 @@ def test_bad_duration_is_named(example, capsys):
     with pytest.raises(SystemExit) as e:
         example.main(["--duration", "0"])
     assert e.value.code == 2 and "--duration" in capsys.readouterr().err
+
+
+def test_a_users_own_system_plugs_in_by_make_success(example):
+    """``make_success``: the user's LeafSystem replaces SaturatedShare without editing the example."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.framework import LeafSystem
+
+    class MeanRed(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self._image = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+            state = self.DeclareDiscreteState(np.array([np.nan]))
+            self.DeclarePeriodicDiscreteUpdateEvent(1.0 / 7.0, 0.0, lambda c, s: s.get_mutable_vector(state).SetAtIndex(
+                0, float(np.asarray(self._image.Eval(c).data)[:, :, 0].mean()) / 255.0))
+            self.DeclareStateOutputPort("success", state)
+
+    name = load_object_set(builtin_object_set()).names[0]
+    scenario = Scenario(object_set=str(builtin_object_set()), object=name, platform_angle_deg=0.0, seed=3)
+    r = example.run(scenario, seed=3, duration=1.0, make_success=MeanRed)
+    assert 0.0 < r["start"] <= r["best"] < 1.0 and r["path_m"] > 0.0

@@ -195,7 +195,7 @@ def test_from_camera_position_recovers_radius_and_direction():
     )
     for source in (p_WC, RigidTransform(RollPitchYaw(0.1, 0.2, 0.3), p_WC)):
         dut = ViewsphereIntegrator.from_camera_position(CENTER, source, elevation_limits=LIMITS)
-        assert dut.params().radius == pytest.approx(0.4)
+        assert dut.params.radius == pytest.approx(0.4)
         context = dut.CreateDefaultContext()
         np.testing.assert_allclose(
             dut.GetOutputPort("viewsphere_coordinates").Eval(context), [2.0, 0.3], atol=1e-12

@@ -18,6 +18,11 @@ one global element:
 
 Everything it uses is the optimizer's own signal and the camera's own path: no model of
 the task or the scene. With ``stall_sec`` above the run's budget it never acts.
+
+It never settles: at a maximum the objective cannot rise by ``threshold`` any more, so after
+``stall_sec`` a leg leaves it, by design (the recognition loop's supervisor ends a run at its
+95%). A climb that gains less than ``threshold`` in ``stall_sec`` is cut the same way
+(``examples/viewsphere_search.py --stall-sec 5`` on a smooth toy).
 """
 
 from __future__ import annotations

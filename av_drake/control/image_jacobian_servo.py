@@ -352,6 +352,7 @@ class ImageJacobianServo(LeafSystem):
         self.DeclareStateOutputPort(name="task_singular_value", state_index=self._sigma_index)
         self.DeclareStateOutputPort(name="status", state_index=self._status_index)
 
+    @property
     def params(self) -> ImageJacobianServoParams:
         return self._params
 

@@ -500,7 +500,7 @@ class NnEsc(SteppedOptimizerSystem):
         Seeds the headings of restart_mode ``"redraw"`` (unused by the other modes).
     """
 
-    def __init__(self, params: NnEscParams = NnEscParams(), period_sec: float = 0.1, seed: int = 0):
+    def __init__(self, params: NnEscParams = NnEscParams(), *, period_sec: float = 0.1, seed: int = 0):
         if not isinstance(params, NnEscParams):
             raise ValueError(f"params must be an NnEscParams, got {params!r}")
         super().__init__(params=params, period_sec=check_period(period_sec), x0=initial_state(),

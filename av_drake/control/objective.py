@@ -435,7 +435,7 @@ class ObjectiveValue(LeafSystem):
     ``f_o`` are always finite.
     """
 
-    def __init__(self, params: ObjectiveParams = ObjectiveParams(), period_sec: float = 0.1):
+    def __init__(self, params: ObjectiveParams = ObjectiveParams(), *, period_sec: float = 0.1):
         super().__init__()
         if not isinstance(params, ObjectiveParams):
             raise ValueError(f"params must be an ObjectiveParams, got {params!r}")

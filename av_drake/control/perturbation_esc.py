@@ -200,7 +200,7 @@ class PerturbationEsc(SteppedOptimizerSystem):
     every ``period_sec`` from t = 0.
     """
 
-    def __init__(self, params: PerturbationEscParams = PerturbationEscParams(), period_sec: float = 0.1):
+    def __init__(self, params: PerturbationEscParams = PerturbationEscParams(), *, period_sec: float = 0.1):
         super().__init__(params=params, period_sec=_check(params, period_sec), x0=np.zeros(STATE_SIZE),
                          step=step_state, restart=restart_state,
                          velocity_slice=slice(_UX, _UY + 1), cycles_index=_RESTARTS)

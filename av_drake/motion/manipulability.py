@@ -246,6 +246,7 @@ class ManipulabilityNullSpace(LeafSystem):
                                      lambda c, o: o.SetFromVector(self._result.Eval(c)[1]),
                                      prerequisites_of_calc={self._result.ticket()})
 
+    @property
     def params(self) -> ManipulabilityNullSpaceParams:
         return self._params
 

@@ -368,6 +368,7 @@ class ViewsphereIntegrator(LeafSystem):
             period_sec=period_sec,
         )
 
+    @property
     def params(self) -> ViewsphereIntegratorParams:
         """The (validated) parameters."""
         return self._params

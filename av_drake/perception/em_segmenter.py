@@ -393,7 +393,7 @@ class EmSegmenter(LeafSystem):
                 len(depth_to_disparity) == 2 and all(is_real(v) and 0 < v < np.inf for v in depth_to_disparity)):
             raise ValueError(f"depth_to_disparity must be (f_px, baseline_m), both > 0, got {depth_to_disparity!r}")
         period_sec = check_period(period_sec)
-        self.params = params or EmParams()
+        self._params = params or EmParams()
         self._background, self._hand = background, hand
         self._depth_to_disparity = depth_to_disparity
         h, w = background.shape
@@ -417,6 +417,10 @@ class EmSegmenter(LeafSystem):
                                          prerequisites_of_calc={self.all_state_ticket()})
         self.DeclareAbstractOutputPort("object_mask", lambda: Value(ImageGrey8U(w, h)), self._calc_mask,
                                        prerequisites_of_calc={self.all_state_ticket()})
+
+    @property
+    def params(self) -> EmParams:
+        return self._params
 
     def _segmentation(self, context) -> Segmentation:
         return context.get_abstract_state(self._state).get_value()

@@ -144,7 +144,7 @@ class RecognizerBase(LeafSystem):
 
     def __init__(self, class_names, params: RecognizerParams | None = None, **overrides):
         super().__init__()
-        self.params = dataclasses.replace(params or RecognizerParams(), **overrides)
+        self._params = dataclasses.replace(params or RecognizerParams(), **overrides)
         self.class_names = list(class_names)
         k = len(self.class_names)
         self._k = k
@@ -157,6 +157,11 @@ class RecognizerBase(LeafSystem):
             "num_features": slice(3 * k + 2, 3 * k + 3),
         }
         self._initialised_index = 3 * k + 3
+
+    @property
+    def params(self) -> RecognizerParams:
+        """The parameters the system was built with (read only: the ports depend on them)."""
+        return self._params
 
     def _declare_outputs(self, empty: RecognitionResult):
         """Declare the state (starting at ``empty``), the periodic update and the outputs."""
