@@ -334,7 +334,7 @@ def test_time_barrier_for_arc_rule():
 
 
 def test_leaf_system_reset_on_cycle_forgets_the_maximum_when_the_cycle_changes():
-    assert not ObjectiveValue(ObjectiveParams(), 0.1).HasInputPort("cycles")
+    assert not ObjectiveValue(ObjectiveParams(), period_sec=0.1).HasInputPort("cycles")
     params = ObjectiveParams(reset_on_cycle=True, improvement_threshold=0.05)
     dut = ObjectiveValue(params, period_sec=0.1)
     context = dut.CreateDefaultContext()

@@ -173,7 +173,7 @@ def test_barrier_turns_the_nn_esc_back_at_each_bound(bound):
         half = onset / (P.radius * np.cos(el_mid))
         kw.update(azimuth_half_range=half, initial_azimuth=AZ0 + (half - P.azimuth_half_range_deg * DEG) *
                   (1.0 if bound == "azimuth_lo" else -1.0))
-    az_el, desired, past = _run(NnEsc(NnEscParams(U=P.speed), LOOP), duration=8.0, heading=HEADING_OUT[bound],
+    az_el, desired, past = _run(NnEsc(NnEscParams(U=P.speed), period_sec=LOOP), duration=8.0, heading=HEADING_OUT[bound],
                                 barrier=RISING_BARRIER, f_g_slope=FG_RATE / P.speed, bound_index=index, **kw)
     el_limits = EL_LIMITS
     az0 = kw.get("initial_azimuth", AZ0)
