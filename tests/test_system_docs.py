@@ -100,3 +100,20 @@ def test_the_check_catches_a_port_out_of_order():
 
     with pytest.raises(AssertionError, match="output ports"):
         check_documented_ports(Swapped())
+
+
+def test_the_layer_packages_export_their_systems():
+    """A user imports a system from its layer (``from av_drake.control import StallEscape``):
+    every LeafSystem with a pydrake_system block in control, motion and perception is there."""
+    import ast
+    import importlib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "av_drake"
+    for layer in ("control", "motion", "perception"):
+        package = importlib.import_module(f"av_drake.{layer}")
+        for path in sorted((root / layer).glob("[!_]*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.ClassDef) and ".. pydrake_system::" in (ast.get_docstring(node) or ""):
+                    assert node.name in package.__all__ and hasattr(package, node.name), \
+                        f"av_drake.{layer} does not export {node.name} ({path.name})"
