@@ -48,7 +48,11 @@ class EmParams:
         Growth (px) of the mask into the hand's border band (module notes; 0: off).
     boundary_px, boundary_window_px, boundary_min_contrast :
         The mask's pixels within ``boundary_px`` of its edge decided again by their unsmoothed
-        colour (:mod:`~av_drake.perception.mask_boundary`; not in the paper; 0: off).
+        colour (:mod:`~av_drake.perception.mask_boundary`; not in the paper; 0: off). Off, the
+        object grows by about the models' smoothing radius (``BackgroundParams.blur_sigma``)
+        past its edge: the smoothed border pixels fit no background Gaussian and join it
+        (``tests/test_em_segmenter.py``, "a bounded bias"); small objects lose most. The
+        learning pipeline sets 2 (``LearningParams.em``).
     """
 
     max_iterations: int = 10
