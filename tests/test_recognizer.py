@@ -232,3 +232,26 @@ def test_class_margin_holds_the_best_class_in_the_system(model, views):
                 assert p[2] > p[1] + margin
                 break
     assert switch_step[0.0] < switch_step[0.3]
+
+
+def test_recognition_runs_with_one_blas_thread_in_any_process(model, views, monkeypatch):
+    """A multi-threaded BLAS sums in another order (a score differs by ~1e-9, which a closed
+    loop can amplify): the recognizer limits BLAS to one thread, as the batch's workers are,
+    so a run in the caller's process and the same run in a worker agree."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    seen = []
+    histogram = type(model).histogram
+
+    def spy(self, d):
+        seen.append(max([lib["num_threads"] for lib in threadpool_info() if lib["user_api"] == "blas"] or [1]))
+        return histogram(self, d)
+
+    monkeypatch.setattr(type(model), "histogram", spy)
+    with threadpool_limits(limits=2, user_api="blas"):  # the caller's process, two cores
+        model.predict(views[0][:, :, :3])
+        dut = Recognizer(model, width=W, height=H)
+        context = dut.CreateDefaultContext()
+        dut.GetInputPort("color_image").FixValue(context, to_image(views[0]))
+        step(dut, context)
+    assert seen == [1, 1]

@@ -60,6 +60,7 @@ from av_drake.perception.model_files import ModelFormatError  # noqa: F401  (re-
 from av_drake.perception.bof_encoding import encode
 from av_drake.perception.bof_params import BagOfFeaturesParams  # noqa: F401  (re-exported)
 from av_drake.perception.sift import SiftDescriber, descriptor_size
+from av_drake.perception.threads import one_blas_thread
 
 FORMAT_NAME = "av_drake.bag_of_features"
 FORMAT_VERSION = 2  # 2: scores in margin units, softmax of Platt logits
@@ -291,8 +292,9 @@ class BagOfFeatures:
     def predict(self, image, depth=None) -> RecognitionResult:
         """Recognise one image (H, W, 3|4) uint8 (``depth``: see :meth:`describe`); see
         :class:`RecognitionResult`."""
-        d = self.describe(image, depth=depth)
-        return self.result_from_histogram(self.histogram(d), num_features=d.shape[0])
+        with one_blas_thread():  # the same scores in any process (perception/threads.py)
+            d = self.describe(image, depth=depth)
+            return self.result_from_histogram(self.histogram(d), num_features=d.shape[0])
 
     def result_from_histogram(self, histogram: np.ndarray, num_features: int) -> RecognitionResult:
         """The :class:`RecognitionResult` of a histogram (V,) of ``num_features`` features."""

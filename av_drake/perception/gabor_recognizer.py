@@ -39,6 +39,7 @@ from av_drake.perception.bof_training import fit_platt
 from av_drake.perception.gabor_jets import GaborJets, GaborParams
 from av_drake.perception.model_files import ModelFormatError, read_model_files, write_model_files
 from av_drake.perception.recognizer import RecognizerBase, RecognizerParams
+from av_drake.perception.threads import one_blas_thread
 
 FORMAT_NAME = "av_drake.gabor_jet_classifier"
 FORMAT_VERSION = 1
@@ -147,7 +148,8 @@ class GaborJetClassifier:
     def predict(self, image, center, covariance, mask=None) -> RecognitionResult:
         """Recognise the object whose enclosing ellipse is (center, covariance) in an image
         (``mask``: the object mask, see :func:`~av_drake.perception.gabor_jets.warp_snapshot`)."""
-        return self.result(self.jets.snapshot_features(image, center, covariance, mask), self.jets.num_points)
+        with one_blas_thread():  # the same scores in any process (perception/threads.py)
+            return self.result(self.jets.snapshot_features(image, center, covariance, mask), self.jets.num_points)
 
     def no_object_result(self) -> RecognitionResult:
         """The result of an empty object region (all-zero features, ``num_features`` 0)."""

@@ -17,6 +17,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageGrey8U, ImageRgba8U
 
 from av_drake.perception.bag_of_features import BagOfFeatures, RecognitionResult
 from av_drake.perception.sift import depth_edge_filter
+from av_drake.perception.threads import one_blas_thread
 from av_drake._checks import check_period, is_real, plain_numbers
 
 
@@ -211,7 +212,8 @@ class RecognizerBase(LeafSystem):
 
     def _update(self, context, discrete_state):
         """Periodic update: recognise the current view and filter the probabilities."""
-        result = self._recognize(context)
+        with one_blas_thread():  # the same scores in any process (perception/threads.py)
+            result = self._recognize(context)
         x = context.get_discrete_state(self._state_index).get_value()
         filtered = filter_probabilities(
             x[self._slices["probabilities"]],
