@@ -131,3 +131,16 @@ def test_check_number_names_the_value_and_its_range():
     ]:
         with pytest.raises(ValueError, match=message):
             check_number("x", value, **kwargs)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: __import__("av_drake.perception.efd_grasp_system", fromlist=["x"]).EfdGraspScorer(
+        camera_info=(64.5, 48, 0.8)), "whole pixels, got 64.5 x 48"),
+    (lambda: __import__("av_drake.perception.efd_grasp_system", fromlist=["x"]).EfdGraspScorer(
+        camera_info=(64, 48, 0.8), params={}), "params must be an EfdGraspScorerParams or None, got dict"),
+    (lambda: __import__("av_drake.motion.viewsphere", fromlist=["x"]).ViewsphereIntegrator(
+        np.zeros(3), "0.3"), "radius must be positive and finite, got '0.3'"),
+])
+def test_systems_refuse_bad_constructor_arguments_by_name(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()

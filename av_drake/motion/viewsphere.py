@@ -47,7 +47,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from av_drake._checks import check_period
+from av_drake._checks import check_period, is_real
 from av_drake.spatial import viewsphere_coordinates, viewsphere_pose
 
 #: Elevation limits must keep this far (rad) from the poles, where the azimuth is undefined.
@@ -90,7 +90,7 @@ class ViewsphereIntegratorParams:
         if center.shape != (3,) or not np.all(np.isfinite(center)):
             raise ValueError(f"center must be 3 finite numbers, got {self.center!r}")
         object.__setattr__(self, "center", tuple(float(c) for c in center))
-        if not (np.isfinite(self.radius) and self.radius > 0.0):
+        if not (is_real(self.radius) and np.isfinite(self.radius) and self.radius > 0.0):
             raise ValueError(f"radius must be positive and finite, got {self.radius!r}")
         check_period(self.period_sec)
         limits = tuple(float(x) for x in np.asarray(self.elevation_limits, float).ravel())

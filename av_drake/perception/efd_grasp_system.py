@@ -17,7 +17,7 @@ from av_drake.perception.efd_grasp import (
     synthesize_grasp,
 )
 from av_drake.perception.silhouette import SilhouetteParams, depth_silhouette, intrinsic_matrix
-from av_drake._checks import is_real, plain_numbers
+from av_drake._checks import is_integer, is_real, plain_numbers
 
 __all__ = ["EfdGraspScorerParams", "EfdGraspScorer", "FingerClearance", "clearance_filter", "score_depth_image",
            "grasp_in_world"]
@@ -387,7 +387,11 @@ class EfdGraspScorer(LeafSystem):
                 )
             width, height, fov_y = camera_info
             intrinsic_matrix((width, height, fov_y))  # validates the three numbers
+            if not all(is_integer(v) or (is_real(v) and float(v).is_integer()) for v in (width, height)):
+                raise ValueError(f"camera_info width and height must be whole pixels, got {width!r} x {height!r}")
             info = CameraInfo(int(width), int(height), float(fov_y))
+        if not isinstance(params, (EfdGraspScorerParams, type(None))):
+            raise ValueError(f"params must be an EfdGraspScorerParams or None, got {type(params).__name__}")
         self._camera_info = info
         self._params = EfdGraspScorerParams() if params is None else params
 
