@@ -452,3 +452,14 @@ def test_a_depth_range_without_the_object_is_refused_before_the_scene_is_built()
     with pytest.raises(ValueError, match=r"camera.depth_range=\[0.02, 0.2\] does not hold the object, 0.35 m "
                                          r"from the camera \(GraspingParams.radius\)"):
         build_grasping_loop(scenario, gr.GraspingParams())
+
+
+def test_the_grasp_loop_keeps_the_time_barrier_its_protocol_was_measured_with():
+    """The grasping protocol's results (90 s searches) were measured with the time barrier of
+    before 2026-12-25 (a cliff at tau_o); the recognition loop has the relaxed one."""
+    import math
+
+    from av_drake.control.objective import ObjectiveParams
+
+    assert gr.GraspingParams().objective.time_barrier_rate == math.inf
+    assert ObjectiveParams().time_barrier_rate == 0.2
