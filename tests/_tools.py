@@ -48,11 +48,13 @@ def documented_ports(cls) -> tuple[list, list]:
     return section("input_ports"), section("output_ports")
 
 
-def check_documented_ports(system) -> None:
-    """AssertionError unless ``system``'s ports are those its class's block lists, in order;
-    a port marked ``(optional)`` there may be absent from this instance, and a ``...`` line
-    stands for one or more ports between the two it stands between."""
+def port_mismatches(system) -> list:
+    """How ``system``'s ports differ from those its class's block lists, in order (one
+    sentence per kind; [] when they match); a port marked ``(optional)`` there may be absent
+    from this instance, and a ``...`` line stands for one or more ports between the two it
+    stands between."""
     inputs, outputs = documented_ports(type(system))
+    found = []
     for kind, documented, count, port in (
             ("input ports", inputs, system.num_input_ports(), system.get_input_port),
             ("output ports", outputs, system.num_output_ports(), system.get_output_port)):
@@ -63,4 +65,6 @@ def check_documented_ports(system) -> None:
             head, tail = expected[:k], expected[k + 1:]
             middle = declared[len(head):len(declared) - len(tail)]
             expected = head + middle + tail if middle else expected
-        assert expected == declared, f"{type(system).__name__} {kind}: documented {expected}, declared {declared}"
+        if expected != declared:
+            found.append(f"{type(system).__name__} {kind}: documented {expected}, declared {declared}")
+    return found

@@ -16,7 +16,7 @@ from av_drake.perception.gabor_recognizer import (
 from av_drake.perception.recognizer import Recognizer
 from av_drake.station.objects import load_object_set
 from av_drake.station.views import ViewRenderer
-from tests._tools import check_documented_ports
+from tests._tools import port_mismatches
 
 W, H, RADIUS = 160, 120, 0.3
 
@@ -124,7 +124,7 @@ def test_recognizer_system_has_the_recognizer_ports(model, snapshots):
     dut = GaborJetRecognizer(model, width=W, height=H, time_constant=0.0)
     with pytest.raises(ValueError, match="occlusion_edge_m is the bag-of-features Recognizer's"):
         GaborJetRecognizer(model, width=W, height=H, occlusion_edge_m=0.03)
-    check_documented_ports(dut)  # the ports as its block lists them, in order: those of the Recognizer
+    assert port_mismatches(dut) == []  # the ports as its block lists them, in order: those of the Recognizer
     ref = Recognizer.__doc__.split("output_ports:")[1].split("\n\n")[0].split()
     assert [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())] == [s for s in ref if s != "-"]
     context = dut.CreateDefaultContext()

@@ -18,7 +18,7 @@ from av_drake.perception.background_model import learn_background
 from av_drake.perception.hand_model import learn_hand_model
 from av_drake.station.scenario import CameraParams, Scenario
 from av_drake.station.station import MakeStation, model_render_labels
-from tests._tools import check_documented_ports
+from tests._tools import port_mismatches
 
 W, H = 160, 120
 
@@ -248,7 +248,7 @@ def test_pydrake_system_blocks_match_the_ports(station):
                SnapshotRecorder(W, H, 0.25, lambda t, f: None), DepthDisparity(W, H, 100.0, 0.07),
                HandRegionEmSegmenter(background, hand)]
     for dut in systems:
-        check_documented_ports(dut)
+        assert port_mismatches(dut) == []
 
 
 def test_holes_in_the_disparity_go_with_their_measured_border():

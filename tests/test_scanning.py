@@ -24,7 +24,7 @@ from av_drake.object_learning.scanning import (
 )
 from av_drake.station.scenario import CameraParams, Scenario, load_scenario
 from av_drake.station.station import MakeStation
-from tests._tools import check_documented_ports
+from tests._tools import port_mismatches
 
 SMALL = CameraParams(width=160, height=120, rate_hz=10.0)
 
@@ -311,7 +311,7 @@ def test_pydrake_system_blocks_match_the_ports(estimate):
                                height=16, extent=0.1),
     ]
     for dut in systems:
-        check_documented_ports(dut)
+        assert port_mismatches(dut) == []
 
 
 def test_a_user_object_set_is_calibrated_centred_and_scanned(tmp_path):

@@ -13,7 +13,7 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.systems.sensors import CameraInfo
 
-from tests._tools import check_documented_ports
+from tests._tools import port_mismatches
 
 
 def _recognizers():
@@ -75,7 +75,7 @@ def _others():
                          ids=["control", "motion perception station", "recognizer", "em segmenter"])
 def test_pydrake_system_blocks_list_the_declared_ports_in_order(systems):
     for dut in systems():
-        check_documented_ports(dut)
+        assert port_mismatches(dut) == []
 
 
 def test_the_check_catches_a_port_out_of_order():
@@ -98,8 +98,8 @@ def test_the_check_catches_a_port_out_of_order():
             for name in ("x", "y"):
                 self.DeclareVectorOutputPort(name, 1, lambda context, output: None)
 
-    with pytest.raises(AssertionError, match="output ports"):
-        check_documented_ports(Swapped())
+    (mismatch,) = port_mismatches(Swapped())
+    assert mismatch == "Swapped output ports: documented ['y', 'x'], declared ['x', 'y']"
 
 
 def test_the_layer_packages_export_their_systems():
