@@ -205,6 +205,7 @@ def test_bad_em_params_are_named(field, bad, message):
     (dict(params={"max_iterations": 3}), "params must be an EmParams or None, got dict"),
     (dict(depth_to_disparity=(500.0,)), r"depth_to_disparity must be \(f_px, baseline_m\)"),
     (dict(depth_to_disparity=(500.0, 0.0)), "depth_to_disparity"),
+    (dict(depth_to_disparity=500.0), "depth_to_disparity"),  # not a pair: named, not a TypeError
 ])
 def test_em_segmenter_refuses_bad_arguments_when_built(scene, kwargs, message):
     _, background, hand, _ = scene

@@ -390,7 +390,8 @@ class EmSegmenter(LeafSystem):
         if not isinstance(params, (EmParams, type(None))):
             raise ValueError(f"params must be an EmParams or None, got {type(params).__name__}")
         if depth_to_disparity is not None and not (
-                len(depth_to_disparity) == 2 and all(is_real(v) and 0 < v < np.inf for v in depth_to_disparity)):
+                isinstance(depth_to_disparity, (tuple, list)) and len(depth_to_disparity) == 2
+                and all(is_real(v) and 0 < v < np.inf for v in depth_to_disparity)):
             raise ValueError(f"depth_to_disparity must be (f_px, baseline_m), both > 0, got {depth_to_disparity!r}")
         period_sec = check_period(period_sec)
         self._params = params or EmParams()

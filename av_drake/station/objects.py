@@ -324,8 +324,7 @@ def min_width(spec: ObjectSpec) -> float:
     from scipy.spatial import ConvexHull
 
     v = obj_vertices(Path(spec.mesh)) * spec.scale
-    normals = ConvexHull(v).equations[:, :3]
-    return float(min(np.ptp(v @ n) for n in np.unique(np.round(normals, 9), axis=0)))
+    return float(np.ptp(v @ ConvexHull(v).equations[:, :3].T, axis=0).min())
 
 
 def grasp_width_warnings(object_set: ObjectSet, max_opening: float) -> list:
