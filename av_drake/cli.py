@@ -30,7 +30,7 @@ def _check_objects(args) -> int:
         lo, hi = mesh_bounds(spec)
         rows.append(f"  {spec.name:<20} {' x '.join(f'{v:.3g}' for v in (hi - lo))} m  mass {spec.mass:g} kg  "
                     f"{spec.mesh}")
-    warnings = object_set_warnings(object_set) + grasp_width_warnings(object_set, GraspingParams().max_opening)
+    warnings = object_set_warnings(object_set) + grasp_width_warnings(object_set, GraspingParams().approach_opening)
     print(f"{args.file}: {len(object_set)} object{'s' if len(object_set) != 1 else ''}")
     print("\n".join(rows))
     for warning in warnings:

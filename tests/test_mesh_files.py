@@ -192,26 +192,34 @@ def test_recognize_and_grasp_print_them_before_running(tmp_path, capsys, monkeyp
     assert "warning: sunk: the mesh's bottom centre" in capsys.readouterr().err
 
 
-def test_an_object_wider_than_the_gripper_everywhere_is_named_for_grasping_only(tmp_path, capsys, monkeypatch):
+def test_an_object_wider_than_the_open_fingers_everywhere_is_named_for_grasping_only(tmp_path, capsys, monkeypatch):
     """The narrowest width is along a hull facet's normal: the test mesh's corner tetrahedron
-    (legs 5 cm) is 5 / sqrt(3) cm wide across its slanted face, narrower than along any axis."""
+    (legs 5 cm) is 5 / sqrt(3) cm wide across its slanted face, narrower than along any axis.
+    The limit is the open fingers' width (max_opening + pregrasp_margin = 0.115 m), not
+    max_opening (0.085 m), which bounds the contact points measured in the image: an object in
+    between ("middle", 0.0924 m) is not named."""
     import math
 
     from av_drake import cli
     from av_drake.grasping.params import GraspingParams
     from av_drake.station.objects import grasp_width_warnings, min_width, object_set_warnings
 
+    params = GraspingParams()
+    assert params.approach_opening == pytest.approx(params.max_opening + params.pregrasp_margin) == pytest.approx(0.115)
     path = _set(tmp_path)
     path.write_text("objects:\n  - {name: small, mesh: cube/cube.obj, scale: 2}\n"
-                    "  - {name: wide, mesh: cube/cube.obj, scale: 4}\n")
-    small, wide = load_object_set(path)
+                    "  - {name: middle, mesh: cube/cube.obj, scale: 3.2}\n"
+                    "  - {name: wide, mesh: cube/cube.obj, scale: 5}\n")
+    small, middle, wide = load_object_set(path)
     assert min_width(small) == pytest.approx(0.1 / math.sqrt(3))
-    assert min_width(wide) == pytest.approx(0.2 / math.sqrt(3))  # 0.115 m > the widest grasp 0.085 m
-    (warning,) = grasp_width_warnings(load_object_set(path), GraspingParams().max_opening)
-    assert warning.startswith("wide is 0.115 m wide at its narrowest") and "0.085 m" in warning
+    assert params.max_opening < min_width(middle) < params.approach_opening
+    assert min_width(wide) == pytest.approx(0.25 / math.sqrt(3))  # 0.144 m > the open fingers' 0.115 m
+    (warning,) = grasp_width_warnings(load_object_set(path), params.approach_opening)
+    assert warning.startswith("wide is 0.144 m wide at its narrowest") and "0.115 m" in warning
     assert not any("narrowest" in w for w in object_set_warnings(load_object_set(path)))  # recognition: silent
     assert cli.main(["check-objects", str(path)]) == 0
-    assert "warning: wide is 0.115 m wide" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "warning: wide is 0.144 m wide" in err and "middle is" not in err
 
     class Stop(Exception):
         pass
@@ -220,14 +228,14 @@ def test_an_object_wider_than_the_gripper_everywhere_is_named_for_grasping_only(
         raise Stop
 
     monkeypatch.setattr("av_drake.grasping.cli.run_grasping", stop)
-    for name, warned in (("wide", True), ("small", False)):
+    for name, warned in (("wide", True), ("middle", False), ("small", False)):
         with pytest.raises(Stop):
             cli.main(["grasp", "--objects", str(path), "--object", name, "--out", str(tmp_path / name)])
-        assert ("warning: wide is 0.115 m wide" in capsys.readouterr().err) == warned
+        assert ("warning: wide is 0.144 m wide" in capsys.readouterr().err) == warned
     monkeypatch.setattr("av_drake.grasping.cli.run_grasp_protocol", stop)
     with pytest.raises(Stop):
         cli.main(["experiments", "grasping", "--objects", str(path), "--out", str(tmp_path / "protocol")])
-    assert "warning: wide is 0.115 m wide" in capsys.readouterr().err
+    assert "warning: wide is 0.144 m wide" in capsys.readouterr().err
 
 
 def test_warnings_name_a_transparent_or_16_bit_texture(tmp_path):

@@ -58,14 +58,14 @@ def _scenario_from_args(args) -> Scenario:
     return scenario
 
 
-def warn_too_wide(object_set, names, max_opening: float) -> None:
-    """Print (to stderr) the objects among ``names`` (None: all) that no grasp of at most
-    ``max_opening`` m fits (:func:`~av_drake.station.objects.grasp_width_warnings`)."""
+def warn_too_wide(object_set, names, approach_opening: float) -> None:
+    """Print (to stderr) the objects among ``names`` (None: all) wider everywhere than the open
+    fingers, ``approach_opening`` m (:func:`~av_drake.station.objects.grasp_width_warnings`)."""
     from av_drake.station.objects import grasp_width_warnings, load_object_set
 
     objects = load_object_set(object_set)
     chosen = objects if not names else [spec for spec in objects if spec.name in names]
-    for warning in grasp_width_warnings(chosen, max_opening):
+    for warning in grasp_width_warnings(chosen, approach_opening):
         print(f"warning: {warning}", file=sys.stderr, flush=True)
 
 
@@ -86,7 +86,7 @@ def run_from_args(args) -> dict:
         except ValueError as e:
             raise ValueError(str(e).replace("GraspingParams.initial_view", "--initial-view")) from None
     make_out_dir(args.out)
-    warn_too_wide(scenario.object_set_path(), [warn_about_object(scenario)], params.max_opening)
+    warn_too_wide(scenario.object_set_path(), [warn_about_object(scenario)], params.approach_opening)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_grasping(scenario, params, out_dir=args.out, meshcat=meshcat, html=args.html)
     print(run_summary_line(summary))
@@ -225,7 +225,7 @@ def protocol_from_args(args) -> int:
     check_object_names(object_set, args.only)
     options = batch_options(args)
     make_out_dir(args.out)
-    warn_too_wide(object_set, args.only, GraspingParams().max_opening)
+    warn_too_wide(object_set, args.only, GraspingParams().approach_opening)
     results = run_grasp_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
                                  orientations=args.orientations, initial_poses=args.initial_poses,
                                  optimize_budget_sec=args.budget, base_seed=args.seed,

@@ -132,6 +132,14 @@ class GraspingParams:
             raise ValueError(f"the initial elevation {el0!r} deg ({where}) must lie strictly inside the elevation "
                              f"limits {self.elevation_limits_deg!r} (need -89 < lower < elevation < upper < 89)")
 
+    @property
+    def approach_opening(self) -> float:
+        """The widest the fingers open on the approach (m): ``max_opening + pregrasp_margin``.
+        ``max_opening`` bounds the width between the two contact points the image measures (a
+        chord of a cylinder seen from above is narrower than its diameter); an object wider
+        than the approach opening in every direction fits between the open fingers nowhere."""
+        return self.max_opening + self.pregrasp_margin
+
     def finger_clearance(self) -> FingerClearance:
         """The approach-clearance check of the scorer and the executor (the gripper model's
         finger geometry: tips 2 cm beyond the grasp centre, 1 cm thick, 2.2 cm wide)."""

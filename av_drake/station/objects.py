@@ -327,14 +327,19 @@ def min_width(spec: ObjectSpec) -> float:
     return float(np.ptp(v @ ConvexHull(v).equations[:, :3].T, axis=0).min())
 
 
-def grasp_width_warnings(object_set: ObjectSet, max_opening: float) -> list:
-    """One sentence per object wider than ``max_opening`` (m; the grasping cell's widest grasp)
-    in every direction: no view shows a grasp the gripper can close (the grasping protocol's
-    runs of it fail, every method alike)."""
-    return [f"{spec.name} is {w:.3g} m wide at its narrowest, more than the widest grasp "
-            f"{max_opening:g} m (GraspingParams.max_opening): the grasping cell cannot close its gripper "
-            "across it (recognition is not affected)"
-            for spec in object_set for w in [min_width(spec)] if w > max_opening]
+def grasp_width_warnings(object_set: ObjectSet, approach_opening: float) -> list:
+    """One sentence per object wider in every direction than ``approach_opening`` (m; the widest
+    the grasping cell's fingers open, ``GraspingParams.approach_opening``): it fits between the
+    open fingers nowhere, and the grasping protocol's runs of it fail, every method alike.
+
+    The limit is not ``max_opening``, the widest pair of contact points a grasp may have: those
+    points are measured in the image, and a cylinder's grasp spans a chord of its outline, not
+    its diameter (the unseen grasp set's 8.5 cm cylinder was held in each of its 18 protocol runs,
+    with contact points 6.9-7.6 cm apart)."""
+    return [f"{spec.name} is {w:.3g} m wide at its narrowest, more than the fingers open "
+            f"({approach_opening:.3g} m, GraspingParams.approach_opening = max_opening + pregrasp_margin): "
+            "the grasping cell cannot close its gripper around it (recognition is not affected)"
+            for spec in object_set for w in [min_width(spec)] if w > approach_opening]
 
 
 def object_set_warnings(object_set: ObjectSet, radius: float = 0.35, fov_y_deg: float = 45.0) -> list:
