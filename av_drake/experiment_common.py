@@ -143,6 +143,12 @@ def folder_path(text: str) -> Path:
 #: (:func:`remove_empty_created_dirs`), so a bad option leaves no folder behind.
 _CREATED_DIRS: list = []
 
+#: The files :func:`start_run_folder` wrote into a fresh run folder (the diagram) whose run has
+#: not finished (:func:`finish_run_folder` empties it): an interrupted or refused single run
+#: removes them (:func:`remove_unfinished_run_files`), and so its folder, instead of leaving a
+#: folder that looks like a run but holds only the diagram.
+_UNFINISHED_FILES: list = []
+
 
 def make_out_dir(path, flag: str = "--out") -> Path:
     """Create the folder ``path`` (and its parents); a ValueError naming it if that fails
@@ -157,6 +163,12 @@ def make_out_dir(path, flag: str = "--out") -> Path:
         raise ValueError(f"{flag} {out}: cannot create the folder ({e.strerror or e})") from None
     _CREATED_DIRS.extend(reversed(missing))
     return out
+
+
+def remove_unfinished_run_files() -> None:
+    """Remove the files of a run folder whose run did not finish (:data:`_UNFINISHED_FILES`)."""
+    while _UNFINISHED_FILES:
+        Path(_UNFINISHED_FILES.pop()).unlink(missing_ok=True)
 
 
 def remove_empty_created_dirs() -> None:
@@ -184,6 +196,7 @@ def command_errors(parser, argv=None, prog=None):
     try:
         yield
     except ValueError as e:
+        remove_unfinished_run_files()
         remove_empty_created_dirs()
         parser.exit(2, f"{prog}: error: {e}\n")
     except BatchInterrupted as e:
@@ -191,6 +204,7 @@ def command_errors(parser, argv=None, prog=None):
         command = shlex.join([prog, *(sys.argv[1:] if argv is None else argv)])
         parser.exit(e.exit_code, interrupted_message(e, command) + "\n")
     except KeyboardInterrupt:
+        remove_unfinished_run_files()  # Ctrl-C during a single run: no folder with only its diagram
         remove_empty_created_dirs()  # e.g. Ctrl-C while a recognizer trains, before anything was written
         parser.exit(130, f"{prog}: interrupted\n")
 
@@ -217,7 +231,9 @@ def add_trajectory_log(builder, signals, period_sec):
 
 
 def start_run_folder(out_dir, diagram, *, meshcat=None, visualizer=None, html=None):
-    """Before a run: (the created folder with ``diagram.dot`` or None, a Meshcat recording or None)."""
+    """Before a run: (the created folder with ``diagram.dot`` or None, a Meshcat recording or None).
+    In a folder without an earlier run the diagram files count as unfinished until
+    :func:`finish_run_folder`: a command interrupted or refused before then removes them."""
     from av_drake.diagram_io import MeshcatRecording, write_graphviz
 
     out = make_out_dir(out_dir) if out_dir is not None else None
@@ -225,7 +241,9 @@ def start_run_folder(out_dir, diagram, *, meshcat=None, visualizer=None, html=No
         if (out / "summary.json").is_file():
             print(f"warning: {out} holds an earlier run (summary.json): this run replaces the files it writes, "
                   "any other file of the earlier run stays", file=sys.stderr)
-        write_graphviz(diagram, out)
+            write_graphviz(diagram, out)
+        else:
+            _UNFINISHED_FILES.extend(str(p) for p in write_graphviz(diagram, out).values() if p is not None)
     recording = MeshcatRecording(meshcat, visualizer) if (html and meshcat is not None) else None
     return out, recording
 
@@ -234,6 +252,7 @@ def finish_run_folder(out, write_folder, recording=None, html=None) -> None:
     """After a run: ``write_folder(out)`` and save the recording, if there is a folder."""
     if out is not None:
         write_folder(out)
+        _UNFINISHED_FILES.clear()
         if recording is not None:
             recording.save(html)
 

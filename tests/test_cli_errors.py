@@ -158,3 +158,25 @@ def test_check_objects_names_a_folder(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["check-objects", str(tmp_path)])
     assert "a folder, not an object-set file" in capsys.readouterr().err
+
+
+def test_a_single_run_interrupted_midway_leaves_no_folder_with_only_its_diagram(tmp_path, capsys, monkeypatch):
+    """Ctrl-C during the simulation of `av-drake grasp`: the diagram files written before it
+    are removed with the folder; a folder that held an earlier run keeps its files."""
+    from av_drake.grasping import run as grasping_run
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(grasping_run, "simulate_grasping", interrupted)
+    out = tmp_path / "runs" / "grasp"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["grasp", "--object", "box", "--out", str(out)])
+    assert exit_info.value.code == 130 and "interrupted" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+    earlier = tmp_path / "earlier"
+    earlier.mkdir()
+    (earlier / "summary.json").write_text("{}")
+    with pytest.raises(SystemExit):
+        main(["grasp", "--object", "box", "--out", str(earlier)])
+    assert (earlier / "diagram.dot").is_file() and (earlier / "summary.json").is_file()
