@@ -378,19 +378,29 @@ def check_folder_object_set(out_dir, object_set) -> None:
                      f"{object_set} now: {mine[:12]}...): the set was edited; use another --out")
 
 
-def warn_about_object(scenario) -> str:
-    """Print (to stderr) the object-set warnings about the run's object (see
+def warn_about_objects(object_set_path, names, *, radius: float, fov_y_deg: float) -> None:
+    """Print (to stderr) the object-set warnings about the objects ``names`` (None: all; see
     :func:`~av_drake.station.objects.object_set_warnings`: a size or an origin that would
-    leave the object sunk into the turntable, cut by the image, ...), which ``check-objects``
-    and a recognizer's training print too: a single run shows them as well. Returns the
-    object's name (the scenario's, else the set's first, as the station takes it)."""
+    leave an object sunk into the turntable, cut by the image, ...) for a camera of
+    ``fov_y_deg`` on a viewsphere of ``radius`` m, which ``check-objects`` and a recognizer's
+    training print too: single runs and protocols show them as well."""
     from av_drake.station.objects import load_object_set, object_set_warnings
 
-    object_set = load_object_set(scenario.object_set_path())
-    name = scenario.object or object_set.names[0]
-    for warning in object_set_warnings(object_set):
-        if warning.startswith((f"{name} ", f"{name}:")):
+    object_set = load_object_set(object_set_path)
+    prefixes = None if names is None else tuple(p for name in names for p in (f"{name} ", f"{name}:"))
+    for warning in object_set_warnings(object_set, radius=radius, fov_y_deg=fov_y_deg):
+        if prefixes is None or warning.startswith(prefixes):
             print(f"warning: {warning}", file=sys.stderr, flush=True)
+
+
+def warn_about_object(scenario, radius: float) -> str:
+    """:func:`warn_about_objects` for the run's object, its scenario's camera and the loop's
+    viewsphere ``radius``. Returns the object's name (the scenario's, else the set's first, as
+    the station takes it)."""
+    from av_drake.station.objects import load_object_set
+
+    name = scenario.object or load_object_set(scenario.object_set_path()).names[0]
+    warn_about_objects(scenario.object_set_path(), [name], radius=radius, fov_y_deg=scenario.camera.fov_y_deg)
     return name
 
 

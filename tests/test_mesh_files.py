@@ -86,7 +86,7 @@ def test_warnings_name_twins_unit_slips_and_an_off_centre_origin(tmp_path):
     path.write_text("objects:\n  - {name: tiny, mesh: cube/cube.obj, scale: 0.01}\n"
                     "  - {name: huge, mesh: cube/cube.obj, scale: 20}\n")
     warnings = object_set_warnings(load_object_set(path))
-    assert any(w.startswith("tiny is 0.0005 x") for w in warnings)
+    assert any(w.startswith("tiny is 0.0005 x") and "contact solve fail" in w for w in warnings)
     assert any(w.startswith("huge is 1 x") for w in warnings)
     # 0.4 m: plausible, but more than the camera sees at the cells' radius.
     path.write_text("objects:\n  - {name: big, mesh: cube/cube.obj, scale: 8}\n")
@@ -98,6 +98,25 @@ def test_warnings_name_twins_unit_slips_and_an_off_centre_origin(tmp_path):
     path.write_text("objects:\n  - {name: sunk, mesh: cube/cube.obj}\n")
     (w,) = [w for w in object_set_warnings(load_object_set(path)) if "one object only" not in w]
     assert w.startswith("sunk: the mesh's bottom centre") and "-0.050" in w
+
+
+def test_a_runs_warnings_use_its_scenario_camera_and_radius(tmp_path, capsys):
+    """A single run warns of an object the camera cuts with the run's own field of view and
+    viewsphere radius (0.4 m: cut at 45 deg and 0.35 m, seen whole at 70 deg or 0.6 m)."""
+    from av_drake.experiment_common import warn_about_object, warn_about_objects
+    from av_drake.station.scenario import CameraParams, Scenario
+
+    path = _set(tmp_path)
+    path.write_text("objects:\n  - {name: big, mesh: cube/cube.obj, scale: 8}\n"
+                    "  - {name: other, mesh: cube/cube.obj, scale: 2}\n")
+    for camera, radius, cut in ((CameraParams(), 0.35, True), (CameraParams(fov_y_deg=70.0), 0.35, False),
+                                (CameraParams(), 0.6, False)):
+        assert warn_about_object(Scenario(object_set=str(path), object="big", camera=camera), radius) == "big"
+        assert ("big is 0.400 m across" in capsys.readouterr().err) == cut
+    warn_about_objects(path, ["other"], radius=0.35, fov_y_deg=45.0)  # only the objects named
+    assert "big is" not in capsys.readouterr().err
+    warn_about_objects(path, None, radius=0.35, fov_y_deg=45.0)
+    assert "big is 0.400 m across, more than the 0.29 m" in capsys.readouterr().err
 
 
 def test_check_objects_prints_nothing_before_a_bad_mesh(tmp_path, capsys):
@@ -163,10 +182,10 @@ def test_a_run_prints_the_warnings_about_its_own_object(tmp_path, capsys):
     (tmp_path / "cube" / "cube.obj").write_text(OBJ.replace("v 0 0 0\n", "v 0 0 -0.05\n"))
     path.write_text("objects:\n  - {name: sunk, mesh: cube/cube.obj}\n"
                     "  - {name: huge, mesh: cube/cube.obj, scale: 20}\n")
-    warn_about_object(Scenario(object_set=str(path), object="sunk"))
+    warn_about_object(Scenario(object_set=str(path), object="sunk"), 0.35)
     err = capsys.readouterr().err
     assert "warning: sunk: the mesh's bottom centre" in err and "huge" not in err
-    warn_about_object(Scenario(object_set=str(path), object="huge"))
+    warn_about_object(Scenario(object_set=str(path), object="huge"), 0.35)
     err = capsys.readouterr().err
     assert "warning: huge is 1 x" in err and "sunk" not in err
 
@@ -235,7 +254,9 @@ def test_an_object_wider_than_the_open_fingers_everywhere_is_named_for_grasping_
     monkeypatch.setattr("av_drake.grasping.cli.run_grasp_protocol", stop)
     with pytest.raises(Stop):
         cli.main(["experiments", "grasping", "--objects", str(path), "--out", str(tmp_path / "protocol")])
-    assert "warning: wide is 0.144 m wide" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "warning: wide is 0.144 m wide" in err
+    assert "warning: wide: the mesh's bottom centre" in err  # the set's other warnings too (here: the origin)
 
 
 def test_warnings_name_a_transparent_or_16_bit_texture(tmp_path):
@@ -298,3 +319,46 @@ def test_a_mesh_without_faces_or_volume_is_refused_at_load(tmp_path, obj, needle
     (tmp_path / "cube" / "cube.obj").write_text(obj)
     with pytest.raises(ValueError, match=needle):
         load_object_set(path)
+
+
+def _prism_obj(polygon, height: float) -> str:
+    """A closed OBJ: the vertical prism over ``polygon`` (counter-clockwise, star-shaped from
+    its first vertex), caps fanned from it."""
+    n = len(polygon)
+    lines = [f"v {x:g} {y:g} {z:g}" for z in (0.0, height) for x, y in polygon] + ["vn 0 0 1"]
+    faces = [(0, k + 1, k) for k in range(1, n - 1)] + [(n, n + k, n + k + 1) for k in range(1, n - 1)]
+    for k in range(n):
+        j = (k + 1) % n
+        faces += [(k, j, n + j), (k, n + j, n + k)]
+    return "\n".join(lines + [" ".join(["f"] + [f"{i + 1}//1" for i in f]) for f in faces]) + "\n"
+
+
+def test_a_collision_shape_filled_where_the_object_is_concave_is_named_for_grasping(tmp_path, capsys):
+    """The grasping cell's collision shape is the convex hull of each horizontal slab: an
+    L-shaped prism (legs 6 cm, 2 cm thick) is 1 - 20 / 28 = 29% empty there (its hull cuts the
+    inner corner), a box is
+    not, and an open surface has no volume to compare (None)."""
+    from av_drake import cli
+    from av_drake.station.grasp_collision import COLLISION_FILL_WARN, collision_fill, collision_fill_warnings
+
+    a, t = 0.06, 0.02
+    shapes = {"ell": [(0, 0), (a, 0), (a, t), (t, t), (t, a), (0, a)], "block": [(0, 0), (a, 0), (a, t), (0, t)]}
+    entries = []
+    for name, polygon in shapes.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / f"{name}.obj").write_text(_prism_obj([(x - a / 2, y - a / 2) for x, y in polygon], 0.05))
+        entries.append(f"  - {{name: {name}, mesh: {name}/{name}.obj}}\n")
+    path = tmp_path / "set.yaml"
+    path.write_text("objects:\n" + "".join(entries))
+    ell, block = load_object_set(path)
+    area_l, area_hull = 2 * a * t - t * t, a * a - (a - t) ** 2 / 2  # the L; its hull cuts the inner corner
+    assert collision_fill(ell, 0.01) == pytest.approx(1 - area_l / area_hull)  # 0.29
+    assert collision_fill(block, 0.01) == pytest.approx(0.0, abs=1e-9)
+    assert collision_fill(ell, 0.0) == pytest.approx(collision_fill(ell, 0.01))  # a prism: every slab alike
+    (warning,) = collision_fill_warnings(load_object_set(path), 0.01)
+    assert warning.startswith("ell: the grasping cell's collision shape") and "29% empty" in warning
+    assert 1 - area_l / area_hull > COLLISION_FILL_WARN
+    assert cli.main(["check-objects", str(path)]) == 0
+    assert "warning: ell: the grasping cell's collision shape" in capsys.readouterr().err
+    (tmp_path / "ell" / "ell.obj").write_text(OBJ.replace("mtllib cube.mtl\n", "").replace("usemtl skin\n", ""))
+    assert collision_fill(load_object_set(path).get("ell"), 0.01) is None  # two triangles: not closed

@@ -12,7 +12,7 @@ from pathlib import Path
 from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, check_unique, finish_batch, folder_path,
-    make_out_dir, non_negative_int, resolve_object_set, warn_about_object)
+    make_out_dir, non_negative_int, resolve_object_set, warn_about_object, warn_about_objects)
 from av_drake.grasping.params import (
     INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.protocol import (
@@ -58,14 +58,18 @@ def _scenario_from_args(args) -> Scenario:
     return scenario
 
 
-def warn_too_wide(object_set, names, approach_opening: float) -> None:
-    """Print (to stderr) the objects among ``names`` (None: all) wider everywhere than the open
-    fingers, ``approach_opening`` m (:func:`~av_drake.station.objects.grasp_width_warnings`)."""
+def warn_for_grasping(object_set, names, params: GraspingParams) -> None:
+    """Print (to stderr) what the grasping cell cannot do with the objects among ``names``
+    (None: all): wider everywhere than the open fingers (``params.approach_opening``,
+    :func:`~av_drake.station.objects.grasp_width_warnings`), a collision shape filled where
+    the object is concave (:func:`~av_drake.station.grasp_collision.collision_fill_warnings`)."""
+    from av_drake.station.grasp_collision import collision_fill_warnings
     from av_drake.station.objects import grasp_width_warnings, load_object_set
 
     objects = load_object_set(object_set)
     chosen = objects if not names else [spec for spec in objects if spec.name in names]
-    for warning in grasp_width_warnings(chosen, approach_opening):
+    for warning in (grasp_width_warnings(chosen, params.approach_opening)
+                    + collision_fill_warnings(chosen, params.station.collision_slab)):
         print(f"warning: {warning}", file=sys.stderr, flush=True)
 
 
@@ -86,7 +90,7 @@ def run_from_args(args) -> dict:
         except ValueError as e:
             raise ValueError(str(e).replace("GraspingParams.initial_view", "--initial-view")) from None
     make_out_dir(args.out)
-    warn_too_wide(scenario.object_set_path(), [warn_about_object(scenario)], params.approach_opening)
+    warn_for_grasping(scenario.object_set_path(), [warn_about_object(scenario, params.radius)], params)
     meshcat = start_meshcat() if (args.meshcat or args.html) else None
     summary = run_grasping(scenario, params, out_dir=args.out, meshcat=meshcat, html=args.html)
     print(run_summary_line(summary))
@@ -225,7 +229,8 @@ def protocol_from_args(args) -> int:
     check_object_names(object_set, args.only)
     options = batch_options(args)
     make_out_dir(args.out)
-    warn_too_wide(object_set, args.only, GraspingParams().approach_opening)
+    warn_about_objects(object_set, args.only, radius=GraspingParams().radius, fov_y_deg=Scenario().camera.fov_y_deg)
+    warn_for_grasping(object_set, args.only, GraspingParams())
     results = run_grasp_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
                                  orientations=args.orientations, initial_poses=args.initial_poses,
                                  optimize_budget_sec=args.budget, base_seed=args.seed,

@@ -15,7 +15,7 @@ from av_drake.batch.runner import add_batch_arguments, batch_options
 from av_drake.perception.augment import AUGMENTATIONS
 from av_drake.experiment_common import (
     add_objects_argument, check_methods, check_object_names, check_turns, finish_batch, folder_path,
-    make_out_dir, non_negative_int, positive_float, resolve_object_set, warn_about_object)
+    make_out_dir, non_negative_int, positive_float, resolve_object_set, warn_about_object, warn_about_objects)
 from av_drake.recognition.loop import FG_CLASSES, OPTIMIZERS, STOP_RULES
 from av_drake.recognition.model_cache import TrainingOptions, ensure_recognizer
 from av_drake.recognition.protocol import (
@@ -244,7 +244,7 @@ def run_from_args(args) -> dict:
     options = training_options(args)
     check_training_options_for(params.recognizer, model_dir, options)
     make_out_dir(args.out)
-    name = warn_about_object(scenario)
+    name = warn_about_object(scenario, params.radius)
     if model_dir is None:
         model_dir = ensure_recognizer(scenario.object_set_path(), scenario.camera, params.radius,
                                       options=options, progress=not args.no_progress)
@@ -354,6 +354,9 @@ def protocol_from_args(args) -> int:
                      lighting="nominal", seed=0)
     batch = batch_options(args)
     make_out_dir(args.out)
+    warn_about_objects(object_set, args.only, radius=recognition_params("nn_esc", args.recognizer, args.duration,
+                                                                        run_options).radius,
+                       fov_y_deg=base.camera.fov_y_deg)
     results = run_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
                            angles=args.angles, duration_sec=args.duration, base_seed=args.seed,
                            recognizer=args.recognizer, model_dir=model_dir, run_options=run_options,

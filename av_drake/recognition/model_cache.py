@@ -200,7 +200,7 @@ def _train_into(folder, object_set, scenario_camera, radius, size, options, prog
     from av_drake.station.objects import load_object_set, object_set_warnings
 
     print(f"training a recognizer for {object_set} (cached in {folder}) ...", flush=True)
-    for warning in object_set_warnings(load_object_set(object_set)):
+    for warning in object_set_warnings(load_object_set(object_set), radius=radius, fov_y_deg=scenario_camera.fov_y_deg):
         print(f"warning: {warning}", file=sys.stderr, flush=True)
     tmp = folder.with_name(folder.name + f".tmp{os.getpid()}")
     report = train_recognizer(

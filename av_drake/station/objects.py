@@ -368,7 +368,9 @@ def object_set_warnings(object_set: ObjectSet, radius: float = 0.35, fov_y_deg: 
         if not PLAUSIBLE_SIZE_M[0] <= extent <= PLAUSIBLE_SIZE_M[1]:
             warnings.append(f"{spec.name} is {' x '.join(f'{v:.3g}' for v in size)} m, its largest extent outside "
                             f"the {PLAUSIBLE_SIZE_M[0]:g}-{PLAUSIBLE_SIZE_M[1]:g} m the cells are built for "
-                            f"(scale {spec.scale:g}: metres expected)")
+                            f"(scale {spec.scale:g}: metres expected"
+                            + ("; a smaller object can make the grasping cell's contact solve fail)"
+                               if extent < PLAUSIBLE_SIZE_M[0] else ")"))
         elif extent > view:
             warnings.append(f"{spec.name} is {extent:.3f} m across, more than the {view:.2f} m the camera sees at "
                             f"the viewsphere radius {radius:g} m ({fov_y_deg:g} deg field of view): its image is "
