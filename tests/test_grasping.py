@@ -146,6 +146,10 @@ def test_example_writes_consistent_run_folder(tmp_path, monkeypatch):
     for key in ("success", "initial_quality", "final_quality", "cycles", "grasp_points"):
         assert key in summary, key
     assert summary["object"] == "box" and summary["seed"] == 3 and summary["optimizer"] == "nn_esc"
+    # Every setting of the run, its world included (strict JSON: no Infinity).
+    assert summary["settings"]["scenario"]["object"] == "box" and summary["settings"]["scenario"]["lighting"] == "nominal"
+    assert summary["settings"]["params"]["optimize_budget_sec"] == 1.0
+    json.loads((out / "summary.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in summary.json"))
     # The 1 s budget ends the search (no cycle completes that fast at 2 cm/s) ...
     assert summary["decision_time"] >= 1.0 and summary["cycles"] == 0
     assert summary["search_ended_by"] == "budget" and summary["search_budget_sec"] == 1.0

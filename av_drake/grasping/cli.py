@@ -18,17 +18,23 @@ from av_drake.grasping.params import (
 from av_drake.grasping.protocol import (
     INITIAL_VIEW_RULES, METHODS, ORIENTATIONS_DEG, rule_initial_view, run_grasp_protocol, write_report)
 from av_drake.grasping.run import run_grasping
+from av_drake.grasping.scene import base_grasp_scenario, grasp_job_scenario, grasp_scene_overrides
 from av_drake.paths import default_grasp_object_set
-from av_drake.station import Scenario, validate_scenario
+from av_drake.station import Scenario
 from av_drake._checks import is_real
 
 
 def add_run_arguments(parser) -> None:
     """Options of one active-grasping run."""
     parser.add_argument("--out", type=folder_path, default=Path("runs/grasping"), help="run folder")
-    parser.add_argument("--object", default="", help="object name in the set (default: its first)")
-    add_objects_argument(parser, "the household grasping set")
-    parser.add_argument("--orientation", type=float, default=0.0, help="object yaw on the turntable (deg)")
+    parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
+                        help="scenario YAML: the grasping cell's world (camera, lighting, the arm's start, ...); "
+                             "the flags override its object, orientation, seed and object set")
+    parser.add_argument("--object", default=None,
+                        help="object name in the set (default: the scenario's, else the set's first)")
+    add_objects_argument(parser, "the scenario's, else the household grasping set")
+    parser.add_argument("--orientation", type=float, default=None,
+                        help="object yaw on the turntable (deg; default: the scenario's platform_angle_deg, else 0)")
     parser.add_argument("--initial-pose", type=int, default=0,
                         help=f"initial camera pose index, one of {list(range(len(INITIAL_POSES_DEG)))} "
                              f"(default 0; fixed views: {_fixed_views_text()})")
@@ -43,19 +49,22 @@ def add_run_arguments(parser) -> None:
                         help=f"one of {', '.join(OPTIMIZERS)} ('none' is an old name of 'passive'; default nn_esc)")
     parser.add_argument("--budget", type=float, default=SEARCH_BUDGET_SEC,
                         help=f"viewpoint-search time budget (simulated s, default {SEARCH_BUDGET_SEC:g})")
-    parser.add_argument("--seed", type=non_negative_int, default=0, help="seeds the initial velocity direction")
+    parser.add_argument("--seed", type=non_negative_int, default=None,
+                        help="seeds the initial velocity direction (default: the scenario's, else 0)")
     parser.add_argument("--meshcat", action="store_true", help="serve the scene on localhost")
     parser.add_argument("--html", type=Path, default=None, help="save a standalone Meshcat recording")
 
 
 def _scenario_from_args(args) -> Scenario:
-    object_set = resolve_object_set(args.objects, default_grasp_object_set())
-    if not math.isfinite(args.orientation):
-        raise ValueError(f"--orientation must be finite, got {args.orientation!r}")
-    scenario = Scenario(object_set=str(object_set), object=args.object,
-                        platform_angle_deg=float(args.orientation), seed=int(args.seed))
-    validate_scenario(scenario)
-    return scenario
+    """The run's validated Scenario: ``--scenario`` (or the default cell) under the flags given."""
+    base = base_grasp_scenario(args.scenario)
+    object_set = resolve_object_set(args.objects, base.object_set_path())
+    orientation = base.platform_angle_deg if args.orientation is None else args.orientation
+    if not math.isfinite(orientation):
+        raise ValueError(f"--orientation must be finite, got {orientation!r}")
+    return grasp_job_scenario(grasp_scene_overrides(base), object_set=object_set,
+                              object=base.object if args.object is None else args.object,
+                              orientation_deg=orientation, seed=base.seed if args.seed is None else args.seed)
 
 
 def warn_for_grasping(object_set, names, params: GraspingParams) -> None:
@@ -160,7 +169,10 @@ def _params_from_args(optimizer, initial_pose, budget) -> GraspingParams:
 def add_protocol_arguments(parser) -> None:
     """Options of ``av-drake experiments grasping``."""
     parser.add_argument("--out", type=folder_path, required=True, help="batch folder (results.jsonl, table.md)")
-    add_objects_argument(parser, "the household grasping set")
+    parser.add_argument("--scenario", type=Path, default=None, metavar="FILE",
+                        help="scenario YAML: the grasping cell's world for every run (camera, lighting, the arm's "
+                             "start, ...); each run sets its object, orientation and seed")
+    add_objects_argument(parser, "the scenario's, else the household grasping set")
     parser.add_argument("--only", nargs="+", default=None, metavar="NAME", help="these objects of the set only")
     parser.add_argument("--methods", nargs="+", default=list(METHODS),
                         help=f"subset of {' '.join(METHODS)} ('none' is an old name of 'passive')")
@@ -225,14 +237,16 @@ def protocol_from_args(args) -> int:
     check_unique("--initial-poses", args.initial_poses)
     for pose in args.initial_poses:
         _params_from_args("nn_esc", pose, args.budget)
-    object_set = resolve_object_set(args.objects, default_grasp_object_set())
+    base = base_grasp_scenario(args.scenario)
+    object_set = resolve_object_set(args.objects, base.object_set_path())
     check_object_names(object_set, args.only)
+    scene = grasp_scene_overrides(base)
     options = batch_options(args)
     make_out_dir(args.out)
-    warn_about_objects(object_set, args.only, radius=GraspingParams().radius, fov_y_deg=Scenario().camera.fov_y_deg)
+    warn_about_objects(object_set, args.only, radius=GraspingParams().radius, fov_y_deg=base.camera.fov_y_deg)
     warn_for_grasping(object_set, args.only, GraspingParams())
     results = run_grasp_protocol(args.out, object_set=object_set, objects=args.only, methods=methods,
                                  orientations=args.orientations, initial_poses=args.initial_poses,
                                  optimize_budget_sec=args.budget, base_seed=args.seed,
-                                 initial_views=args.initial_views, **options)
+                                 initial_views=args.initial_views, scene=scene, **options)
     return finish_batch(args.out, results)

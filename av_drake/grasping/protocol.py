@@ -20,7 +20,8 @@ from av_drake.grasping.params import (
     INITIAL_POSES_DEG, OPTIMIZER_ALIASES, OPTIMIZERS, SEARCH_BUDGET_SEC, GraspingParams)
 from av_drake.grasping.run import run_grasping
 from av_drake.paths import default_grasp_object_set, display_path
-from av_drake.station import Scenario, load_object_set
+from av_drake.grasping.scene import grasp_job_scenario
+from av_drake.station import load_object_set
 from av_drake.station.objects import object_set_digest
 
 ORIENTATIONS_DEG = (0.0, 120.0, 240.0)
@@ -47,11 +48,13 @@ def grasping_job(params: dict) -> dict:
     Keys: ``object_set, object, orientation_deg, initial_pose, optimizer, seed`` and
     optionally ``optimize_budget_sec``, ``initial_views`` (``"fixed"``: the poses of
     ``INITIAL_POSES_DEG``, the default; ``"hard"``: :mod:`av_drake.grasping.views`'s rule,
-    ``initial_pose`` indexing its views) or ``initial_view`` ((azimuth, elevation) deg).
+    ``initial_pose`` indexing its views) or ``initial_view`` ((azimuth, elevation) deg), and
+    ``scene`` (:func:`~av_drake.grasping.scene.grasp_scene_overrides`: the world's fields that
+    differ from the default cell's; none: the default cell).
     Returns the run's summary.
     """
-    scenario = Scenario(object_set=params["object_set"], object=params["object"],
-                        platform_angle_deg=float(params["orientation_deg"]), seed=int(params["seed"]))
+    scenario = grasp_job_scenario(params.get("scene"), object_set=params["object_set"], object=params["object"],
+                                  orientation_deg=params["orientation_deg"], seed=params["seed"])
     kw = dict(optimizer=params["optimizer"], initial_pose=int(params["initial_pose"]),
               optimize_budget_sec=float(params.get("optimize_budget_sec", SEARCH_BUDGET_SEC)))
     view = params.get("initial_view")
@@ -93,13 +96,14 @@ RELOCATABLE_KEYS = ("object_set",)
 
 def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
                         initial_poses=(0, 1), base_seed=0, optimize_budget_sec=SEARCH_BUDGET_SEC,
-                        initial_views="hard") -> list:
+                        initial_views="hard", scene=None) -> list:
     """The run grid of Table II: object x orientation x initial pose, for each method.
 
     A run's seed is :func:`~av_drake.batch.runner.run_seed` of ``base_seed`` and its
     condition (object, orientation, initial pose): the same in any subset (``--only``), job
     order or number of workers, and the same for all methods of a condition (the passive
-    baseline does not use it).  ``initial_views``: see :func:`grasping_job`.
+    baseline does not use it).  ``initial_views``, ``scene``: see :func:`grasping_job` (a job
+    of the default cell carries no ``scene``, so its id is that of earlier versions).
     """
     if initial_views not in INITIAL_VIEW_RULES:
         raise ValueError(f"initial_views must be one of {INITIAL_VIEW_RULES}, got {initial_views!r}")
@@ -110,9 +114,10 @@ def grasp_protocol_jobs(object_set, *, objects=None, methods=METHODS, orientatio
     for obj, angle, pose in conditions:
         seed = run_seed(base_seed, dict(object=obj, orientation_deg=float(angle), initial_pose=int(pose)))
         for method in methods:
-            jobs.append(dict(object_set=str(object_set), object=obj, orientation_deg=float(angle),
-                             initial_pose=int(pose), optimizer=method, seed=seed,
-                             optimize_budget_sec=float(optimize_budget_sec), initial_views=initial_views))
+            job = dict(object_set=str(object_set), object=obj, orientation_deg=float(angle),
+                       initial_pose=int(pose), optimizer=method, seed=seed,
+                       optimize_budget_sec=float(optimize_budget_sec), initial_views=initial_views)
+            jobs.append(dict(job, scene=dict(scene)) if scene else job)
     return jobs
 
 
@@ -186,7 +191,11 @@ def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget
     else:
         views = "initial poses (" + ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg"
                                               for i, (a, e) in enumerate(INITIAL_POSES_DEG)) + ")"
-    text = (TABLE_TITLE
+    scenes = {json.dumps(r.get("scene") or {}, sort_keys=True) for r in results}
+    scene_text = "" if scenes == {"{}"} else (
+        "Scene (the scenario fields that differ from the default cell): "
+        + "; ".join(f"`{s}`" for s in sorted(scenes)) + ".\n")
+    text = (TABLE_TITLE + scene_text
             + f"Object set: `{display_path(object_set)}`; {n_runs} runs; orientations {list(orientations)} deg; "
             f"{views}; NN-ESC stopped after one cycle or {budget:g} s, the random walk after {budget:g} s.\n"
             "Success: the object is held more than 5 cm above the turntable 2 s after a 10 cm lift.\n\n"
@@ -197,7 +206,7 @@ def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget
 
 def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHODS, orientations=ORIENTATIONS_DEG,
                        initial_poses=(0, 1), optimize_budget_sec=SEARCH_BUDGET_SEC, base_seed=0, initial_views="hard",
-                       progress=True, **batch) -> list:
+                       scene=None, progress=True, **batch) -> list:
     """Run (or resume) the grasping protocol into ``out_dir``; write results.jsonl and table.md.
 
     Returns the results lines of every job (see :func:`av_drake.batch.runner.run_batch`).
@@ -207,7 +216,7 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
     check_folder_object_set(out, object_set)
     jobs = grasp_protocol_jobs(object_set, objects=objects, methods=methods, orientations=orientations,
                                initial_poses=initial_poses, base_seed=base_seed,
-                               optimize_budget_sec=optimize_budget_sec, initial_views=initial_views)
+                               optimize_budget_sec=optimize_budget_sec, initial_views=initial_views, scene=scene)
     results = run_batch(grasping_job, jobs, out / "results.jsonl", progress=progress, relocatable=RELOCATABLE_KEYS,
                         **batch)
     # The table holds the folder's other runs of the same budget and initial views too (an earlier
@@ -216,7 +225,7 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
     others = {_placement_free_key(r): r for r in load_results(out / "results.jsonl")
               if r.get("error") is None and _placement_free_key(r) not in mine
               and r.get("optimize_budget_sec", 40.0) == optimize_budget_sec
-              and r.get("initial_views", "fixed") == initial_views}
+              and r.get("initial_views", "fixed") == initial_views and (r.get("scene") or {}) == (scene or {})}
     lines = [*results, *others.values()]
     used = {OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]) for r in lines}
     _write_table(out, lines, object_set=object_set, n_runs=len(lines),
@@ -235,7 +244,7 @@ def _is_builtin_set(object_set, digest) -> bool:
 
 #: The keys of a protocol job (grasp_protocol_jobs) besides the object set's path.
 JOB_KEYS = ("object", "orientation_deg", "initial_pose", "optimizer", "seed", "optimize_budget_sec",
-            "initial_views", "initial_view")
+            "initial_views", "initial_view", "scene")
 
 
 def _placement_free_key(line) -> str:

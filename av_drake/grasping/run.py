@@ -159,7 +159,11 @@ def run_grasping(scenario: Scenario, params: GraspingParams, *, out_dir=None, me
         seed=scenario.seed,
         **summary,
     )
-    finish_run_folder(out, lambda out: _write_run_folder(out, loop, summary, trajectory, x), recording, html)
+    # The run folder's summary.json also records every setting of the run, the scenario's world
+    # included (the returned summary, a batch's results line, does not: its job has them).
+    settings = {"params": _plain(dc.asdict(params)), "scenario": dc.asdict(scenario)}
+    finish_run_folder(out, lambda out: _write_run_folder(out, loop, {**summary, "settings": settings}, trajectory, x),
+                      recording, html)
     del simulator
     release_diagram(loop.diagram)  # a batch's runs in one process do not pile up their diagrams
     return summary
@@ -200,6 +204,17 @@ def plot_grasping_run(out_dir, trajectory, summary) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _plain(value):
+    """``value`` with non-finite floats as strings ("inf"): summary.json stays strict JSON."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
 
 
 def _write_run_folder(out, loop, summary, trajectory, x: ExecutorState):

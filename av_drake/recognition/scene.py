@@ -19,7 +19,7 @@ import dataclasses as dc
 
 import yaml
 
-from av_drake.station.scenario import Scenario, load_scenario, validate_scenario
+from av_drake.station.scenario import Scenario, load_scenario, scenario_differences, validate_scenario
 
 #: The Scenario fields a recognition run sets itself (``occluder.enabled`` too).
 RUN_FIELDS = ("object_set", "object", "platform_angle_deg", "lighting", "seed")
@@ -37,25 +37,11 @@ def check_recognition_scene(scenario: Scenario) -> Scenario:
     return scenario
 
 
-def _differences(value, default) -> dict:
-    """The nested fields of dataclass ``value`` that differ from ``default``'s, as plain data."""
-    out = {}
-    for field in dc.fields(value):
-        a, b = getattr(value, field.name), getattr(default, field.name)
-        if dc.is_dataclass(a):
-            sub = _differences(a, b)
-            if sub:
-                out[field.name] = sub
-        elif a != b:
-            out[field.name] = list(a) if isinstance(a, (list, tuple)) else a
-    return out
-
-
 def scene_overrides(base: Scenario) -> dict:
     """What a job carries of ``base``: its fields that differ from ``Scenario()``, without
     ``RUN_FIELDS`` and ``occluder.enabled`` (the run sets those); {} for the default scene."""
     check_recognition_scene(base)
-    scene = _differences(base, Scenario())
+    scene = scenario_differences(base, Scenario())
     for name in RUN_FIELDS:
         scene.pop(name, None)
     if "occluder" in scene:

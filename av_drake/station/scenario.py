@@ -113,7 +113,21 @@ class Scenario:
         return Path(self.object_set) if self.object_set else builtin_object_set()
 
 
-def load_scenario(filename=None, *, data=None, child_name=None) -> Scenario:
+def scenario_differences(value, default) -> dict:
+    """The nested fields of dataclass ``value`` that differ from ``default``'s, as plain data."""
+    out = {}
+    for field in dc.fields(value):
+        a, b = getattr(value, field.name), getattr(default, field.name)
+        if dc.is_dataclass(a):
+            sub = scenario_differences(a, b)
+            if sub:
+                out[field.name] = sub
+        elif a != b:
+            out[field.name] = list(a) if isinstance(a, (list, tuple)) else a
+    return out
+
+
+def load_scenario(filename=None, *, data=None, child_name=None, defaults: Scenario | None = None) -> Scenario:
     """Load and validate a Scenario from a YAML file or a YAML string.
 
     Parameters
@@ -122,7 +136,10 @@ def load_scenario(filename=None, *, data=None, child_name=None) -> Scenario:
     data : YAML text.
     child_name : optional top-level key to read (e.g. a named scenario in a
         ``*.scenarios.yaml`` file).
+    defaults : the values of the fields the file leaves out (default ``Scenario()``; the
+        grasping commands': the household grasp set as the object set).
     """
+    defaults = Scenario() if defaults is None else defaults
     if (filename is None) == (data is None):
         raise ValueError("load_scenario needs exactly one of filename= or data=")
     where = f"scenario file {filename}" if filename is not None else "scenario text"
@@ -142,8 +159,8 @@ def load_scenario(filename=None, *, data=None, child_name=None) -> Scenario:
     try:
         # An empty file (or only comments) gives no field: the default scene, as a file that
         # changes nothing should (Drake's reader wants a mapping at the root).
-        scenario = Scenario() if raw is None else yaml_load_typed(schema=Scenario, data=data, defaults=Scenario(),
-                                                                  child_name=child_name)
+        scenario = dc.replace(defaults) if raw is None else yaml_load_typed(schema=Scenario, data=data,
+                                                                            defaults=defaults, child_name=child_name)
     except (RuntimeError, TypeError, AssertionError, KeyError) as e:
         # The structure is checked above; what is left are value types, which
         # Drake's reader names in its message.
