@@ -152,6 +152,10 @@ def test_train_recognizer_names_a_negative_seed(tmp_path, capsys):
         main(["train-recognizer", "--out", str(tmp_path / "m"), "--seed", "-3"])
     assert "--seed must be a non-negative int, got -3" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()
+    for flag in ("--width", "--height"):  # by the flag, not an internal field (working_width)
+        with pytest.raises(SystemExit):
+            main(["train-recognizer", "--out", str(tmp_path / "m"), flag, "5"])
+        assert f"{flag} must be at least 8 pixels, got 5" in capsys.readouterr().err
 
 
 def test_check_objects_names_a_folder(tmp_path, capsys):

@@ -362,3 +362,13 @@ def test_a_collision_shape_filled_where_the_object_is_concave_is_named_for_grasp
     assert "warning: ell: the grasping cell's collision shape" in capsys.readouterr().err
     (tmp_path / "ell" / "ell.obj").write_text(OBJ.replace("mtllib cube.mtl\n", "").replace("usemtl skin\n", ""))
     assert collision_fill(load_object_set(path).get("ell"), 0.01) is None  # two triangles: not closed
+
+
+def test_an_mtllib_file_name_with_a_space_is_explained(tmp_path):
+    """OBJ's mtllib separates names by spaces: `mtllib big drum.mtl` names 'big' and 'drum.mtl';
+    when the joined name is a file, the error says to rename it."""
+    path = _set(tmp_path)
+    (tmp_path / "cube" / "big drum.mtl").write_text("newmtl skin\nKd 1 1 1\n")
+    (tmp_path / "cube" / "cube.obj").write_text(OBJ.replace("mtllib cube.mtl", "mtllib big drum.mtl"))
+    with pytest.raises(ValueError, match="the file 'big drum.mtl' exists: mtllib separates file names by spaces"):
+        load_object_set(path)

@@ -205,6 +205,7 @@ _OK = "{name: a, mesh: cube.obj}"
         ("objects: [{name: a, mesh: nothere.obj}]\n", r"nothere\.obj does not exist"),
         ("objects: [{name: a, mesh: cube.stl}]\n", r"must be an \.obj file.*cube\.stl"),
         ("objects: [{name: 'a b', mesh: cube.obj}]\n", "name must be"),
+        ("objects: [{name: '-gem', mesh: cube.obj}]\n", "beginning with a letter, digit or '_', got '-gem'"),
         ("objects: [{name: table, mesh: cube.obj}]\n", r"name 'table' is the name of a model of the scene.*ur5"),
         ("objects: [{name: occluder_panel, mesh: cube.obj}]\n", "reserved: .*occluder_panel"),
         ("objects: [{name: a, mesh: 3}]\n", "mesh must be"),

@@ -675,6 +675,12 @@ def test_summary_line_of_an_object_the_model_does_not_know():
     assert "p_true 0.42" in summary_line({**summary, "initial_p_true": 0.42})
     reached = summary_line({**summary, "stopped_at_95": True, "time_to_95": 6.7142857, "stop_on": "true_class"})
     assert "95% reached at t = 6.71 s (true class), 3.0 s simulated in 2.0 s" in reached
+    assert "most probable at the end" not in reached
+    # The final guess (the highest probability seen) and another class most probable at the end.
+    other = summary_line({**summary, "final_best_class": "tin_7", "final_p_best": 0.7})
+    assert "final guess mug (the object is not a class; the highest probability seen, most probable at the end: " \
+           "tin_7, p 0.70)" in other
+    assert "most probable" not in summary_line({**summary, "final_best_class": "mug", "final_p_best": 0.7})
 
 
 def test_recognize_records_its_model_and_warns_about_another_radius(object_set, model_dir, tmp_path, capsys):

@@ -300,6 +300,11 @@ def summary_line(summary) -> str:
     verdict = ("correct" if summary["correct_final"] else "wrong") if known else "the object is not a class"
     t95 = summary["time_to_95"]
     reached = f"reached at t = {t95:.2f} s" if summary["stopped_at_95"] and t95 is not None else "not reached"
+    # The final guess is the class of the highest probability measured in the run (the paper's
+    # rule); when another class is the most probable at the end, the line says so.
+    best = summary.get("final_best_class")
+    if best is not None and best != summary["final_guess"] and summary.get("final_p_best") is not None:
+        verdict += f"; the highest probability seen, most probable at the end: {best}, p {summary['final_p_best']:.2f}"
     return (f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} "
             f"({initial}), final guess {summary['final_guess']} ({verdict}), "
             f"95% {reached} ({summary.get('stop_on', 'best_class').replace('_', ' ')}), "

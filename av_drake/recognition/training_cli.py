@@ -105,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.seed < 0:
         raise ValueError(f"--seed must be a non-negative int, got {args.seed}")
+    for flag, value in (("--width", args.width), ("--height", args.height)):
+        if value < 8:  # the feature extractor's smallest working image
+            raise ValueError(f"{flag} must be at least 8 pixels, got {value}")
     check_model_out(Path(args.out))
     if check_recognizer(args.recognizer) == "gabor":
         from av_drake.recognition.gabor_training import run_gabor

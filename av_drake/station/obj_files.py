@@ -41,8 +41,8 @@ def mesh_files(mesh) -> list:
         return f
 
     with open(mesh, errors="replace") as lines:
-        materials = [add(mesh.parent, name, "mtllib") for line in lines if line.startswith("mtllib ")
-                     for name in line.split()[1:]]
+        materials = [add(mesh.parent, name, "mtllib", _spaces_hint(mesh.parent, line.split()[1:]))
+                     for line in lines if line.startswith("mtllib ") for name in line.split()[1:]]
     for mtl in materials:
         with open(mtl, errors="replace") as lines:
             for line in lines:
@@ -93,6 +93,15 @@ def check_obj_mesh(mesh) -> None:
         if not length > FLAT_M:
             raise ValueError(f"mesh {mesh} is flat: its vertices span {length:g} m along {axis} "
                              f"(extent {extent[0]:g} x {extent[1]:g} x {extent[2]:g}); an object needs a volume")
+
+
+def _spaces_hint(base: Path, names: list) -> str:
+    """The hint for an ``mtllib`` line whose names, joined by spaces, are one existing file:
+    OBJ separates ``mtllib`` names by spaces, so a file name with a space reads as several."""
+    if len(names) > 1 and (base / " ".join(names)).is_file():
+        return (f" (the file {' '.join(names)!r} exists: mtllib separates file names by spaces, so rename "
+                "the material file without spaces)")
+    return ""
 
 
 def obj_vertices(mesh: Path) -> np.ndarray:

@@ -152,7 +152,7 @@ def _parse_entry(entry, index: int, base: Path, path: Path) -> ObjectSpec:
     if not isinstance(name, str) or not _NAME_RE.match(name):
         raise ValueError(
             f"{where}: name must be a non-empty string of letters, digits, '_', '.', '-', "
-            f"got {name!r}"
+            f"beginning with a letter, digit or '_', got {name!r}"
         )
     if name in reserved_model_names():
         raise ValueError(f"{where}: name {name!r} is the name of a model of the scene (an object's model is "
