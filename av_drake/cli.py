@@ -32,8 +32,8 @@ def _check_objects(args) -> int:
         rows.append(f"  {spec.name:<20} {' x '.join(f'{v:.3g}' for v in (hi - lo))} m  mass {spec.mass:g} kg  "
                     f"{spec.mesh}")
     grasping = GraspingParams()
-    warnings = (object_set_warnings(object_set) + grasp_width_warnings(object_set, grasping.approach_opening)
-                + collision_fill_warnings(object_set, grasping.station.collision_slab))
+    warnings = (object_set_warnings(object_set) + grasp_width_warnings(object_set, grasping.approach_opening, grasping.max_opening)
+                + collision_fill_warnings(object_set, grasping.station.collision_slab, grasping.station.support_tile))
     print(f"{args.file}: {len(object_set)} object{'s' if len(object_set) != 1 else ''}")
     print("\n".join(rows))
     for warning in warnings:

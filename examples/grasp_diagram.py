@@ -1,6 +1,6 @@
 """Active grasping of an unknown object by extremum seeking, with physics, in Drake.
 
-    python examples/grasp_diagram.py --out DIR [--object NAME] [--orientation DEG]
+    python examples/grasp_diagram.py --out DIR [--scenario FILE] [--object NAME] [--orientation DEG]
         [--initial-pose 0|1] [--initial-views fixed|hard | --initial-view AZ EL]
         [--optimizer nn_esc|passive|random_walk] [--budget S] [--seed N]
         [--objects FILE] [--meshcat] [--html FILE]

@@ -29,7 +29,7 @@ def test_the_scene_keeps_the_world_and_the_run_sets_object_orientation_and_seed(
     s = grasp_job_scenario(scene, object_set=default_grasp_object_set(), object="wine_glass", orientation_deg=120,
                            seed=7)
     assert (s.object, s.platform_angle_deg, s.seed, s.lighting, s.camera.width) == ("wine_glass", 120.0, 7, "dim", 160)
-    # A scenario file without an object set: the household grasp set, not the recognition set.
+    # No scenario file: the household grasp set, not the recognition set (a file: the next test).
     assert base_grasp_scenario(None).object_set_path() == default_grasp_object_set()
 
 
@@ -90,3 +90,32 @@ def test_protocol_jobs_carry_the_scene_and_a_worker_builds_it(monkeypatch):
     protocol.grasping_job(job)
     s = seen["scenario"]
     assert (s.lighting, s.camera.fov_y_deg, s.object, s.seed) == ("dim", 50.0, "box", job["seed"])
+
+
+def test_a_grasp_scenario_sets_only_what_the_grasping_cell_reads(tmp_path, capsys):
+    """Fields the grasping cell does not read are refused, naming them; the occluder's pose
+    (recognition's) is left out of the scene; `object_set: ""` is the household grasp set; a
+    default object set is not re-based onto the file's folder."""
+    for text, field in (("time_step: 0.005\n", "time_step"), ("backdrop: true\n", "backdrop"),
+                        ("stereo_baseline_m: 0.1\n", "stereo_baseline_m")):
+        with pytest.raises(ValueError, match=f"scenario field {field} does not apply to the grasping cell"):
+            base_grasp_scenario(_scenario_file(tmp_path, text))
+    shared = base_grasp_scenario(_scenario_file(tmp_path, "occluder: {xyz: [0.05, -0.09, 0.08]}\nlighting: dim\n"))
+    assert grasp_scene_overrides(shared) == {"lighting": "dim"}
+    empty = base_grasp_scenario(_scenario_file(tmp_path, 'object_set: ""\n'))
+    assert empty.object_set_path() == default_grasp_object_set()
+    assert base_grasp_scenario(_scenario_file(tmp_path, "lighting: dim\n")).object_set == str(default_grasp_object_set())
+
+
+def test_a_grasp_folder_holds_the_runs_of_one_scene(tmp_path):
+    import json
+
+    from av_drake.grasping.protocol import check_folder_scene
+
+    out = tmp_path / "batch"
+    out.mkdir()
+    check_folder_scene(out, {"lighting": "dim"})  # no results yet: any scene
+    (out / "results.jsonl").write_text(json.dumps({"run_id": "a", "object": "box", "error": None}) + "\n")
+    check_folder_scene(out, None)  # default-cell lines, default-cell batch
+    with pytest.raises(ValueError, match="holds runs of another scene"):
+        check_folder_scene(out, {"lighting": "dim"})

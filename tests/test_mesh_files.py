@@ -211,12 +211,12 @@ def test_recognize_and_grasp_print_them_before_running(tmp_path, capsys, monkeyp
     assert "warning: sunk: the mesh's bottom centre" in capsys.readouterr().err
 
 
-def test_an_object_wider_than_the_open_fingers_everywhere_is_named_for_grasping_only(tmp_path, capsys, monkeypatch):
+def test_an_object_wider_than_the_gripper_takes_is_named_for_grasping_only(tmp_path, capsys, monkeypatch):
     """The narrowest width is along a hull facet's normal: the test mesh's corner tetrahedron
     (legs 5 cm) is 5 / sqrt(3) cm wide across its slanted face, narrower than along any axis.
-    The limit is the open fingers' width (max_opening + pregrasp_margin = 0.115 m), not
-    max_opening (0.085 m), which bounds the contact points measured in the image: an object in
-    between ("middle", 0.0924 m) is not named."""
+    Wider than the open fingers (max_opening + pregrasp_margin = 0.115 m, "wide"): no grasp at
+    all; between that and max_opening (0.085 m, the widest pair of image-measured contacts,
+    "middle", 0.0924 m): flat parallel faces are refused, a round outline's chord is not."""
     import math
 
     from av_drake import cli
@@ -233,12 +233,18 @@ def test_an_object_wider_than_the_open_fingers_everywhere_is_named_for_grasping_
     assert min_width(small) == pytest.approx(0.1 / math.sqrt(3))
     assert params.max_opening < min_width(middle) < params.approach_opening
     assert min_width(wide) == pytest.approx(0.25 / math.sqrt(3))  # 0.144 m > the open fingers' 0.115 m
-    (warning,) = grasp_width_warnings(load_object_set(path), params.approach_opening)
+    (warning,) = grasp_width_warnings(load_object_set(path), params.approach_opening)  # max_opening not checked
     assert warning.startswith("wide is 0.144 m wide at its narrowest") and "0.115 m" in warning
+    wide_warning, middle_warning = grasp_width_warnings(load_object_set(path), params.approach_opening,
+                                                        params.max_opening)[::-1]
+    assert wide_warning == warning
+    assert middle_warning.startswith("middle is 0.0924 m wide at its narrowest, more than the widest grasp (0.085 m")
+    assert "flat parallel faces are refused" in middle_warning
     assert not any("narrowest" in w for w in object_set_warnings(load_object_set(path)))  # recognition: silent
     assert cli.main(["check-objects", str(path)]) == 0
     err = capsys.readouterr().err
-    assert "warning: wide is 0.144 m wide" in err and "middle is" not in err
+    assert "warning: wide is 0.144 m wide" in err and "warning: middle is 0.0924 m wide" in err
+    assert "small is" not in err
 
     class Stop(Exception):
         pass
@@ -247,10 +253,10 @@ def test_an_object_wider_than_the_open_fingers_everywhere_is_named_for_grasping_
         raise Stop
 
     monkeypatch.setattr("av_drake.grasping.cli.run_grasping", stop)
-    for name, warned in (("wide", True), ("middle", False), ("small", False)):
+    for name, warned in (("wide", True), ("middle", True), ("small", False)):
         with pytest.raises(Stop):
             cli.main(["grasp", "--objects", str(path), "--object", name, "--out", str(tmp_path / name)])
-        assert ("warning: wide is 0.144 m wide" in capsys.readouterr().err) == warned
+        assert (f"warning: {name} is 0." in capsys.readouterr().err) == warned
     monkeypatch.setattr("av_drake.grasping.cli.run_grasp_protocol", stop)
     with pytest.raises(Stop):
         cli.main(["experiments", "grasping", "--objects", str(path), "--out", str(tmp_path / "protocol")])
@@ -334,34 +340,46 @@ def _prism_obj(polygon, height: float) -> str:
 
 
 def test_a_collision_shape_filled_where_the_object_is_concave_is_named_for_grasping(tmp_path, capsys):
-    """The grasping cell's collision shape is the convex hull of each horizontal slab: an
-    L-shaped prism (legs 6 cm, 2 cm thick) is 1 - 20 / 28 = 29% empty there (its hull cuts the
-    inner corner), a box is
-    not, and an open surface has no volume to compare (None)."""
+    """The grasping cell's collision shape is the convex hull of each horizontal slab (the bottom
+    one in columns): an L-shaped prism (legs 6 cm, 2 cm thick, 10 cm tall) is 1 - 20 / 28 = 29%
+    empty in each whole slab (the hull cuts the inner corner), a little less in the bottom one;
+    a box is not; a flipped face or an open surface has no volume to compare (None)."""
     from av_drake import cli
     from av_drake.station.grasp_collision import COLLISION_FILL_WARN, collision_fill, collision_fill_warnings
+    from av_drake.station.grasp_station import GraspStationParams
 
     a, t = 0.06, 0.02
     shapes = {"ell": [(0, 0), (a, 0), (a, t), (t, t), (t, a), (0, a)], "block": [(0, 0), (a, 0), (a, t), (0, t)]}
     entries = []
     for name, polygon in shapes.items():
         (tmp_path / name).mkdir()
-        (tmp_path / name / f"{name}.obj").write_text(_prism_obj([(x - a / 2, y - a / 2) for x, y in polygon], 0.05))
+        (tmp_path / name / f"{name}.obj").write_text(_prism_obj([(x - a / 2, y - a / 2) for x, y in polygon], 0.1))
         entries.append(f"  - {{name: {name}, mesh: {name}/{name}.obj}}\n")
     path = tmp_path / "set.yaml"
     path.write_text("objects:\n" + "".join(entries))
     ell, block = load_object_set(path)
-    area_l, area_hull = 2 * a * t - t * t, a * a - (a - t) ** 2 / 2  # the L; its hull cuts the inner corner
-    assert collision_fill(ell, 0.01) == pytest.approx(1 - area_l / area_hull)  # 0.29
-    assert collision_fill(block, 0.01) == pytest.approx(0.0, abs=1e-9)
-    assert collision_fill(ell, 0.0) == pytest.approx(collision_fill(ell, 0.01))  # a prism: every slab alike
-    (warning,) = collision_fill_warnings(load_object_set(path), 0.01)
-    assert warning.startswith("ell: the grasping cell's collision shape") and "29% empty" in warning
-    assert 1 - area_l / area_hull > COLLISION_FILL_WARN
+    station = GraspStationParams()
+    slab, tile = station.collision_slab, station.support_tile
+    whole_slab = 1 - (2 * a * t - t * t) / (a * a - (a - t) ** 2 / 2)  # 0.29
+    assert collision_fill(ell, 0.0) == pytest.approx(whole_slab)  # one hull
+    assert collision_fill(ell, slab) == pytest.approx(whole_slab)  # slabs, none in columns
+    assert COLLISION_FILL_WARN < collision_fill(ell, slab, tile) < whole_slab  # the physics' pieces
+    assert collision_fill(block, slab, tile) == pytest.approx(0.0, abs=1e-9)
+    (warning,) = collision_fill_warnings(load_object_set(path), slab, tile)
+    assert warning.startswith("ell: the grasping cell's collision shape") and "% empty" in warning
     assert cli.main(["check-objects", str(path)]) == 0
     assert "warning: ell: the grasping cell's collision shape" in capsys.readouterr().err
+    text = (tmp_path / "block" / "block.obj").read_text()
+    first_face = next(line for line in text.splitlines() if line.startswith("f "))
+    flipped = "f " + " ".join(reversed(first_face.split()[1:]))
+    (tmp_path / "block" / "block.obj").write_text(text.replace(first_face, flipped))
+    assert collision_fill(load_object_set(path).get("block"), slab, tile) is None  # inconsistent winding
     (tmp_path / "ell" / "ell.obj").write_text(OBJ.replace("mtllib cube.mtl\n", "").replace("usemtl skin\n", ""))
-    assert collision_fill(load_object_set(path).get("ell"), 0.01) is None  # two triangles: not closed
+    assert collision_fill(load_object_set(path).get("ell"), slab, tile) is None  # two triangles: not closed
+    (tmp_path / "ell" / "ell.obj").write_text(text.replace(first_face, "f 1//1 2//1 99//1"))
+    with pytest.raises(SystemExit):  # a face naming a vertex the mesh lacks: an error, not a traceback
+        cli.main(["check-objects", str(path)])
+    assert "names a vertex it does not have" in capsys.readouterr().err
 
 
 def test_an_mtllib_file_name_with_a_space_is_explained(tmp_path):

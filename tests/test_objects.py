@@ -425,6 +425,9 @@ def test_generator_never_overwrites_a_set_without_force(tmp_path, capsys):
     assert first in capsys.readouterr().err  # the error lists the catalogue
     with pytest.raises(SystemExit):
         make_objects.main(["--set", "distinct", "--out", str(tmp_path / "d"), "--only", first])
+    with pytest.raises(SystemExit):  # a bad --count is refused before --force removes the old set
+        make_objects.main(["--set", "distinct", "--count", "1", "--out", str(out), "--force"])
+    assert load_object_set(out / "objects.yaml").names == (second,)
 
 
 @pytest.mark.parametrize("kind", ["cylinder", "bottle"])

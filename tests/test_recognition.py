@@ -678,8 +678,8 @@ def test_summary_line_of_an_object_the_model_does_not_know():
     assert "most probable at the end" not in reached
     # The final guess (the highest probability seen) and another class most probable at the end.
     other = summary_line({**summary, "final_best_class": "tin_7", "final_p_best": 0.7})
-    assert "final guess mug (the object is not a class; the highest probability seen, most probable at the end: " \
-           "tin_7, p 0.70)" in other
+    assert "final guess mug (the object is not a class: the class of the highest probability seen; at the end " \
+           "tin_7 is the most probable, p 0.70)" in other
     assert "most probable" not in summary_line({**summary, "final_best_class": "mug", "final_p_best": 0.7})
 
 

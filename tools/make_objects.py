@@ -31,9 +31,11 @@ own and shared arcs (0 = +x, towards +y).
 
 Usage::
 
-    python tools/make_objects.py --seed 0 --out models/objects
-    python tools/make_objects.py --set grasp --out models/grasp_objects
-    python tools/make_objects.py --set distinct --seed 1 --out models/distinct_objects
+    python tools/make_objects.py --seed 0 --out models/objects --force
+    python tools/make_objects.py --set grasp --out models/grasp_objects --force
+    python tools/make_objects.py --set distinct --seed 1 --out DIR
+
+(``--force`` replaces the set already in ``--out``; without it such a folder is refused.)
 
 The second writes the grasping set: plain-coloured household objects (a box, a
 spray bottle, a wine glass, beer and water bottles, a table tennis racket) with
@@ -974,6 +976,8 @@ def main(argv=None) -> int:
     if args.set != "distinct" and args.count != parser.get_default("count"):
         parser.error(f"--count sets the size of the distinct set only; the {args.set} set is its whole catalogue "
                      "(--only NAME ... picks some of it)")
+    if args.set == "distinct" and args.count < 2:  # before --force removes anything
+        parser.error(f"--count must be >= 2, got {args.count}")
     if args.set == "distinct" and args.only is not None:
         parser.error("--only picks from the textured or grasp catalogue; the distinct set's names are drawn "
                      "from --seed (--count sets how many)")

@@ -77,8 +77,8 @@ def warn_for_grasping(object_set, names, params: GraspingParams) -> None:
 
     objects = load_object_set(object_set)
     chosen = objects if not names else [spec for spec in objects if spec.name in names]
-    for warning in (grasp_width_warnings(chosen, params.approach_opening)
-                    + collision_fill_warnings(chosen, params.station.collision_slab)):
+    for warning in (grasp_width_warnings(chosen, params.approach_opening, params.max_opening)
+                    + collision_fill_warnings(chosen, params.station.collision_slab, params.station.support_tile)):
         print(f"warning: {warning}", file=sys.stderr, flush=True)
 
 

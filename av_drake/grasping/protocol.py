@@ -214,6 +214,7 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
     object_set = Path(object_set) if object_set else default_grasp_object_set()
     out = make_out_dir(out_dir)
     check_folder_object_set(out, object_set)
+    check_folder_scene(out, scene)
     jobs = grasp_protocol_jobs(object_set, objects=objects, methods=methods, orientations=orientations,
                                initial_poses=initial_poses, base_seed=base_seed,
                                optimize_budget_sec=optimize_budget_sec, initial_views=initial_views, scene=scene)
@@ -232,6 +233,22 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
                  orientations=sorted({*orientations, *(r["orientation_deg"] for r in lines)}),
                  budget=optimize_budget_sec, methods=[m for m in METHODS if m in used], initial_views=initial_views)
     return results
+
+
+def check_folder_scene(out: Path, scene) -> None:
+    """ValueError if ``out``'s results were made in another scene than ``scene`` (None/{}: the
+    default cell): a folder holds the runs of one scene, so its table never pools two worlds
+    (their runs share seeds and would not pair)."""
+    path = out / "results.jsonl"
+    if not path.is_file():
+        return
+    wanted = dict(scene) if scene else {}
+    for line in load_results(path):
+        got = line.get("scene") or {}
+        if got != wanted:
+            raise ValueError(f"--out {out} holds runs of another scene ({json.dumps(got, sort_keys=True) or '{}'} "
+                             f"there, {json.dumps(wanted, sort_keys=True)} in this batch; {{}} is the default cell): "
+                             "give each scene its own folder")
 
 
 def _is_builtin_set(object_set, digest) -> bool:

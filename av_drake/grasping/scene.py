@@ -1,12 +1,16 @@
 """The base scene of a grasping run or protocol: a scenario YAML under the run's own settings.
 
 ``av-drake grasp --scenario FILE`` and ``av-drake experiments grasping --scenario FILE`` take
-the grasping cell's world from a :class:`~av_drake.station.scenario.Scenario` YAML (the
-camera, the lighting, the arm's start, the time step, ...), as the recognition commands do
-(:mod:`av_drake.recognition.scene`), and the run's own settings override four of its fields:
-the object, the orientation on the turntable (``platform_angle_deg``), the seed and the object
-set (the file's unless ``--objects`` is given; a file without one: the household grasp set).
-The grasping cell has no occluder and a fixed exposure: a file that turns either on is refused.
+the grasping cell's world from a :class:`~av_drake.station.scenario.Scenario` YAML, as the
+recognition commands do (:mod:`av_drake.recognition.scene`): of the world the grasping cell
+takes the camera (``camera``, its exposure fixed), the lighting and the arm's start
+(``initial_q``); the run's own settings override four fields: the object, the orientation on
+the turntable (``platform_angle_deg``), the seed and the object set (the file's unless
+``--objects`` is given; a file without one: the household grasp set). A file that turns on
+the occluder or the auto exposure, or sets a field the grasping cell does not read
+(``time_step``: its physics step is ``GraspStationParams.time_step``; ``held_grasp``,
+``stereo_baseline_m``, ``backdrop``: the iiwa cell's), is refused, naming the field; the
+occluder's pose, which only the recognition cell uses, is left out of the scene.
 
 A protocol job carries the base scene as ``scene``: the fields that differ from
 ``Scenario()`` apart from those four (:func:`grasp_scene_overrides`), so a run's id names its
@@ -26,6 +30,9 @@ from av_drake.station.scenario import Scenario, load_scenario, scenario_differen
 #: The Scenario fields a grasping run sets itself.
 RUN_FIELDS = ("object_set", "object", "platform_angle_deg", "seed")
 
+#: The Scenario fields of the world the grasping cell does not read (refused when set).
+UNUSED_FIELDS = ("time_step", "held_grasp", "stereo_baseline_m", "backdrop")
+
 
 def check_grasp_scene(scenario: Scenario) -> Scenario:
     """ValueError, naming the field, unless ``scenario`` is a world the grasping cell runs in:
@@ -38,6 +45,11 @@ def check_grasp_scene(scenario: Scenario) -> Scenario:
     if scenario.camera.auto_exposure:
         raise ValueError("the grasping cell's camera has a fixed exposure: scenario field camera.auto_exposure "
                          "must be false")
+    unused = [name for name in UNUSED_FIELDS if getattr(scenario, name) != getattr(Scenario(), name)]
+    if unused:
+        raise ValueError(f"scenario field {unused[0]} does not apply to the grasping cell (its physics step is "
+                         "GraspStationParams.time_step; held_grasp, stereo_baseline_m and backdrop are the iiwa "
+                         f"cell's): leave it out, got {unused[0]}={getattr(scenario, unused[0])!r}")
     from av_drake.experiment_common import check_loop_camera
     from av_drake.grasping.params import GraspingParams
 
@@ -49,15 +61,18 @@ def base_grasp_scenario(path) -> Scenario:
     """The scenario file's Scenario (checked for the grasping cell), or the default world when
     ``path`` is None; its object set is the household grasp set unless the file names one."""
     defaults = Scenario(object_set=str(default_grasp_object_set()))
-    return check_grasp_scene(load_scenario(path, defaults=defaults) if path is not None else defaults)
+    base = load_scenario(path, defaults=defaults) if path is not None else defaults
+    if not base.object_set:  # `object_set: ""`, the built-in set: for grasping the household set
+        base = dc.replace(base, object_set=defaults.object_set)
+    return check_grasp_scene(base)
 
 
 def grasp_scene_overrides(base: Scenario) -> dict:
     """What a job carries of ``base``: its fields that differ from ``Scenario()`` without
-    ``RUN_FIELDS``; {} for the default scene."""
+    ``RUN_FIELDS`` and the occluder (the grasping cell has none); {} for the default scene."""
     check_grasp_scene(base)
     scene = scenario_differences(base, Scenario())
-    for name in RUN_FIELDS:
+    for name in (*RUN_FIELDS, "occluder"):
         scene.pop(name, None)
     return scene
 

@@ -304,7 +304,8 @@ def summary_line(summary) -> str:
     # rule); when another class is the most probable at the end, the line says so.
     best = summary.get("final_best_class")
     if best is not None and best != summary["final_guess"] and summary.get("final_p_best") is not None:
-        verdict += f"; the highest probability seen, most probable at the end: {best}, p {summary['final_p_best']:.2f}"
+        verdict += (f": the class of the highest probability seen; at the end {best} is the most probable, "
+                    f"p {summary['final_p_best']:.2f}")
     return (f"{summary['object']} ({summary['recognizer']} recognizer): initial guess {summary['initial_guess']} "
             f"({initial}), final guess {summary['final_guess']} ({verdict}), "
             f"95% {reached} ({summary.get('stop_on', 'best_class').replace('_', ' ')}), "

@@ -26,6 +26,9 @@ def _obj_mesh(path: Path) -> tuple:
             elif line.startswith("f "):
                 idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
                 idx = [i - 1 if i > 0 else len(vertices) + i for i in idx]
+                if len(idx) < 3 or any(not 0 <= i < len(vertices) for i in idx):
+                    raise ValueError(f"mesh {path}: face {line.strip()!r} names a vertex it does not have "
+                                     f"({len(vertices)} vertices before it) or fewer than 3")
                 faces.extend([idx[0], idx[k], idx[k + 1]] for k in range(1, len(idx) - 1))
     if not vertices or not faces:
         raise ValueError(f"mesh {path}: needs 'v' and 'f' lines")
@@ -185,59 +188,64 @@ def physics_object_sdf(spec: ObjectSpec, slab: float, stiffness: float | None = 
 
 def _closed_volume(vertices: np.ndarray, triangles: np.ndarray) -> float | None:
     """The volume enclosed by a triangle mesh (divergence theorem), or None if the surface is
-    not closed: an edge (vertices merged by position, so texture seams do not count) that
-    is not shared by exactly two triangles."""
+    not closed and consistently oriented: every directed edge (vertices merged by position, so
+    texture seams do not count) must appear once and its reverse once (a flipped face, an open
+    rim or a dangling triangle gives None, not a wrong volume)."""
     _, merged = np.unique(np.round(vertices, 6), axis=0, return_inverse=True)
     tri = merged.reshape(-1)[triangles]
-    tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])]
-    edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
-    _, counts = np.unique(edges, axis=0, return_counts=True)
-    if len(tri) == 0 or not np.all(counts == 2):
+    keep = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 2] != tri[:, 0])
+    tri = tri[keep]
+    if len(tri) == 0:
         return None
-    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    directed = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    unique, counts = np.unique(directed, axis=0, return_counts=True)
+    reverse = {(int(a), int(b)) for a, b in unique}
+    if np.any(counts != 1) or any((int(b), int(a)) not in reverse for a, b in unique):
+        return None
+    a, b, c = (vertices[triangles[keep][:, k]] for k in range(3))
     return float(abs(np.einsum("ij,ij->i", a, np.cross(b, c)).sum()) / 6.0)
 
 
-def collision_fill(spec: ObjectSpec, slab: float) -> float | None:
-    """How much the grasp station's collision shape (the convex hulls of ``slab``-high
-    horizontal slabs, :func:`sliced_collision_meshes`; ``slab`` 0: one hull) exceeds the
-    object: (hulls' volume - mesh volume) / hulls' volume, 0 for a shape each slab of which is
-    convex (a box, a can, a bottle), larger where a slab is concave seen from above (an L, a U,
-    a mug's inside), whose concave faces the fingers then meet as the filled hull. None when
-    the mesh is not a closed surface (its volume is undefined)."""
+def collision_fill(spec: ObjectSpec, slab: float, tile: float = 0.0) -> float | None:
+    """How much the grasp station's collision shape of ``spec`` exceeds the object: (pieces'
+    volume - mesh volume) / pieces' volume, for the pieces the physics uses
+    (:func:`sliced_collision_meshes` with ``slab`` and ``tile``, the convex hulls of horizontal
+    slabs, the bottom one in columns; ``slab`` 0: one hull). 0 for a shape each slab of which is
+    convex (a box, a can, a bottle); larger where a slab is concave seen from above (an L, a U, a
+    cup's inside), whose concave faces the fingers then meet as the filled hull. None when the
+    mesh is not a closed, consistently oriented surface (its volume is undefined)."""
     from scipy.spatial import ConvexHull, QhullError
 
     vertices, triangles = _obj_mesh(Path(spec.mesh))
-    vertices = vertices * spec.scale
-    volume = _closed_volume(vertices, triangles)
+    volume = _closed_volume(vertices * spec.scale, triangles)
     if volume is None or volume <= 0:
         return None
-    z_lo, z_hi = vertices[:, 2].min(), vertices[:, 2].max()
-    n = 1 if slab == 0 else max(1, int(np.ceil((z_hi - z_lo) / slab - 1e-9)))
-    edges = np.linspace(z_lo, z_hi, n + 1)
+    if slab == 0:
+        pieces = [vertices * spec.scale]
+    else:
+        pieces = [_obj_mesh(path)[0] for path in sliced_collision_meshes(spec, slab, tile)]
     hulls = 0.0
-    for i in range(n):
+    for points in pieces:
         try:
-            hulls += ConvexHull(slab_points(vertices, triangles, edges[i], edges[i + 1])).volume
+            hulls += ConvexHull(points).volume
         except (QhullError, ValueError, IndexError):
             continue
     return max(0.0, 1.0 - volume / hulls) if hulls > 0 else None
 
 
 #: The share of an object's grasp collision shape that may be empty before it is named
-#: (:func:`collision_fill_warnings`): a quarter. Slab hulls of a faceted can or bottle are
-#: 0-4% empty (the cross-section changes within a slab); the household set's table tennis
-#: racket, lying flat (its handle beside the blade), 16%, and it is grasped in 5 of its 6
-#: protocol runs; an L-shaped bracket 31%, and grasps on its inner faces hit the filled corner.
+#: (:func:`collision_fill_warnings`): a quarter. The pieces of a faceted can or bottle are
+#: 0-4% empty (the cross-section changes within a slab); an L-shaped bracket 2 cm thick and
+#: 10 cm tall about 28%, and grasps on its inner faces hit the filled corner.
 COLLISION_FILL_WARN = 0.25
 
 
-def collision_fill_warnings(object_set, slab: float) -> list:
+def collision_fill_warnings(object_set, slab: float, tile: float = 0.0) -> list:
     """One sentence per object whose grasp collision shape is more than ``COLLISION_FILL_WARN``
     empty (:func:`collision_fill`): grasps on its concave faces meet the filled hull."""
     out = []
     for spec in object_set:
-        fill = collision_fill(spec, slab)
+        fill = collision_fill(spec, slab, tile)
         if fill is not None and fill > COLLISION_FILL_WARN:
             out.append(f"{spec.name}: the grasping cell's collision shape of it (convex hulls of {slab * 100:g} cm "
                        f"horizontal slabs) is {100 * fill:.0f}% empty space: a concavity seen from above (an L, "

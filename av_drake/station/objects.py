@@ -327,19 +327,31 @@ def min_width(spec: ObjectSpec) -> float:
     return float(np.ptp(v @ ConvexHull(v).equations[:, :3].T, axis=0).min())
 
 
-def grasp_width_warnings(object_set: ObjectSet, approach_opening: float) -> list:
-    """One sentence per object wider in every direction than ``approach_opening`` (m; the widest
-    the grasping cell's fingers open, ``GraspingParams.approach_opening``): it fits between the
-    open fingers nowhere, and the grasping protocol's runs of it fail, every method alike.
+def grasp_width_warnings(object_set: ObjectSet, approach_opening: float, max_opening: float | None = None) -> list:
+    """One sentence per object wider in every direction than the grasping cell can grasp.
 
-    The limit is not ``max_opening``, the widest pair of contact points a grasp may have: those
-    points are measured in the image, and a cylinder's grasp spans a chord of its outline, not
-    its diameter (the unseen grasp set's 8.5 cm cylinder was held in each of its 18 protocol runs,
-    with contact points 6.9-7.6 cm apart)."""
-    return [f"{spec.name} is {w:.3g} m wide at its narrowest, more than the fingers open "
-            f"({approach_opening:.3g} m, GraspingParams.approach_opening = max_opening + pregrasp_margin): "
-            "the grasping cell cannot close its gripper around it (recognition is not affected)"
-            for spec in object_set for w in [min_width(spec)] if w > approach_opening]
+    Wider than ``approach_opening`` (m; the widest the fingers open,
+    ``GraspingParams.approach_opening``): it fits between the open fingers nowhere, and the
+    grasping protocol's runs of it fail, every method alike. Wider than ``max_opening`` only
+    (the widest pair of contact points a grasp may have, measured in the image; None: not
+    checked): a grasp across two flat parallel faces is refused (its contacts are the width
+    apart), but a round outline is grasped along a chord narrower than its diameter (the
+    unseen grasp set's 8.51 cm cylinder was held in each of its 18 protocol runs, with contact
+    points 6.9-7.6 cm apart).
+    """
+    out = []
+    for spec in object_set:
+        w = min_width(spec)
+        if w > approach_opening:
+            out.append(f"{spec.name} is {w:.3g} m wide at its narrowest, more than the fingers open "
+                       f"({approach_opening:.3g} m, GraspingParams.approach_opening = max_opening + pregrasp_margin): "
+                       "the grasping cell cannot close its gripper around it (recognition is not affected)")
+        elif max_opening is not None and w > max_opening:
+            out.append(f"{spec.name} is {w:.3g} m wide at its narrowest, more than the widest grasp "
+                       f"({max_opening:.3g} m between contact points, GraspingParams.max_opening): grasps across "
+                       "flat parallel faces are refused; only a round outline's chord, narrower than its "
+                       "diameter, can be grasped (recognition is not affected)")
+    return out
 
 
 def object_set_warnings(object_set: ObjectSet, radius: float = 0.35, fov_y_deg: float = 45.0) -> list:

@@ -165,7 +165,8 @@ def load_scenario(filename=None, *, data=None, child_name=None, defaults: Scenar
         # The structure is checked above; what is left are value types, which
         # Drake's reader names in its message.
         raise ValueError(f"malformed {where}: {e}") from None
-    if filename is not None and scenario.object_set and not Path(scenario.object_set).is_absolute():
+    if (filename is not None and isinstance(raw, dict) and raw.get("object_set")
+            and not Path(scenario.object_set).is_absolute()):  # the file's own path, not a default's
         scenario.object_set = str((Path(filename).parent / scenario.object_set).resolve())
     try:
         validate_scenario(scenario)
