@@ -458,12 +458,15 @@ def test_a_depth_range_without_the_object_is_refused_before_the_scene_is_built()
         build_grasping_loop(scenario, gr.GraspingParams())
 
 
-def test_the_grasp_loop_keeps_the_time_barrier_its_protocol_was_measured_with():
-    """The grasping protocol's results (90 s searches) were measured with the time barrier of
-    before 2026-12-25 (a cliff at tau_o); the recognition loop has the relaxed one."""
+def test_the_grasp_loop_has_the_relaxed_time_barrier_at_its_nn_escs_rate():
+    """Both loops continue eq. 16 linearly near tau_o at the slope the peak detector follows,
+    the NN-ESC's M (eq. 4); the grasping protocol was rerun with it on 2026-12-25 (the cliff
+    form's runs in results/grasping/previous_time_barrier_cliff/)."""
     import math
 
     from av_drake.control.objective import ObjectiveParams
 
-    assert gr.GraspingParams().objective.time_barrier_rate == math.inf
-    assert ObjectiveParams().time_barrier_rate == 0.2
+    params = gr.GraspingParams()
+    assert params.objective == ObjectiveParams()
+    assert math.isfinite(params.objective.time_barrier_rate)
+    assert params.objective.time_barrier_rate == params.nn_esc.M == 0.2

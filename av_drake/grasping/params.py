@@ -64,9 +64,7 @@ class GraspingParams:
     elevation_limits_deg: tuple = (10.0, 80.0)
     azimuth_half_range_deg: float = 60.0
     nn_esc: NnEscParams = dc.field(default_factory=NnEscParams.grasping)
-    # The time barrier of before 2026-12-25 (a cliff at tau_o): the grasping protocol's
-    # results (90 s budget) were measured with it and are not rerun yet with the relaxed one.
-    objective: ObjectiveParams = dc.field(default_factory=lambda: ObjectiveParams(time_barrier_rate=math.inf))
+    objective: ObjectiveParams = dc.field(default_factory=ObjectiveParams)
     grasp: EfdGraspParams = dc.field(default_factory=lambda: EfdGraspParams(
         normalize_curvature=True, max_concavity=4.0, margin_weight=2.0, offset_weight=2.0, invalid_quality=-10.0,
         infeasibility_weight=10.0))
