@@ -97,3 +97,23 @@ def test_decision_time_prints_as_the_step_it_is():
     assert gr_run.decision_time_of(ExecutorState(decision_time=11.120000000000001)) == 11.12
     assert gr_run.decision_time_of(ExecutorState(decision_time=0.0)) == 0.0
     assert gr_run.decision_time_of(ExecutorState()) is None  # no decision (the executor's -1)
+
+
+def test_a_report_of_runs_made_in_another_clone_names_this_clones_set(tmp_path):
+    """--report-only on a folder whose lines name the set at a path that does not exist here
+    (another clone) but record its content: the table names this clone's copy of the set and
+    is the committed table, line for line."""
+    import json
+    from pathlib import Path
+
+    from av_drake.grasping.protocol import write_report
+
+    committed = Path(__file__).resolve().parents[1] / "results" / "grasping"
+    lines = [json.loads(line) for line in (committed / "results.jsonl").read_text().splitlines() if line.strip()]
+    out = tmp_path / "batch"
+    out.mkdir()
+    moved = [dict(r, object_set="/elsewhere/clone/models/grasp_objects/objects.yaml") for r in lines]
+    (out / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in moved))
+    text = write_report(out)
+    assert "Object set: `models/grasp_objects/objects.yaml`" in text and "/elsewhere" not in text
+    assert text == (committed / "table.md").read_text()

@@ -281,7 +281,9 @@ def write_report(out_dir) -> str:
     # The newest line of each run counts; a run is its job without the object set's path, so
     # the same folder resumed from another clone (its lines name the other clone's path) is
     # not counted twice.
-    object_set, _ = folder_object_set(results, out_dir)
+    object_set, digest = folder_object_set(results, out_dir)
+    if not Path(object_set).is_file() and digest == object_set_digest(default_grasp_object_set()):
+        object_set = default_grasp_object_set()  # made in another clone: this clone's copy of the same set
     latest = {_placement_free_key(r): r for r in results}
     results = list(latest.values())
     return _write_table(Path(out_dir), results, object_set=object_set, n_runs=len(results),
