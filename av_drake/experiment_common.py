@@ -241,10 +241,9 @@ def start_run_folder(out_dir, diagram, *, meshcat=None, visualizer=None, html=No
         if (out / "summary.json").is_file():
             print(f"warning: {out} holds an earlier run (summary.json): this run replaces the files it writes, "
                   "any other file of the earlier run stays", file=sys.stderr)
-            write_graphviz(diagram, out)
         else:  # registered before they are written: Ctrl-C while `dot` renders leaves nothing either
             _UNFINISHED_FILES.extend(str(out / f"diagram.{ext}") for ext in ("dot", "svg"))
-            write_graphviz(diagram, out)
+        write_graphviz(diagram, out)
     recording = MeshcatRecording(meshcat, visualizer) if (html and meshcat is not None) else None
     return out, recording
 

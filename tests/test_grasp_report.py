@@ -117,3 +117,6 @@ def test_a_report_of_runs_made_in_another_clone_names_this_clones_set(tmp_path):
     text = write_report(out)
     assert "Object set: `models/grasp_objects/objects.yaml`" in text and "/elsewhere" not in text
     assert text == (committed / "table.md").read_text()
+    assert "Scene" not in text  # the default cell
+    (out / "results.jsonl").write_text("".join(json.dumps(dict(r, scene={"lighting": "dim"})) + "\n" for r in moved))
+    assert 'Scene (the scenario fields that differ from the default cell): `{"lighting": "dim"}`' in write_report(out)

@@ -69,7 +69,8 @@ def _scenario_from_args(args) -> Scenario:
 
 def warn_for_grasping(object_set, names, params: GraspingParams) -> None:
     """Print (to stderr) what the grasping cell cannot do with the objects among ``names``
-    (None: all): wider everywhere than the open fingers (``params.approach_opening``,
+    (None: all): wider everywhere than the open fingers (``params.approach_opening``) or than
+    the widest grasp between contacts (``params.max_opening``,
     :func:`~av_drake.station.objects.grasp_width_warnings`), a collision shape filled where
     the object is concave (:func:`~av_drake.station.grasp_collision.collision_fill_warnings`)."""
     from av_drake.station.grasp_collision import collision_fill_warnings

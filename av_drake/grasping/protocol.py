@@ -191,10 +191,9 @@ def _write_table(out: Path, results, *, object_set, n_runs, orientations, budget
     else:
         views = "initial poses (" + ", ".join(f"{i}: azimuth offset {a:g} deg, elevation {e:g} deg"
                                               for i, (a, e) in enumerate(INITIAL_POSES_DEG)) + ")"
-    scenes = {json.dumps(r.get("scene") or {}, sort_keys=True) for r in results}
-    scene_text = "" if scenes == {"{}"} else (
-        "Scene (the scenario fields that differ from the default cell): "
-        + "; ".join(f"`{s}`" for s in sorted(scenes)) + ".\n")
+    scene = results[0].get("scene") if results else None  # one scene per folder (check_folder_scene)
+    scene_text = (f"Scene (the scenario fields that differ from the default cell): "
+                  f"`{json.dumps(scene, sort_keys=True)}`.\n" if scene else "")
     text = (TABLE_TITLE + scene_text
             + f"Object set: `{display_path(object_set)}`; {n_runs} runs; orientations {list(orientations)} deg; "
             f"{views}; NN-ESC stopped after one cycle or {budget:g} s, the random walk after {budget:g} s.\n"
@@ -226,7 +225,7 @@ def run_grasp_protocol(out_dir, *, object_set=None, objects=None, methods=METHOD
     others = {_placement_free_key(r): r for r in load_results(out / "results.jsonl")
               if r.get("error") is None and _placement_free_key(r) not in mine
               and r.get("optimize_budget_sec", 40.0) == optimize_budget_sec
-              and r.get("initial_views", "fixed") == initial_views and (r.get("scene") or {}) == (scene or {})}
+              and r.get("initial_views", "fixed") == initial_views}
     lines = [*results, *others.values()]
     used = {OPTIMIZER_ALIASES.get(r["optimizer"], r["optimizer"]) for r in lines}
     _write_table(out, lines, object_set=object_set, n_runs=len(lines),
@@ -246,7 +245,7 @@ def check_folder_scene(out: Path, scene) -> None:
     for line in load_results(path):
         got = line.get("scene") or {}
         if got != wanted:
-            raise ValueError(f"--out {out} holds runs of another scene ({json.dumps(got, sort_keys=True) or '{}'} "
+            raise ValueError(f"--out {out} holds runs of another scene ({json.dumps(got, sort_keys=True)} "
                              f"there, {json.dumps(wanted, sort_keys=True)} in this batch; {{}} is the default cell): "
                              "give each scene its own folder")
 
