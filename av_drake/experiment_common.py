@@ -249,7 +249,9 @@ def start_run_folder(out_dir, diagram, *, meshcat=None, visualizer=None, html=No
 
 
 def finish_run_folder(out, write_folder, recording=None, html=None) -> None:
-    """After a run: ``write_folder(out)`` and save the recording, if there is a folder."""
+    """After a run: ``write_folder(out)`` and save the recording, if there is a folder.
+    ``write_folder`` writes ``summary.json`` last, so a folder that has it holds a finished run
+    (what :func:`start_run_folder` calls an earlier run)."""
     if out is not None:
         write_folder(out)
         _UNFINISHED_FILES.clear()

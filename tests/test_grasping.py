@@ -138,7 +138,15 @@ def test_example_writes_consistent_run_folder(tmp_path, monkeypatch):
         return grasp
 
     monkeypatch.setattr(gr_run, "write_silhouette_figure", record)
+    there_before_summary, write_summary = [], gr_run.write_summary
+
+    def summary_last(folder, summary):  # summary.json is the run folder's last file
+        there_before_summary.extend(sorted(p.name for p in folder.iterdir()))
+        write_summary(folder, summary)
+
+    monkeypatch.setattr(gr_run, "write_summary", summary_last)
     assert example.main(["--out", str(out), "--object", "box", "--budget", "1.0", "--seed", "3"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == sorted([*there_before_summary, "summary.json"])
     for name in ("summary.json", "trajectory.csv", "quality_velocity.png", "initial_silhouette.png",
                  "final_silhouette.png", "diagram.dot"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name

@@ -358,12 +358,22 @@ def test_jobs_name_their_model_by_content_and_take_a_subset_of_conditions(tmp_pa
         rec.protocol_jobs("set.yaml", tmp_path / "nothing", objects=["x"])
 
 
-def test_trace_records_the_objective_parts_and_the_nn_esc_state(object_set, model, tmp_path):
+def test_trace_records_the_objective_parts_and_the_nn_esc_state(object_set, model, tmp_path, monkeypatch):
+    from av_drake.recognition import run as rec_run
     from av_drake.recognition.trace import TRACE_COLUMNS
 
+    there_before_summary, write_summary = [], rec_run.write_summary
+
+    def summary_last(folder, summary):  # summary.json is the run folder's last file, after the trace
+        there_before_summary.extend(sorted(p.name for p in folder.iterdir()))
+        write_summary(folder, summary)
+
+    monkeypatch.setattr(rec_run, "write_summary", summary_last)
     params = rec.RecognitionParams(duration_sec=1.0, stop_probability=1.0, nn_esc_fg_filter_sec=0.5)
     rec.run_recognition(_scenario(object_set, object="tea_box", seed=2), params, model, out_dir=tmp_path,
                         trace=True)
+    assert "optimizer_trace.csv" in there_before_summary and "trajectory.csv" in there_before_summary
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*there_before_summary, "summary.json"])
     with open(tmp_path / "optimizer_trace.csv") as f:
         rows = list(csv.DictReader(f))
     assert list(rows[0]) == list(TRACE_COLUMNS)

@@ -218,13 +218,13 @@ def _plain(value):
 
 
 def _write_run_folder(out, loop, summary, trajectory, x: ExecutorState):
-    write_summary(out, summary)
     write_trajectory_csv(out, TRAJECTORY_COLUMNS, trajectory, labels={"phase": PHASE_NAMES})
     if len(trajectory):
         plot_grasping_run(out, trajectory, summary)
     for name, view in silhouette_views(loop, x).items():
         write_silhouette_figure(out / f"{name}_silhouette.png", view["depth"], loop.station.camera_info,
                                 view["X_WC"], loop.scorer_params, title=view["title"], grasp=view["grasp"])
+    write_summary(out, summary)  # last: a folder with summary.json holds a finished run
 
 
 def silhouette_views(loop, x: ExecutorState) -> dict:

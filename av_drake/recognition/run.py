@@ -171,12 +171,12 @@ def run_recognition(scenario: Scenario, params: RecognitionParams, model, *,
     settings = {"params": dc.asdict(params), "scenario": dc.asdict(scenario)}
     if model_dir is not None:
         settings["model"] = model_record(model_dir)
-    finish_run_folder(out, lambda out: _write_run_folder(out, loop, simulator, {**summary, "settings": settings},
-                                                         trajectory), recording, html)
-    if out is not None and recorder is not None:
+    if out is not None and recorder is not None:  # before summary.json, the run folder's last file
         from av_drake.recognition.trace import write_trace_csv
 
         write_trace_csv(out, recorder.array(), loop.class_names)
+    finish_run_folder(out, lambda out: _write_run_folder(out, loop, simulator, {**summary, "settings": settings},
+                                                         trajectory), recording, html)
     del simulator, recorder
     release_diagram(loop.diagram)  # a batch's runs in one process do not pile up their diagrams
     return summary
@@ -212,7 +212,6 @@ def _write_run_folder(out, loop, simulator, summary, trajectory):
 
     from av_drake.recognition.plots import plot_recognition_run
 
-    write_summary(out, summary)
     write_trajectory_csv(out, TRAJECTORY_COLUMNS, trajectory, labels={"best_class": loop.class_names})
     context = simulator.get_context()
     station_ctx = loop.station.GetMyContextFromRoot(context)
@@ -226,5 +225,6 @@ def _write_run_folder(out, loop, simulator, summary, trajectory):
     first = np.asarray(loop.station.GetOutputPort("camera.color_image").Eval(first_ctx).data)
     cv2.imwrite(str(out / "first_image.png"), cv2.cvtColor(first, cv2.COLOR_RGBA2BGR))
     plot_recognition_run(out, trajectory, summary, loop.class_names)
+    write_summary(out, summary)  # last: a folder with summary.json holds a finished run
 
 
