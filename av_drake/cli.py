@@ -17,9 +17,9 @@ import sys
 
 
 def _check_objects(args) -> int:
+    from av_drake.grasping.cli import grasping_warnings
     from av_drake.grasping.params import GraspingParams
-    from av_drake.station.grasp_collision import collision_fill_warnings
-    from av_drake.station.objects import grasp_width_warnings, load_object_set, mesh_bounds, object_set_warnings
+    from av_drake.station.objects import load_object_set, mesh_bounds, object_set_warnings
 
     from pathlib import Path
 
@@ -31,9 +31,7 @@ def _check_objects(args) -> int:
         lo, hi = mesh_bounds(spec)
         rows.append(f"  {spec.name:<20} {' x '.join(f'{v:.3g}' for v in (hi - lo))} m  mass {spec.mass:g} kg  "
                     f"{spec.mesh}")
-    grasping = GraspingParams()
-    warnings = (object_set_warnings(object_set) + grasp_width_warnings(object_set, grasping.approach_opening, grasping.max_opening)
-                + collision_fill_warnings(object_set, grasping.station.collision_slab, grasping.station.support_tile))
+    warnings = object_set_warnings(object_set) + grasping_warnings(object_set, GraspingParams())
     print(f"{args.file}: {len(object_set)} object{'s' if len(object_set) != 1 else ''}")
     print("\n".join(rows))
     for warning in warnings:

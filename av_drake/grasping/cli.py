@@ -67,19 +67,26 @@ def _scenario_from_args(args) -> Scenario:
                               orientation_deg=orientation, seed=base.seed if args.seed is None else args.seed)
 
 
-def warn_for_grasping(object_set, names, params: GraspingParams) -> None:
-    """Print (to stderr) what the grasping cell cannot do with the objects among ``names``
-    (None: all): wider everywhere than the open fingers (``params.approach_opening``) or than
-    the widest grasp between contacts (``params.max_opening``,
-    :func:`~av_drake.station.objects.grasp_width_warnings`), a collision shape filled where
-    the object is concave (:func:`~av_drake.station.grasp_collision.collision_fill_warnings`)."""
+def grasping_warnings(objects, params: GraspingParams) -> list:
+    """What the grasping cell cannot do with ``objects``, one sentence each: wider everywhere
+    than the open fingers (``params.approach_opening``) or than the widest grasp between
+    contacts (``params.max_opening``, :func:`~av_drake.station.objects.grasp_width_warnings`),
+    a collision shape filled where the object is concave
+    (:func:`~av_drake.station.grasp_collision.collision_fill_warnings`)."""
     from av_drake.station.grasp_collision import collision_fill_warnings
-    from av_drake.station.objects import grasp_width_warnings, load_object_set
+    from av_drake.station.objects import grasp_width_warnings
+
+    return (grasp_width_warnings(objects, params.approach_opening, params.max_opening)
+            + collision_fill_warnings(objects, params.station.collision_slab, params.station.support_tile))
+
+
+def warn_for_grasping(object_set, names, params: GraspingParams) -> None:
+    """Print (to stderr) :func:`grasping_warnings` for the objects among ``names`` (None: all)."""
+    from av_drake.station.objects import load_object_set
 
     objects = load_object_set(object_set)
     chosen = objects if not names else [spec for spec in objects if spec.name in names]
-    for warning in (grasp_width_warnings(chosen, params.approach_opening, params.max_opening)
-                    + collision_fill_warnings(chosen, params.station.collision_slab, params.station.support_tile)):
+    for warning in grasping_warnings(chosen, params):
         print(f"warning: {warning}", file=sys.stderr, flush=True)
 
 

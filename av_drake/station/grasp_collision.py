@@ -199,8 +199,8 @@ def _closed_volume(vertices: np.ndarray, triangles: np.ndarray) -> float | None:
         return None
     directed = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
     unique, counts = np.unique(directed, axis=0, return_counts=True)
-    reverse = {(int(a), int(b)) for a, b in unique}
-    if np.any(counts != 1) or any((int(b), int(a)) not in reverse for a, b in unique):
+    edges = {(int(a), int(b)) for a, b in unique}
+    if np.any(counts != 1) or any((b, a) not in edges for a, b in edges):
         return None
     a, b, c = (vertices[triangles[keep][:, k]] for k in range(3))
     return float(abs(np.einsum("ij,ij->i", a, np.cross(b, c)).sum()) / 6.0)
@@ -217,11 +217,12 @@ def collision_fill(spec: ObjectSpec, slab: float, tile: float = 0.0) -> float | 
     from scipy.spatial import ConvexHull, QhullError
 
     vertices, triangles = _obj_mesh(Path(spec.mesh))
-    volume = _closed_volume(vertices * spec.scale, triangles)
+    vertices = vertices * spec.scale
+    volume = _closed_volume(vertices, triangles)
     if volume is None or volume <= 0:
         return None
     if slab == 0:
-        pieces = [vertices * spec.scale]
+        pieces = [vertices]
     else:
         pieces = [_obj_mesh(path)[0] for path in sliced_collision_meshes(spec, slab, tile)]
     hulls = 0.0
