@@ -63,8 +63,9 @@ def build(*, seed: int = 0, stall_sec: float = 0.0):
     nn_params = NnEscParams.recognition()
     nn_esc = builder.AddNamedSystem("nn_esc", NnEsc(nn_params, period_sec=PERIOD))
     bounds = tuple(WorkspaceBound(0.0, "lower", name) for name in ViewsphereMargins.BOUND_NAMES)
+    barrier = barrier_for_nn_esc(nn_params, PERIOD, SPEED)
     objective = builder.AddNamedSystem("objective", ObjectiveValue(
-        ObjectiveParams(barrier=barrier_for_nn_esc(nn_params, PERIOD, SPEED), bounds=bounds), period_sec=PERIOD))
+        ObjectiveParams(barrier=barrier, bounds=bounds), period_sec=PERIOD))
     viewsphere = builder.AddNamedSystem("viewsphere", ViewsphereIntegrator(
         np.zeros(3), RADIUS, initial_azimuth=math.pi, initial_elevation=math.radians(45), elevation_limits=ELEVATION, azimuth_limits=AZIMUTH, period_sec=0.05))
     margins = builder.AddNamedSystem("margins", ViewsphereMargins(
@@ -83,7 +84,7 @@ def build(*, seed: int = 0, stall_sec: float = 0.0):
     if stall_sec > 0:
         escape = builder.AddNamedSystem("stall_escape", StallEscape(EscapeParams(
             stall_sec=stall_sec, leg_sec=8.0, threshold=nn_params.delta1, speed=SPEED, radius=RADIUS,
-            elevation_limits=ELEVATION, azimuth_limits=AZIMUTH), period_sec=PERIOD))
+            elevation_limits=ELEVATION, azimuth_limits=AZIMUTH, clear_m=barrier.onset), period_sec=PERIOD))
         builder.Connect(velocity, escape.GetInputPort("velocity_in"))
         builder.Connect(objective.GetOutputPort("objective"), escape.GetInputPort("objective"))
         builder.Connect(coordinates, escape.GetInputPort("viewsphere_coordinates"))

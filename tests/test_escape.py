@@ -54,6 +54,32 @@ def test_escape_heading_keeps_the_leg_inside_the_bounds():
     assert math.cos(theta) > 0.0 and math.sin(theta) < 0.0  # the middle is at higher az and el
 
 
+def _sphere_margin(p, az, el):
+    (el_lo, el_hi), (az_lo, az_hi) = p.elevation_limits, p.azimuth_limits
+    return p.radius * min(el - el_lo, el_hi - el, math.cos(el) * min(az - az_lo, az_hi - az))
+
+
+def test_a_leg_ends_clear_of_the_barrier_when_a_heading_allows_it():
+    # The camera came from below (the trace of a protocol run: 40-49 deg, then stalled); the least
+    # visited end is straight up, 26 deg on, which is within the barrier's onset of the 80 deg bound.
+    leg = dict(leg_sec=8.0)
+    az, el = math.pi, math.radians(49)
+    visited = np.array([[az + da, math.radians(e)] for da in (-0.02, 0.0, 0.02) for e in (40, 43, 46, 49)])
+    free = _params(**leg)
+    az_end, el_end = esc.leg_end(az, el, esc.escape_heading(free, az, el, visited), 8.0, SPEED, RADIUS)
+    onset = 0.0886  # the recognition loop's barrier onset (m): barrier_for_nn_esc at 7 Hz, 0.02 m/s
+    assert _sphere_margin(free, az_end, el_end) < onset  # without clear_m: into the barrier's zone
+    clear = _params(clear_m=onset, **leg)
+    az_end, el_end = esc.leg_end(az, el, esc.escape_heading(clear, az, el, visited), 8.0, SPEED, RADIUS)
+    assert _sphere_margin(clear, az_end, el_end) >= onset
+    # No end that clear (a 2.5 s leg from just under the bound reaches none): margin_rad alone applies.
+    near = _params(clear_m=onset, leg_sec=2.5)
+    el_hi = near.elevation_limits[1]
+    theta = esc.escape_heading(near, az, el_hi - 0.02, np.array([[az, el_hi - 0.02 - 0.1 * k] for k in range(1, 6)]))
+    az_end, el_end = esc.leg_end(az, el_hi - 0.02, theta, 2.5, SPEED, RADIUS)
+    assert 0 <= _sphere_margin(near, az_end, el_end) < onset and el_end <= el_hi - near.margin_rad + 1e-12
+
+
 def test_a_stall_starts_one_leg_and_progress_ends_it():
     p, h = _params(), 0.1
     x = esc.initial_state()
@@ -99,6 +125,7 @@ def test_the_history_is_a_ring_buffer():
     ("stall_sec", 0.0),              # no stall time
     ("leg_sec", float("nan")),       # not finite
     ("threshold", -0.1),             # a negative rise
+    ("clear_m", float("inf")),       # not finite
     ("num_directions", 3),           # too few headings
     ("elevation_limits", (0.5, 0.55)),  # narrower than two margins
     ("elevation_limits", 1.0),       # not a pair

@@ -549,6 +549,10 @@ def test_the_escape_leg_sits_between_the_nn_esc_and_the_viewsphere_only_when_ask
         if wired:  # the leg's threshold is the NN-ESC's delta_1 and its speed the NN-ESC's U
             escape = loop.diagram.GetSubsystemByName("stall_escape")
             assert escape.params.threshold == params.nn_esc.delta1 and escape.params.speed == params.nn_esc.U
+            # Legs end where the run's workspace barrier is zero.
+            from av_drake.recognition.loop import loop_objective_params
+            onset = loop_objective_params(params, model).barrier.onset
+            assert escape.params.clear_m == pytest.approx(onset) and onset > 0.05
             viewsphere = loop.viewsphere.GetInputPort("velocity")
             assert loop.diagram.connection_map()[(loop.viewsphere, viewsphere.get_index())] == \
                 (escape, escape.GetOutputPort("velocity").get_index())

@@ -12,7 +12,9 @@ one global element:
 * **escape leg**: then, for ``leg_sec`` at the optimizer's speed, the camera travels straight
   along the one of ``num_directions`` headings whose leg ends in the least visited place (the
   smallest density of the viewpoints visited so far, on the leg's length scale), among the
-  ends at least ``margin_rad`` inside the workspace bounds; the leg ends early when J rises
+  ends at least ``margin_rad`` inside the workspace bounds and, where there are such, at least
+  ``clear_m`` along the sphere (the workspace barrier's onset: an end nearer a bound is a view
+  whose objective the barrier lowers, so the optimizer is pushed off it at once); the leg ends early when J rises
   above its best by more than ``threshold`` (progress: the optimizer takes over there), and
   the stall clock restarts.
 
@@ -48,6 +50,9 @@ class EscapeParams:
 
     ``threshold`` is in the objective's units (the NN-ESC's delta_1, a few noise standard
     deviations of f_g, is the natural choice); ``speed`` the leg's (the optimizer's U).
+    ``clear_m`` (m along the sphere, 0: off): a leg ends at least this far inside every bound
+    when any of the headings allows it (the recognition loop passes the workspace barrier's
+    onset, so legs end where the barrier is zero); otherwise ``margin_rad`` alone applies.
     """
 
     stall_sec: float
@@ -59,6 +64,7 @@ class EscapeParams:
     azimuth_limits: tuple
     margin_rad: float = 0.05
     num_directions: int = 16
+    clear_m: float = 0.0
 
     def __post_init__(self):
         plain_numbers(self)
@@ -66,7 +72,7 @@ class EscapeParams:
             v = getattr(self, name)
             if not (is_real(v) and math.isfinite(v) and v > 0):
                 raise ValueError(f"EscapeParams.{name} must be finite and > 0, got {v!r}")
-        for name in ("threshold", "margin_rad"):
+        for name in ("threshold", "margin_rad", "clear_m"):
             v = getattr(self, name)
             if not (is_real(v) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"EscapeParams.{name} must be finite and >= 0, got {v!r}")
@@ -115,19 +121,25 @@ def escape_heading(params: EscapeParams, azimuth: float, elevation: float, visit
     """The heading (rad, velocity frame) whose leg ends in the least visited place: the
     smallest visit density sum_i exp(-(d_i / L)^2) over the ``visited`` (N, 2) viewpoints, d_i
     the great-circle distance from the leg's end, L the leg's length (rad); among the ends
-    inside the bounds by ``margin_rad``, the first of equals. No end inside: the heading
+    inside the bounds by ``margin_rad`` and ``clear_m`` (along the sphere), or when no end is
+    that clear by ``margin_rad`` alone; the first of equals. No end inside: the heading
     towards the middle of the workspace."""
     length = params.speed * params.leg_sec / params.radius
     (el_lo, el_hi), (az_lo, az_hi), m = params.elevation_limits, params.azimuth_limits, params.margin_rad
     seen = _unit(visited[:, 0], visited[:, 1]) if len(visited) else _unit(azimuth, elevation)[None]
-    best, best_theta = math.inf, None
+    candidates = []  # (clear of the barrier, density, theta)
     for k in range(params.num_directions):
         theta = 2 * math.pi * k / params.num_directions
         az, el = leg_end(azimuth, elevation, theta, params.leg_sec, params.speed, params.radius)
         if not (el_lo + m <= el <= el_hi - m and az_lo + m <= az <= az_hi - m):
             continue
+        sphere_margin = params.radius * min(el - el_lo, el_hi - el, math.cos(el) * min(az - az_lo, az_hi - az))
         d = np.arccos(np.clip(seen @ _unit(az, el), -1.0, 1.0))
-        density = float(np.sum(np.exp(-(d / length) ** 2)))
+        candidates.append((sphere_margin >= params.clear_m, float(np.sum(np.exp(-(d / length) ** 2))), theta))
+    if any(clear for clear, _, _ in candidates):
+        candidates = [c for c in candidates if c[0]]
+    best, best_theta = math.inf, None
+    for _, density, theta in candidates:
         if density < best - 1e-9:
             best, best_theta = density, theta
     if best_theta is None:

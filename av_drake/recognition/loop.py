@@ -421,9 +421,11 @@ def escape_stage(params: RecognitionParams, period, az0, el_limits, az_half):
     """The ``velocity_stage`` of the NN-ESC's escape leg (``nn_esc_stall_sec`` > 0), else None."""
     if params.optimizer != "nn_esc" or params.nn_esc_stall_sec <= 0:
         return None
+    barrier = params.objective.barrier or barrier_for_nn_esc(params.nn_esc, period, params.speed)
     escape_params = EscapeParams(stall_sec=params.nn_esc_stall_sec, leg_sec=params.nn_esc_leg_sec,
                                  threshold=params.nn_esc.delta1, speed=params.speed, radius=params.radius,
-                                 elevation_limits=el_limits, azimuth_limits=(az0 - az_half, az0 + az_half))
+                                 elevation_limits=el_limits, azimuth_limits=(az0 - az_half, az0 + az_half),
+                                 clear_m=barrier.onset)
 
     def stage(builder, velocity, coordinates, objective):
         escape = builder.AddNamedSystem("stall_escape", StallEscape(escape_params, period_sec=period))
