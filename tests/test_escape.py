@@ -55,8 +55,9 @@ def test_escape_heading_keeps_the_leg_inside_the_bounds():
 
 
 def _sphere_margin(p, az, el):
-    (el_lo, el_hi), (az_lo, az_hi) = p.elevation_limits, p.azimuth_limits
-    return p.radius * min(el - el_lo, el_hi - el, math.cos(el) * min(az - az_lo, az_hi - az))
+    # The barrier's own margins (the objective's workspace values), so the two rules agree.
+    from av_drake.motion.viewsphere import viewsphere_margins
+    return float(min(viewsphere_margins(az, el, p.radius, p.elevation_limits, p.azimuth_limits)))
 
 
 def test_a_leg_ends_clear_of_the_barrier_when_a_heading_allows_it():
