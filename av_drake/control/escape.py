@@ -136,8 +136,7 @@ def escape_heading(params: EscapeParams, azimuth: float, elevation: float, visit
         sphere_margin = params.radius * min(el - el_lo, el_hi - el, math.cos(el) * min(az - az_lo, az_hi - az))
         d = np.arccos(np.clip(seen @ _unit(az, el), -1.0, 1.0))
         candidates.append((sphere_margin >= params.clear_m, float(np.sum(np.exp(-(d / length) ** 2))), theta))
-    if any(clear for clear, _, _ in candidates):
-        candidates = [c for c in candidates if c[0]]
+    candidates = [c for c in candidates if c[0]] or candidates
     best, best_theta = math.inf, None
     for _, density, theta in candidates:
         if density < best - 1e-9:

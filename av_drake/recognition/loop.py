@@ -412,20 +412,26 @@ def loop_objective_params(params: RecognitionParams, model=None) -> ObjectivePar
         tau_o, mu_o = time_barrier_for_arc(arc, params.speed, period, params.nn_esc.Delta)
         objective = dc.replace(objective, improvement_threshold=NOISE_MULTIPLE * sigma, reset_on_cycle=True,
                                tau_o=tau_o, mu_o=mu_o)
-    if objective.barrier is not None:
-        return objective
-    return dc.replace(objective, barrier=barrier_for_nn_esc(params.nn_esc, period, params.speed))
+    return dc.replace(objective, barrier=loop_barrier(params))
+
+
+def loop_barrier(params: RecognitionParams):
+    """The run's workspace barrier: ``params.objective.barrier``, or when that is None the one
+    derived from the NN-ESC, speed and camera rate (:func:`~av_drake.control.objective.barrier_for_nn_esc`).
+    The objective and the escape leg (which ends clear of its onset) both take it from here."""
+    if params.objective.barrier is not None:
+        return params.objective.barrier
+    return barrier_for_nn_esc(params.nn_esc, 1.0 / params.loop_hz, params.speed)
 
 
 def escape_stage(params: RecognitionParams, period, az0, el_limits, az_half):
     """The ``velocity_stage`` of the NN-ESC's escape leg (``nn_esc_stall_sec`` > 0), else None."""
     if params.optimizer != "nn_esc" or params.nn_esc_stall_sec <= 0:
         return None
-    barrier = params.objective.barrier or barrier_for_nn_esc(params.nn_esc, period, params.speed)
     escape_params = EscapeParams(stall_sec=params.nn_esc_stall_sec, leg_sec=params.nn_esc_leg_sec,
                                  threshold=params.nn_esc.delta1, speed=params.speed, radius=params.radius,
                                  elevation_limits=el_limits, azimuth_limits=(az0 - az_half, az0 + az_half),
-                                 clear_m=barrier.onset)
+                                 clear_m=loop_barrier(params).onset)
 
     def stage(builder, velocity, coordinates, objective):
         escape = builder.AddNamedSystem("stall_escape", StallEscape(escape_params, period_sec=period))
