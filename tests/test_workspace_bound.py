@@ -237,13 +237,26 @@ def test_protocol_jobs_carry_only_non_default_options(tmp_path):
     check_folder_options([changed[0]], dict(output_form="paper"), {"normalize": "clahe"}, tmp_path)
     # The escape leg is today's NN-ESC default: its jobs carry it, a line without the key is the
     # NN-ESC of before (no leg), and a folder of those refuses today's NN-ESC runs.
+    # Its 12 s leg likewise: a line with the stall and no leg key is the 8 s leg of before.
     assert default[0]["nn_esc_stall_sec"] == 5.0 == RecognitionParams().nn_esc_stall_sec
-    no_leg = {k: v for k, v in default[0].items() if k != "nn_esc_stall_sec"}
-    assert job_recognition_params(no_leg).nn_esc_stall_sec == 0.0
+    assert default[0]["nn_esc_leg_sec"] == 12.0 == RecognitionParams().nn_esc_leg_sec
+    leg8 = {k: v for k, v in default[0].items() if k != "nn_esc_leg_sec"}
+    assert protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(nn_esc_leg_sec=8.0), **kw) == [
+        {k: v for k, v in job.items() if k != "nn_esc_leg_sec"} for job in default]
+    assert job_recognition_params(leg8).nn_esc_leg_sec == 8.0
+    assert job_recognition_params(default[0]).nn_esc_leg_sec == 12.0
+    with pytest.raises(ValueError, match="nn_esc_leg_sec: 8.0 there, 12.0 in this batch"):
+        check_folder_options([dict(leg8, success=True)], {}, None, tmp_path)
+    # Without the leg (stall 0) its length is moot: the jobs carry neither key, as before.
+    no_leg = {k: v for k, v in default[0].items() if k not in ("nn_esc_stall_sec", "nn_esc_leg_sec")}
+    params = job_recognition_params(no_leg)
+    assert params.nn_esc_stall_sec == 0.0 and params.nn_esc_leg_sec == RecognitionParams().nn_esc_leg_sec
     assert protocol_jobs(builtin_object_set(), tmp_path, run_options=dict(nn_esc_stall_sec=0.0), **kw) == [
-        {k: v for k, v in job.items() if k != "nn_esc_stall_sec"} for job in default]
+        {k: v for k, v in job.items() if k not in ("nn_esc_stall_sec", "nn_esc_leg_sec")} for job in default]
     with pytest.raises(ValueError, match="nn_esc_stall_sec: 0.0 there, 5.0 in this batch"):
         check_folder_options([dict(no_leg, success=True)], {}, None, tmp_path)
+    with pytest.raises(ValueError, match="needs RecognitionParams.nn_esc_stall_sec > 0"):
+        job_recognition_params(dict(no_leg, nn_esc_leg_sec=5.0))
 
 
 def _occluded_jobs(tmp_path, baseline, run_options=None) -> dict:

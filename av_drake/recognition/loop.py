@@ -53,8 +53,9 @@ FG_CLASSES = ("best", "max")
 
 #: The optimizers of a run, the main method first; ``passive`` is the initial view only.
 OPTIMIZERS = ("nn_esc", "passive", "random_walk", "viewpoint_sweep", "perturbation_esc")
-#: The escape leg's default duration (s; ``RecognitionParams.nn_esc_leg_sec``): 26 deg of arc at 0.02 m/s, r 0.35 m.
-LEG_SEC = 8.0
+#: The escape leg's default duration (s; ``RecognitionParams.nn_esc_leg_sec``): 39 deg of arc at 0.02 m/s,
+#: r 0.35 m (8 s, 26 deg, until 2026-12-25; 12 s measured on all six protocol sets before it became the default).
+LEG_SEC = 12.0
 #: The stall before an escape leg (s; ``RecognitionParams.nn_esc_stall_sec``): both chosen before
 #: any run and not varied since; the recognition default since 2026-12-25.
 STALL_SEC = 5.0

@@ -97,6 +97,8 @@ def job_recognition_params(job) -> RecognitionParams:
     """The RecognitionParams of a job dict: an option it does not carry has its
     ``JOB_BASE_OPTIONS`` value (see :func:`non_default_run_options`)."""
     options = {**JOB_BASE_OPTIONS, **{k: job[k] for k in RUN_OPTIONS if k in job}}
+    if float(options["nn_esc_stall_sec"]) == 0 and "nn_esc_leg_sec" not in job:
+        options["nn_esc_leg_sec"] = LEG_SEC  # no escape leg: its length is moot (and carried by no such job)
     return recognition_params(job["optimizer"], job.get("recognizer", "bof"), line_duration_sec(job),
                               options)
 
@@ -119,10 +121,10 @@ NN_ESC_ONLY_OPTIONS = ("output_form", "nn_esc_fg_filter_sec", "restart_mode", "n
 #: the defaults of the first versions (f_g in margin units until the noise scale became the
 #: default, "auto"; the NN-ESC's class restart back to the first direction until "keep"; the
 #: stop at the first class to reach 95% until the object's own, "true_class"; the NN-ESC without
-#: the escape leg until ``STALL_SEC``), so the run ids and results lines of earlier versions keep
-#: their meaning.
+#: the escape leg until ``STALL_SEC``; its 8 s leg until ``LEG_SEC`` became 12 s), so the run ids
+#: and results lines of earlier versions keep their meaning.
 JOB_BASE_OPTIONS = {**RUN_OPTIONS, "fg_scale": "margin", "restart_mode": "initial", "occlusion_edge_m": 0.0,
-                    "stop_on": "best_class", "nn_esc_stall_sec": 0.0}
+                    "stop_on": "best_class", "nn_esc_stall_sec": 0.0, "nn_esc_leg_sec": 8.0}
 #: Run options that cannot change a ``passive`` run (the initial view only: the stop rule's
 #: class at t = 0 decides nothing the outcome does not), which its jobs never carry.
 NOT_PASSIVE_OPTIONS = ("stop_on",)
@@ -162,6 +164,10 @@ def non_default_run_options(run_options, optimizer="nn_esc") -> dict:
     """The entries a job of ``optimizer`` carries: those of ``run_options`` (missing keys:
     ``RUN_OPTIONS``' defaults) among :func:`job_option_keys` that differ from ``JOB_BASE_OPTIONS``."""
     options = {**RUN_OPTIONS, **(run_options or {})}
+    if float(options["nn_esc_stall_sec"]) == 0 and float(options["nn_esc_leg_sec"]) == LEG_SEC:
+        # The escape leg off: its default length changes nothing, so the job does not carry it
+        # (the ids of runs without the leg stay those of the versions with an 8 s default).
+        options["nn_esc_leg_sec"] = JOB_BASE_OPTIONS["nn_esc_leg_sec"]
     return {k: options[k] for k in job_option_keys(optimizer) if JOB_BASE_OPTIONS[k] != options[k]}
 
 
