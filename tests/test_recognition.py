@@ -156,6 +156,26 @@ def test_time_budget_ends_run(object_set, model):
     assert not summary["success"]
 
 
+def test_the_last_measurement_inside_the_budget_can_end_a_run(object_set, model):
+    """A budget of two loop periods holds two measurements, of the images at 0 and at one period;
+    the supervisor's updates inside it judge only the first (each judges the measurement of the
+    instant before), so the second is judged at the budget's end, where a run reaching the stop
+    probability there succeeds (RecognitionSupervisor.final_outcome)."""
+    budget = 2.0 / rec.RecognitionParams().loop_hz
+    for name in SUBSET:
+        scenario = _scenario(object_set, object=name, seed=1)
+        never = rec.run_recognition(scenario, rec.RecognitionParams(duration_sec=budget, stop_probability=1.0), model)
+        first, last = never["initial_p_true"], never["final_p_best"]
+        if never["final_best_class"] == name and last > first + 1e-6:
+            break
+    else:
+        pytest.fail("no object of the subset whose own probability rises in the second measurement")
+    params = rec.RecognitionParams(duration_sec=budget, stop_probability=(first + last) / 2)
+    summary = rec.run_recognition(scenario, params, model)
+    assert summary["success"] and summary["time_to_95"] == pytest.approx(budget)
+    assert summary["final_guess"] == name
+
+
 def test_the_stop_rule_says_whose_probability_ends_the_run(model):
     # soup_can is no class of the subset's model: with the true-class rule nothing can end the
     # run before its budget, even at a 1% stop; with the best-class rule the first update does.

@@ -98,3 +98,58 @@ def test_the_guess_is_the_class_that_ended_the_run_else_the_highest_seen():
     assert final_guess_index(True, 1, [0.99, 0.96, 0.1]) == 1
     # The budget ran out: the class with the highest probability measured over the run.
     assert final_guess_index(False, 1, [0.99, 0.6, 0.1]) == 0
+
+
+
+def _measured(values, period, budget):
+    """The supervisor after AdvanceTo(budget), fed a recognizer's timing: a discrete state that
+    holds the measurement ``values[j]`` taken at ``j * period`` (class 0's probability)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+    class Measurement(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self._x = self.DeclareDiscreteState(2)  # [next index, p of class 0]
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+            self.DeclareVectorOutputPort("probabilities", 2, self._p, prerequisites_of_calc={self.xd_ticket()})
+            self.DeclareVectorOutputPort("best_class", 1, lambda c, o: o.SetAtIndex(0, 0.0))
+
+        def _update(self, context, state):
+            j = int(context.get_discrete_state(self._x).get_value()[0])
+            state.get_mutable_vector(self._x).SetFromVector([j + 1, values[min(j, len(values) - 1)]])
+
+        def _p(self, context, output):
+            p = context.get_discrete_state(self._x).get_value()[1]
+            output.SetFromVector([p, 1.0 - p])
+
+    builder = DiagramBuilder()
+    source = builder.AddSystem(Measurement())
+    sup = builder.AddSystem(RecognitionSupervisor(num_classes=2, period_sec=period, stop_probability=0.95,
+                                                  stop_class=0))
+    builder.Connect(source.GetOutputPort("probabilities"), sup.GetInputPort("probabilities"))
+    builder.Connect(source.GetOutputPort("best_class"), sup.GetInputPort("best_class"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(budget)
+    return sup, sup.GetMyContextFromRoot(simulator.get_context())
+
+
+def test_the_budget_s_last_measurement_is_judged():
+    """AdvanceTo(T) leaves the updates due at T pending, and each supervisor update judges the
+    measurement of the instant before: the one taken at the last instant inside the budget is
+    judged only by final_outcome (a run reaching 95% there succeeds, at T)."""
+    period, budget = 0.25, 2.0  # measurements at 0, 0.25, ..., 1.75 s inside the budget
+    sup, ctx = _measured([0.5] * 7 + [0.96], period, budget)  # 95% first at 1.75 s
+    assert sup.stopped(ctx) == (False, None)
+    stopped, t_stop, max_p = sup.final_outcome(ctx)
+    assert stopped and t_stop == pytest.approx(budget)
+    assert max_p[0] == pytest.approx(0.96)
+    assert sup.stopped(ctx) == (False, None)  # the context is not changed
+    # 95% first at 2.0 s, the budget's end: not measured inside it, so nothing stops.
+    sup, ctx = _measured([0.5] * 8 + [0.96], period, budget)
+    stopped, t_stop, max_p = sup.final_outcome(ctx)
+    assert (stopped, t_stop) == (False, None) and max_p[0] == pytest.approx(0.5)
+    # 95% at 1.5 s: the update at 1.75 s has stopped the run already, and the outcome keeps its time.
+    sup, ctx = _measured([0.5] * 6 + [0.96], period, budget)
+    assert sup.stopped(ctx) == (True, pytest.approx(1.75))
+    assert sup.final_outcome(ctx)[:2] == (True, pytest.approx(1.75))

@@ -89,10 +89,11 @@ def simulate_recognition(loop: RecognitionLoop, params: RecognitionParams, trace
     wall = time.perf_counter()
     simulator.AdvanceTo(duration)
     wall = time.perf_counter() - wall
-    stopped, t_stop = loop.supervisor.stopped(sup_ctx)
+    # The update due at the end judges the last measurement inside the budget (see final_outcome).
+    stopped, t_stop, max_p = loop.supervisor.final_outcome(sup_ctx)
     p_end = np.array(loop.recognizer.GetOutputPort("probabilities").Eval(rec_ctx))
     best_end = int(np.argmax(p_end))
-    max_p = np.maximum(np.array(loop.supervisor.GetOutputPort("max_probabilities").Eval(sup_ctx)), p0)
+    max_p = np.maximum(max_p, p0)
     final_guess = final_guess_index(stopped, best_end, max_p)
     if params.optimizer == "passive":  # the initial view only: the stop rule's class at t = 0
         final_guess = best0

@@ -149,3 +149,18 @@ class RecognitionSupervisor(LeafSystem):
         """(stopped?, stop time or None)."""
         x = context.get_discrete_state(self._state).get_value()
         return bool(x[_STOPPED]), (float(x[_T_STOP]) if x[_STOPPED] else None)
+
+    def final_outcome(self, context):
+        """(stopped?, stop time or None, (K,) max probabilities) after the update due at the
+        context's time, which ``Simulator.AdvanceTo`` leaves pending at a run's end (the
+        context is not changed).
+
+        Each update judges the recognizer's output, which its own update at the same instant
+        has not refreshed yet: the measurement of the previous instant. So the measurement of
+        a run's last instant inside its budget is judged by the update due at the budget's end;
+        without it a run whose object reaches 95% in that measurement would count as a failure.
+        """
+        x = supervisor_update(context.get_discrete_state(self._state).get_value(),
+                              self._probabilities.Eval(context), int(self._best.Eval(context)[0]),
+                              context.get_time(), self._p_stop, self._stop_class)
+        return bool(x[_STOPPED]), (float(x[_T_STOP]) if x[_STOPPED] else None), x[3:].copy()
