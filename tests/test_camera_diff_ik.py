@@ -245,6 +245,15 @@ def test_plant_checks():
         CameraDiffIK(
             plant, other.GetFrameByName("elsewhere"), joint_velocity_limits=([-1.0], [1.0])
         )
+    # A plant built the same way: the same frame name and index, another plant.
+    twin = MultibodyPlant(time_step=0.0)
+    twin_body = twin.AddRigidBody("link", SpatialInertia.SolidBoxWithMass(1.0, 0.1, 0.1, 0.1))
+    twin.AddJoint(RevoluteJoint("joint", twin.world_frame(), twin_body.body_frame(), [0.0, 0.0, 1.0]))
+    twin.Finalize()
+    assert twin_body.body_frame().index() == body.body_frame().index()
+    with pytest.raises(ValueError, match="'link' does not belong to plant"):
+        CameraDiffIK(plant, twin_body.body_frame(), joint_velocity_limits=([-1.0], [1.0]))
+    CameraDiffIK(plant, body.body_frame(), joint_velocity_limits=([-1.0], [1.0]))
 
 
 # ---- solve_camera_ik -----------------------------------------------------------------------

@@ -162,3 +162,14 @@ def test_system_joint_limit_weighting_matches_its_finite_difference_mode():
         dut.GetInputPort("image_axes").FixValue(context, np.r_[0, 1.0, 0, 0.2, 0, -0.98])
         out.append(dut.GetOutputPort("gradient").Eval(context).copy())
     np.testing.assert_allclose(out[0], out[1], rtol=1e-4, atol=1e-6)
+
+
+def test_a_frame_of_another_plant_is_refused():
+    # Two iiwa plants built alike: the same frame names and indices, but the second's frame
+    # would silently give the first plant's Jacobian of a frame it does not own.
+    plant, frame = _iiwa()
+    _, other_frame = _iiwa()
+    assert other_frame.name() == frame.name() and other_frame.index() == frame.index()
+    with pytest.raises(ValueError, match=f"frame {frame.name()!r} does not belong to plant"):
+        ManipulabilityNullSpace(plant, other_frame)
+    ManipulabilityNullSpace(plant, frame)  # its own frame is taken

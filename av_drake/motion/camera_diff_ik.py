@@ -175,14 +175,14 @@ def _limits(given, plant_lo, plant_hi, name: str, n: int) -> tuple[np.ndarray, n
     return lo, hi
 
 
-def _check_plant_and_frame(plant: MultibodyPlant, camera_frame: Frame) -> None:
+def check_frame_of_plant(plant: MultibodyPlant, frame: Frame, what: str = "camera_frame") -> None:
+    """ValueError unless ``plant`` is finalized and ``frame`` is one of its own frames (a frame
+    of another plant, even one built the same way with the same names and indices, is refused)."""
     if not plant.is_finalized():
         raise ValueError("plant must be finalized")
-    if not plant.HasFrameNamed(camera_frame.name(), camera_frame.model_instance()) or (
-        plant.GetFrameByName(camera_frame.name(), camera_frame.model_instance()).index()
-        != camera_frame.index()
-    ):
-        raise ValueError(f"camera_frame {camera_frame.name()!r} does not belong to plant")
+    if frame.GetParentPlant() is not plant:
+        raise ValueError(f"{what} {frame.name()!r} does not belong to plant (it is a frame of another "
+                         "MultibodyPlant)")
 
 
 class CameraDiffIK(LeafSystem):
@@ -238,7 +238,7 @@ class CameraDiffIK(LeafSystem):
         **overrides,
     ):
         super().__init__()
-        _check_plant_and_frame(plant, camera_frame)
+        check_frame_of_plant(plant, camera_frame)
         base = params if params is not None else CameraDiffIKParams()
         try:
             self._params = replace(base, **overrides)
@@ -385,7 +385,7 @@ def solve_camera_ik(
     ValueError
         On bad arguments, or when the solver finds no feasible configuration.
     """
-    _check_plant_and_frame(plant, camera_frame)
+    check_frame_of_plant(plant, camera_frame)
     nq = plant.num_positions()
     q_guess = np.asarray(q_guess, dtype=float).reshape(-1)
     if q_guess.shape != (nq,) or not np.all(np.isfinite(q_guess)):

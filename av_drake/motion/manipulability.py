@@ -26,6 +26,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable, RevoluteJoint
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from av_drake.motion.camera_diff_ik import check_frame_of_plant
+
 # --------------------------------------------------------------------------- pure core
 
 
@@ -198,8 +200,7 @@ class ManipulabilityNullSpace(LeafSystem):
     def __init__(self, plant, frame, *, params: Optional[ManipulabilityNullSpaceParams] = None,
                  **overrides):
         super().__init__()
-        if not plant.is_finalized():
-            raise ValueError("plant must be finalized")
+        check_frame_of_plant(plant, frame, "frame")
         base = params if params is not None else ManipulabilityNullSpaceParams()
         try:
             self._params = replace(base, **overrides)
