@@ -100,7 +100,6 @@ def test_the_guess_is_the_class_that_ended_the_run_else_the_highest_seen():
     assert final_guess_index(False, 1, [0.99, 0.6, 0.1]) == 0
 
 
-
 def _measured(values, period, budget):
     """The supervisor after AdvanceTo(budget), fed a recognizer's timing: a discrete state that
     holds the measurement ``values[j]`` taken at ``j * period`` (class 0's probability)."""

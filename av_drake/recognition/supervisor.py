@@ -147,8 +147,7 @@ class RecognitionSupervisor(LeafSystem):
 
     def stopped(self, context):
         """(stopped?, stop time or None)."""
-        x = context.get_discrete_state(self._state).get_value()
-        return bool(x[_STOPPED]), (float(x[_T_STOP]) if x[_STOPPED] else None)
+        return _stop_of(context.get_discrete_state(self._state).get_value())
 
     def final_outcome(self, context):
         """(stopped?, stop time or None, (K,) max probabilities) after the update due at the
@@ -163,4 +162,9 @@ class RecognitionSupervisor(LeafSystem):
         x = supervisor_update(context.get_discrete_state(self._state).get_value(),
                               self._probabilities.Eval(context), int(self._best.Eval(context)[0]),
                               context.get_time(), self._p_stop, self._stop_class)
-        return bool(x[_STOPPED]), (float(x[_T_STOP]) if x[_STOPPED] else None), x[3:].copy()
+        return (*_stop_of(x), x[3:].copy())
+
+
+def _stop_of(state):
+    """(stopped?, stop time or None) of a supervisor state."""
+    return bool(state[_STOPPED]), (float(state[_T_STOP]) if state[_STOPPED] else None)
