@@ -57,3 +57,37 @@ def test_the_describer_balances_before_its_hue_histograms():
     # Without the balance the warm light gives the grey texture a hue; with it, the hue is (almost) gone.
     assert plain(warm_lit)[:, hue].sum() > 4 * balanced(warm_lit)[:, hue].sum()
     assert balanced(white_lit)[:, hue].sum() == plain(white_lit)[:, hue].sum()
+
+
+def test_the_fast_paths_give_the_per_pixel_formula_s_bytes():
+    """The gains from 8-bit masks and the per-channel tables are the module notes' formula over
+    a float copy of the whole image, byte for byte (protocol lines must not move)."""
+    from av_drake.perception import white_balance as wb
+
+    def gains_reference(rgb):
+        x = np.asarray(rgb)[..., :3].reshape(-1, 3).astype(np.float64)
+        hi, lo = x.max(axis=1), x.min(axis=1)
+        ok = (hi < wb.CLIP_LEVEL) & (hi > wb.DARK_LEVEL) & (hi - lo <= wb.MAX_CHROMA * hi)
+        if np.count_nonzero(ok) < wb.MIN_PIXELS:
+            return np.ones(3)
+        grey = x[ok]
+        luma = grey @ wb._LUMA
+        light = grey[luma >= np.quantile(luma, 1.0 - wb.TOP_FRACTION)].mean(axis=0)
+        return np.minimum(light.max() / np.maximum(light, 1e-9), wb.MAX_GAIN)
+
+    rng = np.random.default_rng(7)
+    images = [_scene((1.0, 0.97, 0.9)), _scene((0.8, 0.9, 1.0))]
+    images += [rng.integers(0, 256, (48, 64, 4), dtype=np.uint8) for _ in range(5)]
+    images += [np.clip(rng.normal(120, 15, (48, 64, 3)) * (1.0, 0.95, 0.85), 0, 255).astype(np.uint8)
+               for _ in range(5)]
+    for image in images:
+        gains = white_balance_gains(image)
+        assert np.array_equal(gains, gains_reference(image))
+        out = white_balance(image, "grey_pixels")
+        expected = np.array(image, copy=True)
+        if not np.allclose(gains, 1.0):
+            expected[..., :3] = np.clip(np.round(image[..., :3] * gains), 0, 255).astype(np.uint8)
+        assert out.dtype == np.uint8 and np.array_equal(out, expected)
+    assert any(not np.allclose(white_balance_gains(im), 1.0) for im in images)  # the tables were used
+    with pytest.raises(ValueError, match="uint8"):
+        white_balance(images[0].astype(np.float32), "grey_pixels")

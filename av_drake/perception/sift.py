@@ -51,9 +51,11 @@ def hue_histograms(rgb: np.ndarray, keypoints) -> np.ndarray:
     lo = np.floor(hue)
     frac = hue - lo
     lo = lo.astype(np.int64) % COLOUR_BINS
+    # Linear split of each pixel's vote between its bin lo and lo + 1 (two different bins).
     maps = np.zeros((COLOUR_BINS,) + hue.shape, np.float32)
-    for b in range(COLOUR_BINS):  # linear split of each vote between bins b and b + 1
-        maps[b] = weight * np.where(lo == b, 1.0 - frac, 0.0) + weight * np.where((lo + 1) % COLOUR_BINS == b, frac, 0.0)
+    rows, cols = np.indices(hue.shape)
+    maps[lo, rows, cols] = weight * (1.0 - frac)
+    maps[(lo + 1) % COLOUR_BINS, rows, cols] = weight * frac
     integral = np.stack([cv2.integral(m) for m in maps], axis=-1)  # (H + 1, W + 1, bins), float64
     h, w = hue.shape
     out = np.zeros((len(keypoints), COLOUR_BINS), np.float32)

@@ -38,12 +38,14 @@ _LUMA = np.array([0.299, 0.587, 0.114])
 
 def white_balance_gains(rgb) -> np.ndarray:
     """(3,) channel gains of the grey-pixel white patch (module notes) of an (H, W, 3|4) uint8 image."""
-    x = np.asarray(rgb)[..., :3].reshape(-1, 3).astype(np.float64)
+    # The channel extremes and the masks in the image's own 8 bits (exact), floats for the
+    # candidates only: the same gains as over a float copy of the whole image, at half the cost.
+    x = np.asarray(rgb)[..., :3].reshape(-1, 3)
     hi, lo = x.max(axis=1), x.min(axis=1)
-    ok = (hi < CLIP_LEVEL) & (hi > DARK_LEVEL) & (hi - lo <= MAX_CHROMA * hi)
+    ok = (hi < CLIP_LEVEL) & (hi > DARK_LEVEL) & ((hi - lo) <= MAX_CHROMA * hi)
     if np.count_nonzero(ok) < MIN_PIXELS:
         return np.ones(3)
-    grey = x[ok]
+    grey = x[ok].astype(np.float64)
     luma = grey @ _LUMA
     light = grey[luma >= np.quantile(luma, 1.0 - TOP_FRACTION)].mean(axis=0)
     return np.minimum(light.max() / np.maximum(light, 1e-9), MAX_GAIN)
@@ -56,9 +58,16 @@ def white_balance(image, method: str) -> np.ndarray:
         raise ValueError(f"white_balance must be one of {WHITE_BALANCES}, got {method!r}")
     if method == "none":
         return image
+    if np.asarray(image).dtype != np.uint8:
+        raise ValueError(f"white_balance needs an 8-bit (uint8) image, got dtype {np.asarray(image).dtype}")
     gains = white_balance_gains(image)
     if np.allclose(gains, 1.0):
         return image
     out = np.array(image, copy=True)
-    out[..., :3] = np.clip(np.round(image[..., :3] * gains), 0, 255).astype(np.uint8)
+    # One 256-entry table per channel: each 8-bit value scaled, rounded and clipped as a float
+    # once, not once per pixel (the same bytes).
+    levels = np.arange(256, dtype=np.float64)
+    for c in range(3):
+        table = np.clip(np.round(levels * gains[c]), 0, 255).astype(np.uint8)
+        out[..., c] = table[image[..., c]]
     return out
