@@ -151,46 +151,18 @@ def test_depth_edge_filter_drops_exactly_the_keypoints_on_a_depth_step():
         depth_edge_filter(np.zeros(5), 0.03)
 
 
-def test_hue_histograms_equal_the_per_bin_vote_split_byte_for_byte():
-    """The votes placed by index are the module's linear split computed bin by bin (its first
-    form): the same float32 histograms, so protocol lines do not move."""
-    import cv2
 
-    from av_drake.perception.sift import COLOUR_BINS, COLOUR_VALUE_RANGE, hue_histograms
+def test_hue_vote_maps_equal_the_per_bin_split_byte_for_byte():
+    """The votes placed by index are the linear split computed bin by bin (the module's first
+    form): the same float32 maps, so the histograms, models and protocol lines do not move."""
+    from av_drake.perception.sift import hue_vote_maps, hue_vote_split
 
-    def reference(rgb, keypoints):
-        hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL).astype(np.float32)
-        hue = hsv[..., 0] * (COLOUR_BINS / 256.0)
-        value = hsv[..., 2] / 255.0
-        weight = (hsv[..., 1] / 255.0) * ((value > COLOUR_VALUE_RANGE[0]) & (value < COLOUR_VALUE_RANGE[1]))
-        lo = np.floor(hue)
-        frac = hue - lo
-        lo = lo.astype(np.int64) % COLOUR_BINS
-        maps = np.zeros((COLOUR_BINS,) + hue.shape, np.float32)
-        for b in range(COLOUR_BINS):
-            maps[b] = weight * np.where(lo == b, 1.0 - frac, 0.0) + \
-                weight * np.where((lo + 1) % COLOUR_BINS == b, frac, 0.0)
-        integral = np.stack([cv2.integral(m) for m in maps], axis=-1)
-        h, w = hue.shape
-        xy = np.array([kp.pt for kp in keypoints], float)
-        r = np.maximum(2.0, 0.75 * np.array([kp.size for kp in keypoints], float))
-        x0 = np.maximum(0, xy[:, 0] - r).astype(np.int64)
-        x1 = np.minimum(w, xy[:, 0] + r + 1).astype(np.int64)
-        y0 = np.maximum(0, xy[:, 1] - r).astype(np.int64)
-        y1 = np.minimum(h, xy[:, 1] + r + 1).astype(np.int64)
-        ok = (x1 > x0) & (y1 > y0)
-        votes = integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
-        total = votes.sum(axis=1)
-        ok &= total > 1e-9
-        out = np.zeros((len(keypoints), COLOUR_BINS), np.float32)
-        mean_saturation = total[ok] / ((x1 - x0) * (y1 - y0))[ok]
-        out[ok] = votes[ok] / total[ok, None] * np.sqrt(np.minimum(1.0, 2.0 * mean_saturation))[:, None]
-        return out
-
-    rng = np.random.default_rng(3)
-    rgb = rng.integers(0, 256, (60, 80, 3), dtype=np.uint8)
-    keypoints = [cv2.KeyPoint(float(x), float(y), float(s)) for x, y, s in
-                 zip(rng.uniform(0, 80, 40), rng.uniform(0, 60, 40), rng.uniform(2, 20, 40))]
-    expected = reference(rgb, keypoints)
-    assert np.count_nonzero(expected.sum(axis=1)) > 30
-    np.testing.assert_array_equal(hue_histograms(rgb, keypoints), expected)
+    rgb = np.random.default_rng(3).integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    lo, frac, weight = hue_vote_split(rgb)
+    expected = np.zeros((COLOUR_BINS,) + lo.shape, np.float32)
+    for b in range(COLOUR_BINS):
+        expected[b] = weight * np.where(lo == b, 1.0 - frac, 0.0) + \
+            weight * np.where((lo + 1) % COLOUR_BINS == b, frac, 0.0)
+    maps = hue_vote_maps(rgb)
+    assert maps.dtype == np.float32 and np.count_nonzero(maps) > rgb.shape[0] * rgb.shape[1]
+    np.testing.assert_array_equal(maps, expected)

@@ -41,23 +41,35 @@ def descriptor_dtype(params):
     return np.uint16 if float(getattr(params, "colour_weight", 0.0)) > 0.0 else np.uint8
 
 
-def hue_histograms(rgb: np.ndarray, keypoints) -> np.ndarray:
-    """The per-keypoint hue histograms (N, COLOUR_BINS) of an (H, W, 3) uint8 RGB image (see the
-    module notes; unscaled by the colour weight)."""
+def hue_vote_split(rgb: np.ndarray):
+    """(lo, frac, weight), each (H, W), of an (H, W, 3) uint8 RGB image: a pixel's hue vote, of
+    its saturation's weight inside ``COLOUR_VALUE_RANGE``, goes to bin ``lo`` by ``1 - frac``
+    and to bin ``lo + 1`` (mod ``COLOUR_BINS``) by ``frac``."""
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL).astype(np.float32)
     hue = hsv[..., 0] * (COLOUR_BINS / 256.0)
     value = hsv[..., 2] / 255.0
     weight = (hsv[..., 1] / 255.0) * ((value > COLOUR_VALUE_RANGE[0]) & (value < COLOUR_VALUE_RANGE[1]))
     lo = np.floor(hue)
     frac = hue - lo
-    lo = lo.astype(np.int64) % COLOUR_BINS
-    # Linear split of each pixel's vote between its bin lo and lo + 1 (two different bins).
-    maps = np.zeros((COLOUR_BINS,) + hue.shape, np.float32)
-    rows, cols = np.indices(hue.shape)
-    maps[lo, rows, cols] = weight * (1.0 - frac)
+    return lo.astype(np.int64) % COLOUR_BINS, frac, weight
+
+
+def hue_vote_maps(rgb: np.ndarray) -> np.ndarray:
+    """(COLOUR_BINS, H, W) float32: each pixel's split vote (:func:`hue_vote_split`) in its two bins."""
+    lo, frac, weight = hue_vote_split(rgb)
+    maps = np.zeros((COLOUR_BINS,) + lo.shape, np.float32)
+    rows, cols = np.indices(lo.shape)
+    maps[lo, rows, cols] = weight * (1.0 - frac)  # lo and lo + 1 are two different bins
     maps[(lo + 1) % COLOUR_BINS, rows, cols] = weight * frac
+    return maps
+
+
+def hue_histograms(rgb: np.ndarray, keypoints) -> np.ndarray:
+    """The per-keypoint hue histograms (N, COLOUR_BINS) of an (H, W, 3) uint8 RGB image (see the
+    module notes; unscaled by the colour weight)."""
+    maps = hue_vote_maps(rgb)
     integral = np.stack([cv2.integral(m) for m in maps], axis=-1)  # (H + 1, W + 1, bins), float64
-    h, w = hue.shape
+    h, w = maps.shape[1:]
     out = np.zeros((len(keypoints), COLOUR_BINS), np.float32)
     if not len(keypoints):
         return out
