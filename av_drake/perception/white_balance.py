@@ -58,8 +58,9 @@ def white_balance(image, method: str) -> np.ndarray:
         raise ValueError(f"white_balance must be one of {WHITE_BALANCES}, got {method!r}")
     if method == "none":
         return image
-    if np.asarray(image).dtype != np.uint8:
-        raise ValueError(f"white_balance needs an 8-bit (uint8) image, got dtype {np.asarray(image).dtype}")
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise ValueError(f"white_balance needs an 8-bit (uint8) image, got dtype {image.dtype}")
     gains = white_balance_gains(image)
     if np.allclose(gains, 1.0):
         return image

@@ -128,11 +128,14 @@ class RecognitionSupervisor(LeafSystem):
         self.DeclareVectorOutputPort("max_probabilities", self._k, self._calc_max,
                                      prerequisites_of_calc={self.xd_ticket()})
 
+    def _next_state(self, context) -> np.ndarray:
+        """The state after an update at the context's time (the context is not changed)."""
+        return supervisor_update(context.get_discrete_state(self._state).get_value(),
+                                 self._probabilities.Eval(context), int(self._best.Eval(context)[0]),
+                                 context.get_time(), self._p_stop, self._stop_class)
+
     def _update(self, context, discrete_state):
-        x = supervisor_update(context.get_discrete_state(self._state).get_value(),
-                              self._probabilities.Eval(context), int(self._best.Eval(context)[0]),
-                              context.get_time(), self._p_stop, self._stop_class)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self._next_state(context))
 
     def _calc_restart(self, context, output):
         previous = context.get_discrete_state(self._state).get_value()[_PREVIOUS]
@@ -159,9 +162,7 @@ class RecognitionSupervisor(LeafSystem):
         a run's last instant inside its budget is judged by the update due at the budget's end;
         without it a run whose object reaches 95% in that measurement would count as a failure.
         """
-        x = supervisor_update(context.get_discrete_state(self._state).get_value(),
-                              self._probabilities.Eval(context), int(self._best.Eval(context)[0]),
-                              context.get_time(), self._p_stop, self._stop_class)
+        x = self._next_state(context)
         return (*_stop_of(x), x[3:].copy())
 
 
