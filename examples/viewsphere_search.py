@@ -9,11 +9,12 @@ viewpoint feeds the success value back. Nothing stops this search (the recogniti
 supervisor ends a run at 95%): the NN-ESC circles its maximum, and the escape leg, built to
 leave views that make no progress, leaves it too, by design. Its stall test (the objective
 not above its best by delta_1 for S s) also cuts a slow climb: on this smooth toy with seed 1
-the best is 0.994 without it and 0.845 with ``--stall-sec 5`` (3 legs). The robot and camera of the recognition loop
+the best is 0.994 without it and 0.842 with ``--stall-sec 5`` (3 legs of the recognition
+loop's 12 s). The robot and camera of the recognition loop
 (``motion.esc_search.add_esc_search``) replace the ideal viewpoint here with the UR5's
 measured one; everything else is the same systems.
 
-    python examples/viewsphere_search.py [--duration 30] [--seed 0] [--stall-sec 0] [--out runs/viewsphere_search]
+    python examples/viewsphere_search.py [--duration 30] [--seed 0] [--stall-sec 0] [--leg-sec 12] [--out runs/viewsphere_search]
 
 It prints the success value at the start and the best one, how far the last viewpoint is from
 the toy's best view, and writes ``diagram.dot`` (+ ``.svg`` with graphviz) into ``--out``.
@@ -36,6 +37,7 @@ from av_drake.diagram_io import write_graphviz
 from av_drake.experiment_common import command_errors, make_out_dir
 from av_drake.motion.esc_search import initial_heading, rotation_2d
 from av_drake.motion.viewsphere import ViewsphereIntegrator, ViewsphereMargins
+from av_drake.recognition.loop import LEG_SEC
 
 PERIOD = 1.0 / 7.0  # the paper's recognition loop rate
 RADIUS, SPEED = 0.35, 0.02  # m, m/s (the paper's U)
@@ -57,8 +59,9 @@ class ToySuccess(LeafSystem):
         output.SetAtIndex(0, math.cos(azimuth - BEST_VIEW[0]) * math.cos(elevation - BEST_VIEW[1]))
 
 
-def build(*, seed: int = 0, stall_sec: float = 0.0):
-    """The diagram (``stall_sec`` > 0: with the escape leg after that stall)."""
+def build(*, seed: int = 0, stall_sec: float = 0.0, leg_sec: float = LEG_SEC):
+    """The diagram (``stall_sec`` > 0: with an escape leg of ``leg_sec`` after that stall; the
+    recognition loop's default leg, :data:`~av_drake.recognition.loop.LEG_SEC`, by default)."""
     builder = DiagramBuilder()
     nn_params = NnEscParams.recognition()
     nn_esc = builder.AddNamedSystem("nn_esc", NnEsc(nn_params, period_sec=PERIOD))
@@ -83,7 +86,7 @@ def build(*, seed: int = 0, stall_sec: float = 0.0):
     velocity = turn.get_output_port()
     if stall_sec > 0:
         escape = builder.AddNamedSystem("stall_escape", StallEscape(EscapeParams(
-            stall_sec=stall_sec, leg_sec=8.0, threshold=nn_params.delta1, speed=SPEED, radius=RADIUS,
+            stall_sec=stall_sec, leg_sec=leg_sec, threshold=nn_params.delta1, speed=SPEED, radius=RADIUS,
             elevation_limits=ELEVATION, azimuth_limits=AZIMUTH, clear_m=barrier.onset), period_sec=PERIOD))
         builder.Connect(velocity, escape.GetInputPort("velocity_in"))
         builder.Connect(objective.GetOutputPort("objective"), escape.GetInputPort("objective"))
@@ -104,10 +107,11 @@ def angle_deg(a, b) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, c))))
 
 
-def run(*, seed: int = 0, stall_sec: float = 0.0, duration: float = 30.0, out=None) -> dict:
+def run(*, seed: int = 0, stall_sec: float = 0.0, leg_sec: float = LEG_SEC, duration: float = 30.0,
+        out=None) -> dict:
     """Simulate the search: the success value's start, best and last, the angles (deg) of the
     best and the last viewpoint to the toy's best view, and the escape legs."""
-    diagram = build(seed=seed, stall_sec=stall_sec)
+    diagram = build(seed=seed, stall_sec=stall_sec, leg_sec=leg_sec)
     simulator = Simulator(diagram)
     simulator.AdvanceTo(duration)
     context = simulator.get_context()
@@ -131,6 +135,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seeds the NN-ESC's first direction")
     parser.add_argument("--stall-sec", type=float, default=0.0,
                         help="add the escape leg after this stall (s; default 0: none, the paper's NN-ESC)")
+    parser.add_argument("--leg-sec", type=float, default=LEG_SEC,
+                        help=f"the escape leg's duration (s; default {LEG_SEC:g}, the recognition loop's)")
     parser.add_argument("--out", type=Path, default=Path("runs/viewsphere_search"))
     args = parser.parse_args(argv)
     with command_errors(parser, argv):  # bad input or Ctrl-C: a message, no traceback
@@ -138,7 +144,10 @@ def main(argv=None) -> int:
             raise ValueError(f"--duration must be a positive number of seconds, got {args.duration!r}")
         if not (math.isfinite(args.stall_sec) and args.stall_sec >= 0):
             raise ValueError(f"--stall-sec must be a number of seconds >= 0, got {args.stall_sec!r}")
-        r = run(seed=args.seed, stall_sec=args.stall_sec, duration=args.duration, out=args.out)
+        if not (math.isfinite(args.leg_sec) and args.leg_sec > 0):
+            raise ValueError(f"--leg-sec must be a positive number of seconds, got {args.leg_sec!r}")
+        r = run(seed=args.seed, stall_sec=args.stall_sec, leg_sec=args.leg_sec, duration=args.duration,
+                out=args.out)
     print(f"success value {r['start']:.3f} at the start, best {r['best']:.3f} ({r['best_to_best_view_deg']:.1f} deg "
           f"from the toy's best view), last {r['last']:.3f} ({r['last_to_best_view_deg']:.1f} deg); "
           f"{r['escape_legs']} escape leg(s); diagram in {args.out}/")

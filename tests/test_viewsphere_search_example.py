@@ -24,10 +24,13 @@ def test_the_escape_leg_is_wired_in_with_a_stall(example):
     r = example.run(seed=1, duration=30.0, stall_sec=5.0)
     # On this smooth toy the zigzag climb gains less than delta_1 in 5 s: the legs cut it.
     assert r["escape_legs"] >= 1 and r["best"] < example.run(seed=1, duration=30.0)["best"]
+    # The leg is the recognition loop's by default; --leg-sec changes it.
+    assert example.run(seed=1, duration=30.0, stall_sec=5.0, leg_sec=8.0) != r
 
 
 def test_bad_flags_are_named(example, capsys):
-    for flags, name in ((["--duration", "0"], "--duration"), (["--stall-sec", "-1"], "--stall-sec")):
+    for flags, name in ((["--duration", "0"], "--duration"), (["--stall-sec", "-1"], "--stall-sec"),
+                        (["--leg-sec", "0"], "--leg-sec")):
         with pytest.raises(SystemExit) as e:
             example.main(flags)
         assert e.value.code == 2 and name in capsys.readouterr().err
