@@ -24,7 +24,12 @@ def test_the_escape_leg_is_wired_in_with_a_stall(example):
     r = example.run(seed=1, duration=30.0, stall_sec=5.0)
     # On this smooth toy the zigzag climb gains less than delta_1 in 5 s: the legs cut it.
     assert r["escape_legs"] >= 1 and r["best"] < example.run(seed=1, duration=30.0)["best"]
-    # The leg is the recognition loop's by default; --leg-sec changes it.
+    # The leg is the recognition loop's by default; leg_sec (--leg-sec) changes it.
+    from av_drake.recognition.loop import LEG_SEC
+
+    escape = example.build(seed=1, stall_sec=5.0).GetSubsystemByName("stall_escape")
+    assert escape.params.leg_sec == LEG_SEC
+    assert example.build(seed=1, stall_sec=5.0, leg_sec=8.0).GetSubsystemByName("stall_escape").params.leg_sec == 8.0
     assert example.run(seed=1, duration=30.0, stall_sec=5.0, leg_sec=8.0) != r
 
 
